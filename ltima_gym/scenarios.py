@@ -1,0 +1,228 @@
+"""Scenarios: a world plus a start state. Paper presets, a seeded generator, JSON files.
+
+Scenario file format (``"format": "ltima-scenario/1"``), every length in metres::
+
+    {
+      "format": "ltima-scenario/1",
+      "name": "my-street",
+      "description": "free text (optional)",
+      "start": {"position": [0, 0, 0], "velocity": [12, 0, 0]},
+      "goal": [-100, 0, 0],
+      "goal_radius": 5.0,           # optional, default 5
+      "safety_margin": 5.0,         # optional, default 5
+      "street": {"width": 40, "center_y": 0},   # optional; null or absent for open space
+      "obstacles": [{"min": [-45, -5, -100], "max": [-35, 5, 100]}]
+    }
+
+Unknown keys, missing keys, wrong types, a start or goal inside an (enlarged) obstacle are errors
+that name the offending entry.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ltima_gym.world import Box, Street, World
+
+__all__ = [
+    "Scenario",
+    "PAPER_SCENARIOS",
+    "paper_scenario",
+    "random_street",
+    "load_scenario",
+    "save_scenario",
+    "scenario_from_dict",
+    "FORMAT",
+]
+
+FORMAT = "ltima-scenario/1"
+OBSTACLE_HEIGHT = 100.0
+"""Obstacles span z in [-100, 100] m: buildings taller than any altitude flown."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named world and the state the vehicle starts in."""
+
+    name: str
+    world: World
+    start_state: np.ndarray = field(repr=False)
+    """``[x, y, z, vx, vy, vz]`` at t = 0."""
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        state = np.asarray(self.start_state, dtype=float).reshape(-1)
+        if state.shape != (6,) or not np.all(np.isfinite(state)):
+            raise ValueError(f"scenario {self.name!r}: start state must be 6 finite numbers "
+                             f"[x, y, z, vx, vy, vz], got {self.start_state!r}")
+        state.setflags(write=False)
+        object.__setattr__(self, "start_state", state)
+        if self.world.point_collides(state[:3]):
+            raise ValueError(f"scenario {self.name!r}: the start {state[:3].tolist()} lies inside "
+                             f"an obstacle, a wall or their {self.world.safety_margin} m margin")
+
+    def to_dict(self) -> dict[str, Any]:
+        w = self.world
+        return {
+            "format": FORMAT,
+            "name": self.name,
+            "description": self.description,
+            "start": {"position": self.start_state[:3].tolist(),
+                      "velocity": self.start_state[3:].tolist()},
+            "goal": list(w.goal),
+            "goal_radius": w.goal_radius,
+            "safety_margin": w.safety_margin,
+            "street": None if w.street is None else {"width": w.street.width,
+                                                     "center_y": w.street.center_y},
+            "obstacles": [b.to_dict() for b in w.obstacles],
+        }
+
+
+_KEYS = {"format", "name", "description", "start", "goal", "goal_radius", "safety_margin",
+         "street", "obstacles"}
+
+
+def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
+    """Build a :class:`Scenario` from the file format above, with errors that name the entry."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: a scenario must be a JSON object, got {type(data).__name__}")
+    unknown = set(data) - _KEYS
+    if unknown:
+        raise ValueError(f"{source}: unknown keys {sorted(unknown)}; allowed: {sorted(_KEYS)}")
+    if data.get("format", FORMAT) != FORMAT:
+        raise ValueError(f"{source}: format must be {FORMAT!r}, got {data.get('format')!r}")
+    for key in ("name", "start", "goal"):
+        if key not in data:
+            raise ValueError(f"{source}: missing required key {key!r}")
+    start = data["start"]
+    if not isinstance(start, dict) or set(start) != {"position", "velocity"}:
+        raise ValueError(f'{source}: "start" must be {{"position": [x, y, z], '
+                         f'"velocity": [vx, vy, vz]}}, got {start!r}')
+    try:
+        street = data.get("street")
+        if street is not None:
+            if not isinstance(street, dict) or not set(street) <= {"width", "center_y"}:
+                raise ValueError(f'"street" must be {{"width": w, "center_y": y}}, got {street!r}')
+            street = Street(width=float(street["width"]),
+                            center_y=float(street.get("center_y", 0.0)))
+        obstacles = data.get("obstacles", [])
+        if not isinstance(obstacles, list):
+            raise ValueError(f'"obstacles" must be a list of boxes, got {obstacles!r}')
+        world = World(goal=data["goal"], obstacles=tuple(Box.from_dict(b) for b in obstacles),
+                      street=street, goal_radius=float(data.get("goal_radius", 5.0)),
+                      safety_margin=float(data.get("safety_margin", 5.0)))
+        state = np.concatenate([np.asarray(start["position"], dtype=float).reshape(-1),
+                                np.asarray(start["velocity"], dtype=float).reshape(-1)])
+        return Scenario(str(data["name"]), world, state, str(data.get("description", "")))
+    except (ValueError, TypeError, KeyError) as err:
+        raise ValueError(f"{source}: {err}") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario file (format above)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from None
+    return scenario_from_dict(data, source=str(path))
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> None:
+    Path(path).write_text(json.dumps(scenario.to_dict(), indent=2) + "\n")
+
+
+# -- the paper's six scenarios (section V.B) -------------------------------------------------
+# The paper gives no coordinates for the street or the obstacle. Ours: a 40 m street for
+# scenarios 1-4 (free band +-15 m once the 5 m margins are taken off), a 10 m x 10 m building
+# centred 40 m west of the start for scenarios 3-4, 20 m and 10 m streets for 5 and 6.
+_PAPER_OBSTACLE = Box((-45.0, -5.0, -OBSTACLE_HEIGHT), (-35.0, 5.0, OBSTACLE_HEIGHT))
+_PAPER = {
+    "paper1": (12.0, 40.0, (), "12 m/s, 40 m street: speed up to 15 m/s and split-S, ~12 s"),
+    "paper2": (6.0, 40.0, (), "6 m/s, 40 m street: slow into hover and U-turn, ~10 s"),
+    "paper3": (12.0, 40.0, (_PAPER_OBSTACLE,),
+               "12 m/s, obstacle: heading change, then split-S, then around the obstacle"),
+    "paper4": (6.0, 40.0, (_PAPER_OBSTACLE,), "6 m/s, obstacle: a wider U-turn"),
+    "paper5": (12.0, 20.0, (), "12 m/s, 20 m street: turn north-east, then split-S"),
+    "paper6": (12.0, 10.0, (), "12 m/s, 10 m street: slow down and turn on the spot"),
+}
+PAPER_SCENARIOS: tuple[str, ...] = tuple(_PAPER)
+
+
+def paper_scenario(name: str) -> Scenario:
+    """One of the paper's scenarios ``paper1`` ... ``paper6``: start at the origin flying east,
+    reverse toward (-100, 0) as fast as possible."""
+    if name not in _PAPER:
+        raise ValueError(f"unknown paper scenario {name!r}; choose one of {list(_PAPER)}")
+    speed, width, obstacles, text = _PAPER[name]
+    world = World(goal=(-100.0, 0.0, 0.0), obstacles=obstacles, street=Street(width=width),
+                  goal_radius=5.0, safety_margin=5.0)
+    return Scenario(name, world, np.array([0.0, 0.0, 0.0, speed, 0.0, 0.0]), text)
+
+
+# -- procedural streets ----------------------------------------------------------------------
+def random_street(
+    rng: np.random.Generator,
+    n_obstacles: int | tuple[int, int] = (0, 4),
+    width: tuple[float, float] = (24.0, 60.0),
+    goal_distance: tuple[float, float] = (60.0, 160.0),
+    start_speed: tuple[float, float] = (0.0, 15.0),
+    safety_margin: float = 5.0,
+    goal_radius: float = 5.0,
+    min_gap: float = 6.0,
+    max_tries: int = 1000,
+) -> Scenario:
+    """A random straight street with box obstacles, a start and a goal, drawn from ``rng``.
+
+    The start is at the origin flying along +-x; the goal lies ahead or behind within
+    ``goal_distance``. Every obstacle leaves a free gap of at least ``min_gap`` m beside it, so
+    the street is never blocked, and keeps clear of the start and the goal.
+    """
+    lo_n, hi_n = (n_obstacles, n_obstacles) if isinstance(n_obstacles, int) else n_obstacles
+    if not (0 <= lo_n <= hi_n):
+        raise ValueError(f"n_obstacles must be an int >= 0 or a range (lo, hi), got {n_obstacles}")
+    w = float(rng.uniform(*width))
+    if w < 2 * safety_margin + min_gap:
+        raise ValueError(f"width {w:.1f} m cannot hold a {min_gap} m gap between two "
+                         f"{safety_margin} m margins")
+    half_free = 0.5 * w - safety_margin
+    direction = 1.0 if rng.random() < 0.5 else -1.0
+    speed = float(rng.uniform(*start_speed))
+    start = np.array([0.0, float(rng.uniform(-0.5, 0.5) * half_free), 0.0,
+                      speed * direction, 0.0, 0.0])
+    goal_x = float(rng.uniform(*goal_distance)) * (1.0 if rng.random() < 0.5 else -1.0)
+    goal = (goal_x, float(rng.uniform(-0.8, 0.8) * half_free), 0.0)
+    street = Street(width=w)
+    keep_clear = [start[:3], np.asarray(goal)]
+    count = int(rng.integers(lo_n, hi_n + 1))
+    obstacles: list[Box] = []
+    span = max(abs(goal_x), 40.0) + 40.0
+    for _ in range(max_tries):
+        if len(obstacles) == count:
+            break
+        size = rng.uniform(3.0, 12.0, size=2)
+        cx = float(rng.uniform(-span, span))
+        cy = float(rng.uniform(street.y_min, street.y_max))
+        lo = (cx - size[0] / 2, cy - size[1] / 2, -OBSTACLE_HEIGHT)
+        hi = (cx + size[0] / 2, cy + size[1] / 2, OBSTACLE_HEIGHT)
+        gap_south = (lo[1] - safety_margin) - (street.y_min + safety_margin)
+        gap_north = (street.y_max - safety_margin) - (hi[1] + safety_margin)
+        if max(gap_south, gap_north) < min_gap:
+            continue
+        clear = safety_margin + 8.0
+        if any(lo[0] - clear < p[0] < hi[0] + clear and lo[1] - clear < p[1] < hi[1] + clear
+               for p in keep_clear):
+            continue
+        obstacles.append(Box(lo, hi))
+    if len(obstacles) < count:
+        raise RuntimeError(f"could not place {count} obstacles in {max_tries} tries")
+    world = World(goal=goal, obstacles=tuple(obstacles), street=street,
+                  goal_radius=goal_radius, safety_margin=safety_margin)
+    return Scenario("random-street", world, start,
+                    f"random street {w:.0f} m wide, {count} obstacles")
+
