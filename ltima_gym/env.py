@@ -20,7 +20,7 @@ from ltima_gym.scenarios import (
 )
 from ltima_gym.trajectory import StepRecord, Trajectory
 from ltima_gym.vehicle import XCELL, Vehicle
-from ltima_gym.world import ray_ranges
+from ltima_gym.world import inverse_directions, ranges_from_cast, ray_ranges
 
 __all__ = ["LTIMAEnv", "RewardWeights"]
 
@@ -149,6 +149,7 @@ class LTIMAEnv(gym.Env):
         self._random_options = dict(random_options or {})
         self._scenario_source = self._scenario_factory(scenario)
         self._dim = 2 if vehicle.planar else 3
+        self._planar = vehicle.planar
         angles = 2.0 * np.pi * np.arange(n_rays) / max(n_rays, 1)
         self._ray_dirs = np.stack([np.cos(angles), np.sin(angles), np.zeros(n_rays)], axis=1)
         self._ray_dirs[np.abs(self._ray_dirs) < 1e-15] = 0.0
@@ -158,6 +159,18 @@ class LTIMAEnv(gym.Env):
             "velocity": spaces.Box(-vehicle.v_max, vehicle.v_max, (d,), np.float32),
         })
         self._obs_size = 3 * d + 2 + n_modes + n_man + n_rays
+        sizes = {"velocity": d, "speed": 1, "goal": d, "goal_distance": 1,
+                 "previous_velocity": d, "mode": n_modes, "maneuvers": n_man, "ranges": n_rays}
+        offsets = np.cumsum([0] + list(sizes.values()))
+        self._slices = {name: slice(int(a), int(b))
+                        for name, a, b in zip(sizes, offsets[:-1], offsets[1:])}
+        """Where each observation entry lies (see the table in the class docstring)."""
+        self._obs = np.zeros(self._obs_size, dtype=np.float32)
+        self._n_rays = n_rays
+        self._ray_inv = inverse_directions(self._ray_dirs)
+        self._cast_origins = np.zeros((n_rays + 1, 3))
+        self._cast_inv = np.vstack([self._ray_inv, np.ones((1, 3))])
+        self._mode = 0
         self.observation_space = spaces.Box(-_OBS_BOUND, _OBS_BOUND, (self._obs_size,), np.float32)
         self.maneuver_names: tuple[str, ...] = ("none",) + tuple(m.name for m in vehicle.maneuvers)
         self.scenario: Scenario | None = None
@@ -203,54 +216,81 @@ class LTIMAEnv(gym.Env):
             if state[2] != 0.0 or state[5] != 0.0:
                 raise ValueError(f"scenario {scenario.name!r}: a planar vehicle needs z = vz = 0 "
                                  f"at the start, got z={state[2]}, vz={state[5]}")
-        self.vehicle.mode_of(state)  # raises if the start speed lies in no mode
         self.scenario = scenario
         self._geometry = scenario.world.geometry
         self._contact = scenario.world.contact_geometry
         self._goal = np.asarray(scenario.world.goal)
+        self._goal_radius2 = scenario.world.goal_radius ** 2
         self.state = state
         self.previous_velocity = state[3:6].copy()
+        self._mode = self.vehicle.mode_of(state)
         self.t = 0.0
         self.trajectory = Trajectory(scenario.name, scenario.world)
-        self.trajectory.final_state = state.copy()
+        self.trajectory.final_state = state
         self._mask = self.vehicle.available_maneuvers(self.state, self.previous_velocity)
         if self.render_mode == "human":
             self.render()
-        return self._observation(), {"t": 0.0, "mode": self._mode_name(),
-                                     "clearance": self._clearance()}
+        ranges = ray_ranges(self._geometry, state[:3], self._ray_inv, self.ray_range,
+                            self._planar)
+        return self._observation(ranges), {"t": 0.0, "mode": self.vehicle.modes[self._mode].name,
+                                           "clearance": self._clearance()}
 
     def step(self, action: dict[str, Any]) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.scenario is None:
             raise RuntimeError("call reset() before step()")
         maneuver, command = self._parse_action(action)
-        vehicle, state = self.vehicle, self.state
-        start_mode = vehicle.mode_of(state)
-        rejected = None
-        executed = None
+        vehicle, state, geometry = self.vehicle, self.state, self._geometry
+        rejected = executed = None
         if maneuver > 0:
             rejected = vehicle.entry_violation(state, self.previous_velocity, maneuver - 1)
             if rejected is None:
                 executed = maneuver - 1
-        if executed is not None:
+        k = self._n_rays
+        if executed is None:
+            result = vehicle.lti_step(state, command)
+            nxt, applied, scale, flown_mode = result.state, result.command, result.scale, result.mode
+            path = None
+            duration = vehicle.dt
+            # One slab test for the step's segment (row k) and the rays from the new position.
+            origins, inv = self._cast_origins, self._cast_inv
+            origins[:k] = nxt[:3]
+            origins[k] = state[:3]
+            inv[k] = inverse_directions(nxt[:3] - state[:3])
+            y_lo, y_hi = geometry.band_in
+            margin_hit = not (y_lo <= nxt[1] <= y_hi)
+            if geometry.n:
+                enter, leave = geometry.cast(origins, inv, self._planar)
+                e, l_ = enter[k], leave[k]
+                margin_hit = margin_hit or bool(((e < l_) & (e < 1.0) & (l_ > 0.0)).any())
+                ranges = ranges_from_cast(geometry, nxt, inv[:k], enter[:k], leave[:k],
+                                          self.ray_range)
+            else:
+                ranges = ranges_from_cast(geometry, nxt, inv[:k], None, None, self.ray_range)
+            seg_from, seg_to = state[None, :3], nxt[None, :3]
+        else:
+            flown_mode = self._mode
             nxt = vehicle.maneuver_step(state, executed)
             path = vehicle.maneuver_path(state, executed)
             duration = vehicle.maneuvers[executed].duration
-            applied, scale, flown_mode = None, 1.0, start_mode
-        else:
-            result = vehicle.lti_step(state, command)
-            nxt, applied, scale, flown_mode = result.state, result.command, result.scale, result.mode
-            path = np.vstack([state[:3], nxt[:3]])
-            duration = vehicle.dt
-        margin_hit = bool(self._geometry.segments_collide(path[:-1], path[1:]).any())
+            applied, scale = None, 1.0
+            seg_from, seg_to = path[:-1], path[1:]
+            margin_hit = bool(geometry.segments_collide(seg_from, seg_to).any())
+            ranges = ray_ranges(geometry, nxt[:3], self._ray_inv, self.ray_range, self._planar)
         if self.collision_on == "margin":
             collided = margin_hit
         else:
-            collided = bool(self._contact.segments_collide(path[:-1], path[1:]).any())
-        arrived = (not collided) and self._path_reaches_goal(path)
+            collided = bool(self._contact.segments_collide(seg_from, seg_to).any())
+        if collided:
+            arrived = False
+        elif path is None:
+            arrived = self._segment_reaches_goal(state, nxt)
+        else:
+            arrived = self._path_reaches_goal(seg_from, seg_to)
 
         potential_before = -self._goal_distance(state) / vehicle.v_max
-        self.previous_velocity = state[3:6].copy()
+        self.previous_velocity = state[3:6]
         self.state = nxt
+        self._mode = vehicle.mode_of(nxt)
         t0 = self.t
         self.t += duration
         components = {
@@ -264,13 +304,13 @@ class LTIMAEnv(gym.Env):
                   - w.collision * components["collision"] + w.progress * components["progress"])
         terminated = arrived or collided
         truncated = (not terminated) and self.t >= self.max_time - 1e-9
-        self._mask = vehicle.available_maneuvers(nxt, self.previous_velocity)
+        self._mask = vehicle.available_maneuvers(nxt, state[3:6])
 
         traj = self.trajectory
-        traj.steps.append(StepRecord(
-            t=t0, state=state, mode=vehicle.modes[flown_mode].name,
-            maneuver=None if executed is None else vehicle.maneuvers[executed].name,
-            command=applied, duration=duration, path=path))
+        mode_name = vehicle.modes[flown_mode].name
+        maneuver_name = None if executed is None else vehicle.maneuvers[executed].name
+        traj.steps.append(StepRecord(t0, state, mode_name, maneuver_name, applied, duration,
+                                     nxt, path))
         traj.final_state = nxt
         traj.collided = collided
         if arrived:
@@ -278,8 +318,8 @@ class LTIMAEnv(gym.Env):
         info = {
             "t": self.t,
             "duration": duration,
-            "mode": vehicle.modes[flown_mode].name,
-            "maneuver": None if executed is None else vehicle.maneuvers[executed].name,
+            "mode": mode_name,
+            "maneuver": maneuver_name,
             "maneuver_rejected": rejected,
             "command": applied,
             "saturation": 1.0 - scale,
@@ -291,7 +331,7 @@ class LTIMAEnv(gym.Env):
         }
         if self.render_mode == "human":
             self.render()
-        return self._observation(), float(reward), terminated, truncated, info
+        return self._observation(ranges), float(reward), terminated, truncated, info
 
     def action_masks(self) -> np.ndarray:
         """Which entries of ``Discrete(P + 1)`` can be executed now (0, no maneuver, always)."""
@@ -313,58 +353,69 @@ class LTIMAEnv(gym.Env):
             self._renderer = None
 
     # -- helpers ------------------------------------------------------------------------------
-    def _parse_action(self, action: Any) -> tuple[int, np.ndarray]:
-        if not isinstance(action, dict) or set(action) != {"maneuver", "velocity"}:
+    def _parse_action(self, action: Any) -> tuple[int, tuple[float, float, float]]:
+        try:
+            maneuver, velocity = action["maneuver"], action["velocity"]
+            if len(action) != 2:
+                raise KeyError
+        except (KeyError, TypeError, IndexError):
             raise ValueError('action must be a dict {"maneuver": int in [0, P], "velocity": '
-                             f'array of shape ({self._dim},)}}, got {action!r}')
-        maneuver = action["maneuver"]
+                             f'array of shape ({self._dim},)}}, got {action!r}') from None
         n = self.vehicle.n_maneuvers
         if isinstance(maneuver, np.ndarray) and maneuver.shape == ():
             maneuver = maneuver.item()
         if (isinstance(maneuver, bool) or not isinstance(maneuver, (int, np.integer))
                 or not 0 <= maneuver <= n):
-            raise ValueError(f"action['maneuver'] must be an integer in [0, {n}] "
-                             f"(0 = none, {', '.join(f'{i + 1} = {m.name}' for i, m in enumerate(self.vehicle.maneuvers))}), "
-                             f"got {maneuver!r}")
-        velocity = np.asarray(action["velocity"], dtype=float)
-        if velocity.shape != (self._dim,):
+            names = ", ".join(f"{i + 1} = {m.name}" for i, m in enumerate(self.vehicle.maneuvers))
+            raise ValueError(f"action['maneuver'] must be an integer in [0, {n}] (0 = none, "
+                             f"{names}), got {maneuver!r}")
+        if np.shape(velocity) != (self._dim,):
             raise ValueError(f"action['velocity'] must have shape ({self._dim},), got "
-                             f"{velocity.shape}")
+                             f"{np.shape(velocity)}")
+        vx, vy = float(velocity[0]), float(velocity[1])
+        vz = float(velocity[2]) if self._dim == 3 else 0.0
         bound = self.vehicle.v_max * (1 + 1e-6)
-        if not (np.all(np.isfinite(velocity)) and np.all(np.abs(velocity) <= bound)):
+        if not (abs(vx) <= bound and abs(vy) <= bound and abs(vz) <= bound):  # False for NaN
             raise ValueError(f"action['velocity'] must be finite and within "
-                             f"[-{self.vehicle.v_max}, {self.vehicle.v_max}] m/s, got {velocity}")
-        if self._dim == 2:
-            velocity = np.array((velocity[0], velocity[1], 0.0))
-        return int(maneuver), velocity
+                             f"[-{self.vehicle.v_max}, {self.vehicle.v_max}] m/s, got "
+                             f"{np.asarray(velocity).tolist()}")
+        return int(maneuver), (vx, vy, vz)
 
     def _goal_distance(self, state: np.ndarray) -> float:
         g = self._goal
         return math.sqrt((state[0] - g[0]) ** 2 + (state[1] - g[1]) ** 2 + (state[2] - g[2]) ** 2)
 
-    def _path_reaches_goal(self, path: np.ndarray) -> bool:
-        p0, d = path[:-1], path[1:] - path[:-1]
+    def _segment_reaches_goal(self, a: np.ndarray, b: np.ndarray) -> bool:
+        g = self._goal
+        dx, dy, dz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+        rx, ry, rz = g[0] - a[0], g[1] - a[1], g[2] - a[2]
+        dd = dx * dx + dy * dy + dz * dz
+        s = 0.0 if dd == 0.0 else min(max((rx * dx + ry * dy + rz * dz) / dd, 0.0), 1.0)
+        cx, cy, cz = rx - s * dx, ry - s * dy, rz - s * dz
+        return cx * cx + cy * cy + cz * cz <= self._goal_radius2
+
+    def _path_reaches_goal(self, p0: np.ndarray, p1: np.ndarray) -> bool:
+        d = p1 - p0
         rel = self._goal - p0
         dd = (d * d).sum(axis=1)
         s = np.clip((rel * d).sum(axis=1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
         closest = rel - s[:, None] * d
-        return bool(((closest * closest).sum(axis=1) <= self.world.goal_radius ** 2).any())
+        return bool(((closest * closest).sum(axis=1) <= self._goal_radius2).any())
 
     def _clearance(self) -> float:
-        return float(self._contact.point_clearance(self.state[:3]))
+        return self._contact.point_clearance(self.state[:3], self._planar)
 
-    def _mode_name(self) -> str:
-        return self.vehicle.modes[self.vehicle.mode_of(self.state)].name
-
-    def _observation(self) -> np.ndarray:
-        s, d = self.state, self._dim
-        vehicle = self.vehicle
+    def _observation(self, ranges: np.ndarray) -> np.ndarray:
+        s, d, obs, sl = self.state, self._dim, self._obs, self._slices
         goal_vec = self._goal[:d] - s[:d]
-        mode = np.zeros(vehicle.n_modes)
-        mode[vehicle.mode_of(s)] = 1.0
-        ranges = ray_ranges(self._geometry, s[:3], self._ray_dirs, self.ray_range)
-        obs = np.concatenate([
-            s[3:3 + d], [math.hypot(s[3], s[4])], goal_vec, [math.sqrt(goal_vec @ goal_vec)],
-            self.previous_velocity[:d], mode, self._mask, ranges,
-        ])
-        return np.clip(obs, -_OBS_BOUND, _OBS_BOUND).astype(np.float32)
+        obs[sl["velocity"]] = s[3:3 + d]
+        obs[sl["speed"]] = math.hypot(s[3], s[4])
+        obs[sl["goal"]] = goal_vec
+        obs[sl["goal_distance"]] = math.sqrt(goal_vec @ goal_vec)
+        obs[sl["previous_velocity"]] = self.previous_velocity[:d]
+        mode = obs[sl["mode"]]
+        mode[:] = 0.0
+        mode[self._mode] = 1.0
+        obs[sl["maneuvers"]] = self._mask
+        obs[sl["ranges"]] = ranges
+        return np.clip(obs, -_OBS_BOUND, _OBS_BOUND)

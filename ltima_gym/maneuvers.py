@@ -164,6 +164,13 @@ class Maneuver:
         return self._maps[key]
 
     # -- eq. (34)-(35) entry conditions -------------------------------------------------------
+    def entry_ok(self, vx: float, vy: float, vz: float, prev_vx: float, prev_vy: float,
+                 dt: float) -> bool:
+        """Whether eq. (34)-(35) hold within the tolerances (the fast form of ``entry_violation``)."""
+        return (abs(math.hypot(vx, vy) - self.v_in) <= self.speed_tolerance * self.v_in
+                and math.hypot(vx - prev_vx, vy - prev_vy) <= self.accel_tolerance * dt
+                and abs(vz) <= self.climb_tolerance)
+
     def entry_violation(
         self, velocity: np.ndarray, previous_velocity: np.ndarray, dt: float
     ) -> str | None:
@@ -172,19 +179,20 @@ class Maneuver:
         ``previous_velocity`` is the velocity one LTI step earlier: eq. (35) asks for zero
         acceleration over that step. Each condition holds within its stated tolerance.
         """
-        speed = math.hypot(velocity[0], velocity[1])
+        vx, vy, vz = float(velocity[0]), float(velocity[1]), float(velocity[2])
+        if self.entry_ok(vx, vy, vz, float(previous_velocity[0]), float(previous_velocity[1]), dt):
+            return None
+        speed = math.hypot(vx, vy)
         if abs(speed - self.v_in) > self.speed_tolerance * self.v_in:
             return (f"{self.name} needs entry speed {self.v_in:g} m/s "
                     f"(+-{100 * self.speed_tolerance:g}%), speed is {speed:.3f} m/s")
-        ax = (velocity[0] - previous_velocity[0]) / dt
-        ay = (velocity[1] - previous_velocity[1]) / dt
-        if math.hypot(ax, ay) > self.accel_tolerance:
+        accel = math.hypot(velocity[0] - previous_velocity[0],
+                           velocity[1] - previous_velocity[1]) / dt
+        if accel > self.accel_tolerance:
             return (f"{self.name} needs zero acceleration at entry "
-                    f"(<= {self.accel_tolerance:g} m/s^2), it is {math.hypot(ax, ay):.3f} m/s^2")
-        if abs(velocity[2]) > self.climb_tolerance:
-            return (f"{self.name} needs level flight at entry "
-                    f"(|vz| <= {self.climb_tolerance:g} m/s), vz is {velocity[2]:.3f} m/s")
-        return None
+                    f"(<= {self.accel_tolerance:g} m/s^2), it is {accel:.3f} m/s^2")
+        return (f"{self.name} needs level flight at entry "
+                f"(|vz| <= {self.climb_tolerance:g} m/s), vz is {vz:.3f} m/s")
 
 
 SPLIT_S = Maneuver("split-S", dx_h=6.5, dy_h=10.0, dz=-30.0, dpsi_deg=180.0, duration=5.0,

@@ -214,9 +214,11 @@ def random_street(
         gap_north = (street.y_max - safety_margin) - (hi[1] + safety_margin)
         if max(gap_south, gap_north) < min_gap:
             continue
-        clear = safety_margin + 8.0
-        if any(lo[0] - clear < p[0] < hi[0] + clear and lo[1] - clear < p[1] < hi[1] + clear
-               for p in keep_clear):
+        # Keep clear of the goal, and of the start by more than its stopping distance.
+        clears = (safety_margin + 8.0 + 0.5 * speed * speed / 3.0 + 2.0 * speed,
+                  safety_margin + 8.0)
+        if any(lo[0] - c < p[0] < hi[0] + c and lo[1] - c < p[1] < hi[1] + c
+               for p, c in zip(keep_clear, clears)):
             continue
         obstacles.append(Box(lo, hi))
     if len(obstacles) < count:

@@ -39,9 +39,17 @@ class StepRecord:
     maneuver: str | None
     command: np.ndarray | None
     duration: float
-    path: np.ndarray
-    """Positions along the step: its two end points, or the maneuver's sampled path."""
+    next_state: np.ndarray
+    maneuver_path: np.ndarray | None = None
+    """Entry, the J samples of eq. (37) and exit, for a maneuver step."""
     extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def path(self) -> np.ndarray:
+        """Positions along the step: its two end points, or the maneuver's sampled path."""
+        if self.maneuver_path is not None:
+            return self.maneuver_path
+        return np.vstack([self.state[:3], self.next_state[:3]])
 
     def to_dict(self) -> dict[str, Any]:
         out = {

@@ -141,11 +141,11 @@ class Vehicle:
         return modes[0]
 
     # -- one step of the automaton ------------------------------------------------------------
-    def lti_step(self, state: np.ndarray, command: np.ndarray) -> LTIStep:
+    def lti_step(self, state: np.ndarray, command: np.ndarray | tuple[float, ...]) -> LTIStep:
         """One LTI step of duration ``dt`` from ``state`` under velocity ``command`` (saturated)."""
         vx, vy, vz = float(state[3]), float(state[4]), float(state[5])
         cx, cy = float(command[0]), float(command[1])
-        cz = 0.0 if self.planar else float(command[2])
+        cz = 0.0 if self.planar or len(command) < 3 else float(command[2])
         norm = math.hypot(cx, cy)
         if norm > self.v_max:
             cx, cy = cx * self.v_max / norm, cy * self.v_max / norm
@@ -198,8 +198,10 @@ class Vehicle:
 
     def available_maneuvers(self, state: np.ndarray, previous_velocity: np.ndarray) -> np.ndarray:
         """Boolean mask over the library: which maneuvers' entry conditions hold now."""
-        return np.array([self.entry_violation(state, previous_velocity, m) is None
-                         for m in range(self.n_maneuvers)], dtype=bool)
+        vx, vy, vz = float(state[3]), float(state[4]), float(state[5])
+        px, py = float(previous_velocity[0]), float(previous_velocity[1])
+        return np.array([m.entry_ok(vx, vy, vz, px, py, self.dt) for m in self.maneuvers],
+                        dtype=bool)
 
     def with_dt(self, dt: float) -> Vehicle:
         """The same vehicle discretised with another step ``dt`` [s]."""

@@ -17,7 +17,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Box", "Street", "World", "CONTACT_TOLERANCE", "GeometryCache", "ray_ranges"]
+__all__ = [
+    "Box",
+    "Street",
+    "World",
+    "CONTACT_TOLERANCE",
+    "GeometryCache",
+    "inverse_directions",
+    "ray_ranges",
+    "ranges_from_cast",
+]
 
 CONTACT_TOLERANCE = 1e-6
 """Depth [m] by which a path may enter an enlarged obstacle and still count as touching it."""
@@ -206,25 +215,67 @@ class GeometryCache:
             self.band = (world.street.y_min + m, world.street.y_max - m)
         self.band_in = (self.band[0] - tol, self.band[1] + tol)
         self.n = len(raw_lo)
+        # Per-axis contiguous columns for the hot loops; z = 0 facts for planar flight.
+        self._lo_ax = [np.ascontiguousarray(self.lo_in[:, a]) for a in range(3)]
+        self._hi_ax = [np.ascontiguousarray(self.hi_in[:, a]) for a in range(3)]
+        self._raw_lo_ax = [np.ascontiguousarray(raw_lo[:, a]) for a in range(3)]
+        self._raw_hi_ax = [np.ascontiguousarray(raw_hi[:, a]) for a in range(3)]
+        self._z0_block = np.where((self.lo_in[:, 2] < 0.0) & (self.hi_in[:, 2] > 0.0),
+                                  -math.inf, math.inf)
+        z_out = np.maximum(np.maximum(raw_lo[:, 2], -raw_hi[:, 2]), 0.0)
+        self._z0_dist2 = z_out * z_out
+
+    def cast(
+        self, origins: np.ndarray, inv_directions: np.ndarray, planar: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Slab test of lines against the enlarged boxes: ``(enter, leave)``, each ``(R, n)``.
+
+        Line ``r`` is ``origins[r] + t / inv_directions[r]``; it is inside box ``k`` for
+        ``enter < t < leave``. Build ``inv_directions`` with :func:`inverse_directions`.
+        ``planar=True`` promises every line lies in the plane z = 0 and skips the z slabs.
+        """
+        enter = leave = None
+        for a in range(2 if planar else 3):
+            o, inv = origins[:, a:a + 1], inv_directions[:, a:a + 1]
+            t1 = (self._lo_ax[a] - o) * inv
+            t2 = (self._hi_ax[a] - o) * inv
+            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+            enter = near if enter is None else np.maximum(enter, near)
+            leave = far if leave is None else np.minimum(leave, far)
+        if planar:
+            enter = np.maximum(enter, self._z0_block)
+        return enter, leave
 
     def segments_collide(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         """Per segment ``p0[s] -> p1[s]``: does it enter an enlarged obstacle or wall?"""
         y_lo, y_hi = self.band_in
         hit = ((p0[:, 1] < y_lo) | (p0[:, 1] > y_hi) | (p1[:, 1] < y_lo) | (p1[:, 1] > y_hi))
         if self.n:
-            hit |= _slab_hits(p0, p1 - p0, self.lo_in, self.hi_in, 1.0).any(axis=1)
+            enter, leave = self.cast(p0, inverse_directions(p1 - p0))
+            hit |= ((enter < leave) & (enter < 1.0) & (leave > 0.0)).any(axis=1)
         return hit
 
-    def point_clearance(self, p: np.ndarray) -> float:
-        best = min(p[1] - self.raw_band[0], self.raw_band[1] - p[1])
+    def point_clearance(self, p: np.ndarray, planar: bool = False) -> float:
+        """Distance from ``p`` to the nearest box or wall; minus the depth inside a box.
+
+        ``planar=True`` promises ``p[2] == 0``.
+        """
+        px, py = float(p[0]), float(p[1])
+        best = min(py - self.raw_band[0], self.raw_band[1] - py)
         if self.n:
-            out = np.maximum(np.maximum(self.raw_lo - p, p - self.raw_hi), 0.0)
-            dist = np.sqrt((out * out).sum(axis=1))
-            inside = dist == 0.0
-            if inside.any():
+            dx = np.maximum(np.maximum(self._raw_lo_ax[0] - px, px - self._raw_hi_ax[0]), 0.0)
+            dy = np.maximum(np.maximum(self._raw_lo_ax[1] - py, py - self._raw_hi_ax[1]), 0.0)
+            if planar:
+                d2 = dx * dx + dy * dy + self._z0_dist2
+            else:
+                pz = float(p[2])
+                dz = np.maximum(np.maximum(self._raw_lo_ax[2] - pz, pz - self._raw_hi_ax[2]), 0.0)
+                d2 = dx * dx + dy * dy + dz * dz
+            nearest = float(d2.min())
+            if nearest == 0.0:
                 depth = np.minimum(p - self.raw_lo, self.raw_hi - p).min(axis=1)
-                dist = np.where(inside, -depth, dist)
-            best = min(best, float(dist.min()))
+                return min(best, -float(depth[d2 == 0.0].max()))
+            best = min(best, math.sqrt(nearest))
         return best
 
     def segment_clearance(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
@@ -255,47 +306,51 @@ class GeometryCache:
         return np.minimum(walls, boxes.min(axis=1))
 
 
+_TINY = 1e-200
+
+
+def inverse_directions(directions: np.ndarray) -> np.ndarray:
+    """``1 / d`` with zero components replaced by ``1 / 1e-200``, for :meth:`GeometryCache.cast`.
+
+    A line parallel to a slab then gets ``+-inf``-like parameters: inside the slab when its
+    origin is strictly between the faces, empty otherwise, with no special case.
+    """
+    return 1.0 / np.where(directions == 0.0, _TINY, directions)
+
+
 def _slab_hits(
     origin: np.ndarray, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray, t_max: float
 ) -> np.ndarray:
     """``(S, n)``: does ``origin[s] + t direction[s]``, ``0 <= t <= t_max``, enter open box n?"""
-    enter, leave = _slab_interval(origin, direction, lo, hi)
+    inv = inverse_directions(direction)[:, None, :]
+    o = origin[:, None, :]
+    t1, t2 = (lo - o) * inv, (hi - o) * inv
+    enter, leave = np.minimum(t1, t2).max(axis=2), np.maximum(t1, t2).min(axis=2)
     return (enter < leave) & (enter < t_max) & (leave > 0.0)
 
 
-def _slab_interval(
-    origin: np.ndarray, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Parameter interval ``(enter, leave)``, each ``(S, n)``, of each line inside each open box."""
-    o = origin[:, None, :]
-    d = direction[:, None, :]
-    flat = d == 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / d
-        t1 = (lo - o) * inv
-        t2 = (hi - o) * inv
-    inside = (o > lo) & (o < hi)
-    t_lo = np.where(flat, np.where(inside, -math.inf, math.inf), np.minimum(t1, t2))
-    t_hi = np.where(flat, np.where(inside, math.inf, -math.inf), np.maximum(t1, t2))
-    return t_lo.max(axis=-1), t_hi.min(axis=-1)
-
-
 def ray_ranges(
-    cache: GeometryCache, p: np.ndarray, directions: np.ndarray, max_range: float
+    cache: GeometryCache, p: np.ndarray, inv_directions: np.ndarray, max_range: float,
+    planar: bool = False,
 ) -> np.ndarray:
-    """Distance [m] along each unit ``direction`` (``(K, 3)``) from ``p`` to the enlarged world.
+    """Distance [m] from ``p`` along each ray to the enlarged world, capped at ``max_range``.
 
-    0 where ``p`` is already inside an enlarged obstacle; capped at ``max_range``.
+    ``inv_directions`` is :func:`inverse_directions` of ``(K, 3)`` unit horizontal directions.
+    0 where ``p`` is already inside an enlarged obstacle.
     """
-    ranges = np.full(len(directions), float(max_range))
-    dy = directions[:, 1]
+    enter, leave = cache.cast(np.broadcast_to(p, inv_directions.shape), inv_directions, planar)
+    return ranges_from_cast(cache, p, inv_directions, enter, leave, max_range)
+
+
+def ranges_from_cast(
+    cache: GeometryCache, p: np.ndarray, inv_directions: np.ndarray, enter: np.ndarray,
+    leave: np.ndarray, max_range: float,
+) -> np.ndarray:
+    """Ray ranges from a :meth:`GeometryCache.cast` already done (rows = rays from ``p``)."""
+    inv_y = inv_directions[:, 1]
     y_lo, y_hi = cache.band
-    with np.errstate(divide="ignore", invalid="ignore"):
-        to_wall = np.where(dy > 0, (y_hi - p[1]) / dy, np.where(dy < 0, (y_lo - p[1]) / dy, np.inf))
-    ranges = np.minimum(ranges, np.maximum(to_wall, 0.0))
+    to_wall = np.maximum((y_hi - p[1]) * inv_y, (y_lo - p[1]) * inv_y)
     if cache.n:
-        enter, leave = _slab_interval(p[None], directions, cache.lo, cache.hi)
-        hit = (enter < leave) & (leave > 0.0)
-        dist = np.where(hit, np.maximum(enter, 0.0), np.inf).min(axis=1)
-        ranges = np.minimum(ranges, dist)
-    return ranges
+        hits = np.where((enter < leave) & (leave > 0.0), enter, np.inf).min(axis=1)
+        to_wall = np.minimum(to_wall, hits)
+    return np.clip(to_wall, 0.0, max_range)

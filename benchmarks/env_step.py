@@ -1,0 +1,95 @@
+"""Steps per second of the LTI-MA env: one env (raw and through gymnasium.make) and a vector.
+
+World: a random street with 10 obstacles; collision checks, rays and trajectory recording on.
+Actions: pre-drawn velocity commands with occasional maneuver requests. Prints medians over
+repeats. Run: python benchmarks/env_step.py [--steps N] [--repeats R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import ltima_gym
+from ltima_gym import LTIMAEnv, random_street
+
+
+def make_scenario(seed: int = 0) -> ltima_gym.Scenario:
+    rng = np.random.default_rng(seed)
+    return random_street(rng, n_obstacles=10, width=(50.0, 50.0), goal_distance=(150.0, 160.0),
+                         start_speed=(8.0, 12.0))
+
+
+def actions(n: int, dim: int, seed: int = 1) -> list[dict]:
+    """Down-street commands (+-x at 3-18 m/s, a little lateral), 5% maneuver requests."""
+    rng = np.random.default_rng(seed)
+    sign = np.repeat(rng.choice([-1.0, 1.0], size=n // 20 + 1), 20)[:n]
+    vel = np.zeros((n, dim), dtype=np.float32)
+    vel[:, 0] = sign * rng.uniform(3, 18, size=n)
+    vel[:, 1] = rng.normal(0.0, 1.0, size=n)
+    man = rng.choice(3, size=n, p=[0.9, 0.05, 0.05])
+    return [{"maneuver": int(m), "velocity": v} for m, v in zip(man, vel)]
+
+
+def run_single(env: gym.Env, acts: list[dict]) -> tuple[float, int]:
+    env.reset(seed=0)
+    resets = 0
+    t0 = time.perf_counter()
+    for a in acts:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+            resets += 1
+    return len(acts) / (time.perf_counter() - t0), resets
+
+
+def run_vector(n_envs: int, steps: int, scenario: ltima_gym.Scenario) -> float:
+    venv = gym.vector.SyncVectorEnv(
+        [lambda: LTIMAEnv(scenario=scenario, max_time=1e9) for _ in range(n_envs)],
+        autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
+    venv.reset(seed=0)
+    rng = np.random.default_rng(2)
+    acts = actions(steps * n_envs, 2, seed=2)
+    batch = [{"maneuver": np.array([a["maneuver"] for a in acts[i:i + n_envs]]),
+              "velocity": np.stack([a["velocity"] for a in acts[i:i + n_envs]])}
+             for i in range(0, steps * n_envs, n_envs)]
+    t0 = time.perf_counter()
+    for a in batch:
+        venv.step(a)
+    rate = steps * n_envs / (time.perf_counter() - t0)
+    venv.close()
+    return rate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    scenario = make_scenario()
+    print(f"world: {len(scenario.world.obstacles)} obstacles, street "
+          f"{scenario.world.street.width:.0f} m; {args.steps} steps x {args.repeats} repeats")
+    acts = actions(args.steps, 2)
+    raw = LTIMAEnv(scenario=scenario, max_time=1e9)
+    made = gym.make("ltima/Helicopter-v0", scenario=scenario, max_time=1e9,
+                    max_episode_steps=10**9)
+    rates = {"raw env": [], "gymnasium.make": [], "SyncVectorEnv x8": []}
+    resets = 0
+    for _ in range(args.repeats):
+        rate, resets = run_single(raw, acts)
+        rates["raw env"].append(rate)
+        rates["gymnasium.make"].append(run_single(made, acts)[0])
+        rates["SyncVectorEnv x8"].append(run_vector(8, args.steps // 8, scenario))
+    print(f"episodes ended (collision or arrival) {resets} times in {args.steps} steps")
+    base = statistics.median(rates["raw env"])
+    for name, values in rates.items():
+        med = statistics.median(values)
+        print(f"{name:18s} median {med:10.0f} steps/s   (x{med / base:.2f} of raw env)")
+
+
+if __name__ == "__main__":
+    main()
