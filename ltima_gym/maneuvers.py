@@ -54,7 +54,7 @@ class Maneuver:
     """Entry speed [m/s]."""
     v_ex: float
     """Exit speed [m/s]."""
-    speed_tolerance: float = 0.02
+    speed_tolerance: float = 0.03
     """Accepted relative deviation of the entry speed from ``v_in`` (eq. 34) [-]."""
     accel_tolerance: float = 0.05
     """Accepted planar acceleration over the step before entry (eq. 35) [m/s^2]."""

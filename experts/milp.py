@@ -1,0 +1,617 @@
+"""The LTI-MA trajectory MILP (paper sections III and IV), one constraint family per function.
+
+Every family reads the same :class:`~ltima_gym.vehicle.Vehicle` and :class:`~ltima_gym.world.World`
+that the environment simulates. Constraints are named with their equation and indices
+(``eq27_speed_max_i2_l1_n5``) so an LP dump reads next to the paper.
+
+Conventions
+-----------
+* Steps ``i = 0 .. T-1`` go from state ``x_i`` to ``x_{i+1}``; ``x_0`` is the known current state
+  (constants, not variables), ``u_i`` the velocity command of step ``i``.
+* ``b[i][l]`` selects mode ``l`` at the start of step ``i`` (eq. 12), ``d[i][m]`` maneuver ``m``
+  during step ``i`` (eq. 13). At ``i = 0`` both are fixed by the known state: only the modes the
+  environment schedules at that speed, and only maneuvers whose entry conditions hold now.
+* Polygons (eq. 27-32, 34) use N sides with normals ``n = (sin 2pi n/N, cos 2pi n/N)``. Upper
+  bounds use the polygon *inscribed* in the circle (offset ``R cos(pi/N)``), so every plan
+  satisfies the environment's exact circles; the lower bounds of eq. (29) and (34b) are exact
+  already (``v.n >= R`` for some n implies ``|v| >= R``).
+* Big-M values come from the variable bounds (interval arithmetic on each row), one per row.
+* Obstacles: an LTI step is the segment between its end points; both ends must lie beyond the
+  same face of an enlarged box (eq. 36 with one binary set per segment), which keeps the whole
+  segment out: no corner cutting. Maneuvers are checked segment by segment along their
+  sampled path (eq. 37-38), with binaries shared by all maneuvers as in the paper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+import pulp
+
+from ltima_gym.vehicle import Vehicle
+from ltima_gym.world import World
+
+__all__ = ["Formulation", "build_core", "polygon_normals"]
+
+Expr = Any  # float | pulp.LpVariable | pulp.LpAffineExpression
+
+
+def polygon_normals(n_sides: int) -> np.ndarray:
+    """``(N, 2)`` face normals of the paper's polygons: ``(sin 2 pi n / N, cos 2 pi n / N)``."""
+    ang = 2.0 * np.pi * np.arange(1, n_sides + 1) / n_sides
+    return np.stack([np.sin(ang), np.cos(ang)], axis=1)
+
+
+def _bounds(expr: Expr) -> tuple[float, float]:
+    """Interval of an affine expression over the box bounds of its variables."""
+    if isinstance(expr, (int, float)):
+        return float(expr), float(expr)
+    if isinstance(expr, pulp.LpVariable):
+        expr = pulp.LpAffineExpression(expr)
+    lo = hi = float(expr.constant)
+    for var, c in expr.items():
+        vlo = -math.inf if var.lowBound is None else var.lowBound
+        vhi = math.inf if var.upBound is None else var.upBound
+        a, b = c * vlo, c * vhi
+        lo += min(a, b)
+        hi += max(a, b)
+    return lo, hi
+
+
+def _is_const(expr: Expr) -> bool:
+    return isinstance(expr, (int, float)) or (
+        isinstance(expr, pulp.LpAffineExpression) and len(expr) == 0)
+
+
+def _value(expr: Expr) -> float:
+    if isinstance(expr, (int, float)):
+        return float(expr)
+    v = pulp.value(expr)
+    return 0.0 if v is None else float(v)
+
+
+@dataclass
+class Formulation:
+    """Variables and constraints of one LTI-MA MILP over ``T`` steps from a known state."""
+
+    vehicle: Vehicle
+    world: World
+    x_init: np.ndarray
+    previous_velocity: np.ndarray
+    horizon: int
+    n_sides: int = 16
+    prune: bool = True
+    name: str = "ltima"
+    acceleration_model: str = "disc"
+    """Acceleration rows for steps ``i >= 1`` (step 0 is always exact): ``"disc"`` keeps the
+    direction-free disc of radius ``min(a_fwd, a_lat)`` inside every lens (conservative);
+    ``"v0"`` is the paper's eq. (31) with ``|v_i|`` replaced by ``v0``."""
+
+    def __post_init__(self) -> None:
+        veh, T, N = self.vehicle, self.horizon, self.n_sides
+        if not (isinstance(T, int) and T >= 1):
+            raise ValueError(f"horizon T must be an integer >= 1, got {T!r}")
+        if not (isinstance(N, int) and N >= 4):
+            raise ValueError(f"the polygons need N >= 4 sides, got {N!r}")
+        if self.acceleration_model not in ("disc", "v0"):
+            raise ValueError(f'acceleration_model must be "disc" or "v0", got '
+                             f'{self.acceleration_model!r}')
+        x0 = np.asarray(self.x_init, dtype=float).reshape(-1)
+        if x0.shape != (6,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x_init must be 6 finite numbers, got {self.x_init!r}")
+        self.x_init = x0
+        self.previous_velocity = np.asarray(self.previous_velocity, dtype=float).reshape(3)
+        for m in veh.maneuvers:
+            lo, hi = 1.0 - 0.5 * m.speed_tolerance, (1.0 + 0.5 * m.speed_tolerance)
+            if lo > hi * math.cos(math.pi / N):
+                raise ValueError(
+                    f"with N = {N} sides no entry speed of {m.name} fits half its "
+                    f"{100 * m.speed_tolerance:g}% tolerance band; use more sides")
+        self.prob = pulp.LpProblem(self.name, pulp.LpMinimize)
+        self.axes = (0, 1) if veh.planar else (0, 1, 2)
+        self.normals = polygon_normals(N)
+        self.shrink = math.cos(math.pi / N)
+        self.speed0 = math.hypot(x0[3], x0[4])
+        self.v_ref = max(self.speed0, veh.v_floor)
+        self._build_variables()
+
+    # -- variables ----------------------------------------------------------------------------
+    def _build_variables(self) -> None:
+        veh, T, x0, world = self.vehicle, self.horizon, self.x_init, self.world
+        reach = self.step_reach()
+        band = world.geometry.band
+        self.p: list[list[Expr]] = [[float(x0[a]) for a in range(3)]]
+        self.v: list[list[Expr]] = [[float(x0[3 + a]) for a in range(3)]]
+        for i in range(1, T + 1):
+            row_p, row_v = [], []
+            for a in range(3):
+                if a not in self.axes:
+                    row_p.append(0.0), row_v.append(0.0)
+                    continue
+                lo, hi = x0[a] - i * reach, x0[a] + i * reach
+                if a == 1:
+                    lo, hi = max(lo, band[0]), min(hi, band[1])
+                row_p.append(pulp.LpVariable(f"p_{i}_{'xyz'[a]}", lo, hi))
+                row_v.append(pulp.LpVariable(f"v_{i}_{'xyz'[a]}", -veh.v_max, veh.v_max))
+            self.p.append(row_p)
+            self.v.append(row_v)
+        vz = veh.climb
+        self.u = [[pulp.LpVariable(f"u_{i}_{'xyz'[a]}", -veh.v_max, veh.v_max)
+                   if a in (0, 1) else
+                   (pulp.LpVariable(f"u_{i}_z", vz.climb_rate_min, vz.climb_rate_max)
+                    if a in self.axes else 0.0)
+                   for a in range(3)] for i in range(T)]
+        # modes b[i][l] and maneuvers d[i][m]; i = 0 fixed by the known state
+        allowed0 = set(veh.applicable_modes(self.speed0))
+        self.mode_ok = [self._reachable_modes(i) for i in range(T)]
+        self.man_ok = [self._possible_maneuvers(i) for i in range(T)]
+        self.b: list[list[Expr]] = []
+        self.d: list[list[Expr]] = []
+        for i in range(T):
+            row = []
+            for l in range(veh.n_modes):
+                if i == 0 and len(allowed0) == 1:
+                    row.append(1.0 if l in allowed0 else 0.0)
+                elif (i == 0 and l not in allowed0) or l not in self.mode_ok[i]:
+                    row.append(0.0)
+                else:
+                    row.append(pulp.LpVariable(f"b_{i}_{l}", cat=pulp.LpBinary))
+            self.b.append(row)
+            self.d.append([pulp.LpVariable(f"d_{i}_{m}", cat=pulp.LpBinary)
+                           if m in self.man_ok[i] else 0.0 for m in range(veh.n_maneuvers)])
+        # velocity sector of step i >= 1, shared by eq. (29) and (34b), in a logarithmic (Gray)
+        # code: ceil(log2 N) binaries per step instead of N
+        need_sector = any(m.v_min > 0 for m in veh.modes) or veh.n_maneuvers > 0
+        bits = max(1, math.ceil(math.log2(self.n_sides)))
+        self.sector_bits = [None] + [
+            [pulp.LpVariable(f"s_{i}_{k}", cat=pulp.LpBinary) for k in range(bits)]
+            if need_sector else None for i in range(1, T)]
+        gray = [n ^ (n >> 1) for n in range(self.n_sides)]
+        self.sector_codes = [[(g >> k) & 1 for k in range(bits)] for g in gray]
+
+    def step_reach(self) -> float:
+        """Largest planar displacement of one step [m]: an LTI step or any maneuver's path."""
+        veh = self.vehicle
+        reach = veh.v_max * veh.dt
+        for m in veh.maneuvers:
+            pts = np.vstack([m.body_samples(), [[m.dx_h, m.dy_h, m.dz]]])
+            reach = max(reach, float(np.hypot(pts[:, 0], pts[:, 1]).max()) * 1.05)
+        return reach
+
+    def slowest_speed(self, i: int) -> float:
+        """Lowest planar speed reachable at state ``i`` (braking at the largest acceleration)."""
+        if not self.prune:
+            return 0.0
+        a = max(m.a_max for m in self.vehicle.modes) * self.vehicle.dt * i
+        return max(self.speed0 - a, 0.0)
+
+    def _reachable_modes(self, i: int) -> set[int]:
+        """Modes whose speed range can be met at step ``i`` (Section VI pruning)."""
+        veh = self.vehicle
+        if not self.prune:
+            return set(range(veh.n_modes))
+        a = max(m.a_max for m in veh.modes) * veh.dt * i
+        fastest = max([self.speed0] + [m.v_ex for m in veh.maneuvers])
+        lo, hi = max(self.speed0 - a, 0.0), fastest + a if i > 0 else self.speed0
+        return {l for l, m in enumerate(veh.modes) if m.v_min <= hi + 1e-9 and m.v_max >= lo - 1e-9}
+
+    def _possible_maneuvers(self, i: int) -> set[int]:
+        """Maneuvers that may start at step ``i``: entry conditions now (i = 0), an entry speed
+        reachable in time and a path that fits the street at some heading (Section VI)."""
+        veh = self.vehicle
+        out = set()
+        for m, man in enumerate(veh.maneuvers):
+            if i == 0:
+                if veh.entry_violation(self.x_init, self.previous_velocity, m) is None:
+                    out.add(m)
+                continue
+            if self.prune:
+                a = max(md.a_max for md in veh.modes) * veh.dt * i
+                if abs(man.v_in - self.speed0) > a + man.v_in * man.speed_tolerance:
+                    continue
+                if not self._fits_street(m):
+                    continue
+            out.add(m)
+        return out
+
+    def _fits_street(self, m: int) -> bool:
+        street = self.world.street
+        if street is None:
+            return True
+        band = self.world.geometry.band
+        man = self.vehicle.maneuvers[m]
+        pts = np.vstack([[0.0, 0.0, 0.0], man.body_samples(), [man.dx_h, man.dy_h, man.dz]])
+        widths = []
+        for heading in np.linspace(0, 2 * np.pi, 721):
+            # body (right, forward) -> inertial y for a vehicle heading `heading` from +x
+            y = pts[:, 1] * math.sin(heading) - pts[:, 0] * math.cos(heading)
+            widths.append(y.max() - y.min())
+        return min(widths) <= band[1] - band[0] + 1e-9
+
+    # -- helpers ------------------------------------------------------------------------------
+    def X(self, i: int) -> list[Expr]:
+        return self.p[i] + self.v[i]
+
+    def not_sector(self, i: int, n: int) -> Expr:
+        """0 when step i's velocity sector is n, >= 1 otherwise (Hamming distance of the codes)."""
+        z = self.sector_bits[i]
+        return pulp.lpSum((1 - zk) if ck else zk for zk, ck in zip(z, self.sector_codes[n]))
+
+    def sum_d(self, i: int) -> Expr:
+        return pulp.lpSum(self.d[i]) if any(not _is_const(x) for x in self.d[i]) else 0.0
+
+    def add_relaxed(self, expr: Expr, off: Expr, name: str) -> None:
+        """Add ``expr <= M * off`` with ``M`` the upper bound of ``expr`` (skip if redundant).
+
+        ``off`` is an affine expression in binaries that is 0 when the row must hold and >= 1
+        when it may be dropped.
+        """
+        lo, hi = _bounds(expr)
+        if hi <= 1e-12:
+            return  # holds for every value in the bounds
+        if _is_const(off):
+            off_val = _value(off)
+            if off_val >= 1.0 - 1e-9:
+                return
+            if _is_const(expr):
+                if _value(expr) > 1e-9:
+                    raise _Infeasible(name)
+                return
+            self.prob += (expr <= 0), name
+            return
+        if not math.isfinite(hi):
+            raise ValueError(f"row {name} has an unbounded left side; bound its variables")
+        self.prob += (expr - hi * off <= 0), name
+
+    def add(self, constraint: Any, name: str) -> None:
+        self.prob += constraint, name
+
+    def velocity_dot(self, i: int, normal: np.ndarray, which: str = "v") -> Expr:
+        vec = self.v[i] if which == "v" else self.u[i]
+        return float(normal[0]) * vec[0] + float(normal[1]) * vec[1]
+
+    def obstacles_in_reach(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """``(k, lo, hi)`` of the enlarged obstacles the vehicle can reach within the horizon."""
+        geo = self.world.geometry
+        reach = self.step_reach() * self.horizon
+        p0 = self.x_init[:3]
+        out = []
+        for k in range(geo.n):
+            lo, hi = geo.lo[k], geo.hi[k]
+            if self.vehicle.planar and not (lo[2] < 0.0 < hi[2]):
+                continue
+            gap = np.maximum(np.maximum(lo - p0, p0 - hi), 0.0)[list(self.axes)]
+            if math.sqrt(float(gap @ gap)) <= reach:
+                out.append((k, lo, hi))
+        return out
+
+    # -- solution -----------------------------------------------------------------------------
+    def values(self) -> dict[str, np.ndarray]:
+        T = self.horizon
+        states = np.array([[_value(e) for e in self.X(i)] for i in range(T + 1)])
+        commands = np.array([[_value(e) for e in self.u[i]] for i in range(T)])
+        modes = [int(np.argmax([_value(b) for b in self.b[i]])) for i in range(T)]
+        maneuvers = []
+        for i in range(T):
+            vals = [_value(d) for d in self.d[i]]
+            maneuvers.append(int(np.argmax(vals)) if vals and max(vals) > 0.5 else None)
+        return {"states": states, "commands": commands, "modes": modes, "maneuvers": maneuvers}
+
+
+class _Infeasible(Exception):
+    """A row that no choice can satisfy (a constant row violated)."""
+
+
+# ==== constraint families =====================================================================
+
+
+def eq12_mode_selection(f: Formulation) -> None:
+    """Eq. (12): exactly one LTI mode at the start of every step, ``sum_l b_il = 1``."""
+    for i in range(f.horizon):
+        if any(not _is_const(b) for b in f.b[i]):
+            f.add(pulp.lpSum(f.b[i]) == 1, f"eq12_one_mode_i{i}")
+
+
+def eq13_maneuver_transitions(f: Formulation) -> None:
+    """Eq. (13), (33): ``x_{i+1} = C_m x_i + d_m`` when ``d_im = 1``; at most one maneuver."""
+    veh = f.vehicle
+    rows = [0, 1, 3, 4] if veh.planar else list(range(6))
+    for i in range(f.horizon):
+        live = [m for m in range(veh.n_maneuvers) if not _is_const(f.d[i][m])]
+        if len(live) > 1:
+            f.add(pulp.lpSum(f.d[i][m] for m in live) <= 1, f"eq13_one_maneuver_i{i}")
+        for m in live:
+            C, dvec = veh.maneuvers[m].affine_map(veh.planar)
+            x, nxt = f.X(i), f.X(i + 1)
+            for r in rows:
+                expr = nxt[r] - pulp.lpSum(float(C[r, c]) * x[c] for c in range(6)
+                                           if C[r, c] != 0) - float(dvec[r])
+                off = 1 - f.d[i][m]
+                f.add_relaxed(expr, off, f"eq13_jump_up_i{i}_m{m}_r{r}")
+                f.add_relaxed(-expr, off, f"eq13_jump_lo_i{i}_m{m}_r{r}")
+
+
+def eq14_lti_dynamics(f: Formulation) -> None:
+    """Eq. (14): ``x_{i+1} = A_l x_i + B_l u_i`` in the active mode, relaxed during maneuvers.
+
+    Modes that share ``(A, B)`` (both X-Cell modes do) share one set of rows.
+    """
+    veh = f.vehicle
+    rows = [0, 1, 3, 4] if veh.planar else list(range(6))
+    groups: list[tuple[np.ndarray, np.ndarray, list[int]]] = []
+    for l in range(veh.n_modes):
+        for A, B, members in groups:
+            if np.array_equal(A, veh.A(l)) and np.array_equal(B, veh.B(l)):
+                members.append(l)
+                break
+        else:
+            groups.append((veh.A(l), veh.B(l), [l]))
+    for i in range(f.horizon):
+        x, u, nxt = f.X(i), f.u[i], f.X(i + 1)
+        for g, (A, B, members) in enumerate(groups):
+            off = f.sum_d(i) if len(groups) == 1 else (
+                1 - pulp.lpSum(f.b[i][l] for l in members) + f.sum_d(i))
+            for r in rows:
+                expr = (nxt[r] - pulp.lpSum(float(A[r, c]) * x[c] for c in range(6) if A[r, c])
+                        - pulp.lpSum(float(B[r, c]) * u[c] for c in range(3) if B[r, c]))
+                f.add_relaxed(expr, off, f"eq14_lti_up_i{i}_g{g}_r{r}")
+                f.add_relaxed(-expr, off, f"eq14_lti_lo_i{i}_g{g}_r{r}")
+
+
+def eq27_speed_max(f: Formulation) -> None:
+    """Eq. (27): ``v_i . n <= v_max,l cos(pi/N)`` in mode l; ``v_T`` within the overall ``v_max``."""
+    veh = f.vehicle
+    for i in range(1, f.horizon + 1):
+        for n, normal in enumerate(f.normals):
+            dot = f.velocity_dot(i, normal)
+            if i < f.horizon:
+                for l, mode in enumerate(veh.modes):
+                    if _is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0:
+                        continue
+                    f.add_relaxed(dot - mode.v_max * f.shrink, 1 - f.b[i][l],
+                                  f"eq27_speed_max_i{i}_l{l}_n{n}")
+            else:
+                f.add_relaxed(dot - veh.v_max * f.shrink, 0.0, f"eq27_speed_max_i{i}_n{n}")
+
+
+def eq28_command_bound(f: Formulation) -> None:
+    """Eq. (28): ``u_i . n <= v_max cos(pi/N)``, the command polygon inside eq. (22)."""
+    veh = f.vehicle
+    for i in range(f.horizon):
+        for n, normal in enumerate(f.normals):
+            f.add_relaxed(f.velocity_dot(i, normal, "u") - veh.v_max * f.shrink, 0.0,
+                          f"eq28_command_i{i}_n{n}")
+
+
+def eq29_speed_min(f: Formulation) -> None:
+    """Eq. (29): ``v_i . n >= v_min,l`` for the sector n where ``sigma_in = 1`` (so ``|v| >= v_min``).
+
+    The paper's N binaries with ``sum c <= N - 1`` become one sector per step in a Gray code of
+    ``ceil(log2 N)`` binaries, shared with the entry-speed condition (34b). Rows for steps at
+    which the speed cannot have fallen below ``v_min`` yet are left out.
+    """
+    veh = f.vehicle
+    for i in range(1, f.horizon):
+        if f.sector_bits[i] is None:
+            continue
+        if f.n_sides < 2 ** len(f.sector_bits[i]):  # codes beyond N are not sectors
+            f.add(pulp.lpSum(2 ** k * z for k, z in enumerate(f.sector_bits[i])) <= f.n_sides - 1,
+                  f"eq29_sector_code_i{i}")
+        slowest = f.slowest_speed(i)
+        for l, mode in enumerate(veh.modes):
+            if mode.v_min <= slowest or (_is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0):
+                continue  # cannot be slower than v_min by then: the row is redundant
+            for n, normal in enumerate(f.normals):
+                f.add_relaxed(mode.v_min - f.velocity_dot(i, normal),
+                              f.not_sector(i, n) + (1 - f.b[i][l]),
+                              f"eq29_speed_min_i{i}_l{l}_n{n}")
+
+
+def eq23_30_climb(f: Formulation) -> None:
+    """Eq. (23a) via the bounds of ``u_z``; eq. (30): ``zdd_min <= (vz_{i+1} - vz_i)/dt <= zdd_max``."""
+    veh = f.vehicle
+    if veh.planar:
+        return
+    c = veh.climb
+    for i in range(f.horizon):
+        acc = (f.v[i + 1][2] - f.v[i][2]) * (1.0 / veh.dt)
+        f.add_relaxed(acc - c.climb_accel_max, f.sum_d(i), f"eq30_climb_acc_max_i{i}")
+        f.add_relaxed(c.climb_accel_min - acc, f.sum_d(i), f"eq30_climb_acc_min_i{i}")
+
+
+def eq31_32_acceleration(f: Formulation) -> None:
+    """Eq. (31a-b) two-circle profile and eq. (32) magnitude bound, in the active mode.
+
+    ``a_i = (v_{i+1} - v_i) / dt``; the circles' centres ``+-alpha e`` with ``e = v_i / v0``
+    (``v_perp_i / v0`` when ``a_fwd >= a_lat``), ``v0 = |v_0|``. At ``i = 0`` this is the
+    environment's exact profile; below ``v_floor`` it is the disc of radius ``min(a_fwd, a_lat)``.
+    For ``i >= 1`` the ``acceleration_model`` decides: the paper's ``v0`` substitution, whose
+    circles drift apart and leave no room to accelerate when ``|v_i| >> v0`` (a slow start),
+    or the disc of radius ``min(a_fwd, a_lat)``, which lies inside the lens at every speed.
+    Radii shrink by ``cos(pi/N)`` (inscribed polygons).
+    """
+    from ltima_gym.modes import acceleration_circles
+
+    veh = f.vehicle
+    for i in range(f.horizon):
+        ax = (f.v[i + 1][0] - f.v[i][0]) * (1.0 / veh.dt)
+        ay = (f.v[i + 1][1] - f.v[i][1]) * (1.0 / veh.dt)
+        use_disc = (i == 0 and f.speed0 < veh.v_floor) or (i > 0 and f.acceleration_model == "disc")
+        for l, mode in enumerate(veh.modes):
+            if _is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0:
+                continue
+            off = (1 - f.b[i][l]) + f.sum_d(i)
+            alpha, beta, along = acceleration_circles(mode)
+            vx, vy = f.v[i][0], f.v[i][1]
+            ex, ey = (vx, vy) if along else (-1.0 * vy, vx)
+            k = alpha / f.v_ref
+            for n, (sx, cy) in enumerate(f.normals):
+                sx, cy = float(sx), float(cy)
+                if use_disc:
+                    f.add_relaxed(ax * sx + ay * cy - mode.a_min * f.shrink, off,
+                                  f"eq32_disc_i{i}_l{l}_n{n}")
+                    continue
+                f.add_relaxed((ax - k * ex) * sx + (ay - k * ey) * cy - beta * f.shrink, off,
+                              f"eq31a_circle_i{i}_l{l}_n{n}")
+                f.add_relaxed((ax + k * ex) * sx + (ay + k * ey) * cy - beta * f.shrink, off,
+                              f"eq31b_circle_i{i}_l{l}_n{n}")
+                f.add_relaxed(ax * sx + ay * cy - mode.a_max * f.shrink, off,
+                              f"eq32_magnitude_i{i}_l{l}_n{n}")
+
+
+def eq34_entry_speed(f: Formulation) -> None:
+    """Eq. (34a-b): the entry speed within half the maneuver's tolerance band when m starts.
+
+    ``v . n <= v_in (1 + tol/2) cos(pi/N)`` for all n (so ``|v| <= v_in (1 + tol/2)``) and
+    ``v . n >= v_in (1 - tol/2)`` in the active sector (so ``|v| >= v_in (1 - tol/2)``); the paper's
+    band ``[v_in, v_in / cos(pi/N)]`` would sit on the edge of what the environment accepts.
+    At ``i = 0`` the entry conditions are evaluated exactly on the known state instead.
+    """
+    veh = f.vehicle
+    for i in range(1, f.horizon):
+        for m, man in enumerate(veh.maneuvers):
+            if _is_const(f.d[i][m]):
+                continue
+            top = man.v_in * (1.0 + 0.5 * man.speed_tolerance) * f.shrink
+            bottom = man.v_in * (1.0 - 0.5 * man.speed_tolerance)
+            for n, normal in enumerate(f.normals):
+                dot = f.velocity_dot(i, normal)
+                f.add_relaxed(dot - top, 1 - f.d[i][m], f"eq34a_entry_max_i{i}_m{m}_n{n}")
+                f.add_relaxed(bottom - dot, f.not_sector(i, n) + (1 - f.d[i][m]),
+                              f"eq34b_entry_min_i{i}_m{m}_n{n}")
+
+
+def eq35_entry_steady(f: Formulation) -> None:
+    """Eq. (35): zero acceleration over the step before a maneuver, and level flight.
+
+    Held to half the maneuver's tolerance per axis (``|dv_a| <= tol dt / (2 sqrt 2)``), so the
+    environment's tolerance check always accepts the planned entry.
+    """
+    veh = f.vehicle
+    for i in range(1, f.horizon):
+        for m, man in enumerate(veh.maneuvers):
+            if _is_const(f.d[i][m]):
+                continue
+            off = 1 - f.d[i][m]
+            eps = 0.5 * man.accel_tolerance * veh.dt / math.sqrt(2.0)
+            for a in (0, 1):
+                dv = f.v[i][a] - f.v[i - 1][a]
+                f.add_relaxed(dv - eps, off, f"eq35_steady_up_i{i}_m{m}_{'xy'[a]}")
+                f.add_relaxed(-dv - eps, off, f"eq35_steady_lo_i{i}_m{m}_{'xy'[a]}")
+            if not veh.planar:
+                tol = 0.5 * man.climb_tolerance
+                f.add_relaxed(f.v[i][2] - tol, off, f"eq35_level_up_i{i}_m{m}")
+                f.add_relaxed(-f.v[i][2] - tol, off, f"eq35_level_lo_i{i}_m{m}")
+
+
+def _faces(f: Formulation) -> list[tuple[int, float]]:
+    """``(axis, sign)`` of the faces of a box: outside face means ``sign * (p - bound) >= 0``."""
+    return [(a, s) for a in f.axes for s in (-1.0, 1.0)]
+
+
+def eq36_obstacles(f: Formulation) -> None:
+    """Eq. (36) on segments: both ends of every LTI step beyond one common face of each box.
+
+    ``f_ik`` one-hot over the faces of box k for step i; relaxed during maneuvers (eq. 38
+    checks the maneuver's own path, whose end points are ``p_i`` and ``p_{i+1}``).
+    """
+    faces = _faces(f)
+    for k, lo, hi in f.obstacles_in_reach():
+        for i in range(f.horizon):
+            sel = [pulp.LpVariable(f"f_{i}_{k}_{j}", cat=pulp.LpBinary) for j in range(len(faces))]
+            f.add(pulp.lpSum(sel) == 1, f"eq36_one_face_i{i}_k{k}")
+            for j, (a, s) in enumerate(faces):
+                bound = float(lo[a]) if s < 0 else float(hi[a])
+                for end in (i, i + 1):
+                    # outside means p <= lo (s = -1) or p >= hi (s = +1): s * (bound - p) <= 0
+                    f.add_relaxed(s * (bound - f.p[end][a]), (1 - sel[j]) + f.sum_d(i),
+                                  f"eq36_avoid_i{i}_k{k}_f{j}_e{end - i}")
+
+
+def eq37_38_maneuver_paths(f: Formulation) -> None:
+    """Eq. (37)-(38): the J samples of a maneuver's path, and the segments between them, clear of
+    every box and inside the street, when the maneuver is executed.
+
+    The samples are affine in ``(p_i, v_i)``: ``P_mj [p_i; v_i] + p_mj``. Segment binaries
+    ``g_ijk`` are shared by all maneuvers, as the paper does.
+    """
+    veh = f.vehicle
+    faces = _faces(f)
+    obstacles = f.obstacles_in_reach()
+    band = f.world.geometry.band
+    for i in range(f.horizon):
+        live = [m for m in range(veh.n_maneuvers) if not _is_const(f.d[i][m])]
+        if not live:
+            continue
+        paths = {m: _maneuver_points(f, i, m) for m in live}
+        n_seg = len(next(iter(paths.values()))) - 1
+        for m in live:
+            off = 1 - f.d[i][m]
+            for j, q in enumerate(paths[m][1:-1], start=1):
+                if math.isfinite(band[1]):
+                    f.add_relaxed(q[1] - band[1], off, f"eq38_street_n_i{i}_m{m}_j{j}")
+                    f.add_relaxed(band[0] - q[1], off, f"eq38_street_s_i{i}_m{m}_j{j}")
+        for k, lo, hi in obstacles:
+            for j in range(n_seg):
+                sel = [pulp.LpVariable(f"g_{i}_{j}_{k}_{h}", cat=pulp.LpBinary)
+                       for h in range(len(faces))]
+                f.add(pulp.lpSum(sel) == 1, f"eq38_one_face_i{i}_j{j}_k{k}")
+                for h, (a, s) in enumerate(faces):
+                    bound = float(lo[a]) if s < 0 else float(hi[a])
+                    for m in live:
+                        for e, q in enumerate((paths[m][j], paths[m][j + 1])):
+                            f.add_relaxed(s * (bound - q[a]), (1 - sel[h]) + (1 - f.d[i][m]),
+                                          f"eq38_avoid_i{i}_j{j}_k{k}_f{h}_m{m}_e{e}")
+
+
+def _maneuver_points(f: Formulation, i: int, m: int) -> list[list[Expr]]:
+    """Entry, the J samples of eq. (37), and exit of maneuver m started at step i."""
+    veh = f.vehicle
+    big, small = veh.maneuvers[m].path_maps(veh.planar)
+    pv = f.p[i] + f.v[i][:2]
+    points = [f.p[i]]
+    for j in range(big.shape[0]):
+        points.append([pulp.lpSum(float(big[j, r, c]) * pv[c] for c in range(5) if big[j, r, c])
+                       + float(small[j, r]) for r in range(3)])
+    points.append(f.p[i + 1])
+    return points
+
+
+def street_walls(f: Formulation) -> None:
+    """The corridor: every trajectory point inside the street's free band (convex, no binaries).
+
+    The band is imposed through the bounds of ``p_y``; maneuver samples are held by eq. (38).
+    """
+    # The y bounds set in Formulation._build_variables already encode the band for p_1..p_T.
+    for i in range(1, f.horizon + 1):
+        y = f.p[i][1]
+        if isinstance(y, pulp.LpVariable) and y.lowBound is not None and y.upBound is not None:
+            if y.lowBound > y.upBound + 1e-9:
+                raise _Infeasible(f"street_i{i}")
+
+
+CORE_FAMILIES = (
+    eq12_mode_selection,
+    eq13_maneuver_transitions,
+    eq14_lti_dynamics,
+    eq23_30_climb,
+    eq27_speed_max,
+    eq28_command_bound,
+    eq29_speed_min,
+    eq31_32_acceleration,
+    eq34_entry_speed,
+    eq35_entry_steady,
+    eq36_obstacles,
+    eq37_38_maneuver_paths,
+    street_walls,
+)
+
+
+def build_core(f: Formulation, families: Sequence = CORE_FAMILIES) -> Formulation:
+    """Add every constraint family of eq. (40) (the objective is the strategy's)."""
+    for family in families:
+        family(f)
+    return f

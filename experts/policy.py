@@ -1,0 +1,145 @@
+"""The MILP expert as a policy, and closed-loop flights through the environment.
+
+Policies share one interface: ``act(observation, env) -> action`` with ``env`` the (unwrapped)
+:class:`~ltima_gym.env.LTIMAEnv`; the expert reads the env's state and world, learned policies
+read the observation. ``reset()`` starts a new episode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from experts.strategies import Plan, PlannerConfig, receding_horizon_plan, shifted_binaries
+from ltima_gym.env import LTIMAEnv
+from ltima_gym.trajectory import Trajectory
+from ltima_gym.vehicle import Vehicle
+from ltima_gym.world import World
+
+__all__ = ["Policy", "MILPExpert", "ExpertDecision", "fly"]
+
+
+class Policy(Protocol):
+    def reset(self) -> None: ...
+
+    def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]: ...
+
+
+@dataclass
+class ExpertDecision:
+    """What the expert did at one decision step, and why."""
+
+    action: dict[str, Any]
+    plan: Plan
+    fallback: str | None = None
+    """None when the action is the first step of a fresh plan; else which fallback and why."""
+
+
+@dataclass
+class MILPExpert:
+    """Receding-horizon MILP expert (eq. 40): re-plan at every step, apply the first step.
+
+    When a solve fails (infeasible, no incumbent in time, solver error) it never raises: it
+    applies the next step of the previous plan if that plan predicted the current state, else
+    it brakes (velocity command 0, which the environment saturates to the mode's deceleration
+    limits), and says so in ``last.fallback``.
+    """
+
+    vehicle: Vehicle
+    config: PlannerConfig = field(default_factory=PlannerConfig)
+    last: ExpertDecision | None = field(default=None, init=False)
+    _previous: Plan | None = field(default=None, init=False, repr=False)
+    _offset: int = field(default=0, init=False, repr=False)
+
+    def reset(self) -> None:
+        self.last, self._previous, self._offset = None, None, 0
+
+    def act(self, observation: np.ndarray | None, env: LTIMAEnv) -> dict[str, Any]:
+        env = env.unwrapped if hasattr(env, "unwrapped") else env
+        return self.decide(env.state, env.previous_velocity, env.world).action
+
+    def decide(
+        self, state: np.ndarray, previous_velocity: np.ndarray, world: World
+    ) -> ExpertDecision:
+        """Plan from any state (so it can label states another policy visited)."""
+        cfg = self.config
+        warm = None
+        if cfg.warm_start and self._previous is not None and self._previous.ok:
+            warm = shifted_binaries(self._previous.binaries, cfg.horizon)
+        try:
+            plan = receding_horizon_plan(self.vehicle, world, state, previous_velocity, cfg, warm)
+        except Exception as err:  # never into the caller's control loop
+            plan = Plan("receding_horizon", "error", None, None, 0.0, 0.0, cfg.backend,
+                        f"{type(err).__name__}: {err}")
+        if plan.ok:
+            self._previous, self._offset = plan, 0
+            decision = ExpertDecision(plan.action(0, self.vehicle.planar), plan)
+        else:
+            decision = self._fallback(state, previous_velocity, plan)
+        self.last = decision
+        return decision
+
+    def _fallback(self, state: np.ndarray, previous_velocity: np.ndarray,
+                  plan: Plan) -> ExpertDecision:
+        prev, k = self._previous, self._offset + 1
+        if prev is not None and prev.ok and k < len(prev.maneuvers):
+            predicted = prev.states[k]
+            man = prev.maneuvers[k]
+            entry_ok = man is None or self.vehicle.entry_violation(
+                state, previous_velocity, man) is None
+            if np.allclose(predicted, state, atol=1e-3) and entry_ok:
+                self._offset = k
+                return ExpertDecision(prev.action(k, self.vehicle.planar), plan,
+                                      f"solve {plan.status}: step {k} of the previous plan")
+        self._previous = None
+        dim = 2 if self.vehicle.planar else 3
+        return ExpertDecision({"maneuver": 0, "velocity": np.zeros(dim, dtype=np.float32)}, plan,
+                              f"solve {plan.status}: braking")
+
+
+def fly(env: LTIMAEnv, expert: MILPExpert, seed: int | None = None,
+        max_steps: int = 200) -> Trajectory:
+    """Fly one episode of ``env`` with ``expert`` in closed loop; the trajectory records the
+    solve time and status of every step (``solve_time``, ``solve_status``, ``fallback``)."""
+    env = env.unwrapped if hasattr(env, "unwrapped") else env
+    obs, _ = env.reset(seed=seed)
+    expert.reset()
+    for _ in range(max_steps):
+        decision = expert.decide(env.state, env.previous_velocity, env.world)
+        obs, _, terminated, truncated, _ = env.step(decision.action)
+        plan = decision.plan
+        env.trajectory.steps[-1].extra.update({
+            "solve_time": plan.solve_time,
+            "build_time": plan.build_time,
+            "solve_status": plan.status,
+            "fallback": decision.fallback,
+        })
+        if terminated or truncated:
+            break
+    return env.trajectory
+
+
+def summarize(trajectory: Trajectory) -> dict[str, Any]:
+    """Decision sequence, arrival, clearance and solve times of a flown trajectory."""
+    solve = [s.extra.get("solve_time", math.nan) for s in trajectory.steps]
+    decisions = []
+    for s in trajectory.steps:
+        label = s.maneuver if s.maneuver is not None else s.mode
+        if not decisions or decisions[-1][0] != label:
+            decisions.append([label, 1])
+        else:
+            decisions[-1][1] += 1
+    return {
+        "scenario": trajectory.scenario,
+        "decisions": " > ".join(f"{name}" + (f" x{n}" if n > 1 else "") for name, n in decisions),
+        "arrived": trajectory.arrived,
+        "collided": trajectory.collided,
+        "arrival_time": trajectory.arrival_time,
+        "min_clearance": trajectory.min_clearance(),
+        "solve_median": float(np.median(solve)) if solve else math.nan,
+        "solve_max": float(np.max(solve)) if solve else math.nan,
+        "fallbacks": sum(1 for s in trajectory.steps if s.extra.get("fallback")),
+    }

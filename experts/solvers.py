@@ -1,0 +1,175 @@
+"""Solver backends for PuLP models: HiGHS (through highspy) and CBC (PuLP's bundled binary).
+
+``solve`` never raises for a solver failure: every outcome comes back as a :class:`SolveResult`
+whose ``status`` is one of
+
+* ``"optimal"``     proven optimal (within the gap),
+* ``"feasible"``    an incumbent exists but optimality was not proven (time limit),
+* ``"infeasible"``  proven infeasible,
+* ``"no_solution"`` no incumbent within the limits,
+* ``"error"``       the solver failed (message says why).
+
+HiGHS is driven directly: the PuLP model is copied into a ``highspy.Highs`` in one bulk call
+(PuLP's own HiGHS interface adds rows one by one and ignores warm starts), a warm start is
+passed with the sparse ``setSolution``, and the MIP gap is read back.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+import pulp
+
+__all__ = ["SolveResult", "solve", "BACKENDS"]
+
+BACKENDS = ("highs", "cbc")
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    status: str
+    objective: float | None
+    gap: float | None
+    """Relative MIP gap at the end (None where the backend does not report it)."""
+    wall_time: float
+    """Seconds spent in the solver call, conversion included."""
+    backend: str
+    message: str = ""
+
+    @property
+    def has_solution(self) -> bool:
+        return self.status in ("optimal", "feasible")
+
+
+def solve(
+    prob: pulp.LpProblem,
+    backend: str = "highs",
+    time_limit: float | None = 1.0,
+    mip_gap: float = 1e-4,
+    warm_start: Mapping[str, float] | None = None,
+    threads: int = 1,
+) -> SolveResult:
+    """Solve ``prob`` in place (variable values are set when a solution exists)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown solver backend {backend!r}; choose one of {BACKENDS}")
+    if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
+        raise ValueError(f"time_limit must be > 0 s or None, got {time_limit}")
+    t0 = time.perf_counter()
+    try:
+        if backend == "highs":
+            status, obj, gap, msg = _solve_highs(prob, time_limit, mip_gap, warm_start, threads)
+        else:
+            status, obj, gap, msg = _solve_cbc(prob, time_limit, mip_gap, warm_start, threads)
+    except Exception as err:  # a solver crash must not take the caller down
+        status, obj, gap, msg = "error", None, None, f"{type(err).__name__}: {err}"
+    return SolveResult(status, obj, gap, time.perf_counter() - t0, backend, msg)
+
+
+def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
+    import highspy
+
+    variables = prob.variables()
+    index = {v.name: j for j, v in enumerate(variables)}
+    n = len(variables)
+    inf = highspy.kHighsInf
+    lp = highspy.HighsLp()
+    lp.num_col_ = n
+    cost = np.zeros(n)
+    for v, c in prob.objective.items():
+        cost[index[v.name]] = c
+    sense = 1.0 if prob.sense == pulp.LpMinimize else -1.0
+    lp.col_cost_ = sense * cost
+    lp.offset_ = sense * float(prob.objective.constant)
+    lp.col_lower_ = np.array([-inf if v.lowBound is None else v.lowBound for v in variables],
+                             dtype=float)
+    lp.col_upper_ = np.array([inf if v.upBound is None else v.upBound for v in variables],
+                             dtype=float)
+    starts, cols, vals, lower, upper = [0], [], [], [], []
+    for con in prob.constraints.values():
+        for v, c in con.items():
+            if c != 0:
+                cols.append(index[v.name])
+                vals.append(c)
+        starts.append(len(cols))
+        rhs = -con.constant
+        if con.sense == pulp.LpConstraintLE:
+            lower.append(-inf), upper.append(rhs)
+        elif con.sense == pulp.LpConstraintGE:
+            lower.append(rhs), upper.append(inf)
+        else:
+            lower.append(rhs), upper.append(rhs)
+    lp.num_row_ = len(lower)
+    lp.row_lower_ = np.array(lower, dtype=float)
+    lp.row_upper_ = np.array(upper, dtype=float)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+    lp.a_matrix_.start_ = np.array(starts, dtype=np.int32)
+    lp.a_matrix_.index_ = np.array(cols, dtype=np.int32)
+    lp.a_matrix_.value_ = np.array(vals, dtype=float)
+    integer = [v.cat == pulp.LpInteger for v in variables]
+    if any(integer):
+        lp.integrality_ = [highspy.HighsVarType.kInteger if k else highspy.HighsVarType.kContinuous
+                           for k in integer]
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("threads", int(threads))
+    h.setOptionValue("mip_rel_gap", float(mip_gap))
+    h.setOptionValue("mip_feasibility_tolerance", 1e-7)
+    if time_limit is not None:
+        h.setOptionValue("time_limit", float(time_limit))
+    h.passModel(lp)
+    if warm_start:
+        pairs = [(index[k], v) for k, v in warm_start.items() if k in index]
+        if pairs:
+            idx, val = zip(*pairs)
+            h.setSolution(len(idx), np.array(idx, dtype=np.int32), np.array(val, dtype=float))
+    h.run()
+    model_status = h.getModelStatus()
+    info = h.getInfo()
+    S = highspy.HighsModelStatus
+    has_primal = info.primal_solution_status == 2  # kSolutionStatusFeasible
+    if model_status == S.kOptimal:
+        status = "optimal"
+    elif model_status in (S.kInfeasible, S.kUnboundedOrInfeasible):
+        status = "infeasible"
+    elif model_status in (S.kTimeLimit, S.kIterationLimit, S.kInterrupt, S.kSolutionLimit,
+                          S.kObjectiveBound, S.kObjectiveTarget):
+        status = "feasible" if has_primal else "no_solution"
+    else:
+        return "error", None, None, f"HiGHS model status {h.modelStatusToString(model_status)}"
+    if status in ("optimal", "feasible"):
+        values = h.getSolution().col_value
+        for j, v in enumerate(variables):
+            v.varValue = values[j]
+        obj = sense * info.objective_function_value
+        gap = float(info.mip_gap) if any(integer) and math.isfinite(info.mip_gap) else 0.0
+        return status, obj, gap, h.modelStatusToString(model_status)
+    return status, None, None, h.modelStatusToString(model_status)
+
+
+def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads):
+    if warm_start:
+        by_name = prob.variablesDict()
+        for k, v in warm_start.items():
+            if k in by_name:
+                by_name[k].setInitialValue(v)
+    solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit, gapRel=mip_gap,
+                               warmStart=bool(warm_start), threads=threads)
+    prob.solve(solver)
+    sol = prob.sol_status
+    if sol == pulp.LpSolutionOptimal:
+        status = "optimal"
+    elif sol == pulp.LpSolutionIntegerFeasible:
+        status = "feasible"
+    elif sol == pulp.LpSolutionInfeasible or prob.status == pulp.LpStatusInfeasible:
+        status = "infeasible"
+    elif sol == pulp.LpSolutionNoSolutionFound:
+        status = "no_solution"
+    else:
+        return "error", None, None, f"CBC status {pulp.LpStatus[prob.status]}, solution {sol}"
+    if status in ("optimal", "feasible"):
+        return status, float(pulp.value(prob.objective)), None, pulp.LpStatus[prob.status]
+    return status, None, None, pulp.LpStatus[prob.status]

@@ -1,0 +1,336 @@
+"""Planning strategies (paper section III.D): receding horizon (eq. 39-40), fixed horizon
+(eq. 15) and exact shortest arrival time (eq. 16). Each returns a :class:`Plan`."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+import pulp
+
+from experts.milp import Formulation, _Infeasible, _is_const, build_core
+from experts.solvers import BACKENDS, SolveResult, solve
+from ltima_gym.vehicle import Vehicle
+from ltima_gym.world import World
+
+__all__ = ["PlannerConfig", "Plan", "receding_horizon_plan", "fixed_horizon_plan",
+           "shortest_time_plan", "TERMINALS"]
+
+TERMINALS = ("eq39", "time_to_go")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the MILP planner (defaults: the paper's section V.A)."""
+
+    horizon: int = 5
+    """Decision steps T."""
+    n_sides: int = 16
+    """Sides N of the polygons approximating circles."""
+    q: float = 1.0
+    """Weight of the velocity term of eq. (39) [s/m... per m/s]."""
+    r: float = 1.0
+    """Weight of the terminal 1-norm distance of eq. (39) [1/m]."""
+    terminal: str = "eq39"
+    """``"eq39"``: the paper's heuristic cost; ``"time_to_go"``: elapsed time plus a
+    piecewise-linear time-to-go estimate (section VI)."""
+    normalize_direction: bool = True
+    """Use the unit vector toward the goal in eq. (39); the paper's raw ``p_f - p_0`` makes the
+    velocity term outweigh the position term by the distance to the goal."""
+    backend: str = "highs"
+    """``"highs"`` (default, fast and correct in ``benchmarks/milp_rh.py``) or ``"cbc"``."""
+    time_limit: float = 1.0
+    """Wall-clock limit of one solve [s] (the paper's real-time budget)."""
+    mip_gap: float = 1e-4
+    """Relative MIP gap at which a solve stops."""
+    prune: bool = True
+    """Drop modes and maneuvers that cannot apply within the horizon (section VI)."""
+    warm_start: bool = True
+    """Start each receding-horizon solve from the previous plan shifted by one step."""
+    acceleration_model: str = "disc"
+    """Acceleration rows beyond the first step: ``"disc"`` or the paper's ``"v0"`` (see
+    :func:`experts.milp.eq31_32_acceleration`)."""
+    arrival_switch: bool = True
+    """Once the goal may be reached within the horizon, solve eq. (16) over the horizon (the
+    paper's "arrival constraints as soon as the waypoint is reachable") and fall back to the
+    receding-horizon cost when that fails."""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.horizon, int) and self.horizon >= 1):
+            raise ValueError(f"horizon must be an integer >= 1, got {self.horizon!r}")
+        if not (isinstance(self.n_sides, int) and self.n_sides >= 4):
+            raise ValueError(f"n_sides must be an integer >= 4, got {self.n_sides!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.terminal not in TERMINALS:
+            raise ValueError(f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
+        for name in ("q", "r"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} must be a finite weight >= 0")
+        if not (math.isfinite(self.time_limit) and self.time_limit > 0):
+            raise ValueError(f"time_limit must be > 0 s, got {self.time_limit}")
+        if not (0 <= self.mip_gap < 1):
+            raise ValueError(f"mip_gap must be in [0, 1), got {self.mip_gap}")
+        if self.acceleration_model not in ("disc", "v0"):
+            raise ValueError(f'acceleration_model must be "disc" or "v0", got '
+                             f'{self.acceleration_model!r}')
+
+
+@dataclass
+class Plan:
+    """Outcome of one MILP solve: status, cost, timing and the planned trajectory."""
+
+    strategy: str
+    status: str
+    """``optimal``, ``feasible`` (incumbent only, e.g. time limit), ``infeasible``,
+    ``no_solution`` or ``error`` (see :mod:`experts.solvers`)."""
+    objective: float | None
+    gap: float | None
+    build_time: float
+    solve_time: float
+    backend: str
+    message: str = ""
+    states: np.ndarray | None = None
+    """``(T + 1, 6)`` planned states, ``states[0]`` the current one."""
+    commands: np.ndarray | None = None
+    """``(T, 3)`` planned velocity commands."""
+    modes: list[int] = field(default_factory=list)
+    maneuvers: list[int | None] = field(default_factory=list)
+    durations: np.ndarray | None = None
+    """Duration of each planned step [s]."""
+    arrival_step: int | None = None
+    """Step index at which eq. (16) places the arrival."""
+    binaries: dict[str, float] = field(default_factory=dict, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("optimal", "feasible") and self.states is not None
+
+    @property
+    def arrival_time(self) -> float | None:
+        if self.arrival_step is None or self.durations is None:
+            return None
+        return float(self.durations[: self.arrival_step].sum())
+
+    def action(self, step: int = 0, planar: bool = True) -> dict:
+        """The environment action of planned step ``step``."""
+        if not self.ok:
+            raise ValueError(f"plan has no solution (status {self.status})")
+        man = self.maneuvers[step]
+        cmd = self.commands[step][: 2 if planar else 3].astype(np.float32)
+        return {"maneuver": 0 if man is None else man + 1, "velocity": cmd}
+
+
+def _formulate(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
+               horizon: int, config: PlannerConfig, name: str) -> Formulation:
+    return build_core(Formulation(vehicle, world, state, previous_velocity, horizon,
+                                  config.n_sides, config.prune, name, config.acceleration_model))
+
+
+def _solve_formulation(
+    f: Formulation, strategy: str, config: PlannerConfig, t_start: float,
+    warm: Mapping[str, float] | None = None, time_limit: float | None = None,
+) -> Plan:
+    build_time = time.perf_counter() - t_start
+    result: SolveResult = solve(f.prob, config.backend, time_limit or config.time_limit,
+                                config.mip_gap, warm)
+    plan = Plan(strategy, result.status, result.objective, result.gap, build_time,
+                result.wall_time, result.backend, result.message)
+    if result.has_solution:
+        vals = f.values()
+        plan.states, plan.commands = vals["states"], vals["commands"]
+        plan.modes, plan.maneuvers = vals["modes"], vals["maneuvers"]
+        veh = f.vehicle
+        plan.durations = np.array([veh.dt if m is None else veh.maneuvers[m].duration
+                                   for m in plan.maneuvers])
+        plan.binaries = {v.name: float(round(v.varValue)) for v in f.prob.variables()
+                         if v.cat == pulp.LpInteger and v.varValue is not None}
+    return plan
+
+
+def _failed(strategy: str, config: PlannerConfig, t0: float, message: str) -> Plan:
+    return Plan(strategy, "infeasible", None, None, time.perf_counter() - t0, 0.0,
+                config.backend, message)
+
+
+def _direction(f: Formulation, normalize: bool) -> np.ndarray:
+    g = np.asarray(f.world.goal)[list(f.axes)] - f.x_init[list(f.axes)]
+    norm = float(np.linalg.norm(g))
+    return g / norm if normalize and norm > 0 else g
+
+
+def _l1_distance(f: Formulation, i: int) -> pulp.LpAffineExpression:
+    """``|p_i - p_f|_1`` through one auxiliary variable per axis."""
+    goal = f.world.goal
+    terms = []
+    for a in f.axes:
+        w = pulp.LpVariable(f"w_{i}_{'xyz'[a]}", 0)
+        f.add(w >= f.p[i][a] - goal[a], f"eq39_abs_up_{'xyz'[a]}")
+        f.add(w >= goal[a] - f.p[i][a], f"eq39_abs_lo_{'xyz'[a]}")
+        terms.append(w)
+    return pulp.lpSum(terms)
+
+
+def eq39_objective(f: Formulation, config: PlannerConfig) -> None:
+    """Eq. (39): ``sum_i -q v_i . (p_f - p_0) + r |p_T - p_f|_1``."""
+    g = _direction(f, config.normalize_direction)
+    velocity = pulp.lpSum(-config.q * float(g[k]) * f.v[i][a]
+                          for i in range(f.horizon + 1) for k, a in enumerate(f.axes))
+    f.prob += velocity + config.r * _l1_distance(f, f.horizon)
+
+
+def elapsed_time(f: Formulation) -> pulp.LpAffineExpression:
+    """Duration of the horizon [s]: ``T dt + sum_im d_im (dT_m - dt)``."""
+    veh = f.vehicle
+    extra = pulp.lpSum((veh.maneuvers[m].duration - veh.dt) * f.d[i][m]
+                       for i in range(f.horizon) for m in range(veh.n_maneuvers)
+                       if not _is_const(f.d[i][m]))
+    return f.horizon * veh.dt + extra
+
+
+def time_to_go_objective(f: Formulation, config: PlannerConfig) -> None:
+    """Section VI's alternative: elapsed time plus a piecewise-linear time-to-go from ``x_T``.
+
+    ``ttg = delta / v_max + (v_max - v_T . e) / (2 a)``, ``delta >= (p_T - p_f) . n`` for all N
+    normals (the polygonal distance to the goal), ``e`` the unit direction to the goal and
+    ``a`` the largest forward acceleration: the time to cover the distance at top speed plus
+    the time to turn the velocity toward the goal.
+    """
+    veh = f.vehicle
+    g = _direction(f, True)
+    goal = f.world.goal
+    delta = pulp.LpVariable("delta_goal", 0)
+    for n, (sx, cy) in enumerate(f.normals):
+        f.add(delta >= float(sx) * (f.p[f.horizon][0] - goal[0])
+              + float(cy) * (f.p[f.horizon][1] - goal[1]), f"ttg_distance_n{n}")
+    a_fwd = max(m.a_fwd_max for m in veh.modes)
+    align = pulp.lpSum(float(g[k]) * f.v[f.horizon][a] for k, a in enumerate(f.axes[:2]))
+    f.prob += elapsed_time(f) + delta * (1.0 / veh.v_max) + (veh.v_max - align) * (
+        0.5 / a_fwd)
+
+
+def receding_horizon_plan(
+    vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
+    config: PlannerConfig = PlannerConfig(), warm: Mapping[str, float] | None = None,
+) -> Plan:
+    """One receding-horizon iteration: eq. (40) (or the time-to-go terminal) from ``state``.
+
+    With ``config.arrival_switch``, once the goal lies within the horizon's reach the iteration
+    solves eq. (16) over the horizon instead, and keeps eq. (40) if that finds no plan.
+    """
+    t0 = time.perf_counter()
+    if config.arrival_switch and _goal_within_reach(vehicle, world, state, config):
+        plan = shortest_time_plan(vehicle, world, state, previous_velocity, config.horizon,
+                                  config, time_limit=config.time_limit)
+        if plan.ok:
+            return plan
+    try:
+        f = _formulate(vehicle, world, state, previous_velocity, config.horizon, config,
+                       "receding_horizon")
+    except _Infeasible as err:
+        return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
+    if config.terminal == "eq39":
+        eq39_objective(f, config)
+    else:
+        time_to_go_objective(f, config)
+    return _solve_formulation(f, "receding_horizon", config, t0, warm)
+
+
+def _goal_within_reach(vehicle: Vehicle, world: World, state: np.ndarray,
+                       config: PlannerConfig) -> bool:
+    axes = [0, 1] if vehicle.planar else [0, 1, 2]
+    dist = float(np.linalg.norm(np.asarray(world.goal)[axes] - np.asarray(state)[axes]))
+    return dist - world.goal_radius <= config.horizon * vehicle.v_max * vehicle.dt
+
+
+def _arrival_tolerance(world: World, f: Formulation, epsilon: float | None) -> float:
+    # a box of half-width eps inside the goal disc: eps = goal_radius / sqrt(#axes)
+    eps = world.goal_radius / math.sqrt(len(f.axes)) if epsilon is None else epsilon
+    if not (math.isfinite(eps) and eps > 0):
+        raise ValueError(f"arrival tolerance epsilon must be > 0 m, got {epsilon}")
+    return eps
+
+
+def fixed_horizon_plan(
+    vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
+    horizon: int, config: PlannerConfig = PlannerConfig(), epsilon: float | None = None,
+    time_limit: float | None = None,
+) -> Plan:
+    """Eq. (15): arrive within ``epsilon`` per axis of the goal at step ``T``; minimise the
+    horizon's duration (maneuvers cost ``dT_m - dt`` more than an LTI step)."""
+    t0 = time.perf_counter()
+    try:
+        f = _formulate(vehicle, world, state, previous_velocity, horizon, config,
+                       "fixed_horizon")
+        eps = _arrival_tolerance(world, f, epsilon)
+        for a in f.axes:
+            f.add(f.p[horizon][a] - world.goal[a] <= eps, f"eq15_arrive_up_{'xyz'[a]}")
+            f.add(world.goal[a] - f.p[horizon][a] <= eps, f"eq15_arrive_lo_{'xyz'[a]}")
+    except _Infeasible as err:
+        return _failed("fixed_horizon", config, t0, f"row {err} cannot hold")
+    f.prob += elapsed_time(f)
+    plan = _solve_formulation(f, "fixed_horizon", config, t0, time_limit=time_limit)
+    if plan.ok:
+        plan.arrival_step = horizon
+    return plan
+
+
+def shortest_time_plan(
+    vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
+    horizon: int, config: PlannerConfig = PlannerConfig(), epsilon: float | None = None,
+    time_limit: float | None = 600.0,
+) -> Plan:
+    """Eq. (16): the exact shortest arrival time within ``T`` steps.
+
+    ``r_i`` selects the arrival step; ``J = sum_i r_i i dt + sum_im d_im (dT_m - dt)``. Steps
+    that cannot reach the goal (distance beyond ``i`` step reaches) get ``r_i = 0`` up front.
+    """
+    t0 = time.perf_counter()
+    try:
+        f = _formulate(vehicle, world, state, previous_velocity, horizon, config,
+                       "shortest_time")
+        eps = _arrival_tolerance(world, f, epsilon)
+        goal = world.goal
+        reach = f.step_reach()
+        dist0 = float(np.linalg.norm(np.asarray(goal)[list(f.axes)]
+                                     - f.x_init[list(f.axes)]))
+        r = {}
+        for i in range(1, horizon + 1):
+            if dist0 - i * reach > eps * math.sqrt(len(f.axes)):
+                continue
+            r[i] = pulp.LpVariable(f"r_{i}", cat=pulp.LpBinary)
+            for a in f.axes:
+                f.add_relaxed(f.p[i][a] - goal[a] - eps, 1 - r[i], f"eq16_arrive_up_i{i}_{'xyz'[a]}")
+                f.add_relaxed(goal[a] - f.p[i][a] - eps, 1 - r[i], f"eq16_arrive_lo_i{i}_{'xyz'[a]}")
+        if not r:
+            raise _Infeasible("eq16_no_step_can_arrive")
+        f.add(pulp.lpSum(r.values()) == 1, "eq16_one_arrival")
+    except _Infeasible as err:
+        return _failed("shortest_time", config, t0, f"row {err} cannot hold")
+    veh = vehicle
+    f.prob += (pulp.lpSum(i * veh.dt * ri for i, ri in r.items())
+               + elapsed_time(f) - horizon * veh.dt)
+    plan = _solve_formulation(f, "shortest_time", config, t0, time_limit=time_limit)
+    if plan.ok:
+        plan.arrival_step = next(i for i, ri in r.items() if (ri.varValue or 0) > 0.5)
+    return plan
+
+
+def shifted_binaries(binaries: Mapping[str, float], horizon: int) -> dict[str, float]:
+    """The previous plan's binaries moved one step earlier (``name_i_rest -> name_{i-1}_rest``);
+    the last step repeats the one before. Names not indexed by step are dropped."""
+    out: dict[str, float] = {}
+    for name, value in binaries.items():
+        family, _, rest = name.partition("_")
+        idx, _, tail = rest.partition("_")
+        if not idx.isdigit():
+            continue
+        i = int(idx)
+        if i >= 1:
+            out[f"{family}_{i - 1}_{tail}" if tail else f"{family}_{i - 1}"] = value
+        if i == horizon - 1:
+            out[f"{family}_{i}_{tail}" if tail else f"{family}_{i}"] = value
+    return out
