@@ -243,13 +243,16 @@ class Formulation:
     def sum_d(self, i: int) -> Expr:
         return pulp.lpSum(self.d[i]) if any(not _is_const(x) for x in self.d[i]) else 0.0
 
-    def add_relaxed(self, expr: Expr, off: Expr, name: str) -> None:
+    def add_relaxed(self, expr: Expr, off: Expr, name: str, bound: float | None = None) -> None:
         """Add ``expr <= M * off`` with ``M`` the upper bound of ``expr`` (skip if redundant).
 
         ``off`` is an affine expression in binaries that is 0 when the row must hold and >= 1
-        when it may be dropped.
+        when it may be dropped. ``M`` is the interval bound of ``expr`` over the variable bounds,
+        or ``bound`` where the caller knows a tighter valid one.
         """
         lo, hi = _bounds(expr)
+        if bound is not None:
+            hi = min(hi, bound)
         if hi <= 1e-12:
             return  # holds for every value in the bounds
         if _is_const(off):
@@ -265,6 +268,25 @@ class Formulation:
         if not math.isfinite(hi):
             raise ValueError(f"row {name} has an unbounded left side; bound its variables")
         self.prob += (expr - hi * off <= 0), name
+
+    def row_bound(self, a_row: np.ndarray, b_row: np.ndarray | None, r: int) -> float:
+        """Valid bound on ``|x_{i+1}[r] - a_row x_i - b_row u_i|`` for any step of the automaton.
+
+        Position rows: the next position differs from the current one by at most the step
+        reach, so only the velocity and command terms add to it (much tighter than the bounds
+        of the absolute positions, which grow with i). Velocity rows: speeds are <= v_max.
+        """
+        veh = self.vehicle
+        coef = np.array(a_row, dtype=float)
+        if r < 3:
+            coef[r] -= 1.0  # x_{i+1}[r] - x_i[r] is bounded by the reach
+            total = self.step_reach()
+        else:
+            total = veh.v_max
+        total += float(np.abs(coef).sum()) * veh.v_max
+        if b_row is not None:
+            total += float(np.abs(b_row).sum()) * veh.v_max
+        return total
 
     def add(self, constraint: Any, name: str) -> None:
         self.prob += constraint, name
@@ -330,8 +352,9 @@ def eq13_maneuver_transitions(f: Formulation) -> None:
                 expr = nxt[r] - pulp.lpSum(float(C[r, c]) * x[c] for c in range(6)
                                            if C[r, c] != 0) - float(dvec[r])
                 off = 1 - f.d[i][m]
-                f.add_relaxed(expr, off, f"eq13_jump_up_i{i}_m{m}_r{r}")
-                f.add_relaxed(-expr, off, f"eq13_jump_lo_i{i}_m{m}_r{r}")
+                m_row = f.row_bound(C[r], None, r)
+                f.add_relaxed(expr, off, f"eq13_jump_up_i{i}_m{m}_r{r}", m_row)
+                f.add_relaxed(-expr, off, f"eq13_jump_lo_i{i}_m{m}_r{r}", m_row)
 
 
 def eq14_lti_dynamics(f: Formulation) -> None:
@@ -357,8 +380,9 @@ def eq14_lti_dynamics(f: Formulation) -> None:
             for r in rows:
                 expr = (nxt[r] - pulp.lpSum(float(A[r, c]) * x[c] for c in range(6) if A[r, c])
                         - pulp.lpSum(float(B[r, c]) * u[c] for c in range(3) if B[r, c]))
-                f.add_relaxed(expr, off, f"eq14_lti_up_i{i}_g{g}_r{r}")
-                f.add_relaxed(-expr, off, f"eq14_lti_lo_i{i}_g{g}_r{r}")
+                m_row = f.row_bound(A[r], B[r], r)
+                f.add_relaxed(expr, off, f"eq14_lti_up_i{i}_g{g}_r{r}", m_row)
+                f.add_relaxed(-expr, off, f"eq14_lti_lo_i{i}_g{g}_r{r}", m_row)
 
 
 def eq27_speed_max(f: Formulation) -> None:

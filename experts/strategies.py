@@ -308,6 +308,12 @@ def shortest_time_plan(
         if not r:
             raise _Infeasible("eq16_no_step_can_arrive")
         f.add(pulp.lpSum(r.values()) == 1, "eq16_one_arrival")
+        # symmetry breaking: no maneuver once arrived (it would only add cost)
+        for i in range(horizon):
+            arrived = [ri for k, ri in r.items() if k <= i]
+            live = [d for d in f.d[i] if not _is_const(d)]
+            if arrived and live:
+                f.add(pulp.lpSum(live) + pulp.lpSum(arrived) <= 1, f"eq16_no_maneuver_after_i{i}")
     except _Infeasible as err:
         return _failed("shortest_time", config, t0, f"row {err} cannot hold")
     veh = vehicle
