@@ -472,11 +472,15 @@ def eq31_32_acceleration(f: Formulation) -> None:
             vx, vy = f.v[i][0], f.v[i][1]
             ex, ey = (vx, vy) if along else (-1.0 * vy, vx)
             k = alpha / f.v_ref
+            # The disc must not be looser than the polygonal lens of step 0, or a plan could
+            # keep promising an acceleration that step 0 never allows (a receding-horizon
+            # live-lock): its radius is the smaller half-axis of the shrunk lens.
+            radius = min(mode.a_min * f.shrink, beta * f.shrink - alpha,
+                         math.sqrt(max((beta * f.shrink) ** 2 - alpha ** 2, 0.0)))
             for n, (sx, cy) in enumerate(f.normals):
                 sx, cy = float(sx), float(cy)
                 if use_disc:
-                    f.add_relaxed(ax * sx + ay * cy - mode.a_min * f.shrink, off,
-                                  f"eq32_disc_i{i}_l{l}_n{n}")
+                    f.add_relaxed(ax * sx + ay * cy - radius, off, f"eq32_disc_i{i}_l{l}_n{n}")
                     continue
                 f.add_relaxed((ax - k * ex) * sx + (ay - k * ey) * cy - beta * f.shrink, off,
                               f"eq31a_circle_i{i}_l{l}_n{n}")

@@ -139,9 +139,11 @@ def save_scenario(scenario: Scenario, path: str | Path) -> None:
 
 # -- the paper's six scenarios (section V.B) -------------------------------------------------
 # The paper gives no coordinates for the street or the obstacle. Ours: a 40 m street for
-# scenarios 1-4 (free band +-15 m once the 5 m margins are taken off), a 10 m x 10 m building
-# centred 40 m west of the start for scenarios 3-4, 20 m and 10 m streets for 5 and 6.
-_PAPER_OBSTACLE = Box((-45.0, -5.0, -OBSTACLE_HEIGHT), (-35.0, 5.0, OBSTACLE_HEIGHT))
+# scenarios 1-4 (free band +-15 m once the 5 m margins are taken off); for scenarios 3-4 a
+# 10 m x 6 m building at x in [0, 10], y in [-12, -6], in the lane where the split-S of
+# scenario 1 comes out heading west, so that flying straight out of it faces the enlarged
+# building at 18 m/s with no room to turn; 20 m and 10 m streets for scenarios 5 and 6.
+_PAPER_OBSTACLE = Box((0.0, -12.0, -OBSTACLE_HEIGHT), (10.0, -6.0, OBSTACLE_HEIGHT))
 _PAPER = {
     "paper1": (12.0, 40.0, (), "12 m/s, 40 m street: speed up to 15 m/s and split-S, ~12 s"),
     "paper2": (6.0, 40.0, (), "6 m/s, 40 m street: slow into hover and U-turn, ~10 s"),
