@@ -126,6 +126,9 @@ def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario file (format above)."""
     path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"no scenario file {str(path)!r}; presets are {list(PAPER_SCENARIOS)} "
+                         f"(and 'random' for the environment)")
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as err:

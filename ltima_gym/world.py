@@ -279,19 +279,20 @@ class GeometryCache:
         return best
 
     def segment_clearance(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
-        """Smallest clearance along each segment: golden-section search on a convex function."""
-        # The distance to a convex set is convex along a segment, so golden section is exact.
+        """Smallest signed clearance along each segment (negative: depth inside a box)."""
         walls = np.minimum(np.minimum(p0[:, 1], p1[:, 1]) - self.raw_band[0],
                            self.raw_band[1] - np.maximum(p0[:, 1], p1[:, 1]))
         if not self.n:
             return walls
         d = p1 - p0
 
-        def dist(s: np.ndarray) -> np.ndarray:  # s: (S, n) -> (S, n) distance to raw boxes
+        def dist(s: np.ndarray) -> np.ndarray:  # (S, n) signed distance to the raw boxes
             p = p0[:, None, :] + s[..., None] * d[:, None, :]
-            out = np.maximum(np.maximum(self.raw_lo - p, p - self.raw_hi), 0.0)
-            return np.sqrt((out * out).sum(axis=-1))
+            q = np.maximum(self.raw_lo - p, p - self.raw_hi)
+            out = np.maximum(q, 0.0)
+            return np.sqrt((out * out).sum(axis=-1)) + np.minimum(q.max(axis=-1), 0.0)
 
+        # The signed distance to a convex set is convex, so golden section finds its minimum.
         a = np.zeros((len(p0), self.n))
         b = np.ones_like(a)
         g = (math.sqrt(5) - 1) / 2
@@ -301,8 +302,6 @@ class GeometryCache:
             b = np.where(left, e, b)
             a = np.where(left, a, c)
         boxes = np.minimum(np.minimum(dist(a), dist(np.zeros_like(a))), dist(np.ones_like(a)))
-        inside = _slab_hits(p0, d, self.raw_lo, self.raw_hi, 1.0)
-        boxes = np.where(inside, np.minimum(boxes, 0.0), boxes)
         return np.minimum(walls, boxes.min(axis=1))
 
 
@@ -316,17 +315,6 @@ def inverse_directions(directions: np.ndarray) -> np.ndarray:
     origin is strictly between the faces, empty otherwise, with no special case.
     """
     return 1.0 / np.where(directions == 0.0, _TINY, directions)
-
-
-def _slab_hits(
-    origin: np.ndarray, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray, t_max: float
-) -> np.ndarray:
-    """``(S, n)``: does ``origin[s] + t direction[s]``, ``0 <= t <= t_max``, enter open box n?"""
-    inv = inverse_directions(direction)[:, None, :]
-    o = origin[:, None, :]
-    t1, t2 = (lo - o) * inv, (hi - o) * inv
-    enter, leave = np.minimum(t1, t2).max(axis=2), np.maximum(t1, t2).min(axis=2)
-    return (enter < leave) & (enter < t_max) & (leave > 0.0)
 
 
 def ray_ranges(

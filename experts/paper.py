@@ -1,0 +1,84 @@
+"""The paper's six scenarios with the receding-horizon expert, and whether each outcome of
+section V.B is reproduced (checked on the flown trajectory, not assumed)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from experts.policy import MILPExpert, fly, summarize
+from experts.strategies import PlannerConfig
+from ltima_gym.env import LTIMAEnv
+from ltima_gym.scenarios import Scenario
+from ltima_gym.trajectory import Trajectory
+from ltima_gym.vehicle import XCELL, Vehicle
+
+__all__ = ["PAPER_OUTCOMES", "paper_outcome", "run_scenario", "ScenarioResult"]
+
+PAPER_OUTCOMES = {
+    "paper1": "speeds up to 15 m/s and executes the split-S; ~12 s to near the goal",
+    "paper2": "slows into hover and makes a U-turn; ~10 s",
+    "paper3": "changes heading, then executes the split-S, clear of the obstacle",
+    "paper4": "makes a (wider) U-turn in hover, clear of the obstacle",
+    "paper5": "turns north-east, then executes the split-S inside the 20 m street",
+    "paper6": "slows down and turns on the spot in the 10 m street",
+}
+
+
+def _heading_deg(v: np.ndarray) -> float:
+    return math.degrees(math.atan2(v[1], v[0]))
+
+
+def paper_outcome(name: str, trajectory: Trajectory) -> tuple[bool, str]:
+    """Whether ``trajectory`` shows the decision the paper reports for scenario ``name``."""
+    steps = trajectory.steps
+    maneuvers = [s for s in steps if s.maneuver is not None]
+    hover = any(s.mode == "hover" for s in steps)
+    ok_flight = trajectory.arrived and not trajectory.collided
+    if name in ("paper1", "paper3", "paper5"):
+        if len(maneuvers) != 1 or maneuvers[0].maneuver != "split-S":
+            return False, f"maneuvers flown: {[s.maneuver for s in maneuvers]}"
+        entry = maneuvers[0].state
+        speed = math.hypot(entry[3], entry[4])
+        heading = _heading_deg(entry[3:5])
+        detail = f"split-S entered at {speed:.2f} m/s, heading {heading:+.1f} deg"
+        if name == "paper1":
+            return ok_flight and speed > 14.0, detail
+        if name == "paper3":
+            return ok_flight and abs(heading) >= 3.0, detail
+        return ok_flight and heading >= 1.0, detail  # north-east: turned left of east first
+    if name in ("paper2", "paper4"):
+        lateral = max(abs(s.state[1]) for s in steps)
+        detail = f"no maneuver: {not maneuvers}, hover: {hover}, max |y| {lateral:.1f} m"
+        return ok_flight and not maneuvers and hover, detail
+    if name == "paper6":
+        lateral = max(abs(s.state[1]) for s in steps)
+        detail = f"no maneuver: {not maneuvers}, hover: {hover}, max |y| {lateral:.3f} m"
+        return ok_flight and not maneuvers and hover and lateral < 0.5, detail
+    return ok_flight, "arrived without collision" if ok_flight else "did not arrive"
+
+
+@dataclass
+class ScenarioResult:
+    name: str
+    trajectory: Trajectory
+    summary: dict[str, Any]
+    reproduced: bool | None
+    detail: str
+
+
+def run_scenario(scenario: str | Scenario, config: PlannerConfig = PlannerConfig(),
+                 vehicle: Vehicle = XCELL, max_time: float = 60.0) -> ScenarioResult:
+    """Fly one scenario in closed loop with the receding-horizon expert."""
+    env = LTIMAEnv(scenario=scenario, vehicle=vehicle, max_time=max_time)
+    trajectory = fly(env, MILPExpert(vehicle, config))
+    name = trajectory.scenario
+    summary = summarize(trajectory)
+    if name in PAPER_OUTCOMES:
+        reproduced, detail = paper_outcome(name, trajectory)
+    else:
+        reproduced, detail = None, ("arrived" if trajectory.arrived else "did not arrive")
+    return ScenarioResult(name, trajectory, summary, reproduced, detail)

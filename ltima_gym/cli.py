@@ -1,0 +1,181 @@
+"""The ``ltima`` command line: wires the model, the env and the MILP expert together.
+
+    ltima scenario NAME [--solver highs|cbc] [--plot out.png] [--json out.json]
+    ltima scenarios [--out DIR] [--solver highs|cbc] [--no-shortest-time]
+    ltima shortest-time NAME [--horizon 14] [--solver highs|cbc] [--time-limit 600]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+__all__ = ["main"]
+
+
+def _config(args: argparse.Namespace):
+    from experts.strategies import PlannerConfig
+
+    return PlannerConfig(horizon=args.horizon, backend=args.solver, time_limit=args.time_limit,
+                         terminal=args.terminal)
+
+
+def _fmt(x: Any, spec: str = ".1f") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return format(x, spec)
+
+
+def _summary_line(result) -> str:
+    s = result.summary
+    repro = {True: "reproduced", False: "NOT reproduced", None: "n/a"}[result.reproduced]
+    return (f"{s['scenario']}: {s['decisions']} | arrived {s['arrived']} at "
+            f"{_fmt(s['arrival_time'])} s | min clearance {_fmt(s['min_clearance'], '.2f')} m | "
+            f"solve median {1000 * s['solve_median']:.0f} ms, max {1000 * s['solve_max']:.0f} ms"
+            f" | fallbacks {s['fallbacks']} | paper: {repro} ({result.detail})")
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    from experts.paper import run_scenario
+    from ltima_gym.rendering import save_figure
+
+    scenario = args.name
+    if Path(scenario).suffix == ".json" or Path(scenario).exists():
+        from ltima_gym.scenarios import load_scenario
+
+        scenario = load_scenario(scenario)
+    result = run_scenario(scenario, _config(args))
+    print(_summary_line(result))
+    if args.json:
+        result.trajectory.save(args.json)
+    if args.plot:
+        save_figure(result.trajectory, args.plot, f"{result.name}: {result.summary['decisions']}")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from experts.paper import PAPER_OUTCOMES, run_scenario
+    from ltima_gym.rendering import save_figure
+    from ltima_gym.scenarios import PAPER_SCENARIOS
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = _config(args)
+    rows = []
+    results = {}
+    for name in PAPER_SCENARIOS:
+        result = run_scenario(name, config)
+        results[name] = result
+        print(_summary_line(result), flush=True)
+        result.trajectory.save(out / f"{name}.json")
+        save_figure(result.trajectory, out / f"{name}.png",
+                    f"{name}: {result.summary['decisions']}")
+        s = result.summary
+        rows.append(f"| {name} | {PAPER_OUTCOMES[name]} | {s['decisions']} | "
+                    f"{_fmt(s['arrival_time'])} | {_fmt(s['min_clearance'], '.2f')} | "
+                    f"{1000 * s['solve_median']:.0f} / {1000 * s['solve_max']:.0f} | "
+                    f"{'yes' if result.reproduced else 'no'}: {result.detail} |")
+    table = ["| scenario | paper | decisions flown | arrival [s] | min clearance [m] | "
+             "solve median / max [ms] | reproduced |", "|---|---|---|---|---|---|---|", *rows]
+    if not args.no_shortest_time:
+        table += ["", "| scenario | receding horizon arrival [s] | eq. (16) shortest time [s] | "
+                  "eq. (16) decisions | eq. (16) solve [s] | status |", "|---|---|---|---|---|---|"]
+        for name in ("paper1", "paper2"):
+            plan = _shortest_time(name, args.st_horizon, config, args.st_time_limit)
+            decisions = _plan_decisions(plan)
+            rh = results[name].summary["arrival_time"]
+            line = (f"| {name} | {_fmt(rh)} | {_fmt(plan.arrival_time)} | {decisions} | "
+                    f"{plan.solve_time:.1f} | {plan.status} |")
+            print(f"{name} eq. (16) T={args.st_horizon}: {plan.status}, arrival "
+                  f"{_fmt(plan.arrival_time)} s ({decisions}) in {plan.solve_time:.1f} s; "
+                  f"receding horizon {_fmt(rh)} s", flush=True)
+            table.append(line)
+    (out / "scenarios.md").write_text("\n".join(table) + "\n")
+    print(f"wrote {out / 'scenarios.md'} and a figure and trajectory per scenario in {out}/")
+    return 0 if all(r.trajectory.arrived for r in results.values()) else 1
+
+
+def _shortest_time(name: str, horizon: int, config, time_limit: float):
+    import numpy as np
+
+    from experts.strategies import shortest_time_plan
+    from ltima_gym.scenarios import paper_scenario
+    from ltima_gym.vehicle import XCELL
+
+    sc = paper_scenario(name)
+    x = np.array(sc.start_state)
+    return shortest_time_plan(XCELL, sc.world, x, x[3:], horizon, config, time_limit=time_limit)
+
+
+def _plan_decisions(plan) -> str:
+    if not plan.ok:
+        return "-"
+    from ltima_gym.vehicle import XCELL
+
+    seq = []
+    for i, m in enumerate(plan.maneuvers[: plan.arrival_step]):
+        label = XCELL.maneuvers[m].name if m is not None else XCELL.modes[plan.modes[i]].name
+        if seq and seq[-1][0] == label:
+            seq[-1][1] += 1
+        else:
+            seq.append([label, 1])
+    return " > ".join(f"{n}" + (f" x{k}" if k > 1 else "") for n, k in seq)
+
+
+def cmd_shortest_time(args: argparse.Namespace) -> int:
+    plan = _shortest_time(args.name, args.horizon, _config(args), args.time_limit)
+    print(json.dumps({"scenario": args.name, "status": plan.status,
+                      "arrival_time": plan.arrival_time, "decisions": _plan_decisions(plan),
+                      "solve_time": plan.solve_time, "gap": plan.gap}))
+    return 0 if plan.ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ltima", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def planner_args(p: argparse.ArgumentParser, horizon: int = 5, limit: float = 1.0) -> None:
+        p.add_argument("--solver", choices=("highs", "cbc"), default="highs")
+        p.add_argument("--horizon", type=int, default=horizon, help="decision steps T")
+        p.add_argument("--time-limit", type=float, default=limit, help="per solve [s]")
+        p.add_argument("--terminal", choices=("eq39", "time_to_go"), default="eq39")
+
+    p = sub.add_parser("scenario", help="fly one paper scenario (paper1..paper6) or a file")
+    p.add_argument("name")
+    p.add_argument("--plot", help="write the paper-style figure here (PNG, PDF, SVG)")
+    p.add_argument("--json", help="write the trajectory file here")
+    planner_args(p)
+    p.set_defaults(func=cmd_scenario)
+
+    p = sub.add_parser("scenarios", help="fly all six paper scenarios and write the table")
+    p.add_argument("--out", default="out", help="folder for the table, figures, trajectories")
+    p.add_argument("--no-shortest-time", action="store_true",
+                   help="skip the exact shortest time (eq. 16) of scenarios 1 and 2")
+    p.add_argument("--st-horizon", type=int, default=14)
+    p.add_argument("--st-time-limit", type=float, default=600.0)
+    planner_args(p)
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("shortest-time", help="exact shortest arrival time, eq. (16)")
+    p.add_argument("name")
+    planner_args(p, horizon=14, limit=600.0)
+    p.set_defaults(func=cmd_shortest_time)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as err:  # bad input: say what was wrong, no traceback
+        print(f"ltima: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,197 @@
+"""The Gymnasium environment: API checks, determinism, step semantics, rewards, errors, export."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import ltima_gym
+from ltima_gym import ENV_IDS, Box, FlatBoxAction, LTIMAEnv, RewardWeights, Scenario, Street, World
+
+
+def act(man=0, vx=0.0, vy=0.0):
+    return {"maneuver": man, "velocity": np.array([vx, vy], dtype=np.float32)}
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_checkers_pass_for_every_registered_id(env_id):
+    env = gym.make(env_id)
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(FlatBoxAction(gym.make(env_id).unwrapped), warn=False)
+    assert env.spec.max_episode_steps == 100 and env.spec.reward_threshold is not None
+
+
+def test_register_envs_is_idempotent():
+    gym.register_envs(ltima_gym)
+    ltima_gym.register_envs()
+    assert all(i in gym.registry for i in ENV_IDS)
+
+
+@pytest.mark.parametrize("env_id", ["ltima/RandomStreet-v0", "ltima/PaperScenario3-v0"])
+def test_same_seed_same_rollout(env_id):
+    def rollout(seed):
+        env = gym.make(env_id)
+        env.action_space.seed(seed)
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for _ in range(30):
+            obs, r, term, trunc, _ = env.step(env.action_space.sample())
+            out.append(np.append(obs, r))
+            if term or trunc:
+                obs, _ = env.reset()
+        return np.concatenate(out)
+
+    np.testing.assert_array_equal(rollout(7), rollout(7))
+    if env_id.startswith("ltima/Random"):
+        assert not np.array_equal(rollout(7), rollout(8))
+
+
+def test_step_is_the_automaton_step_and_info_reports_it():
+    env = LTIMAEnv("paper1")
+    env.reset(seed=0)
+    x0 = env.state.copy()
+    expected = env.vehicle.lti_step(x0, np.array([20.0, 0.0, 0.0]))
+    obs, reward, term, trunc, info = env.step(act(0, 20.0, 0.0))
+    np.testing.assert_allclose(env.state, expected.state)
+    assert info["mode"] == "cruise" and info["maneuver"] is None and info["duration"] == 1.0
+    assert info["t"] == 1.0 and info["saturation"] > 0  # 12 -> 20 is more than 3 m/s^2
+    np.testing.assert_allclose(info["command"], expected.command)
+    assert reward == pytest.approx(-1.0 + 0.0)  # time only (progress weight 0 by default)
+    assert info["clearance"] == pytest.approx(20.0 - abs(env.state[1]))
+    sl = env._slices
+    np.testing.assert_allclose(obs[sl["velocity"]], env.state[3:5], rtol=1e-6)
+    np.testing.assert_allclose(obs[sl["previous_velocity"]], x0[3:5], rtol=1e-6)
+    np.testing.assert_allclose(obs[sl["goal"]], [-100 - env.state[0], -env.state[1]], rtol=1e-5)
+    assert obs[sl["mode"]].tolist() == [0.0, 1.0]
+
+
+def test_maneuver_rejected_then_executed():
+    env = LTIMAEnv("paper1")
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(act(1, 12.0, 0.0))  # split-S at 12 m/s: not allowed
+    assert info["maneuver"] is None and "entry speed" in info["maneuver_rejected"]
+    assert info["duration"] == 1.0
+    env.step(act(0, 16.5, 0.0))  # 12 -> 15
+    assert not env.action_masks()[1]  # accelerated over the last step
+    env.step(act(0, 15.0, 0.0))  # hold
+    assert env.action_masks().tolist() == [True, True, False]
+    t = env.t
+    _, _, _, _, info = env.step(act(1))
+    assert info["maneuver"] == "split-S" and info["duration"] == 5.0 and env.t == t + 5.0
+    assert env.state[3] == pytest.approx(-18.0, abs=0.1)
+    assert env.trajectory.steps[-1].command is None
+    assert len(env.trajectory.steps[-1].path) == 5  # entry, 3 samples, exit
+
+
+def test_collision_terminates_with_penalty():
+    world = World(goal=(-100, 0, 0), obstacles=(Box((20, -5, -100), (30, 5, 100)),),
+                  street=Street(40))
+    env = LTIMAEnv(Scenario("wall-ahead", world, np.array([0, 0, 0, 12.0, 0, 0])))
+    env.reset(seed=0)
+    term = False
+    for _ in range(3):
+        _, reward, term, _, info = env.step(act(0, 20.0, 0.0))
+        if term:
+            break
+    assert term and info["collided"] and info["cost"] == 1.0
+    assert reward == pytest.approx(-1.0 - 100.0)
+    assert env.trajectory.collided
+
+
+def test_contact_mode_counts_margin_as_cost_only():
+    world = World(goal=(-100, 0, 0), street=Street(40))
+    env = LTIMAEnv(Scenario("s", world, np.array([0, 12.0, 0, 0.0, 3.0, 0])), collision_on="contact")
+    env.reset(seed=0)
+    _, _, term, _, info = env.step(act(0, 0.0, 6.0))  # into the 5 m margin of the north wall
+    assert info["cost"] == 1.0 and not term
+
+
+def test_arrival_mid_segment_counts_and_pays_the_bonus():
+    world = World(goal=(10.0, 0.0, 0.0), street=Street(40))
+    env = LTIMAEnv(Scenario("near", world, np.array([0, 0, 0, 12.0, 0, 0])))
+    env.reset(seed=0)
+    _, reward, term, _, info = env.step(act(0, 20.0, 0.0))  # passes through x = 10
+    assert term and info["arrived"] and reward == pytest.approx(-1.0 + 100.0)
+    assert env.trajectory.arrival_time == 1.0
+
+
+def test_truncation_at_max_time():
+    env = LTIMAEnv("paper6", max_time=3.0)
+    env.reset(seed=0)
+    flags = [env.step(act(0, 12.0, 0.0))[3] for _ in range(3)]
+    assert flags == [False, False, True]
+
+
+def test_progress_shaping_telescopes():
+    env = LTIMAEnv("paper2", reward=RewardWeights(progress=1.0))
+    env.reset(seed=0)
+    total = 0.0
+    for _ in range(5):
+        total += env.step(act(0, -3.0, 0.0))[4]["rewards"]["progress"]
+    d0, d1 = 100.0, np.hypot(env.state[0] + 100, env.state[1])
+    assert total == pytest.approx((d0 - d1) / 20.0)
+
+
+@pytest.mark.parametrize("action, match", [
+    ({"maneuver": 0, "velocity": np.array([np.nan, 0.0])}, "finite"),
+    ({"maneuver": 0, "velocity": np.array([25.0, 0.0])}, "within"),
+    ({"maneuver": 3, "velocity": np.zeros(2)}, r"\[0, 2\]"),
+    ({"maneuver": 0, "velocity": np.zeros(3)}, "shape"),
+    ({"velocity": np.zeros(2)}, "must be a dict"),
+    ([0, 1.0, 2.0], "must be a dict"),
+])
+def test_bad_actions_raise_clear_errors(action, match):
+    env = LTIMAEnv("paper1")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(scenario="paper9"), "scenario"),
+    (dict(max_time=0.0), "max_time"),
+    (dict(collision_on="sometimes"), "collision_on"),
+    (dict(render_mode="video"), "render_mode"),
+])
+def test_bad_configs_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        LTIMAEnv(**kwargs)
+
+
+def test_trajectory_export_keys(tmp_path):
+    env = LTIMAEnv("paper3")
+    env.reset(seed=0)
+    env.step(act(0, 12.0, 0.0))
+    env.trajectory.save(tmp_path / "t.json")
+    data = json.loads((tmp_path / "t.json").read_text())
+    assert set(data) == {"scenario", "world", "steps", "final_state", "arrived", "collided",
+                         "arrival_time", "min_clearance"}
+    assert set(data["world"]) == {"walls", "obstacles", "goal", "goal_radius", "safety_margin"}
+    assert len(data["world"]["walls"]) == 2 and set(data["world"]["walls"][0]) == {"min", "max"}
+    step = data["steps"][0]
+    assert set(step) == {"t", "state", "mode", "maneuver", "command", "duration"}
+    assert step["t"] == 0.0 and len(step["state"]) == 6 and len(step["command"]) == 3
+    assert data["min_clearance"] == pytest.approx(env.trajectory.min_clearance())
+
+
+def test_rgb_render_draws_a_frame():
+    env = LTIMAEnv("paper3", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(act(0, 12.0, 0.0))
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    assert frame.std() > 0  # not blank
+    env.close()
+
+
+def test_flat_box_wrapper_maps_both_ways():
+    env = FlatBoxAction(LTIMAEnv("paper1"))
+    flat = env.to_flat({"maneuver": 2, "velocity": np.array([10.0, -5.0])})
+    back = env.action(flat)
+    assert back["maneuver"] == 2
+    np.testing.assert_allclose(back["velocity"], [10.0, -5.0], rtol=1e-6)
+    with pytest.raises(ValueError, match="shape"):
+        env.action(np.zeros(2))

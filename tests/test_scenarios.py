@@ -1,0 +1,74 @@
+"""Scenarios: the paper presets, the JSON format and its errors, the seeded generator."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ltima_gym import PAPER_SCENARIOS, load_scenario, paper_scenario, random_street, save_scenario
+from ltima_gym.scenarios import scenario_from_dict
+
+
+def test_paper_presets():
+    assert PAPER_SCENARIOS == tuple(f"paper{i}" for i in range(1, 7))
+    speeds = [paper_scenario(n).start_state[3] for n in PAPER_SCENARIOS]
+    assert speeds == [12, 6, 12, 6, 12, 12]
+    widths = [paper_scenario(n).world.street.width for n in PAPER_SCENARIOS]
+    assert widths[4:] == [20.0, 10.0]
+    for n in PAPER_SCENARIOS:
+        sc = paper_scenario(n)
+        assert sc.world.goal == (-100.0, 0.0, 0.0)
+        np.testing.assert_array_equal(sc.start_state[:3], 0.0)
+    assert len(paper_scenario("paper3").world.obstacles) == 1
+    with pytest.raises(ValueError, match="paper1"):
+        paper_scenario("paper7")
+
+
+def test_json_round_trip(tmp_path):
+    sc = paper_scenario("paper3")
+    save_scenario(sc, tmp_path / "s.json")
+    back = load_scenario(tmp_path / "s.json")
+    assert back.to_dict() == sc.to_dict()
+
+
+@pytest.mark.parametrize("patch, match", [
+    ({"speed": 3}, "unknown keys"),
+    ({"start": {"position": [0, 0, 0]}}, '"start"'),
+    ({"goal": [1, 2]}, "3 finite numbers"),
+    ({"obstacles": [{"min": [-5, -5, -5], "max": [5, 5, 5]}]}, "start"),
+    ({"obstacles": [{"lo": [0, 0, 0]}]}, "a box must be"),
+    ({"format": "other/2"}, "format"),
+])
+def test_malformed_scenarios_name_the_problem(patch, match):
+    data = paper_scenario("paper1").to_dict()
+    data.update(patch)
+    with pytest.raises(ValueError, match=match):
+        scenario_from_dict(data)
+
+
+def test_missing_key_and_bad_json(tmp_path):
+    data = paper_scenario("paper1").to_dict()
+    del data["goal"]
+    with pytest.raises(ValueError, match="missing required key 'goal'"):
+        scenario_from_dict(data)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        load_scenario(bad)
+
+
+def test_generator_is_seeded_and_valid():
+    a = random_street(np.random.default_rng(3), n_obstacles=6)
+    b = random_street(np.random.default_rng(3), n_obstacles=6)
+    c = random_street(np.random.default_rng(4), n_obstacles=6)
+    assert json.dumps(a.to_dict()) == json.dumps(b.to_dict())
+    assert json.dumps(a.to_dict()) != json.dumps(c.to_dict())
+    for seed in range(30):
+        sc = random_street(np.random.default_rng(seed), n_obstacles=(2, 8))
+        w = sc.world
+        assert not w.point_collides(sc.start_state[:3]) and not w.point_collides(w.goal)
+        free = (w.street.y_min + w.safety_margin, w.street.y_max - w.safety_margin)
+        for box in w.obstacles:  # a gap of >= 6 m on one side: the street is never blocked
+            south = (box.min[1] - w.safety_margin) - free[0]
+            north = free[1] - (box.max[1] + w.safety_margin)
+            assert max(south, north) >= 6.0 - 1e-9
