@@ -104,12 +104,13 @@ class Formulation:
             raise ValueError(f"x_init must be 6 finite numbers, got {self.x_init!r}")
         self.x_init = x0
         self.previous_velocity = np.asarray(self.previous_velocity, dtype=float).reshape(3)
+        overshoot = 1.0 / math.cos(math.pi / N) - 1.0
         for m in veh.maneuvers:
-            lo, hi = 1.0 - 0.5 * m.speed_tolerance, (1.0 + 0.5 * m.speed_tolerance)
-            if lo > hi * math.cos(math.pi / N):
+            if overshoot >= m.speed_tolerance:
                 raise ValueError(
-                    f"with N = {N} sides no entry speed of {m.name} fits half its "
-                    f"{100 * m.speed_tolerance:g}% tolerance band; use more sides")
+                    f"with N = {N} sides the entry polygon of eq. (34a) admits speeds "
+                    f"{100 * overshoot:.2f}% above v_in of {m.name}, beyond its "
+                    f"{100 * m.speed_tolerance:g}% tolerance; use more sides")
         self.prob = pulp.LpProblem(self.name, pulp.LpMinimize)
         self.axes = (0, 1) if veh.planar else (0, 1, 2)
         self.normals = polygon_normals(N)
@@ -134,14 +135,14 @@ class Formulation:
                 lo, hi = x0[a] - i * reach, x0[a] + i * reach
                 if a == 1:
                     lo, hi = max(lo, band[0]), min(hi, band[1])
-                row_p.append(pulp.LpVariable(f"p_{i}_{'xyz'[a]}", lo, hi))
-                row_v.append(pulp.LpVariable(f"v_{i}_{'xyz'[a]}", -veh.v_max, veh.v_max))
+                row_p.append(self.var(f"p_{i}_{'xyz'[a]}", lo, hi))
+                row_v.append(self.var(f"v_{i}_{'xyz'[a]}", -veh.v_max, veh.v_max))
             self.p.append(row_p)
             self.v.append(row_v)
         vz = veh.climb
-        self.u = [[pulp.LpVariable(f"u_{i}_{'xyz'[a]}", -veh.v_max, veh.v_max)
+        self.u = [[self.var(f"u_{i}_{'xyz'[a]}", -veh.v_max, veh.v_max)
                    if a in (0, 1) else
-                   (pulp.LpVariable(f"u_{i}_z", vz.climb_rate_min, vz.climb_rate_max)
+                   (self.var(f"u_{i}_z", vz.climb_rate_min, vz.climb_rate_max)
                     if a in self.axes else 0.0)
                    for a in range(3)] for i in range(T)]
         # modes b[i][l] and maneuvers d[i][m]; i = 0 fixed by the known state
@@ -158,16 +159,16 @@ class Formulation:
                 elif (i == 0 and l not in allowed0) or l not in self.mode_ok[i]:
                     row.append(0.0)
                 else:
-                    row.append(pulp.LpVariable(f"b_{i}_{l}", cat=pulp.LpBinary))
+                    row.append(self.binary(f"b_{i}_{l}"))
             self.b.append(row)
-            self.d.append([pulp.LpVariable(f"d_{i}_{m}", cat=pulp.LpBinary)
+            self.d.append([self.binary(f"d_{i}_{m}")
                            if m in self.man_ok[i] else 0.0 for m in range(veh.n_maneuvers)])
         # velocity sector of step i >= 1, shared by eq. (29) and (34b), in a logarithmic (Gray)
         # code: ceil(log2 N) binaries per step instead of N
         need_sector = any(m.v_min > 0 for m in veh.modes) or veh.n_maneuvers > 0
         bits = max(1, math.ceil(math.log2(self.n_sides)))
         self.sector_bits = [None] + [
-            [pulp.LpVariable(f"s_{i}_{k}", cat=pulp.LpBinary) for k in range(bits)]
+            [self.binary(f"s_{i}_{k}") for k in range(bits)]
             if need_sector else None for i in range(1, T)]
         gray = [n ^ (n >> 1) for n in range(self.n_sides)]
         self.sector_codes = [[(g >> k) & 1 for k in range(bits)] for g in gray]
@@ -232,6 +233,12 @@ class Formulation:
         return min(widths) <= band[1] - band[0] + 1e-9
 
     # -- helpers ------------------------------------------------------------------------------
+    def var(self, name: str, low: float | None = None, up: float | None = None) -> pulp.LpVariable:
+        return self.prob.add_variable(name, low, up)
+
+    def binary(self, name: str) -> pulp.LpVariable:
+        return self.prob.add_variable(name, 0, 1, cat=pulp.LpBinary)
+
     def X(self, i: int) -> list[Expr]:
         return self.p[i] + self.v[i]
 
@@ -491,19 +498,20 @@ def eq31_32_acceleration(f: Formulation) -> None:
 
 
 def eq34_entry_speed(f: Formulation) -> None:
-    """Eq. (34a-b): the entry speed within half the maneuver's tolerance band when m starts.
+    """Eq. (34a-b): entry speed in ``[v_in (1 - tol/2), v_in / cos(pi/N)]`` when m starts.
 
-    ``v . n <= v_in (1 + tol/2) cos(pi/N)`` for all n (so ``|v| <= v_in (1 + tol/2)``) and
-    ``v . n >= v_in (1 - tol/2)`` in the active sector (so ``|v| >= v_in (1 - tol/2)``); the paper's
-    band ``[v_in, v_in / cos(pi/N)]`` would sit on the edge of what the environment accepts.
-    At ``i = 0`` the entry conditions are evaluated exactly on the known state instead.
+    (34a) as in the paper, ``v . n <= v_in`` for all n; (34b) ``v . n >= v_in (1 - tol/2)`` in
+    the active sector, half the environment's tolerance below ``v_in`` rather than at ``v_in``
+    exactly, so that a speed one step of acceleration short of ``v_in`` (the first-order loop
+    never quite gets there) still enters. The band lies inside the environment's tolerance,
+    which ``Formulation`` checks. At ``i = 0`` the conditions are evaluated on the known state.
     """
     veh = f.vehicle
     for i in range(1, f.horizon):
         for m, man in enumerate(veh.maneuvers):
             if _is_const(f.d[i][m]):
                 continue
-            top = man.v_in * (1.0 + 0.5 * man.speed_tolerance) * f.shrink
+            top = man.v_in
             bottom = man.v_in * (1.0 - 0.5 * man.speed_tolerance)
             for n, normal in enumerate(f.normals):
                 dot = f.velocity_dot(i, normal)
@@ -549,7 +557,7 @@ def eq36_obstacles(f: Formulation) -> None:
     faces = _faces(f)
     for k, lo, hi in f.obstacles_in_reach():
         for i in range(f.horizon):
-            sel = [pulp.LpVariable(f"f_{i}_{k}_{j}", cat=pulp.LpBinary) for j in range(len(faces))]
+            sel = [f.binary(f"f_{i}_{k}_{j}") for j in range(len(faces))]
             f.add(pulp.lpSum(sel) == 1, f"eq36_one_face_i{i}_k{k}")
             for j, (a, s) in enumerate(faces):
                 bound = float(lo[a]) if s < 0 else float(hi[a])
@@ -584,8 +592,7 @@ def eq37_38_maneuver_paths(f: Formulation) -> None:
                     f.add_relaxed(band[0] - q[1], off, f"eq38_street_s_i{i}_m{m}_j{j}")
         for k, lo, hi in obstacles:
             for j in range(n_seg):
-                sel = [pulp.LpVariable(f"g_{i}_{j}_{k}_{h}", cat=pulp.LpBinary)
-                       for h in range(len(faces))]
+                sel = [f.binary(f"g_{i}_{j}_{k}_{h}") for h in range(len(faces))]
                 f.add(pulp.lpSum(sel) == 1, f"eq38_one_face_i{i}_j{j}_k{k}")
                 for h, (a, s) in enumerate(faces):
                     bound = float(lo[a]) if s < 0 else float(hi[a])

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -89,7 +90,7 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     lp.col_upper_ = np.array([inf if v.upBound is None else v.upBound for v in variables],
                              dtype=float)
     starts, cols, vals, lower, upper = [0], [], [], [], []
-    for con in prob.constraints.values():
+    for con in prob.constraints():
         for v, c in con.items():
             if c != 0:
                 cols.append(index[v.name])
@@ -156,8 +157,10 @@ def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads):
         for k, v in warm_start.items():
             if k in by_name:
                 by_name[k].setInitialValue(v)
-    solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit, gapRel=mip_gap,
-                               warmStart=bool(warm_start), threads=threads)
+    with warnings.catch_warnings():  # PuLP 3.3 deprecates its bundled CBC 2.10.3 (see FACTS)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit, gapRel=mip_gap,
+                                   warmStart=bool(warm_start), threads=threads)
     prob.solve(solver)
     sol = prob.sol_status
     if sol == pulp.LpSolutionOptimal:

@@ -167,7 +167,7 @@ def _l1_distance(f: Formulation, i: int) -> pulp.LpAffineExpression:
     goal = f.world.goal
     terms = []
     for a in f.axes:
-        w = pulp.LpVariable(f"w_{i}_{'xyz'[a]}", 0)
+        w = f.var(f"w_{i}_{'xyz'[a]}", 0)
         f.add(w >= f.p[i][a] - goal[a], f"eq39_abs_up_{'xyz'[a]}")
         f.add(w >= goal[a] - f.p[i][a], f"eq39_abs_lo_{'xyz'[a]}")
         terms.append(w)
@@ -202,7 +202,7 @@ def time_to_go_objective(f: Formulation, config: PlannerConfig) -> None:
     veh = f.vehicle
     g = _direction(f, True)
     goal = f.world.goal
-    delta = pulp.LpVariable("delta_goal", 0)
+    delta = f.var("delta_goal", 0)
     for n, (sx, cy) in enumerate(f.normals):
         f.add(delta >= float(sx) * (f.p[f.horizon][0] - goal[0])
               + float(cy) * (f.p[f.horizon][1] - goal[1]), f"ttg_distance_n{n}")
@@ -301,7 +301,7 @@ def shortest_time_plan(
         for i in range(1, horizon + 1):
             if dist0 - i * reach > eps * math.sqrt(len(f.axes)):
                 continue
-            r[i] = pulp.LpVariable(f"r_{i}", cat=pulp.LpBinary)
+            r[i] = f.binary(f"r_{i}")
             for a in f.axes:
                 f.add_relaxed(f.p[i][a] - goal[a] - eps, 1 - r[i], f"eq16_arrive_up_i{i}_{'xyz'[a]}")
                 f.add_relaxed(goal[a] - f.p[i][a] - eps, 1 - r[i], f"eq16_arrive_lo_i{i}_{'xyz'[a]}")

@@ -1,0 +1,127 @@
+"""The expert in closed loop through the env: predictions, the paper's outcomes, fallbacks."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+import experts.solvers as solvers
+from experts.paper import PAPER_OUTCOMES, run_scenario
+from experts.policy import MILPExpert, fly
+from experts.strategies import PlannerConfig, shortest_time_plan
+from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World, paper_scenario
+
+
+@pytest.mark.parametrize("name", list(PAPER_OUTCOMES))
+def test_paper_scenarios_reproduce_the_reported_decisions(name):
+    result = run_scenario(name)
+    traj = result.trajectory
+    assert traj.arrived and not traj.collided
+    assert traj.min_clearance() >= traj.world.safety_margin - 1e-3
+    assert result.summary["fallbacks"] == 0
+    assert result.reproduced, result.detail
+
+
+def test_predicted_next_state_matches_the_env():
+    env = LTIMAEnv("paper3")
+    expert = MILPExpert(XCELL)
+    env.reset(seed=0)
+    for _ in range(8):
+        decision = expert.decide(env.state, env.previous_velocity, env.world)
+        env.step(decision.action)
+        assert decision.fallback is None
+        np.testing.assert_allclose(env.state, decision.plan.states[1], atol=1e-3)
+
+
+def test_expert_labels_any_state_through_the_policy_interface():
+    env = LTIMAEnv("random")
+    obs, _ = env.reset(seed=5)
+    action = MILPExpert(XCELL).act(obs, env)
+    assert env.action_space.contains(
+        {"maneuver": action["maneuver"], "velocity": action["velocity"]})
+
+
+def test_infeasible_start_brakes_and_says_so():
+    # 12 m/s toward a building 7 m ahead (its margin): no plan can avoid it
+    world = World(goal=(-100, 0, 0), obstacles=(Box((12.0, -5, -100), (20.0, 5, 100)),),
+                  street=Street(40))
+    env = LTIMAEnv(Scenario("doomed", world, np.array([0, 0, 0, 12.0, 0, 0])))
+    env.reset(seed=0)
+    expert = MILPExpert(XCELL)
+    decision = expert.decide(env.state, env.previous_velocity, env.world)
+    assert decision.plan.status == "infeasible"
+    assert decision.fallback.endswith("braking")
+    assert decision.action["maneuver"] == 0 and not np.any(decision.action["velocity"])
+    env.step(decision.action)  # the env accepts the fallback action
+
+
+def test_time_limit_falls_back_to_the_previous_plan():
+    env = LTIMAEnv("paper3")
+    env.reset(seed=0)
+    expert = MILPExpert(XCELL)
+    first = expert.decide(env.state, env.previous_velocity, env.world)
+    env.step(first.action)
+    expert.config = dataclasses.replace(expert.config, time_limit=1e-4, warm_start=False)
+    second = expert.decide(env.state, env.previous_velocity, env.world)
+    if second.plan.ok:  # the solver was faster than 0.1 ms: nothing to fall back from
+        pytest.skip("solve finished within the 0.1 ms limit")
+    assert second.plan.status in ("no_solution", "feasible", "error")
+    assert "previous plan" in second.fallback
+    np.testing.assert_allclose(second.action["velocity"], first.plan.commands[1][:2], rtol=1e-6)
+
+
+def test_solver_crash_never_reaches_the_control_loop(monkeypatch):
+    def boom(*args, **kwargs):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr(solvers, "_solve_highs", boom)
+    env = LTIMAEnv("paper1")
+    env.reset(seed=0)
+    decision = MILPExpert(XCELL).decide(env.state, env.previous_velocity, env.world)
+    assert decision.plan.status == "error" and "solver exploded" in decision.plan.message
+    assert decision.fallback.endswith("braking")
+
+
+def test_shortest_time_is_never_worse_than_receding_horizon_small():
+    world = World(goal=(-60.0, 0.0, 0.0), street=Street(40))
+    sc = Scenario("small", world, np.array([0, 0, 0, 6.0, 0, 0]))
+    rh = fly(LTIMAEnv(sc), MILPExpert(XCELL))
+    assert rh.arrived
+    x = np.array(sc.start_state)
+    st = shortest_time_plan(XCELL, world, x, x[3:], 12, time_limit=120)
+    assert st.status == "optimal"
+    assert st.arrival_time <= rh.arrival_time + 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["paper1", "paper2"])
+def test_shortest_time_is_never_worse_than_receding_horizon_paper(name):
+    rh = run_scenario(name).trajectory
+    sc = paper_scenario(name)
+    x = np.array(sc.start_state)
+    st = shortest_time_plan(XCELL, sc.world, x, x[3:], 14, time_limit=600)
+    assert st.status == "optimal"
+    assert st.arrival_time <= rh.arrival_time + 1e-9
+
+
+def test_cli_scenario_writes_figure_and_trajectory(tmp_path, capsys):
+    from ltima_gym.cli import main
+
+    rc = main(["scenario", "paper6", "--json", str(tmp_path / "t.json"),
+               "--plot", str(tmp_path / "f.png")])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "paper6" in out and "reproduced" in out
+    data = json.loads((tmp_path / "t.json").read_text())
+    assert data["arrived"] and {"solve_time", "solve_status"} <= set(data["steps"][0])
+    assert (tmp_path / "f.png").stat().st_size > 10_000
+
+
+def test_cli_bad_input_is_a_clear_error(capsys):
+    from ltima_gym.cli import main
+
+    assert main(["scenario", "paper9"]) == 2
+    assert "paper1" in capsys.readouterr().err
+    assert main(["scenario", "paper1", "--horizon", "0"]) == 2

@@ -1,0 +1,197 @@
+"""The MILP: each constraint family on tiny hand-checkable cases, an exact oracle for eq. (16),
+backend agreement, and plans replayed in the environment."""
+
+import math
+
+import numpy as np
+import pulp
+import pytest
+
+import experts.milp as milp
+from experts.solvers import solve
+from experts.strategies import (
+    PlannerConfig,
+    fixed_horizon_plan,
+    receding_horizon_plan,
+    shortest_time_plan,
+)
+from ltima_gym import Box, LTIMAEnv, Street, Vehicle, World, paper_scenario, random_street
+
+OPEN = World(goal=(-100.0, 0.0, 0.0))
+
+
+def formulation(state, world=OPEN, horizon=1, prev=None, vehicle=None):
+    x = np.asarray(state, dtype=float)
+    return milp.Formulation(vehicle or Vehicle(), world, x, x[3:] if prev is None else prev,
+                            horizon)
+
+
+def feasible(f, fixes):
+    """Fix variables (by bounds) and ask HiGHS whether the rows added so far can hold."""
+    for var, value in fixes.items():
+        var.lowBound = var.upBound = value
+    f.prob += pulp.lpSum([])  # objective 0
+    return solve(f.prob, "highs", time_limit=10).status == "optimal"
+
+
+def test_eq36_keeps_segments_out_of_boxes_no_corner_cutting():
+    box = Box((1.5, 1.5, -100), (3.5, 3.5, 100))
+    world = World(goal=(-100, 0, 0), obstacles=(box,), safety_margin=0.0)
+    for p1, ok in (((5.0, 0.0), False), ((0.0, 0.0), True), ((5.0, 5.1), True)):
+        f = formulation([0, 5, 0, 0, 0, 0], world)
+        milp.eq36_obstacles(f)
+        assert not world.point_collides(np.array([*p1, 0.0]))  # both ends clear...
+        assert feasible(f, {f.p[1][0]: p1[0], f.p[1][1]: p1[1]}) == ok  # ...segment decides
+
+
+def test_eq27_speed_polygon_is_inscribed():
+    for speed, ok in ((19.5, True), (19.7, False)):  # 20 cos(pi/16) = 19.62
+        f = formulation([0, 0, 0, 19.0, 0, 0], horizon=2)
+        milp.eq12_mode_selection(f)
+        milp.eq27_speed_max(f)
+        assert feasible(f, {f.v[1][0]: speed, f.v[1][1]: 0.0}) == ok
+
+
+@pytest.mark.parametrize("mode, speed, ok", [(1, 2.9, False), (1, 3.05, True), (0, 2.9, True)])
+def test_eq29_minimum_speed_of_cruise(mode, speed, ok):
+    f = formulation([0, 0, 0, 4.0, 0, 0], horizon=2)
+    milp.eq12_mode_selection(f)
+    milp.eq29_speed_min(f)
+    milp.eq27_speed_max(f)
+    a = 2 * math.pi * 0.3  # a direction between polygon normals
+    fixes = {f.v[1][0]: speed * math.cos(a), f.v[1][1]: speed * math.sin(a), f.b[1][mode]: 1}
+    assert feasible(f, fixes) == ok
+
+
+@pytest.mark.parametrize("v1, ok", [((12.9, 0.0), True), ((13.1, 0.0), False),
+                                    ((10.0, 3.3), True), ((10.0, 3.6), False)])
+def test_eq31_first_step_is_the_exact_cruise_lens(v1, ok):
+    f = formulation([0, 0, 0, 10.0, 0, 0])
+    milp.eq31_32_acceleration(f)
+    assert feasible(f, {f.v[1][0]: v1[0], f.v[1][1]: v1[1]}) == ok
+
+
+@pytest.mark.parametrize("v0, v1, ok", [(15.0, 15.0, True), (14.5, 14.5, False),
+                                        (14.9, 15.0, False), (15.2, 15.2, False)])
+def test_eq34_35_entry_band_and_steady_flight(v0, v1, ok):
+    # along +x (a polygon normal) the band is [v_in (1 - tol/2), v_in] = [14.775, 15]
+    f = formulation([0, 0, 0, v0, 0, 0], horizon=3)
+    assert not isinstance(f.d[1][0], float)  # split-S possible at step 1
+    milp.eq34_entry_speed(f)
+    milp.eq35_entry_steady(f)
+    assert feasible(f, {f.v[1][0]: v1, f.v[1][1]: 0.0, f.d[1][0]: 1}) == ok
+
+
+def test_eq13_maneuver_jump_and_eq14_dynamics():
+    f = formulation([0, 0, 0, 15.0, 0, 0])
+    assert not isinstance(f.d[0][0], float)  # entry holds at the known state
+    milp.eq13_maneuver_transitions(f)
+    milp.eq14_lti_dynamics(f)
+    assert feasible(f, {f.d[0][0]: 1, f.p[1][0]: 10.0, f.p[1][1]: -6.5})
+    f = formulation([0, 0, 0, 15.0, 0, 0])
+    milp.eq13_maneuver_transitions(f)
+    milp.eq14_lti_dynamics(f)
+    assert not feasible(f, {f.d[0][0]: 1, f.p[1][0]: 11.0, f.p[1][1]: -6.5})
+    f = formulation([0, 0, 0, 15.0, 0, 0])
+    milp.eq13_maneuver_transitions(f)
+    milp.eq14_lti_dynamics(f)
+    # no maneuver: p1 = p0 + 2/3 v0 + 1/3 u0 with u0 = 15 -> 15
+    assert feasible(f, {f.d[0][0]: 0, f.u[0][0]: 15.0, f.p[1][0]: 15.0})
+    f = formulation([0, 0, 0, 15.0, 0, 0])
+    milp.eq13_maneuver_transitions(f)
+    milp.eq14_lti_dynamics(f)
+    assert not feasible(f, {f.d[0][0]: 0, f.u[0][0]: 15.0, f.p[1][0]: 16.0})
+
+
+def test_formulation_rejects_bad_input():
+    with pytest.raises(ValueError, match="horizon"):
+        formulation([0, 0, 0, 5.0, 0, 0], horizon=0)
+    with pytest.raises(ValueError, match="sides"):
+        milp.Formulation(Vehicle(), OPEN, np.zeros(6), np.zeros(3), 3, n_sides=6)
+    with pytest.raises(ValueError, match="backend"):
+        PlannerConfig(backend="gurobi")
+    with pytest.raises(ValueError, match="6 finite"):
+        formulation([0, 0, 0, math.nan, 0, 0])
+
+
+def _oracle_max_distance(steps):
+    """1-D reach from rest along +x under the MILP's documented bounds, computed by hand:
+    positions integrate velocity by the trapezoid rule (the bilinear model), the velocity
+    change per step is the shrunk disc of the mode (first step: radius min(a_fwd, a_lat)),
+    the command polygon caps v+ at (2 u_max + v) / 3, the speed polygon at 20 cos(pi/16)."""
+    from ltima_gym.modes import CRUISE, HOVER, acceleration_circles
+
+    shrink = math.cos(math.pi / 16)
+
+    def radius(mode):
+        alpha, beta, _ = acceleration_circles(mode)
+        return min(mode.a_min * shrink, beta * shrink - alpha)
+
+    v_cap, u_cap = 20 * shrink, 20 * shrink
+    v, p, out = 0.0, 0.0, [0.0]
+    for i in range(steps):
+        dv = 3 * shrink if i == 0 else radius(HOVER if v <= 3 * shrink else CRUISE)
+        nxt = min(v + dv, v_cap, (2 * u_cap + v) / 3)
+        p += 0.5 * (v + nxt)
+        v = nxt
+        out.append(p)
+    return out
+
+
+def test_eq16_matches_an_exact_oracle():
+    reach = _oracle_max_distance(8)
+    eps = 5.0 / math.sqrt(2)
+    goal = reach[6] - 1.0
+    assert reach[5] < goal - eps  # the oracle says: step 6 and not earlier
+    world = World(goal=(goal, 0.0, 0.0), goal_radius=5.0)
+    plan = shortest_time_plan(Vehicle(), world, np.zeros(6), np.zeros(3), 8, time_limit=60)
+    assert plan.status == "optimal"
+    assert plan.arrival_step == 6 and plan.arrival_time == pytest.approx(6.0)
+
+
+def test_backends_agree_on_small_instances():
+    sc = paper_scenario("paper3")
+    x = np.array(sc.start_state)
+    cfg = dict(horizon=3, time_limit=60, mip_gap=1e-9)
+    a = receding_horizon_plan(Vehicle(), sc.world, x, x[3:], PlannerConfig(backend="highs", **cfg))
+    b = receding_horizon_plan(Vehicle(), sc.world, x, x[3:], PlannerConfig(backend="cbc", **cfg))
+    assert a.status == b.status == "optimal"
+    assert a.objective == pytest.approx(b.objective, rel=1e-5, abs=1e-5)
+    world = World(goal=(40.0, 0.0, 0.0), street=Street(30))
+    f_a = fixed_horizon_plan(Vehicle(), world, np.array([0, 0, 0, 6.0, 0, 0]), np.array(
+        [6.0, 0, 0]), 5, PlannerConfig(backend="highs"))
+    f_b = fixed_horizon_plan(Vehicle(), world, np.array([0, 0, 0, 6.0, 0, 0]), np.array(
+        [6.0, 0, 0]), 5, PlannerConfig(backend="cbc"))
+    assert f_a.status == f_b.status == "optimal"
+    assert f_a.objective == pytest.approx(f_b.objective, abs=1e-6)
+
+
+def _scenarios():
+    yield from (paper_scenario(n) for n in ("paper1", "paper3", "paper5", "paper6"))
+    for seed in (1, 2, 3):
+        yield random_street(np.random.default_rng(seed), n_obstacles=4)
+
+
+@pytest.mark.parametrize("scenario", list(_scenarios()), ids=lambda s: s.name + s.description[:0])
+def test_plans_replay_exactly_and_collision_free_in_the_env(scenario):
+    env = LTIMAEnv(scenario)
+    env.reset(seed=0)
+    plan = receding_horizon_plan(env.vehicle, env.world, env.state, env.previous_velocity)
+    assert plan.ok
+    for k in range(len(plan.maneuvers)):
+        _, _, term, _, info = env.step(plan.action(k))
+        assert info["maneuver_rejected"] is None
+        assert info["saturation"] < 1e-4
+        np.testing.assert_allclose(env.state, plan.states[k + 1], atol=2e-3)
+        assert not info["collided"]
+        if term:
+            break
+
+
+def test_fixed_horizon_arrives_within_tolerance():
+    world = World(goal=(60.0, 10.0, 0.0), street=Street(40))
+    x = np.array([0, 0, 0, 10.0, 0, 0])
+    plan = fixed_horizon_plan(Vehicle(), world, x, x[3:], 6)
+    assert plan.ok
+    eps = world.goal_radius / math.sqrt(2)
+    assert np.all(np.abs(plan.states[-1][:2] - [60.0, 10.0]) <= eps + 1e-6)
