@@ -24,6 +24,7 @@ Conventions
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -117,6 +118,21 @@ class Formulation:
         self.shrink = math.cos(math.pi / N)
         self.speed0 = math.hypot(x0[3], x0[4])
         self.v_ref = max(self.speed0, veh.v_floor)
+        self.groups: list[tuple[np.ndarray, np.ndarray, list[int]]] = []
+        for l in range(veh.n_modes):
+            for A, B, members in self.groups:
+                if np.array_equal(A, veh.A(l)) and np.array_equal(B, veh.B(l)):
+                    members.append(l)
+                    break
+            else:
+                self.groups.append((veh.A(l), veh.B(l), [l]))
+        self.hull = len(self.groups) == 1
+        self.merged = self.acceleration_model == "disc"
+        """Beyond step 0 the disc model gives every mode the same rows (the smallest disc, the
+        overall speed polygon), so the modes are merged there: no mode or minimum-speed
+        binaries for ``i >= 1`` (section VI pruning); the environment schedules the mode."""
+        """All modes share ``(A, B)``: steps use the convex-hull form of the LTI/maneuver choice."""
+        self._copies: dict[int, tuple] = {}
         self._build_variables()
 
     # -- variables ----------------------------------------------------------------------------
@@ -156,16 +172,17 @@ class Formulation:
             for l in range(veh.n_modes):
                 if i == 0 and len(allowed0) == 1:
                     row.append(1.0 if l in allowed0 else 0.0)
-                elif (i == 0 and l not in allowed0) or l not in self.mode_ok[i]:
+                elif (i == 0 and l not in allowed0) or l not in self.mode_ok[i] or (
+                        i > 0 and self.merged):
                     row.append(0.0)
                 else:
                     row.append(self.binary(f"b_{i}_{l}"))
             self.b.append(row)
             self.d.append([self.binary(f"d_{i}_{m}")
                            if m in self.man_ok[i] else 0.0 for m in range(veh.n_maneuvers)])
-        # velocity sector of step i >= 1, shared by eq. (29) and (34b), in a logarithmic (Gray)
-        # code: ceil(log2 N) binaries per step instead of N
-        need_sector = any(m.v_min > 0 for m in veh.modes) or veh.n_maneuvers > 0
+        # velocity sector of step i >= 1 for eq. (29), in a logarithmic (Gray) code:
+        # ceil(log2 N) binaries per step instead of N
+        need_sector = any(m.v_min > 0 for m in veh.modes) and not self.merged
         bits = max(1, math.ceil(math.log2(self.n_sides)))
         self.sector_bits = [None] + [
             [self.binary(f"s_{i}_{k}") for k in range(bits)]
@@ -219,18 +236,10 @@ class Formulation:
         return out
 
     def _fits_street(self, m: int) -> bool:
-        street = self.world.street
-        if street is None:
+        if self.world.street is None:
             return True
         band = self.world.geometry.band
-        man = self.vehicle.maneuvers[m]
-        pts = np.vstack([[0.0, 0.0, 0.0], man.body_samples(), [man.dx_h, man.dy_h, man.dz]])
-        widths = []
-        for heading in np.linspace(0, 2 * np.pi, 721):
-            # body (right, forward) -> inertial y for a vehicle heading `heading` from +x
-            y = pts[:, 1] * math.sin(heading) - pts[:, 0] * math.cos(heading)
-            widths.append(y.max() - y.min())
-        return min(widths) <= band[1] - band[0] + 1e-9
+        return _narrowest_sweep(self.vehicle.maneuvers[m]) <= band[1] - band[0] + 1e-9
 
     # -- helpers ------------------------------------------------------------------------------
     def var(self, name: str, low: float | None = None, up: float | None = None) -> pulp.LpVariable:
@@ -241,6 +250,41 @@ class Formulation:
 
     def X(self, i: int) -> list[Expr]:
         return self.p[i] + self.v[i]
+
+    def lti_copy(self, i: int) -> tuple[list[Expr], Expr, dict[int, list[Expr]]]:
+        """Disaggregated velocity of step ``i``: ``v_i = z^L + sum_m z^m``.
+
+        ``z^m`` is ``v_i`` when maneuver m is flown and 0 otherwise (``|z^m| <= v_max d_im``),
+        ``z^L`` likewise for the LTI step (``|z^L| <= v_max (1 - sum_m d_im)``). Returns
+        ``(z^L, 1 - sum_m d_im, {m: z^m})``; without live maneuvers ``z^L = v_i``.
+        """
+        if i in self._copies:
+            return self._copies[i]
+        veh = self.vehicle
+        live = [m for m in range(veh.n_maneuvers) if not _is_const(self.d[i][m])]
+        if not live:
+            self._copies[i] = (list(self.v[i]), 1.0, {})
+            return self._copies[i]
+        vb = veh.v_max
+        on = 1 - pulp.lpSum(self.d[i][m] for m in live)
+        zm: dict[int, list[Expr]] = {}
+        for m in live:
+            zm[m] = [self.var(f"zm_{i}_{m}_{'xyz'[a]}", -vb, vb) if a in self.axes else 0.0
+                     for a in range(3)]
+            for a in self.axes:
+                self.add(zm[m][a] <= vb * self.d[i][m], f"hull_zm_up_i{i}_m{m}_{'xyz'[a]}")
+                self.add(-zm[m][a] <= vb * self.d[i][m], f"hull_zm_lo_i{i}_m{m}_{'xyz'[a]}")
+        zl: list[Expr] = []
+        for a in range(3):
+            if a not in self.axes:
+                zl.append(0.0)
+                continue
+            z = self.v[i][a] - pulp.lpSum(zm[m][a] for m in live)
+            self.add(z <= vb * on, f"hull_zl_up_i{i}_{'xyz'[a]}")
+            self.add(-z <= vb * on, f"hull_zl_lo_i{i}_{'xyz'[a]}")
+            zl.append(z)
+        self._copies[i] = (zl, on, zm)
+        return self._copies[i]
 
     def not_sector(self, i: int, n: int) -> Expr:
         """0 when step i's velocity sector is n, >= 1 otherwise (Hamming distance of the codes)."""
@@ -322,12 +366,24 @@ class Formulation:
         T = self.horizon
         states = np.array([[_value(e) for e in self.X(i)] for i in range(T + 1)])
         commands = np.array([[_value(e) for e in self.u[i]] for i in range(T)])
-        modes = [int(np.argmax([_value(b) for b in self.b[i]])) for i in range(T)]
+        modes = [self.vehicle.mode_of(states[i]) if (self.merged and i > 0)
+                 else int(np.argmax([_value(b) for b in self.b[i]])) for i in range(T)]
         maneuvers = []
         for i in range(T):
             vals = [_value(d) for d in self.d[i]]
             maneuvers.append(int(np.argmax(vals)) if vals and max(vals) > 0.5 else None)
         return {"states": states, "commands": commands, "modes": modes, "maneuvers": maneuvers}
+
+
+@functools.lru_cache(maxsize=64)
+def _narrowest_sweep(man) -> float:
+    """Smallest width across the street that maneuver ``man``'s planar path can take, over all
+    entry headings (0.5 deg grid): wider than the free band, it cannot fit (Section VI)."""
+    pts = np.vstack([[0.0, 0.0, 0.0], man.body_samples(), [man.dx_h, man.dy_h, man.dz]])
+    heading = np.linspace(0.0, 2.0 * np.pi, 721)[:, None]
+    # body (right, forward) -> inertial y for a vehicle heading `heading` from +x
+    y = pts[None, :, 1] * np.sin(heading) - pts[None, :, 0] * np.cos(heading)
+    return float((y.max(axis=1) - y.min(axis=1)).min())
 
 
 class _Infeasible(Exception):
@@ -352,6 +408,8 @@ def eq13_maneuver_transitions(f: Formulation) -> None:
         live = [m for m in range(veh.n_maneuvers) if not _is_const(f.d[i][m])]
         if len(live) > 1:
             f.add(pulp.lpSum(f.d[i][m] for m in live) <= 1, f"eq13_one_maneuver_i{i}")
+        if f.hull:
+            continue  # the jump is part of eq14's convex-hull rows
         for m in live:
             C, dvec = veh.maneuvers[m].affine_map(veh.planar)
             x, nxt = f.X(i), f.X(i + 1)
@@ -367,23 +425,39 @@ def eq13_maneuver_transitions(f: Formulation) -> None:
 def eq14_lti_dynamics(f: Formulation) -> None:
     """Eq. (14): ``x_{i+1} = A_l x_i + B_l u_i`` in the active mode, relaxed during maneuvers.
 
-    Modes that share ``(A, B)`` (both X-Cell modes do) share one set of rows.
+    When all modes share ``(A, B)`` (both X-Cell modes do) the choice between the LTI step and
+    the maneuvers of eq. (13) is written as its convex hull instead of big-M rows:
+    ``v_{i+1} = A_vv z^L + B_v u_i + sum_m C_m,vv z^m`` and
+    ``p_{i+1} = p_i + A_pv z^L + B_p u_i + sum_m (C_m,pv z^m + d_m,p d_im)`` with the copies of
+    :meth:`Formulation.lti_copy`; ``|u_i| <= v_max (1 - sum_m d_im)``. Exact for integer
+    ``d`` and the tightest linear relaxation of the disjunction (no fractional teleporting).
     """
     veh = f.vehicle
     rows = [0, 1, 3, 4] if veh.planar else list(range(6))
-    groups: list[tuple[np.ndarray, np.ndarray, list[int]]] = []
-    for l in range(veh.n_modes):
-        for A, B, members in groups:
-            if np.array_equal(A, veh.A(l)) and np.array_equal(B, veh.B(l)):
-                members.append(l)
-                break
-        else:
-            groups.append((veh.A(l), veh.B(l), [l]))
+    if f.hull:
+        A, B, _ = f.groups[0]
+        for i in range(f.horizon):
+            zl, on, zm = f.lti_copy(i)
+            u, nxt = f.u[i], f.X(i + 1)
+            if zm:
+                for a in f.axes:
+                    f.add(u[a] <= veh.v_max * on, f"hull_u_up_i{i}_{'xyz'[a]}")
+                    f.add(-u[a] <= veh.v_max * on, f"hull_u_lo_i{i}_{'xyz'[a]}")
+            for r in rows:
+                terms = [float(A[r, 3 + c]) * zl[c] for c in range(3) if A[r, 3 + c]]
+                terms += [float(B[r, c]) * u[c] for c in range(3) if B[r, c]]
+                for m, z in zm.items():
+                    C, dvec = veh.maneuvers[m].affine_map(veh.planar)
+                    terms += [float(C[r, 3 + c]) * z[c] for c in range(3) if C[r, 3 + c]]
+                    if dvec[r]:
+                        terms.append(float(dvec[r]) * f.d[i][m])
+                base = f.p[i][r] if r < 3 else 0.0  # A_pp = C_pp = I: positions integrate
+                f.add(nxt[r] == base + pulp.lpSum(terms), f"eq14_hull_i{i}_r{r}")
+        return
     for i in range(f.horizon):
         x, u, nxt = f.X(i), f.u[i], f.X(i + 1)
-        for g, (A, B, members) in enumerate(groups):
-            off = f.sum_d(i) if len(groups) == 1 else (
-                1 - pulp.lpSum(f.b[i][l] for l in members) + f.sum_d(i))
+        for g, (A, B, members) in enumerate(f.groups):
+            off = 1 - pulp.lpSum(f.b[i][l] for l in members) + f.sum_d(i)
             for r in rows:
                 expr = (nxt[r] - pulp.lpSum(float(A[r, c]) * x[c] for c in range(6) if A[r, c])
                         - pulp.lpSum(float(B[r, c]) * u[c] for c in range(3) if B[r, c]))
@@ -398,7 +472,7 @@ def eq27_speed_max(f: Formulation) -> None:
     for i in range(1, f.horizon + 1):
         for n, normal in enumerate(f.normals):
             dot = f.velocity_dot(i, normal)
-            if i < f.horizon:
+            if i < f.horizon and not f.merged:
                 for l, mode in enumerate(veh.modes):
                     if _is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0:
                         continue
@@ -421,8 +495,8 @@ def eq29_speed_min(f: Formulation) -> None:
     """Eq. (29): ``v_i . n >= v_min,l`` for the sector n where ``sigma_in = 1`` (so ``|v| >= v_min``).
 
     The paper's N binaries with ``sum c <= N - 1`` become one sector per step in a Gray code of
-    ``ceil(log2 N)`` binaries, shared with the entry-speed condition (34b). Rows for steps at
-    which the speed cannot have fallen below ``v_min`` yet are left out.
+    ``ceil(log2 N)`` binaries. Rows for steps at which the speed cannot have fallen below
+    ``v_min`` yet are left out, and none are needed where the modes are merged.
     """
     veh = f.vehicle
     for i in range(1, f.horizon):
@@ -468,33 +542,60 @@ def eq31_32_acceleration(f: Formulation) -> None:
 
     veh = f.vehicle
     for i in range(f.horizon):
-        ax = (f.v[i + 1][0] - f.v[i][0]) * (1.0 / veh.dt)
-        ay = (f.v[i + 1][1] - f.v[i][1]) * (1.0 / veh.dt)
+        if f.hull:
+            # the LTI copy's own velocity change, in perspective form (radii times 1 - sum d)
+            zl, on, _ = f.lti_copy(i)
+            A, B, _ = f.groups[0]
+            ax = ((A[3, 3] - 1.0) * zl[0] + B[3, 0] * f.u[i][0]) * (1.0 / veh.dt)
+            ay = ((A[4, 4] - 1.0) * zl[1] + B[4, 1] * f.u[i][1]) * (1.0 / veh.dt)
+            vx, vy = zl[0], zl[1]
+            lti_off = 0.0
+        else:
+            ax = (f.v[i + 1][0] - f.v[i][0]) * (1.0 / veh.dt)
+            ay = (f.v[i + 1][1] - f.v[i][1]) * (1.0 / veh.dt)
+            vx, vy, on = f.v[i][0], f.v[i][1], 1.0
+            lti_off = f.sum_d(i)
         use_disc = (i == 0 and f.speed0 < veh.v_floor) or (i > 0 and f.acceleration_model == "disc")
+        if f.merged and i > 0:
+            radius = min(_disc_radius(m, f.shrink) for m in veh.modes)
+            for n, (sx, cy) in enumerate(f.normals):
+                f.add_relaxed(ax * float(sx) + ay * float(cy) - radius * on, lti_off,
+                              f"eq32_disc_i{i}_n{n}")
+            continue
         for l, mode in enumerate(veh.modes):
             if _is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0:
                 continue
-            off = (1 - f.b[i][l]) + f.sum_d(i)
+            off = (1 - f.b[i][l]) + lti_off
             alpha, beta, along = acceleration_circles(mode)
-            vx, vy = f.v[i][0], f.v[i][1]
             ex, ey = (vx, vy) if along else (-1.0 * vy, vx)
             k = alpha / f.v_ref
-            # The disc must not be looser than the polygonal lens of step 0, or a plan could
-            # keep promising an acceleration that step 0 never allows (a receding-horizon
-            # live-lock): its radius is the smaller half-axis of the shrunk lens.
-            radius = min(mode.a_min * f.shrink, beta * f.shrink - alpha,
-                         math.sqrt(max((beta * f.shrink) ** 2 - alpha ** 2, 0.0)))
+            radius = _disc_radius(mode, f.shrink)
             for n, (sx, cy) in enumerate(f.normals):
                 sx, cy = float(sx), float(cy)
                 if use_disc:
-                    f.add_relaxed(ax * sx + ay * cy - radius, off, f"eq32_disc_i{i}_l{l}_n{n}")
+                    f.add_relaxed(ax * sx + ay * cy - radius * on, off,
+                                  f"eq32_disc_i{i}_l{l}_n{n}")
                     continue
-                f.add_relaxed((ax - k * ex) * sx + (ay - k * ey) * cy - beta * f.shrink, off,
-                              f"eq31a_circle_i{i}_l{l}_n{n}")
-                f.add_relaxed((ax + k * ex) * sx + (ay + k * ey) * cy - beta * f.shrink, off,
-                              f"eq31b_circle_i{i}_l{l}_n{n}")
-                f.add_relaxed(ax * sx + ay * cy - mode.a_max * f.shrink, off,
+                f.add_relaxed((ax - k * ex) * sx + (ay - k * ey) * cy - beta * f.shrink * on,
+                              off, f"eq31a_circle_i{i}_l{l}_n{n}")
+                f.add_relaxed((ax + k * ex) * sx + (ay + k * ey) * cy - beta * f.shrink * on,
+                              off, f"eq31b_circle_i{i}_l{l}_n{n}")
+                f.add_relaxed(ax * sx + ay * cy - mode.a_max * f.shrink * on, off,
                               f"eq32_magnitude_i{i}_l{l}_n{n}")
+
+
+def _disc_radius(mode, shrink: float) -> float:
+    """Radius of the direction-free disc of ``mode`` for steps ``i >= 1``.
+
+    It must not be looser than the polygonal lens of step 0, or a plan could keep promising an
+    acceleration that step 0 never allows (a receding-horizon live-lock): it is the smaller
+    half-axis of the shrunk lens.
+    """
+    from ltima_gym.modes import acceleration_circles
+
+    alpha, beta, _ = acceleration_circles(mode)
+    return min(mode.a_min * shrink, beta * shrink - alpha,
+               math.sqrt(max((beta * shrink) ** 2 - alpha ** 2, 0.0)))
 
 
 def eq34_entry_speed(f: Formulation) -> None:
@@ -513,11 +614,14 @@ def eq34_entry_speed(f: Formulation) -> None:
                 continue
             top = man.v_in
             bottom = man.v_in * (1.0 - 0.5 * man.speed_tolerance)
+            # sector binaries of the paper's (34c), one-hot and tied to the maneuver:
+            # sum_n sigma_imn = d_im (the paper's c_imn = 1 - sigma_imn, sum c <= N - 1)
+            sigma = [f.binary(f"sigma_{i}_{m}_{n}") for n in range(f.n_sides)]
+            f.add(pulp.lpSum(sigma) == f.d[i][m], f"eq34c_sector_i{i}_m{m}")
             for n, normal in enumerate(f.normals):
                 dot = f.velocity_dot(i, normal)
                 f.add_relaxed(dot - top, 1 - f.d[i][m], f"eq34a_entry_max_i{i}_m{m}_n{n}")
-                f.add_relaxed(bottom - dot, f.not_sector(i, n) + (1 - f.d[i][m]),
-                              f"eq34b_entry_min_i{i}_m{m}_n{n}")
+                f.add_relaxed(bottom - dot, 1 - sigma[n], f"eq34b_entry_min_i{i}_m{m}_n{n}")
 
 
 def eq35_entry_steady(f: Formulation) -> None:
@@ -551,19 +655,20 @@ def _faces(f: Formulation) -> list[tuple[int, float]]:
 def eq36_obstacles(f: Formulation) -> None:
     """Eq. (36) on segments: both ends of every LTI step beyond one common face of each box.
 
-    ``f_ik`` one-hot over the faces of box k for step i; relaxed during maneuvers (eq. 38
-    checks the maneuver's own path, whose end points are ``p_i`` and ``p_{i+1}``).
+    ``f_ik`` one-hot over the faces of box k for an LTI step i, all zero during a maneuver
+    (eq. 38 checks the maneuver's own path, whose end points are ``p_i`` and ``p_{i+1}``).
     """
     faces = _faces(f)
     for k, lo, hi in f.obstacles_in_reach():
         for i in range(f.horizon):
+            # a face is chosen only for an LTI step: sum_j f = 1 - sum_m d_im
             sel = [f.binary(f"f_{i}_{k}_{j}") for j in range(len(faces))]
-            f.add(pulp.lpSum(sel) == 1, f"eq36_one_face_i{i}_k{k}")
+            f.add(pulp.lpSum(sel) == 1 - f.sum_d(i), f"eq36_one_face_i{i}_k{k}")
             for j, (a, s) in enumerate(faces):
                 bound = float(lo[a]) if s < 0 else float(hi[a])
                 for end in (i, i + 1):
                     # outside means p <= lo (s = -1) or p >= hi (s = +1): s * (bound - p) <= 0
-                    f.add_relaxed(s * (bound - f.p[end][a]), (1 - sel[j]) + f.sum_d(i),
+                    f.add_relaxed(s * (bound - f.p[end][a]), 1 - sel[j],
                                   f"eq36_avoid_i{i}_k{k}_f{j}_e{end - i}")
 
 
@@ -590,15 +695,18 @@ def eq37_38_maneuver_paths(f: Formulation) -> None:
                 if math.isfinite(band[1]):
                     f.add_relaxed(q[1] - band[1], off, f"eq38_street_n_i{i}_m{m}_j{j}")
                     f.add_relaxed(band[0] - q[1], off, f"eq38_street_s_i{i}_m{m}_j{j}")
+        single = len(live) == 1
         for k, lo, hi in obstacles:
             for j in range(n_seg):
+                # a face is chosen only when a maneuver is flown: sum_h g = sum_m d_im
                 sel = [f.binary(f"g_{i}_{j}_{k}_{h}") for h in range(len(faces))]
-                f.add(pulp.lpSum(sel) == 1, f"eq38_one_face_i{i}_j{j}_k{k}")
+                f.add(pulp.lpSum(sel) == f.sum_d(i), f"eq38_one_face_i{i}_j{j}_k{k}")
                 for h, (a, s) in enumerate(faces):
                     bound = float(lo[a]) if s < 0 else float(hi[a])
                     for m in live:
+                        off = (1 - sel[h]) if single else (1 - sel[h]) + (1 - f.d[i][m])
                         for e, q in enumerate((paths[m][j], paths[m][j + 1])):
-                            f.add_relaxed(s * (bound - q[a]), (1 - sel[h]) + (1 - f.d[i][m]),
+                            f.add_relaxed(s * (bound - q[a]), off,
                                           f"eq38_avoid_i{i}_j{j}_k{k}_f{h}_m{m}_e{e}")
 
 

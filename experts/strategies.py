@@ -241,9 +241,20 @@ def receding_horizon_plan(
 
 def _goal_within_reach(vehicle: Vehicle, world: World, state: np.ndarray,
                        config: PlannerConfig) -> bool:
+    """Whether LTI flight could reach the goal within the horizon: accelerating toward it at
+    the largest acceleration from the current velocity component, capped at ``v_max``."""
     axes = [0, 1] if vehicle.planar else [0, 1, 2]
-    dist = float(np.linalg.norm(np.asarray(world.goal)[axes] - np.asarray(state)[axes]))
-    return dist - world.goal_radius <= config.horizon * vehicle.v_max * vehicle.dt
+    gap = np.asarray(world.goal)[axes] - np.asarray(state)[axes]
+    dist = float(np.linalg.norm(gap))
+    if dist <= world.goal_radius:
+        return True
+    toward = float(np.asarray(state)[[3 + a for a in axes]] @ gap) / dist
+    a_max = max(m.a_max for m in vehicle.modes) * vehicle.dt
+    reach, v = 0.0, toward
+    for _ in range(config.horizon):
+        v = min(v + a_max, vehicle.v_max)
+        reach += max(v, 0.0) * vehicle.dt
+    return dist - world.goal_radius <= reach
 
 
 def _arrival_tolerance(world: World, f: Formulation, epsilon: float | None) -> float:

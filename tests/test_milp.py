@@ -20,10 +20,10 @@ from ltima_gym import Box, LTIMAEnv, Street, Vehicle, World, paper_scenario, ran
 OPEN = World(goal=(-100.0, 0.0, 0.0))
 
 
-def formulation(state, world=OPEN, horizon=1, prev=None, vehicle=None):
+def formulation(state, world=OPEN, horizon=1, prev=None, vehicle=None, model="disc"):
     x = np.asarray(state, dtype=float)
     return milp.Formulation(vehicle or Vehicle(), world, x, x[3:] if prev is None else prev,
-                            horizon)
+                            horizon, acceleration_model=model)
 
 
 def feasible(f, fixes):
@@ -54,7 +54,8 @@ def test_eq27_speed_polygon_is_inscribed():
 
 @pytest.mark.parametrize("mode, speed, ok", [(1, 2.9, False), (1, 3.05, True), (0, 2.9, True)])
 def test_eq29_minimum_speed_of_cruise(mode, speed, ok):
-    f = formulation([0, 0, 0, 4.0, 0, 0], horizon=2)
+    # the paper's v0 model keeps a mode per step (the disc model merges them beyond step 0)
+    f = formulation([0, 0, 0, 4.0, 0, 0], horizon=2, model="v0")
     milp.eq12_mode_selection(f)
     milp.eq29_speed_min(f)
     milp.eq27_speed_max(f)
@@ -67,6 +68,7 @@ def test_eq29_minimum_speed_of_cruise(mode, speed, ok):
                                     ((10.0, 3.3), True), ((10.0, 3.6), False)])
 def test_eq31_first_step_is_the_exact_cruise_lens(v1, ok):
     f = formulation([0, 0, 0, 10.0, 0, 0])
+    milp.eq14_lti_dynamics(f)
     milp.eq31_32_acceleration(f)
     assert feasible(f, {f.v[1][0]: v1[0], f.v[1][1]: v1[1]}) == ok
 
