@@ -1,6 +1,6 @@
 """Receding-horizon MILP (eq. 40): model build and solve time per iteration, per backend.
 
-Flies the six paper scenarios in closed loop with the default expert (HiGHS, warm starts), then
+Flies the six paper scenarios in closed loop with the default expert (HiGHS), then
 re-solves every visited state cold with each backend, side by side on the same states, and
 compares their objectives. Prints median, p95 and max in ms, and the CBC/HiGHS ratio.
 
@@ -45,11 +45,24 @@ def main() -> None:
             _, _, term, trunc, _ = env.step(d.action)
             if term or trunc:
                 break
-    print(f"closed loop, HiGHS with warm starts, {len(states)} iterations over "
+    print(f"closed loop, default expert, {len(states)} iterations over "
           f"{len(args.scenarios)} scenarios ({time.perf_counter() - t0:.0f} s):")
     print(f"  build  {stats(closed['build'])}")
     print(f"  solve  {stats(closed['solve'])}")
     print(f"  total  {stats([b + s for b, s in zip(closed['build'], closed['solve'])])}")
+    # warm start on the same states: each from the previous state's cold plan, shifted
+    from experts.strategies import shifted_binaries
+
+    cold = [receding_horizon_plan(XCELL, w, x, pv, config) for _, x, pv, w in states]
+    warm = [receding_horizon_plan(XCELL, w, x, pv, config,
+                                  shifted_binaries(cold[k - 1].binaries, config.horizon))
+            for k, (name, x, pv, w) in enumerate(states)
+            if k > 0 and states[k - 1][0] == name and cold[k - 1].ok]
+    cold_same = [cold[k] for k, (name, *_rest) in enumerate(states)
+                 if k > 0 and states[k - 1][0] == name and cold[k - 1].ok]
+    print(f"HiGHS on {len(warm)} states that have a previous plan: cold solve "
+          f"{stats([p.solve_time for p in cold_same])}")
+    print(f"{'':37s}warm solve {stats([p.solve_time for p in warm])}")
     results = {}
     for backend in args.backends:
         cfg = dataclasses.replace(config, backend=backend)

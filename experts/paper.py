@@ -52,11 +52,11 @@ def paper_outcome(name: str, trajectory: Trajectory) -> tuple[bool, str]:
         return ok_flight and heading >= 1.0, detail  # north-east: turned left of east first
     if name in ("paper2", "paper4"):
         lateral = max(abs(s.state[1]) for s in steps)
-        detail = f"no maneuver: {not maneuvers}, hover: {hover}, max |y| {lateral:.1f} m"
+        detail = f"no maneuver: {not maneuvers}, hover: {hover}, max abs(y) {lateral:.1f} m"
         return ok_flight and not maneuvers and hover, detail
     if name == "paper6":
         lateral = max(abs(s.state[1]) for s in steps)
-        detail = f"no maneuver: {not maneuvers}, hover: {hover}, max |y| {lateral:.3f} m"
+        detail = f"no maneuver: {not maneuvers}, hover: {hover}, max abs(y) {lateral:.3f} m"
         return ok_flight and not maneuvers and hover and lateral < 0.5, detail
     return ok_flight, "arrived without collision" if ok_flight else "did not arrive"
 

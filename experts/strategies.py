@@ -48,8 +48,10 @@ class PlannerConfig:
     """Relative MIP gap at which a solve stops."""
     prune: bool = True
     """Drop modes and maneuvers that cannot apply within the horizon (section VI)."""
-    warm_start: bool = True
-    """Start each receding-horizon solve from the previous plan shifted by one step."""
+    warm_start: bool = False
+    """Start each receding-horizon solve from the previous plan's binaries shifted by one step
+    (HiGHS ``setSolution``, CBC initial values). Off by default: ``benchmarks/milp_rh.py``
+    measures no gain on these models."""
     acceleration_model: str = "disc"
     """Acceleration rows beyond the first step: ``"disc"`` or the paper's ``"v0"`` (see
     :func:`experts.milp.eq31_32_acceleration`)."""

@@ -125,3 +125,17 @@ def test_cli_bad_input_is_a_clear_error(capsys):
     assert main(["scenario", "paper9"]) == 2
     assert "paper1" in capsys.readouterr().err
     assert main(["scenario", "paper1", "--horizon", "0"]) == 2
+
+
+def test_shifted_binaries_move_one_step_earlier():
+    from experts.strategies import shifted_binaries
+
+    out = shifted_binaries({"d_1_0": 1.0, "b_4_1": 1.0, "g_2_0_3_1": 1.0, "r_3": 1.0,
+                            "delta_goal": 2.0}, horizon=5)
+    assert out == {"d_0_0": 1.0, "b_3_1": 1.0, "b_4_1": 1.0, "g_1_0_3_1": 1.0, "r_2": 1.0}
+
+
+def test_warm_started_expert_flies_the_same_scenario():
+    traj = fly(LTIMAEnv("paper5"), MILPExpert(XCELL, PlannerConfig(warm_start=True)))
+    assert traj.arrived and not traj.collided
+    assert [s.maneuver for s in traj.steps if s.maneuver] == ["split-S"]
