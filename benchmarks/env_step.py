@@ -52,7 +52,6 @@ def run_vector(n_envs: int, steps: int, scenario: ltima_gym.Scenario) -> float:
         [lambda: LTIMAEnv(scenario=scenario, max_time=1e9) for _ in range(n_envs)],
         autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
     venv.reset(seed=0)
-    rng = np.random.default_rng(2)
     acts = actions(steps * n_envs, 2, seed=2)
     batch = [{"maneuver": np.array([a["maneuver"] for a in acts[i:i + n_envs]]),
               "velocity": np.stack([a["velocity"] for a in acts[i:i + n_envs]])}

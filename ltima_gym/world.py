@@ -56,9 +56,6 @@ class Box:
         object.__setattr__(self, "min", lo)
         object.__setattr__(self, "max", hi)
 
-    def inflated(self, margin: float) -> Box:
-        return Box(tuple(a - margin for a in self.min), tuple(b + margin for b in self.max))
-
     def to_dict(self) -> dict[str, list[float]]:
         return {"min": list(self.min), "max": list(self.max)}
 
