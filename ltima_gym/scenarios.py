@@ -185,8 +185,9 @@ def random_street(
     """A random straight street with box obstacles, a start and a goal, drawn from ``rng``.
 
     The start is at the origin flying along +-x; the goal lies ahead or behind within
-    ``goal_distance``. Every obstacle leaves a free gap of at least ``min_gap`` m beside it, so
-    the street is never blocked, and keeps clear of the start and the goal.
+    ``goal_distance``. At every x the enlarged obstacles leave a free gap of at least
+    ``min_gap`` m across the street, so it is never blocked, and they keep clear of the start
+    (by more than its stopping distance) and of the goal.
     """
     lo_n, hi_n = (n_obstacles, n_obstacles) if isinstance(n_obstacles, int) else n_obstacles
     if not (0 <= lo_n <= hi_n):
@@ -215,9 +216,8 @@ def random_street(
         cy = float(rng.uniform(street.y_min, street.y_max))
         lo = (cx - size[0] / 2, cy - size[1] / 2, -OBSTACLE_HEIGHT)
         hi = (cx + size[0] / 2, cy + size[1] / 2, OBSTACLE_HEIGHT)
-        gap_south = (lo[1] - safety_margin) - (street.y_min + safety_margin)
-        gap_north = (street.y_max - safety_margin) - (hi[1] + safety_margin)
-        if max(gap_south, gap_north) < min_gap:
+        candidate = Box(lo, hi)
+        if not _leaves_passage(obstacles + [candidate], street, safety_margin, min_gap):
             continue
         # Keep clear of the goal, and of the start by more than its stopping distance.
         clears = (safety_margin + 8.0 + 0.5 * speed * speed / 3.0 + 2.0 * speed,
@@ -225,7 +225,7 @@ def random_street(
         if any(lo[0] - c < p[0] < hi[0] + c and lo[1] - c < p[1] < hi[1] + c
                for p, c in zip(keep_clear, clears)):
             continue
-        obstacles.append(Box(lo, hi))
+        obstacles.append(candidate)
     if len(obstacles) < count:
         raise RuntimeError(f"could not place {count} obstacles in {max_tries} tries")
     world = World(goal=goal, obstacles=tuple(obstacles), street=street,
@@ -233,3 +233,22 @@ def random_street(
     return Scenario("random-street", world, start,
                     f"random street {w:.0f} m wide, {count} obstacles")
 
+
+
+def _leaves_passage(obstacles: list[Box], street: Street, margin: float, min_gap: float) -> bool:
+    """Whether, at every x where enlarged obstacles stand, a free interval of the street's band
+    at least ``min_gap`` wide remains beside them."""
+    band = (street.y_min + margin, street.y_max - margin)
+    edges = sorted({b.min[0] - margin for b in obstacles} | {b.max[0] + margin for b in obstacles})
+    for x0, x1 in zip(edges, edges[1:]):
+        x = 0.5 * (x0 + x1)
+        blocked = sorted((b.min[1] - margin, b.max[1] + margin) for b in obstacles
+                         if b.min[0] - margin < x < b.max[0] + margin)
+        best, cursor = 0.0, band[0]
+        for y0, y1 in blocked:
+            best = max(best, y0 - cursor)
+            cursor = max(cursor, y1)
+        best = max(best, band[1] - cursor)
+        if blocked and best < min_gap:
+            return False
+    return True

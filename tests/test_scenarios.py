@@ -68,7 +68,10 @@ def test_generator_is_seeded_and_valid():
         w = sc.world
         assert not w.point_collides(sc.start_state[:3]) and not w.point_collides(w.goal)
         free = (w.street.y_min + w.safety_margin, w.street.y_max - w.safety_margin)
-        for box in w.obstacles:  # a gap of >= 6 m on one side: the street is never blocked
-            south = (box.min[1] - w.safety_margin) - free[0]
-            north = free[1] - (box.max[1] + w.safety_margin)
-            assert max(south, north) >= 6.0 - 1e-9
+        for x in np.arange(-250.0, 250.0, 0.5):  # a >= 6 m passage at every x
+            blocked = sorted((b.min[1] - 5.0, b.max[1] + 5.0) for b in w.obstacles
+                             if b.min[0] - 5.0 < x < b.max[0] + 5.0)
+            cursor, best = free[0], 0.0
+            for y0, y1 in blocked:
+                best, cursor = max(best, y0 - cursor), max(cursor, y1)
+            assert not blocked or max(best, free[1] - cursor) >= 6.0 - 1e-9
