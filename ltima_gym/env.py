@@ -25,6 +25,7 @@ from ltima_gym.world import inverse_directions, ranges_from_cast, ray_ranges
 __all__ = ["LTIMAEnv", "RewardWeights"]
 
 _OBS_BOUND = 1.0e4
+_INV_TINY = float(inverse_directions(np.zeros(1))[0])  # what a zero component inverts to
 
 
 @dataclass(frozen=True)
@@ -255,7 +256,9 @@ class LTIMAEnv(gym.Env):
             origins, inv = self._cast_origins, self._cast_inv
             origins[:k] = nxt[:3]
             origins[k] = state[:3]
-            inv[k] = inverse_directions(nxt[:3] - state[:3])
+            n0, n1, n2 = nxt[0] - state[0], nxt[1] - state[1], nxt[2] - state[2]
+            inv[k] = (1.0 / n0 if n0 else _INV_TINY, 1.0 / n1 if n1 else _INV_TINY,
+                      1.0 / n2 if n2 else _INV_TINY)
             y_lo, y_hi = geometry.band_in
             margin_hit = not (y_lo <= nxt[1] <= y_hi)
             if geometry.n:
@@ -382,13 +385,14 @@ class LTIMAEnv(gym.Env):
         return int(maneuver), (vx, vy, vz)
 
     def _goal_distance(self, state: np.ndarray) -> float:
-        g = self._goal
-        return math.sqrt((state[0] - g[0]) ** 2 + (state[1] - g[1]) ** 2 + (state[2] - g[2]) ** 2)
+        (x, y, z), (gx, gy, gz) = state[:3].tolist(), self.scenario.world.goal
+        return math.sqrt((x - gx) ** 2 + (y - gy) ** 2 + (z - gz) ** 2)
 
     def _segment_reaches_goal(self, a: np.ndarray, b: np.ndarray) -> bool:
-        g = self._goal
-        dx, dy, dz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-        rx, ry, rz = g[0] - a[0], g[1] - a[1], g[2] - a[2]
+        (ax, ay, az), (bx, by, bz) = a[:3].tolist(), b[:3].tolist()
+        gx, gy, gz = self.scenario.world.goal
+        dx, dy, dz = bx - ax, by - ay, bz - az
+        rx, ry, rz = gx - ax, gy - ay, gz - az
         dd = dx * dx + dy * dy + dz * dz
         s = 0.0 if dd == 0.0 else min(max((rx * dx + ry * dy + rz * dz) / dd, 0.0), 1.0)
         cx, cy, cz = rx - s * dx, ry - s * dy, rz - s * dz

@@ -8,6 +8,7 @@ as in eq. (20).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -68,6 +69,11 @@ class LTIMode:
         )
         _require(self.tau > 0, f"LTIMode {self.name!r}: tau must be > 0 s, got {self.tau}")
         _require(self.k > 0, f"LTIMode {self.name!r}: k must be > 0, got {self.k}")
+
+    @functools.cached_property
+    def circles(self) -> tuple[float, float, bool]:
+        """``acceleration_circles(self)``, computed once."""
+        return acceleration_circles(self)
 
     @property
     def a_max(self) -> float:
@@ -183,7 +189,7 @@ def acceleration_scale(
     speed = math.hypot(vx, vy)
     if speed < v_floor:
         return min(1.0, _ray_exit(ax, ay, 0.0, 0.0, mode.a_min))
-    alpha, beta, along = acceleration_circles(mode)
+    alpha, beta, along = mode.circles
     ex, ey = (vx / speed, vy / speed) if along else (-vy / speed, vx / speed)
     cx, cy = alpha * ex, alpha * ey
     return min(

@@ -101,6 +101,18 @@ class Vehicle:
                 for m in self.modes]
         self._cache["A"] = tuple(a for a, _ in mats)
         self._cache["B"] = tuple(b for _, b in mats)
+        tol = self.speed_tolerance
+        self._cache["ranges"] = tuple((m.v_min - tol, m.v_max + tol) for m in self.modes)
+        # eq. (20) is decoupled per axis: p+ = p + apv v + bp u, v+ = avv v + bv u
+        for a, b in mats:  # the per-axis form below relies on it
+            mask = np.zeros((6, 6), dtype=bool)
+            for r in range(3):
+                mask[[r, r, 3 + r], [r, 3 + r, 3 + r]] = True
+            if np.any(a[~mask]) or np.any(b[~np.vstack([np.eye(3), np.eye(3)]).astype(bool)]):
+                raise ValueError("the LTI model must be decoupled per axis (eq. 20)")
+        self._cache["axes"] = tuple(
+            tuple((float(a[r, 3 + r]), float(b[r, r]), float(a[3 + r, 3 + r]), float(b[3 + r, r]))
+                  for r in range(3)) for a, b in mats)
 
     # -- model data ---------------------------------------------------------------------------
     @property
@@ -127,13 +139,11 @@ class Vehicle:
 
     def applicable_modes(self, speed: float) -> tuple[int, ...]:
         """Indices of the modes whose speed range (eq. 21) holds ``speed`` [m/s]."""
-        tol = self.speed_tolerance
-        return tuple(i for i, m in enumerate(self.modes)
-                     if m.v_min - tol <= speed <= m.v_max + tol)
+        return tuple(i for i, (lo, hi) in enumerate(self._cache["ranges"]) if lo <= speed <= hi)
 
     def mode_of(self, state: np.ndarray) -> int:
         """The mode scheduled at ``state``: the slowest one whose speed range holds the speed."""
-        speed = math.hypot(state[3], state[4])
+        speed = math.hypot(float(state[3]), float(state[4]))
         modes = self.applicable_modes(speed)
         if not modes:
             raise ValueError(f"planar speed {speed:.4f} m/s lies in no LTI mode "
@@ -143,7 +153,7 @@ class Vehicle:
     # -- one step of the automaton ------------------------------------------------------------
     def lti_step(self, state: np.ndarray, command: np.ndarray | tuple[float, ...]) -> LTIStep:
         """One LTI step of duration ``dt`` from ``state`` under velocity ``command`` (saturated)."""
-        vx, vy, vz = float(state[3]), float(state[4]), float(state[5])
+        px, py, pz, vx, vy, vz = state.tolist() if isinstance(state, np.ndarray) else state
         cx, cy = float(command[0]), float(command[1])
         cz = 0.0 if self.planar or len(command) < 3 else float(command[2])
         norm = math.hypot(cx, cy)
@@ -155,28 +165,32 @@ class Vehicle:
         modes = self.applicable_modes(speed)
         if not modes:
             raise ValueError(f"planar speed {speed:.4f} m/s lies in no LTI mode")
+        coefs = self._cache["axes"]
         best, best_scale = modes[0], -1.0
         for i in modes:
-            a, b = self._cache["A"][i], self._cache["B"][i]
-            ax = ((a[3, 3] - 1.0) * vx + b[3, 0] * cx) / self.dt
-            ay = ((a[4, 4] - 1.0) * vy + b[4, 1] * cy) / self.dt
+            (_, _, avx, bvx), (_, _, avy, bvy), _ = coefs[i]
+            ax = ((avx - 1.0) * vx + bvx * cx) / self.dt
+            ay = ((avy - 1.0) * vy + bvy * cy) / self.dt
             s = acceleration_scale(self.modes[i], vx, vy, ax, ay, self.v_floor)
             if s > best_scale:
                 best, best_scale = i, s
-        a, b = self._cache["A"][best], self._cache["B"][best]
+        (apx, bpx, avx, bvx), (apy, bpy, avy, bvy), (apz, bpz, avz, bvz) = coefs[best]
         if best_scale < 1.0:
             # command that yields v+ = v + s (v+_req - v): u = v (1 - a)(1 - s) / b + s u_req
-            cx = (1.0 - best_scale) * (1.0 - a[3, 3]) * vx / b[3, 0] + best_scale * cx
-            cy = (1.0 - best_scale) * (1.0 - a[4, 4]) * vy / b[4, 1] + best_scale * cy
-        az = ((a[5, 5] - 1.0) * vz + b[5, 2] * cz) / self.dt
+            cx = (1.0 - best_scale) * (1.0 - avx) * vx / bvx + best_scale * cx
+            cy = (1.0 - best_scale) * (1.0 - avy) * vy / bvy + best_scale * cy
+        az = ((avz - 1.0) * vz + bvz * cz) / self.dt
         if az > climb.climb_accel_max or az < climb.climb_accel_min:
             s = (climb.climb_accel_max if az > 0 else climb.climb_accel_min) / az
-            cz = (1.0 - s) * (1.0 - a[5, 5]) * vz / b[5, 2] + s * cz
-        u = np.array((cx, cy, cz))
-        nxt = a @ state + b @ u
+            cz = (1.0 - s) * (1.0 - avz) * vz / bvz + s * cz
         if self.planar:
-            nxt[2] = nxt[5] = 0.0
-        return LTIStep(state=nxt, mode=best, command=u, scale=best_scale)
+            nxt = (px + apx * vx + bpx * cx, py + apy * vy + bpy * cy, 0.0,
+                   avx * vx + bvx * cx, avy * vy + bvy * cy, 0.0)
+        else:
+            nxt = (px + apx * vx + bpx * cx, py + apy * vy + bpy * cy, pz + apz * vz + bpz * cz,
+                   avx * vx + bvx * cx, avy * vy + bvy * cy, avz * vz + bvz * cz)
+        return LTIStep(state=np.array(nxt), mode=best, command=np.array((cx, cy, cz)),
+                       scale=best_scale)
 
     def maneuver_step(self, state: np.ndarray, maneuver: int) -> np.ndarray:
         """Exit state of maneuver ``maneuver`` entered at ``state`` (eq. 33)."""

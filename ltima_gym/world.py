@@ -212,11 +212,11 @@ class GeometryCache:
             self.band = (world.street.y_min + m, world.street.y_max - m)
         self.band_in = (self.band[0] - tol, self.band[1] + tol)
         self.n = len(raw_lo)
-        # Per-axis contiguous columns for the hot loops; z = 0 facts for planar flight.
-        self._lo_ax = [np.ascontiguousarray(self.lo_in[:, a]) for a in range(3)]
-        self._hi_ax = [np.ascontiguousarray(self.hi_in[:, a]) for a in range(3)]
-        self._raw_lo_ax = [np.ascontiguousarray(raw_lo[:, a]) for a in range(3)]
-        self._raw_hi_ax = [np.ascontiguousarray(raw_hi[:, a]) for a in range(3)]
+        # Axis-major copies for the hot loops, (3, 1, n); z = 0 facts for planar flight.
+        self._lo_t = np.ascontiguousarray(self.lo_in.T[:, None, :])
+        self._hi_t = np.ascontiguousarray(self.hi_in.T[:, None, :])
+        self._raw_lo_t = np.ascontiguousarray(raw_lo.T)
+        self._raw_hi_t = np.ascontiguousarray(raw_hi.T)
         self._z0_block = np.where((self.lo_in[:, 2] < 0.0) & (self.hi_in[:, 2] > 0.0),
                                   -math.inf, math.inf)
         z_out = np.maximum(np.maximum(raw_lo[:, 2], -raw_hi[:, 2]), 0.0)
@@ -231,16 +231,18 @@ class GeometryCache:
         ``enter < t < leave``. Build ``inv_directions`` with :func:`inverse_directions`.
         ``planar=True`` promises every line lies in the plane z = 0 and skips the z slabs.
         """
-        enter = leave = None
-        for a in range(2 if planar else 3):
-            o, inv = origins[:, a:a + 1], inv_directions[:, a:a + 1]
-            t1 = (self._lo_ax[a] - o) * inv
-            t2 = (self._hi_ax[a] - o) * inv
-            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
-            enter = near if enter is None else np.maximum(enter, near)
-            leave = far if leave is None else np.minimum(leave, far)
+        k = 2 if planar else 3
+        o = origins.T[:k, :, None]
+        inv = inv_directions.T[:k, :, None]
+        t1 = (self._lo_t[:k] - o) * inv
+        t2 = (self._hi_t[:k] - o) * inv
+        near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+        enter, leave = np.maximum(near[0], near[1]), np.minimum(far[0], far[1])
         if planar:
-            enter = np.maximum(enter, self._z0_block)
+            np.maximum(enter, self._z0_block, out=enter)
+        else:
+            np.maximum(enter, near[2], out=enter)
+            np.minimum(leave, far[2], out=leave)
         return enter, leave
 
     def segments_collide(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
@@ -260,14 +262,12 @@ class GeometryCache:
         px, py = float(p[0]), float(p[1])
         best = min(py - self.raw_band[0], self.raw_band[1] - py)
         if self.n:
-            dx = np.maximum(np.maximum(self._raw_lo_ax[0] - px, px - self._raw_hi_ax[0]), 0.0)
-            dy = np.maximum(np.maximum(self._raw_lo_ax[1] - py, py - self._raw_hi_ax[1]), 0.0)
+            k = 2 if planar else 3
+            q = p[:k, None]
+            out = np.maximum(np.maximum(self._raw_lo_t[:k] - q, q - self._raw_hi_t[:k]), 0.0)
+            d2 = (out * out).sum(axis=0)
             if planar:
-                d2 = dx * dx + dy * dy + self._z0_dist2
-            else:
-                pz = float(p[2])
-                dz = np.maximum(np.maximum(self._raw_lo_ax[2] - pz, pz - self._raw_hi_ax[2]), 0.0)
-                d2 = dx * dx + dy * dy + dz * dz
+                d2 += self._z0_dist2
             nearest = float(d2.min())
             if nearest == 0.0:
                 depth = np.minimum(p - self.raw_lo, self.raw_hi - p).min(axis=1)
