@@ -62,6 +62,24 @@ def _bounds(expr: Expr) -> tuple[float, float]:
     return lo, hi
 
 
+def lin(pairs: Sequence[tuple[float, Expr]], const: float = 0.0) -> pulp.LpAffineExpression:
+    """``sum coef * expr + const`` built in one dictionary pass (PuLP's operators build an
+    intermediate expression per operation, which dominated model building)."""
+    terms: dict = {}
+    for coef, e in pairs:
+        if coef == 0.0:
+            continue
+        if isinstance(e, (int, float)):
+            const += coef * e
+        elif isinstance(e, pulp.LpVariable):
+            terms[e] = terms.get(e, 0.0) + coef
+        else:
+            for v, a in e.items():
+                terms[v] = terms.get(v, 0.0) + coef * a
+            const += coef * e.constant
+    return pulp.LpAffineExpression(terms, constant=const)
+
+
 def _is_const(expr: Expr) -> bool:
     return isinstance(expr, (int, float)) or (
         isinstance(expr, pulp.LpAffineExpression) and len(expr) == 0)
@@ -314,11 +332,13 @@ class Formulation:
                 if _value(expr) > 1e-9:
                     raise _Infeasible(name)
                 return
-            self.prob += (expr <= 0), name
+            self.prob.addConstraint(pulp.LpConstraint(lin([(1.0, expr)]), pulp.LpConstraintLE,
+                                                      name, 0.0))
             return
         if not math.isfinite(hi):
             raise ValueError(f"row {name} has an unbounded left side; bound its variables")
-        self.prob += (expr - hi * off <= 0), name
+        row = lin([(1.0, expr), (-hi, off)])
+        self.prob.addConstraint(pulp.LpConstraint(row, pulp.LpConstraintLE, name, 0.0))
 
     def row_bound(self, a_row: np.ndarray, b_row: np.ndarray | None, r: int) -> float:
         """Valid bound on ``|x_{i+1}[r] - a_row x_i - b_row u_i|`` for any step of the automaton.
@@ -344,7 +364,7 @@ class Formulation:
 
     def velocity_dot(self, i: int, normal: np.ndarray, which: str = "v") -> Expr:
         vec = self.v[i] if which == "v" else self.u[i]
-        return float(normal[0]) * vec[0] + float(normal[1]) * vec[1]
+        return lin([(float(normal[0]), vec[0]), (float(normal[1]), vec[1])])
 
     def obstacles_in_reach(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
         """``(k, lo, hi)`` of the enlarged obstacles the vehicle can reach within the horizon."""
@@ -476,10 +496,11 @@ def eq27_speed_max(f: Formulation) -> None:
                 for l, mode in enumerate(veh.modes):
                     if _is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0:
                         continue
-                    f.add_relaxed(dot - mode.v_max * f.shrink, 1 - f.b[i][l],
+                    f.add_relaxed(lin([(1.0, dot)], -mode.v_max * f.shrink), 1 - f.b[i][l],
                                   f"eq27_speed_max_i{i}_l{l}_n{n}")
             else:
-                f.add_relaxed(dot - veh.v_max * f.shrink, 0.0, f"eq27_speed_max_i{i}_n{n}")
+                f.add_relaxed(lin([(1.0, dot)], -veh.v_max * f.shrink), 0.0,
+                              f"eq27_speed_max_i{i}_n{n}")
 
 
 def eq28_command_bound(f: Formulation) -> None:
@@ -487,8 +508,8 @@ def eq28_command_bound(f: Formulation) -> None:
     veh = f.vehicle
     for i in range(f.horizon):
         for n, normal in enumerate(f.normals):
-            f.add_relaxed(f.velocity_dot(i, normal, "u") - veh.v_max * f.shrink, 0.0,
-                          f"eq28_command_i{i}_n{n}")
+            f.add_relaxed(lin([(1.0, f.velocity_dot(i, normal, "u"))], -veh.v_max * f.shrink),
+                          0.0, f"eq28_command_i{i}_n{n}")
 
 
 def eq29_speed_min(f: Formulation) -> None:
@@ -546,20 +567,20 @@ def eq31_32_acceleration(f: Formulation) -> None:
             # the LTI copy's own velocity change, in perspective form (radii times 1 - sum d)
             zl, on, _ = f.lti_copy(i)
             A, B, _ = f.groups[0]
-            ax = ((A[3, 3] - 1.0) * zl[0] + B[3, 0] * f.u[i][0]) * (1.0 / veh.dt)
-            ay = ((A[4, 4] - 1.0) * zl[1] + B[4, 1] * f.u[i][1]) * (1.0 / veh.dt)
+            ax = lin([((A[3, 3] - 1.0) / veh.dt, zl[0]), (B[3, 0] / veh.dt, f.u[i][0])])
+            ay = lin([((A[4, 4] - 1.0) / veh.dt, zl[1]), (B[4, 1] / veh.dt, f.u[i][1])])
             vx, vy = zl[0], zl[1]
             lti_off = 0.0
         else:
-            ax = (f.v[i + 1][0] - f.v[i][0]) * (1.0 / veh.dt)
-            ay = (f.v[i + 1][1] - f.v[i][1]) * (1.0 / veh.dt)
+            ax = lin([(1.0 / veh.dt, f.v[i + 1][0]), (-1.0 / veh.dt, f.v[i][0])])
+            ay = lin([(1.0 / veh.dt, f.v[i + 1][1]), (-1.0 / veh.dt, f.v[i][1])])
             vx, vy, on = f.v[i][0], f.v[i][1], 1.0
             lti_off = f.sum_d(i)
         use_disc = (i == 0 and f.speed0 < veh.v_floor) or (i > 0 and f.acceleration_model == "disc")
         if f.merged and i > 0:
             radius = min(_disc_radius(m, f.shrink) for m in veh.modes)
             for n, (sx, cy) in enumerate(f.normals):
-                f.add_relaxed(ax * float(sx) + ay * float(cy) - radius * on, lti_off,
+                f.add_relaxed(lin([(float(sx), ax), (float(cy), ay), (-radius, on)]), lti_off,
                               f"eq32_disc_i{i}_n{n}")
             continue
         for l, mode in enumerate(veh.modes):
@@ -567,20 +588,22 @@ def eq31_32_acceleration(f: Formulation) -> None:
                 continue
             off = (1 - f.b[i][l]) + lti_off
             alpha, beta, along = acceleration_circles(mode)
-            ex, ey = (vx, vy) if along else (-1.0 * vy, vx)
+            ex, ey = (vx, vy) if along else (lin([(-1.0, vy)]), vx)
             k = alpha / f.v_ref
             radius = _disc_radius(mode, f.shrink)
             for n, (sx, cy) in enumerate(f.normals):
                 sx, cy = float(sx), float(cy)
                 if use_disc:
-                    f.add_relaxed(ax * sx + ay * cy - radius * on, off,
+                    f.add_relaxed(lin([(sx, ax), (cy, ay), (-radius, on)]), off,
                                   f"eq32_disc_i{i}_l{l}_n{n}")
                     continue
-                f.add_relaxed((ax - k * ex) * sx + (ay - k * ey) * cy - beta * f.shrink * on,
+                ke = [(-k * sx, ex), (-k * cy, ey)]
+                f.add_relaxed(lin([(sx, ax), (cy, ay), *ke, (-beta * f.shrink, on)]),
                               off, f"eq31a_circle_i{i}_l{l}_n{n}")
-                f.add_relaxed((ax + k * ex) * sx + (ay + k * ey) * cy - beta * f.shrink * on,
+                f.add_relaxed(lin([(sx, ax), (cy, ay), *[(-c, e) for c, e in ke],
+                                   (-beta * f.shrink, on)]),
                               off, f"eq31b_circle_i{i}_l{l}_n{n}")
-                f.add_relaxed(ax * sx + ay * cy - mode.a_max * f.shrink * on, off,
+                f.add_relaxed(lin([(sx, ax), (cy, ay), (-mode.a_max * f.shrink, on)]), off,
                               f"eq32_magnitude_i{i}_l{l}_n{n}")
 
 
@@ -620,8 +643,10 @@ def eq34_entry_speed(f: Formulation) -> None:
             f.add(pulp.lpSum(sigma) == f.d[i][m], f"eq34c_sector_i{i}_m{m}")
             for n, normal in enumerate(f.normals):
                 dot = f.velocity_dot(i, normal)
-                f.add_relaxed(dot - top, 1 - f.d[i][m], f"eq34a_entry_max_i{i}_m{m}_n{n}")
-                f.add_relaxed(bottom - dot, 1 - sigma[n], f"eq34b_entry_min_i{i}_m{m}_n{n}")
+                f.add_relaxed(lin([(1.0, dot)], -top), 1 - f.d[i][m],
+                              f"eq34a_entry_max_i{i}_m{m}_n{n}")
+                f.add_relaxed(lin([(-1.0, dot)], bottom), 1 - sigma[n],
+                              f"eq34b_entry_min_i{i}_m{m}_n{n}")
 
 
 def eq35_entry_steady(f: Formulation) -> None:
@@ -668,7 +693,7 @@ def eq36_obstacles(f: Formulation) -> None:
                 bound = float(lo[a]) if s < 0 else float(hi[a])
                 for end in (i, i + 1):
                     # outside means p <= lo (s = -1) or p >= hi (s = +1): s * (bound - p) <= 0
-                    f.add_relaxed(s * (bound - f.p[end][a]), 1 - sel[j],
+                    f.add_relaxed(lin([(-s, f.p[end][a])], s * bound), 1 - sel[j],
                                   f"eq36_avoid_i{i}_k{k}_f{j}_e{end - i}")
 
 
@@ -706,7 +731,7 @@ def eq37_38_maneuver_paths(f: Formulation) -> None:
                     for m in live:
                         off = (1 - sel[h]) if single else (1 - sel[h]) + (1 - f.d[i][m])
                         for e, q in enumerate((paths[m][j], paths[m][j + 1])):
-                            f.add_relaxed(s * (bound - q[a]), off,
+                            f.add_relaxed(lin([(-s, q[a])], s * bound), off,
                                           f"eq38_avoid_i{i}_j{j}_k{k}_f{h}_m{m}_e{e}")
 
 
@@ -717,8 +742,8 @@ def _maneuver_points(f: Formulation, i: int, m: int) -> list[list[Expr]]:
     pv = f.p[i] + f.v[i][:2]
     points = [f.p[i]]
     for j in range(big.shape[0]):
-        points.append([pulp.lpSum(float(big[j, r, c]) * pv[c] for c in range(5) if big[j, r, c])
-                       + float(small[j, r]) for r in range(3)])
+        points.append([lin([(float(big[j, r, c]), pv[c]) for c in range(5) if big[j, r, c]],
+                           float(small[j, r])) for r in range(3)])
     points.append(f.p[i + 1])
     return points
 

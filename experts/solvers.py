@@ -119,6 +119,10 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     h.setOptionValue("threads", int(threads))
     h.setOptionValue("mip_rel_gap", float(mip_gap))
     h.setOptionValue("mip_feasibility_tolerance", 1e-7)
+    # Measured on the six paper scenarios (benchmarks/milp_rh.py): for these small models the
+    # root restarts and symmetry detection cost more than they save (first iterations ~40% faster).
+    h.setOptionValue("mip_allow_restart", False)
+    h.setOptionValue("mip_detect_symmetry", False)
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
     h.passModel(lp)
