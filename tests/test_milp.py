@@ -197,3 +197,42 @@ def test_fixed_horizon_arrives_within_tolerance():
     assert plan.ok
     eps = world.goal_radius / math.sqrt(2)
     assert np.all(np.abs(plan.states[-1][:2] - [60.0, 10.0]) <= eps + 1e-6)
+
+
+def test_eq28_command_polygon():
+    for cmd, ok in ((19.5, True), (19.7, False)):
+        f = formulation([0, 0, 0, 10.0, 0, 0])
+        milp.eq28_command_bound(f)
+        assert feasible(f, {f.u[0][0]: cmd, f.u[0][1]: 0.0}) == ok
+
+
+def test_eq38_maneuver_path_must_clear_boxes():
+    # split-S from (0, 0) heading east at 15 m/s overshoots to about x = 26 before coming back
+    for box, ok in ((Box((20.0, -4.0, -100), (24.0, 0.0, 100)), False),
+                    (Box((40.0, -4.0, -100), (44.0, 0.0, 100)), True)):
+        world = World(goal=(-100, 0, 0), obstacles=(box,), safety_margin=0.0)
+        f = formulation([0, 0, 0, 15.0, 0, 0], world)
+        milp.eq13_maneuver_transitions(f)
+        milp.eq14_lti_dynamics(f)
+        milp.eq37_38_maneuver_paths(f)
+        assert feasible(f, {f.d[0][0]: 1}) == ok
+
+
+def test_eq30_climb_acceleration_in_3d():
+    veh = Vehicle(planar=False)
+    for vz1, ok in ((1.9, True), (2.1, False)):
+        f = formulation([0, 0, 0, 10.0, 0, 0], vehicle=veh)
+        milp.eq23_30_climb(f)
+        assert feasible(f, {f.v[1][2]: vz1}) == ok
+
+
+def test_3d_plans_replay_exactly():
+    veh = Vehicle(planar=False)
+    env = LTIMAEnv(paper_scenario("paper3"), vehicle=veh)
+    env.reset(seed=0)
+    plan = receding_horizon_plan(veh, env.world, env.state, env.previous_velocity)
+    assert plan.ok
+    for k in range(len(plan.maneuvers)):
+        _, _, term, _, info = env.step(plan.action(k, planar=False))
+        assert info["saturation"] < 1e-4 and not info["collided"]
+        np.testing.assert_allclose(env.state, plan.states[k + 1], atol=2e-3)
