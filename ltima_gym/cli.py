@@ -59,7 +59,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
     from experts.paper import PAPER_OUTCOMES, run_scenario
-    from ltima_gym.rendering import save_figure
+    from ltima_gym.rendering import save_figure, save_grid
     from ltima_gym.scenarios import PAPER_SCENARIOS
 
     out = Path(args.out)
@@ -79,6 +79,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
                     f"{_fmt(s['arrival_time'])} | {_fmt(s['min_clearance'], '.2f')} | "
                     f"{1000 * s['solve_median']:.0f} / {1000 * s['solve_max']:.0f} | "
                     f"{'yes' if result.reproduced else 'no'}: {result.detail} |")
+    save_grid([r.trajectory for r in results.values()],
+              [f"{n}: {r.summary['decisions']}" for n, r in results.items()], out / "all.png")
     table = ["| scenario | paper | decisions flown | arrival [s] | min clearance [m] | "
              "solve median / max [ms] | reproduced |", "|---|---|---|---|---|---|---|", *rows]
     if not args.no_shortest_time:
@@ -95,7 +97,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
                   f"receding horizon {_fmt(rh)} s", flush=True)
             table.append(line)
     (out / "scenarios.md").write_text("\n".join(table) + "\n")
-    print(f"wrote {out / 'scenarios.md'} and a figure and trajectory per scenario in {out}/")
+    print(f"wrote {out / 'scenarios.md'}, {out / 'all.png'} and a figure and trajectory per "
+          f"scenario in {out}/")
     return 0 if all(r.trajectory.arrived for r in results.values()) else 1
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import Vehicle
 
-__all__ = ["Renderer", "plot_trajectory", "save_figure"]
+__all__ = ["Renderer", "plot_trajectory", "save_figure", "save_grid"]
 
 
 def plot_trajectory(ax: Any, trajectory: Trajectory, title: str | None = None) -> None:
@@ -72,6 +72,25 @@ def save_figure(trajectory: Trajectory, path: str | Path, title: str | None = No
     plot_trajectory(ax, trajectory, title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def save_grid(trajectories: list[Trajectory], titles: list[str], path: str | Path,
+              columns: int = 2) -> None:
+    """Several flights side by side, one panel each, in one figure at ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    rows = -(-len(trajectories) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(7.5 * columns, 3.4 * rows), squeeze=False)
+    for ax, traj, title in zip(axes.flat, trajectories, titles):
+        plot_trajectory(ax, traj, title)
+    for ax in list(axes.flat)[len(trajectories):]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
