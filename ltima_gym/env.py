@@ -163,7 +163,7 @@ class LTIMAEnv(gym.Env):
         sizes = {"velocity": d, "speed": 1, "goal": d, "goal_distance": 1,
                  "previous_velocity": d, "mode": n_modes, "maneuvers": n_man, "ranges": n_rays}
         offsets = np.cumsum([0] + list(sizes.values()))
-        self._slices = {name: slice(int(a), int(b))
+        self.observation_slices: dict[str, slice] = {name: slice(int(a), int(b))
                         for name, a, b in zip(sizes, offsets[:-1], offsets[1:])}
         """Where each observation entry lies (see the table in the class docstring)."""
         self._obs = np.zeros(self._obs_size, dtype=np.float32)
@@ -228,7 +228,8 @@ class LTIMAEnv(gym.Env):
         self.t = 0.0
         self.trajectory = Trajectory(scenario.name, scenario.world)
         self.trajectory.final_state = state
-        self._mask = self.vehicle.available_maneuvers(self.state, self.previous_velocity)
+        self._mask = self.vehicle.available_list(self.state, self.previous_velocity)
+        self._potential = -self._goal_distance(state) / self.vehicle.v_max
         if self.render_mode == "human":
             self.render()
         ranges = ray_ranges(self._geometry, state[:3], self._ray_inv, self.ray_range,
@@ -254,17 +255,20 @@ class LTIMAEnv(gym.Env):
             duration = vehicle.dt
             # One slab test for the step's segment (row k) and the rays from the new position.
             origins, inv = self._cast_origins, self._cast_inv
-            origins[:k] = nxt[:3]
-            origins[k] = state[:3]
-            n0, n1, n2 = nxt[0] - state[0], nxt[1] - state[1], nxt[2] - state[2]
+            a0, a1, a2 = state[:3].tolist()
+            b0, b1, b2 = nxt[:3].tolist()
+            origins[:k] = (b0, b1, b2)
+            origins[k] = (a0, a1, a2)
+            n0, n1, n2 = b0 - a0, b1 - a1, b2 - a2
             inv[k] = (1.0 / n0 if n0 else _INV_TINY, 1.0 / n1 if n1 else _INV_TINY,
                       1.0 / n2 if n2 else _INV_TINY)
             y_lo, y_hi = geometry.band_in
-            margin_hit = not (y_lo <= nxt[1] <= y_hi)
+            margin_hit = not (y_lo <= b1 <= y_hi)
             if geometry.n:
                 enter, leave = geometry.cast(origins, inv, self._planar)
-                e, l_ = enter[k], leave[k]
-                margin_hit = margin_hit or bool(((e < l_) & (e < 1.0) & (l_ > 0.0)).any())
+                # the segment (row k) meets box n iff max(enter, 0) < min(leave, 1)
+                margin_hit = margin_hit or bool(
+                    (np.maximum(enter[k], 0.0) < np.minimum(leave[k], 1.0)).any())
                 ranges = ranges_from_cast(geometry, nxt, inv[:k], enter[:k], leave[:k],
                                           self.ray_range)
             else:
@@ -290,7 +294,8 @@ class LTIMAEnv(gym.Env):
         else:
             arrived = self._path_reaches_goal(seg_from, seg_to)
 
-        potential_before = -self._goal_distance(state) / vehicle.v_max
+        potential_before = self._potential
+        self._potential = -self._goal_distance(nxt) / vehicle.v_max
         self.previous_velocity = state[3:6]
         self.state = nxt
         self._mode = vehicle.mode_of(nxt)
@@ -300,14 +305,14 @@ class LTIMAEnv(gym.Env):
             "time": -duration,
             "goal": float(arrived),
             "collision": float(collided),
-            "progress": -self._goal_distance(nxt) / vehicle.v_max - potential_before,
+            "progress": self._potential - potential_before,
         }
         w = self.reward_weights
         reward = (w.time * components["time"] + w.goal * components["goal"]
                   - w.collision * components["collision"] + w.progress * components["progress"])
         terminated = arrived or collided
         truncated = (not terminated) and self.t >= self.max_time - 1e-9
-        self._mask = vehicle.available_maneuvers(nxt, state[3:6])
+        self._mask = vehicle.available_list(nxt, state[3:6])
 
         traj = self.trajectory
         mode_name = vehicle.modes[flown_mode].name
@@ -338,7 +343,7 @@ class LTIMAEnv(gym.Env):
 
     def action_masks(self) -> np.ndarray:
         """Which entries of ``Discrete(P + 1)`` can be executed now (0, no maneuver, always)."""
-        return np.concatenate([[True], self._mask])
+        return np.array([True] + self._mask)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -372,11 +377,15 @@ class LTIMAEnv(gym.Env):
             names = ", ".join(f"{i + 1} = {m.name}" for i, m in enumerate(self.vehicle.maneuvers))
             raise ValueError(f"action['maneuver'] must be an integer in [0, {n}] (0 = none, "
                              f"{names}), got {maneuver!r}")
-        if np.shape(velocity) != (self._dim,):
-            raise ValueError(f"action['velocity'] must have shape ({self._dim},), got "
-                             f"{np.shape(velocity)}")
-        vx, vy = float(velocity[0]), float(velocity[1])
-        vz = float(velocity[2]) if self._dim == 3 else 0.0
+        try:
+            comps = velocity.tolist() if isinstance(velocity, np.ndarray) else list(velocity)
+            if len(comps) != self._dim:
+                raise TypeError
+            vx, vy = float(comps[0]), float(comps[1])
+            vz = float(comps[2]) if self._dim == 3 else 0.0
+        except (TypeError, ValueError):
+            raise ValueError(f"action['velocity'] must be {self._dim} numbers, got shape "
+                             f"{np.shape(velocity)}") from None
         bound = self.vehicle.v_max * (1 + 1e-6)
         if not (abs(vx) <= bound and abs(vy) <= bound and abs(vz) <= bound):  # False for NaN
             raise ValueError(f"action['velocity'] must be finite and within "
@@ -410,16 +419,16 @@ class LTIMAEnv(gym.Env):
         return self._contact.point_clearance(self.state[:3], self._planar)
 
     def _observation(self, ranges: np.ndarray) -> np.ndarray:
-        s, d, obs, sl = self.state, self._dim, self._obs, self._slices
-        goal_vec = self._goal[:d] - s[:d]
-        obs[sl["velocity"]] = s[3:3 + d]
-        obs[sl["speed"]] = math.hypot(s[3], s[4])
-        obs[sl["goal"]] = goal_vec
-        obs[sl["goal_distance"]] = math.sqrt(goal_vec @ goal_vec)
-        obs[sl["previous_velocity"]] = self.previous_velocity[:d]
-        mode = obs[sl["mode"]]
-        mode[:] = 0.0
+        # one list of floats and one copy: slice assignments cost ~1 us each on this size
+        s, d, b = self.state.tolist(), self._dim, _OBS_BOUND
+        g = self.scenario.world.goal
+        vel, goal = s[3:3 + d], [min(max(g[a] - s[a], -b), b) for a in range(d)]
+        mode = [0.0] * self.vehicle.n_modes
         mode[self._mode] = 1.0
-        obs[sl["maneuvers"]] = self._mask
-        obs[sl["ranges"]] = ranges
-        return np.clip(obs, -_OBS_BOUND, _OBS_BOUND)
+        head = (vel + [math.hypot(s[3], s[4])] + goal
+                + [min(math.sqrt(sum(x * x for x in goal)), b)]
+                + self.previous_velocity[:d].tolist() + mode + [float(m) for m in self._mask])
+        obs = self._obs
+        obs[: len(head)] = head
+        obs[len(head):] = ranges
+        return obs.copy()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,8 +27,7 @@ from ltima_gym.modes import (
 __all__ = ["Vehicle", "LTIStep", "XCELL"]
 
 
-@dataclass(frozen=True)
-class LTIStep:
+class LTIStep(NamedTuple):
     """Outcome of one LTI step of the automaton."""
 
     state: np.ndarray
@@ -139,7 +139,7 @@ class Vehicle:
 
     def applicable_modes(self, speed: float) -> tuple[int, ...]:
         """Indices of the modes whose speed range (eq. 21) holds ``speed`` [m/s]."""
-        return tuple(i for i, (lo, hi) in enumerate(self._cache["ranges"]) if lo <= speed <= hi)
+        return tuple([i for i, (lo, hi) in enumerate(self._cache["ranges"]) if lo <= speed <= hi])
 
     def mode_of(self, state: np.ndarray) -> int:
         """The mode scheduled at ``state``: the slowest one whose speed range holds the speed."""
@@ -212,10 +212,13 @@ class Vehicle:
 
     def available_maneuvers(self, state: np.ndarray, previous_velocity: np.ndarray) -> np.ndarray:
         """Boolean mask over the library: which maneuvers' entry conditions hold now."""
-        vx, vy, vz = float(state[3]), float(state[4]), float(state[5])
-        px, py = float(previous_velocity[0]), float(previous_velocity[1])
-        return np.array([m.entry_ok(vx, vy, vz, px, py, self.dt) for m in self.maneuvers],
-                        dtype=bool)
+        return np.array(self.available_list(state, previous_velocity), dtype=bool)
+
+    def available_list(self, state: np.ndarray, previous_velocity: np.ndarray) -> list[bool]:
+        """``available_maneuvers`` as a plain list (the environment's hot path)."""
+        vx, vy, vz = state[3:6].tolist()
+        px, py = previous_velocity[:2].tolist()
+        return [m.entry_ok(vx, vy, vz, px, py, self.dt) for m in self.maneuvers]
 
     def with_dt(self, dt: float) -> Vehicle:
         """The same vehicle discretised with another step ``dt`` [s]."""

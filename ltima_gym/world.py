@@ -337,5 +337,6 @@ def ranges_from_cast(
     to_wall = np.maximum((y_hi - p[1]) * inv_y, (y_lo - p[1]) * inv_y)
     if cache.n:
         hits = np.where((enter < leave) & (leave > 0.0), enter, np.inf).min(axis=1)
-        to_wall = np.minimum(to_wall, hits)
-    return np.clip(to_wall, 0.0, max_range)
+        np.minimum(to_wall, hits, out=to_wall)
+    np.maximum(to_wall, 0.0, out=to_wall)  # np.clip costs several times more on small arrays
+    return np.minimum(to_wall, max_range, out=to_wall)

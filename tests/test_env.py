@@ -61,7 +61,7 @@ def test_step_is_the_automaton_step_and_info_reports_it():
     np.testing.assert_allclose(info["command"], expected.command)
     assert reward == pytest.approx(-1.0 + 0.0)  # time only (progress weight 0 by default)
     assert info["clearance"] == pytest.approx(20.0 - abs(env.state[1]))
-    sl = env._slices
+    sl = env.observation_slices
     np.testing.assert_allclose(obs[sl["velocity"]], env.state[3:5], rtol=1e-6)
     np.testing.assert_allclose(obs[sl["previous_velocity"]], x0[3:5], rtol=1e-6)
     np.testing.assert_allclose(obs[sl["goal"]], [-100 - env.state[0], -env.state[1]], rtol=1e-5)
