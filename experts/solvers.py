@@ -120,9 +120,14 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     h.setOptionValue("mip_rel_gap", float(mip_gap))
     h.setOptionValue("mip_feasibility_tolerance", 1e-7)
     # Measured on the six paper scenarios (benchmarks/milp_rh.py): for these small models the
-    # root restarts and symmetry detection cost more than they save (first iterations ~40% faster).
+    # root restarts and symmetry detection cost more than they save (first iterations ~40% faster)
     h.setOptionValue("mip_allow_restart", False)
     h.setOptionValue("mip_detect_symmetry", False)
+    # ... and the primal heuristics (sub-MIPs RINS/RENS, effort) cost more than the B&B needs
+    # to find incumbents: first receding-horizon iterations ~3x faster without them.
+    h.setOptionValue("mip_heuristic_run_rins", False)
+    h.setOptionValue("mip_heuristic_run_rens", False)
+    h.setOptionValue("mip_heuristic_effort", 0.0)
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
     h.passModel(lp)
