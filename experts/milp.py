@@ -15,7 +15,10 @@ Conventions
   bounds use the polygon *inscribed* in the circle (offset ``R cos(pi/N)``), so every plan
   satisfies the environment's exact circles; the lower bounds of eq. (29) and (34b) are exact
   already (``v.n >= R`` for some n implies ``|v| >= R``).
-* Big-M values come from the variable bounds (interval arithmetic on each row), one per row.
+* Big-M values come from the variable bounds (interval arithmetic on each row), one per row;
+  dynamics rows use the one-step reach instead. When all modes share ``(A, B)`` the choice
+  between the LTI step and the maneuvers is written as its convex hull (eq. 14), and under the
+  ``"disc"`` acceleration model the modes are merged beyond step 0 (no mode binaries there).
 * Obstacles: an LTI step is the segment between its end points; both ends must lie beyond the
   same face of an enlarged box (eq. 36 with one binary set per segment), which keeps the whole
   segment out: no corner cutting. Maneuvers are checked segment by segment along their
@@ -513,7 +516,7 @@ def eq28_command_bound(f: Formulation) -> None:
 
 
 def eq29_speed_min(f: Formulation) -> None:
-    """Eq. (29): ``v_i . n >= v_min,l`` for the sector n where ``sigma_in = 1`` (so ``|v| >= v_min``).
+    """Eq. (29): ``v_i . n >= v_min,l`` for the active sector n (so ``|v| >= v_min``).
 
     The paper's N binaries with ``sum c <= N - 1`` become one sector per step in a Gray code of
     ``ceil(log2 N)`` binaries. Rows for steps at which the speed cannot have fallen below
