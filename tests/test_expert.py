@@ -94,7 +94,6 @@ def test_shortest_time_is_never_worse_than_receding_horizon_small():
     assert st.arrival_time <= rh.arrival_time + 1e-9
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper1", "paper2"])
 def test_shortest_time_is_never_worse_than_receding_horizon_paper(name):
     rh = run_scenario(name).trajectory
