@@ -1,4 +1,5 @@
-"""Steps per second of the LTI-MA env: one env (raw and through gymnasium.make) and a vector.
+"""Steps per second of the LTI-MA env: one env (raw and through gymnasium.make), Gymnasium's
+SyncVectorEnv of 8, and the hand-vectorised LTIMAVectorEnv (64 and 1024 envs).
 
 World: a random street with 10 obstacles; collision checks, rays and trajectory recording on.
 Actions: pre-drawn velocity commands with occasional maneuver requests. Prints medians over
@@ -64,6 +65,21 @@ def run_vector(n_envs: int, steps: int, scenario: ltima_gym.Scenario) -> float:
     return rate
 
 
+def run_batched(n_envs: int, steps: int, scenario: ltima_gym.Scenario) -> float:
+    from ltima_gym.vector import LTIMAVectorEnv
+
+    venv = LTIMAVectorEnv(n_envs, scenario=scenario, max_time=1e9)
+    venv.reset(seed=0)
+    acts = actions(steps * n_envs, 2, seed=3)
+    batch = [{"maneuver": np.array([a["maneuver"] for a in acts[i:i + n_envs]]),
+              "velocity": np.stack([a["velocity"] for a in acts[i:i + n_envs]])}
+             for i in range(0, steps * n_envs, n_envs)]
+    t0 = time.perf_counter()
+    for a in batch:
+        venv.step(a)
+    return steps * n_envs / (time.perf_counter() - t0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=20000)
@@ -76,18 +92,21 @@ def main() -> None:
     raw = LTIMAEnv(scenario=scenario, max_time=1e9)
     made = gym.make("ltima/Helicopter-v0", scenario=scenario, max_time=1e9,
                     max_episode_steps=10**9)
-    rates = {"raw env": [], "gymnasium.make": [], "SyncVectorEnv x8": []}
+    rates = {"raw env": [], "gymnasium.make": [], "SyncVectorEnv x8": [],
+             "LTIMAVectorEnv x64": [], "LTIMAVectorEnv x1024": []}
     resets = 0
     for _ in range(args.repeats):
         rate, resets = run_single(raw, acts)
         rates["raw env"].append(rate)
         rates["gymnasium.make"].append(run_single(made, acts)[0])
         rates["SyncVectorEnv x8"].append(run_vector(8, args.steps // 8, scenario))
+        rates["LTIMAVectorEnv x64"].append(run_batched(64, max(args.steps // 64, 20), scenario))
+        rates["LTIMAVectorEnv x1024"].append(run_batched(1024, 30, scenario))
     print(f"episodes ended (collision or arrival) {resets} times in {args.steps} steps")
     base = statistics.median(rates["raw env"])
     for name, values in rates.items():
         med = statistics.median(values)
-        print(f"{name:18s} median {med:10.0f} steps/s   (x{med / base:.2f} of raw env)")
+        print(f"{name:20s} median {med:10.0f} env-steps/s   (x{med / base:.2f} of raw env)")
 
 
 if __name__ == "__main__":

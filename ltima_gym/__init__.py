@@ -19,6 +19,7 @@ from ltima_gym.scenarios import (
 from ltima_gym.trajectory import StepRecord, Trajectory
 from ltima_gym.vehicle import XCELL, LTIStep, Vehicle
 from ltima_gym.world import Box, Street, World
+from ltima_gym.vector import LTIMAVectorEnv
 from ltima_gym.wrappers import FlatBoxAction
 
 __all__ = [
@@ -26,6 +27,7 @@ __all__ = [
     "CRUISE", "ClimbDynamics", "ENV_IDS", "register_envs", "PAPER_SCENARIOS", "Scenario",
     "load_scenario", "paper_scenario", "random_street", "save_scenario", "StepRecord",
     "Trajectory", "Vehicle", "LTIStep", "XCELL", "Box", "Street", "World", "FlatBoxAction",
+    "LTIMAVectorEnv",
 ]
 __version__ = "0.1.0"
 

@@ -7,6 +7,7 @@ from gymnasium.envs.registration import register, registry
 __all__ = ["ENV_IDS", "register_envs"]
 
 _ENTRY = "ltima_gym.env:LTIMAEnv"
+_VECTOR_ENTRY = "ltima_gym.vector:LTIMAVectorEnv"  # gymnasium.make_vec(..., "vector_entry_point")
 _SPECS: list[dict] = [
     # Configurable: pass scenario=..., vehicle=..., reward=... to gymnasium.make.
     dict(id="ltima/Helicopter-v0", kwargs={"scenario": "paper1"},
@@ -24,4 +25,4 @@ def register_envs() -> None:
     """Register every id once (idempotent)."""
     for spec in _SPECS:
         if spec["id"] not in registry:
-            register(entry_point=_ENTRY, **spec)
+            register(entry_point=_ENTRY, vector_entry_point=_VECTOR_ENTRY, **spec)
