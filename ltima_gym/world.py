@@ -259,7 +259,7 @@ class GeometryCache:
 
         ``planar=True`` promises ``p[2] == 0``.
         """
-        px, py = float(p[0]), float(p[1])
+        py = float(p[1])
         best = min(py - self.raw_band[0], self.raw_band[1] - py)
         if self.n:
             k = 2 if planar else 3
