@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 import ltima_gym
-from ltima_gym import LTIMAEnv, random_street
+from ltima_gym import LTIMAEnv, LTIMAVectorEnv, random_street
 
 
 def make_scenario(seed: int = 0) -> ltima_gym.Scenario:
@@ -48,36 +48,29 @@ def run_single(env: gym.Env, acts: list[dict]) -> tuple[float, int]:
     return len(acts) / (time.perf_counter() - t0), resets
 
 
-def run_vector(n_envs: int, steps: int, scenario: ltima_gym.Scenario) -> float:
-    venv = gym.vector.SyncVectorEnv(
-        [lambda: LTIMAEnv(scenario=scenario, max_time=1e9) for _ in range(n_envs)],
-        autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
+def batched_actions(n_envs: int, steps: int, seed: int) -> list[dict]:
+    acts = actions(steps * n_envs, 2, seed=seed)
+    return [{"maneuver": np.array([a["maneuver"] for a in acts[i:i + n_envs]]),
+             "velocity": np.stack([a["velocity"] for a in acts[i:i + n_envs]])}
+            for i in range(0, steps * n_envs, n_envs)]
+
+
+def run_vector(venv: gym.vector.VectorEnv, steps: int, seed: int) -> float:
+    """env-steps/s of ``venv`` over ``steps`` batched steps (autoreset included)."""
     venv.reset(seed=0)
-    acts = actions(steps * n_envs, 2, seed=2)
-    batch = [{"maneuver": np.array([a["maneuver"] for a in acts[i:i + n_envs]]),
-              "velocity": np.stack([a["velocity"] for a in acts[i:i + n_envs]])}
-             for i in range(0, steps * n_envs, n_envs)]
+    batch = batched_actions(venv.num_envs, steps, seed)
     t0 = time.perf_counter()
     for a in batch:
         venv.step(a)
-    rate = steps * n_envs / (time.perf_counter() - t0)
+    rate = steps * venv.num_envs / (time.perf_counter() - t0)
     venv.close()
     return rate
 
 
-def run_batched(n_envs: int, steps: int, scenario: ltima_gym.Scenario) -> float:
-    from ltima_gym.vector import LTIMAVectorEnv
-
-    venv = LTIMAVectorEnv(n_envs, scenario=scenario, max_time=1e9)
-    venv.reset(seed=0)
-    acts = actions(steps * n_envs, 2, seed=3)
-    batch = [{"maneuver": np.array([a["maneuver"] for a in acts[i:i + n_envs]]),
-              "velocity": np.stack([a["velocity"] for a in acts[i:i + n_envs]])}
-             for i in range(0, steps * n_envs, n_envs)]
-    t0 = time.perf_counter()
-    for a in batch:
-        venv.step(a)
-    return steps * n_envs / (time.perf_counter() - t0)
+def sync_vector(n_envs: int, scenario: ltima_gym.Scenario) -> gym.vector.VectorEnv:
+    return gym.vector.SyncVectorEnv(
+        [lambda: LTIMAEnv(scenario=scenario, max_time=1e9) for _ in range(n_envs)],
+        autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
 
 
 def main() -> None:
@@ -99,9 +92,11 @@ def main() -> None:
         rate, resets = run_single(raw, acts)
         rates["raw env"].append(rate)
         rates["gymnasium.make"].append(run_single(made, acts)[0])
-        rates["SyncVectorEnv x8"].append(run_vector(8, args.steps // 8, scenario))
-        rates["LTIMAVectorEnv x64"].append(run_batched(64, max(args.steps // 64, 20), scenario))
-        rates["LTIMAVectorEnv x1024"].append(run_batched(1024, 30, scenario))
+        rates["SyncVectorEnv x8"].append(run_vector(sync_vector(8, scenario), args.steps // 8, 2))
+        rates["LTIMAVectorEnv x64"].append(run_vector(
+            LTIMAVectorEnv(64, scenario=scenario, max_time=1e9), max(args.steps // 64, 20), 3))
+        rates["LTIMAVectorEnv x1024"].append(run_vector(
+            LTIMAVectorEnv(1024, scenario=scenario, max_time=1e9), 30, 3))
     print(f"episodes ended (collision or arrival) {resets} times in {args.steps} steps")
     base = statistics.median(rates["raw env"])
     for name, values in rates.items():
