@@ -31,7 +31,7 @@ class PlannerConfig:
     n_sides: int = 16
     """Sides N of the polygons approximating circles."""
     q: float = 1.0
-    """Weight of the velocity term of eq. (39) [s/m... per m/s]."""
+    """Weight of the velocity term of eq. (39), per m/s of velocity toward the goal."""
     r: float = 1.0
     """Weight of the terminal 1-norm distance of eq. (39) [1/m]."""
     terminal: str = "eq39"
