@@ -159,7 +159,7 @@ class Formulation:
     # -- variables ----------------------------------------------------------------------------
     def _build_variables(self) -> None:
         veh, T, x0, world = self.vehicle, self.horizon, self.x_init, self.world
-        reach = self.step_reach()
+        reach = self.step_reach
         band = world.geometry.band
         self.p: list[list[Expr]] = [[float(x0[a]) for a in range(3)]]
         self.v: list[list[Expr]] = [[float(x0[3 + a]) for a in range(3)]]
@@ -211,8 +211,10 @@ class Formulation:
         gray = [n ^ (n >> 1) for n in range(self.n_sides)]
         self.sector_codes = [[(g >> k) & 1 for k in range(bits)] for g in gray]
 
+    @functools.cached_property
     def step_reach(self) -> float:
-        """Largest planar displacement of one step [m]: an LTI step or any maneuver's path."""
+        """Largest planar displacement of one step [m]: an LTI step or any maneuver's path
+        (computed once; every dynamics row asks for it)."""
         veh = self.vehicle
         reach = veh.v_max * veh.dt
         for m in veh.maneuvers:
@@ -354,7 +356,7 @@ class Formulation:
         coef = np.array(a_row, dtype=float)
         if r < 3:
             coef[r] -= 1.0  # x_{i+1}[r] - x_i[r] is bounded by the reach
-            total = self.step_reach()
+            total = self.step_reach
         else:
             total = veh.v_max
         total += float(np.abs(coef).sum()) * veh.v_max
@@ -372,7 +374,7 @@ class Formulation:
     def obstacles_in_reach(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
         """``(k, lo, hi)`` of the enlarged obstacles the vehicle can reach within the horizon."""
         geo = self.world.geometry
-        reach = self.step_reach() * self.horizon
+        reach = self.step_reach * self.horizon
         p0 = self.x_init[:3]
         out = []
         for k in range(geo.n):

@@ -307,7 +307,7 @@ def shortest_time_plan(
                        "shortest_time")
         eps = _arrival_tolerance(world, f, epsilon)
         goal = world.goal
-        reach = f.step_reach()
+        reach = f.step_reach
         dist0 = float(np.linalg.norm(np.asarray(goal)[list(f.axes)]
                                      - f.x_init[list(f.axes)]))
         r = {}

@@ -20,7 +20,7 @@ from ltima_gym.scenarios import (
 )
 from ltima_gym.trajectory import StepRecord, Trajectory
 from ltima_gym.vehicle import XCELL, Vehicle
-from ltima_gym.world import inverse_directions, ranges_from_cast, ray_ranges
+from ltima_gym.world import inverse_directions, ranges_from_cast, ray_ranges, segment_meets
 
 __all__ = ["LTIMAEnv", "RewardWeights"]
 
@@ -266,9 +266,7 @@ class LTIMAEnv(gym.Env):
             margin_hit = not (y_lo <= b1 <= y_hi)
             if geometry.n:
                 enter, leave = geometry.cast(origins, inv, self._planar)
-                # the segment (row k) meets box n iff max(enter, 0) < min(leave, 1)
-                margin_hit = margin_hit or bool(
-                    (np.maximum(enter[k], 0.0) < np.minimum(leave[k], 1.0)).any())
+                margin_hit = margin_hit or bool(segment_meets(enter[k], leave[k]).any())
                 ranges = ranges_from_cast(geometry, nxt, inv[:k], enter[:k], leave[:k],
                                           self.ray_range)
             else:
@@ -422,11 +420,12 @@ class LTIMAEnv(gym.Env):
         # one list of floats and one copy: slice assignments cost ~1 us each on this size
         s, d, b = self.state.tolist(), self._dim, _OBS_BOUND
         g = self.scenario.world.goal
-        vel, goal = s[3:3 + d], [min(max(g[a] - s[a], -b), b) for a in range(d)]
+        raw = [g[a] - s[a] for a in range(d)]
+        vel, goal = s[3:3 + d], [min(max(x, -b), b) for x in raw]
         mode = [0.0] * self.vehicle.n_modes
         mode[self._mode] = 1.0
         head = (vel + [math.hypot(s[3], s[4])] + goal
-                + [min(math.sqrt(sum(x * x for x in goal)), b)]
+                + [min(math.sqrt(sum(x * x for x in raw)), b)]
                 + self.previous_velocity[:d].tolist() + mode + [float(m) for m in self._mask])
         obs = self._obs
         obs[: len(head)] = head

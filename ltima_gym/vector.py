@@ -21,7 +21,7 @@ from gymnasium.vector.utils import batch_space
 from ltima_gym.env import LTIMAEnv, RewardWeights
 from ltima_gym.scenarios import Scenario
 from ltima_gym.vehicle import XCELL, Vehicle
-from ltima_gym.world import CONTACT_TOLERANCE
+from ltima_gym.world import CONTACT_TOLERANCE, segment_meets
 
 __all__ = ["LTIMAVectorEnv"]
 
@@ -82,9 +82,7 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         self._steps = np.zeros(B, dtype=int)
         self.scenarios: list[Scenario | None] = [None] * B
         self._box = np.full((4, B, 0), _FAR)      # enlarged (contact-shrunk): lo_x lo_y hi_x hi_y
-        self._raw_box = np.full((4, B, 0), _FAR)  # as built, for the clearance
         self._band = np.zeros((B, 2))
-        self._raw_band = np.zeros((B, 2))
         self._goal = np.zeros((B, 3))
         self._goal_r2 = np.zeros(B)
         self._autoreset = np.zeros(B, dtype=bool)
@@ -125,17 +123,12 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
             pad = np.full((4, self.num_envs, k - self._box.shape[2]), _FAR)
             pad[2:] += 1.0
             self._box = np.concatenate([self._box, pad], axis=2)
-            self._raw_box = np.concatenate([self._raw_box, pad.copy()], axis=2)
         self.vehicle.mode_of(sc.start_state)
         self._box[:2, i], self._box[2:, i] = _FAR, _FAR + 1.0
-        self._raw_box[:2, i], self._raw_box[2:, i] = _FAR, _FAR + 1.0
         straddle = np.flatnonzero((geo.lo_in[:, 2] < 0.0) & (geo.hi_in[:, 2] > 0.0))
         self._box[0:2, i, straddle] = geo.lo_in[straddle, :2].T  # planar flight at z = 0
         self._box[2:4, i, straddle] = geo.hi_in[straddle, :2].T
-        self._raw_box[0:2, i, :k] = geo.raw_lo[:, :2].T
-        self._raw_box[2:4, i, :k] = geo.raw_hi[:, :2].T
         self._band[i] = geo.band
-        self._raw_band[i] = geo.raw_band
         self._goal[i] = w.goal
         self._goal_r2[i] = w.goal_radius ** 2
         self.scenarios[i] = sc
@@ -210,11 +203,7 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         # -- maneuvers (eq. 33, 34-35, 37) --
         executed = np.zeros(B, dtype=bool)
         for m in range(veh.n_maneuvers):
-            spd_tol, acc_tol, climb_tol = self._man_tol[m]
-            entry = ((man == m + 1)
-                     & (np.abs(speed - self._man_vin[m]) <= spd_tol * self._man_vin[m])
-                     & (np.hypot(vx - pv[:, 0], vy - pv[:, 1]) <= acc_tol * veh.dt)
-                     & (np.abs(s[:, 5]) <= climb_tol))
+            entry = (man == m + 1) & self._entry_ok(m, s, pv)
             if not entry.any():
                 continue
             C, d = self._maps[m]
@@ -232,7 +221,7 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         with np.errstate(divide="ignore"):
             inv = np.where(d == 0, 1e200, 1.0 / np.where(d == 0, 1.0, d))
         enter, leave = self._slabs(p0[..., 0], p0[..., 1], inv[..., 0], inv[..., 1])
-        hit_box = (np.maximum(enter, 0.0) < np.minimum(leave, 1.0)).any(axis=(1, 2))
+        hit_box = segment_meets(enter, leave).any(axis=(1, 2))
         y = path[:, :, 1]
         hit_wall = ((y < self._band[:, :1] - CONTACT_TOLERANCE)
                     | (y > self._band[:, 1:] + CONTACT_TOLERANCE)).any(axis=1)
@@ -283,13 +272,9 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
             ok = (self._ranges[l, 0] <= speed) & (speed <= self._ranges[l, 1])
             mode[ok] = 0.0
             mode[ok, l] = 1.0
-        avail = np.stack([
-            (np.abs(speed - self._man_vin[m]) <= self._man_tol[m, 0] * self._man_vin[m])
-            & (np.hypot(s[:, 3] - self.previous_velocity[:, 0],
-                        s[:, 4] - self.previous_velocity[:, 1]) <= self._man_tol[m, 1] * veh.dt)
-            & (np.abs(s[:, 5]) <= self._man_tol[m, 2])
-            for m in range(veh.n_maneuvers)], axis=1).astype(float) if veh.n_maneuvers else (
-            np.zeros((B, 0)))
+        avail = np.stack([self._entry_ok(m, s, self.previous_velocity)
+                          for m in range(veh.n_maneuvers)], axis=1).astype(float) \
+            if veh.n_maneuvers else np.zeros((B, 0))
         # rays (walls and enlarged boxes)
         inv = self._ray_inv[None]                                           # (1, K, 2)
         to_wall = np.maximum((self._band[:, 1:] - s[:, 1:2]) * inv[..., 1],
@@ -301,6 +286,15 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
             s[:, 3:5], speed[:, None], goal, np.linalg.norm(goal, axis=1, keepdims=True),
             self.previous_velocity[:, :2], mode, avail, ranges], axis=1)
         return np.clip(obs, -1e4, 1e4).astype(np.float32)
+
+    def _entry_ok(self, m: int, s: np.ndarray, pv: np.ndarray) -> np.ndarray:
+        """Eq. (34)-(35) within maneuver m's tolerances, per env (``Maneuver.entry_ok``)."""
+        spd_tol, acc_tol, climb_tol = self._man_tol[m]
+        speed = np.hypot(s[:, 3], s[:, 4])
+        return ((np.abs(speed - self._man_vin[m]) <= spd_tol * self._man_vin[m])
+                & (np.hypot(s[:, 3] - pv[:, 0], s[:, 4] - pv[:, 1])
+                   <= acc_tol * self.vehicle.dt)
+                & (np.abs(s[:, 5]) <= climb_tol))
 
     def _slabs(self, ox: np.ndarray, oy: np.ndarray, ix: np.ndarray,
                iy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -314,15 +308,3 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         enter = np.maximum(np.minimum(ax1, ax2), np.minimum(ay1, ay2))
         leave = np.minimum(np.maximum(ax1, ax2), np.maximum(ay1, ay2))
         return enter, leave
-
-    def clearance(self) -> np.ndarray:
-        """Distance from each env's position to its nearest (not enlarged) box or wall [m]."""
-        x, y = self.state[:, 0:1], self.state[:, 1:2]
-        lx, ly, hx, hy = self._raw_box
-        dx = np.maximum(np.maximum(lx - x, x - hx), 0.0)
-        dy = np.maximum(np.maximum(ly - y, y - hy), 0.0)
-        boxes = np.sqrt(dx * dx + dy * dy).min(-1, initial=np.inf)
-        y = self.state[:, 1]
-        walls = np.minimum(y - self._raw_band[:, 0], self._raw_band[:, 1] - y)
-        return np.minimum(boxes, walls)
-

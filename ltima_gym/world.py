@@ -24,6 +24,7 @@ __all__ = [
     "CONTACT_TOLERANCE",
     "GeometryCache",
     "inverse_directions",
+    "segment_meets",
     "ray_ranges",
     "ranges_from_cast",
 ]
@@ -251,7 +252,7 @@ class GeometryCache:
         hit = ((p0[:, 1] < y_lo) | (p0[:, 1] > y_hi) | (p1[:, 1] < y_lo) | (p1[:, 1] > y_hi))
         if self.n:
             enter, leave = self.cast(p0, inverse_directions(p1 - p0))
-            hit |= ((enter < leave) & (enter < 1.0) & (leave > 0.0)).any(axis=1)
+            hit |= segment_meets(enter, leave).any(axis=1)
         return hit
 
     def point_clearance(self, p: np.ndarray, planar: bool = False) -> float:
@@ -303,6 +304,12 @@ class GeometryCache:
 
 
 _TINY = 1e-200
+
+
+def segment_meets(enter: np.ndarray, leave: np.ndarray) -> np.ndarray:
+    """From a :meth:`GeometryCache.cast` of segments (``t`` in ``[0, 1]``): does the segment
+    enter the open box, i.e. ``max(enter, 0) < min(leave, 1)``?"""
+    return np.maximum(enter, 0.0) < np.minimum(leave, 1.0)
 
 
 def inverse_directions(directions: np.ndarray) -> np.ndarray:
