@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Iterable, Protocol
 
 import numpy as np
 
@@ -19,7 +19,7 @@ from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
-__all__ = ["Policy", "MILPExpert", "ExpertDecision", "fly"]
+__all__ = ["Policy", "MILPExpert", "ExpertDecision", "fly", "summarize", "decision_sequence"]
 
 
 class Policy(Protocol):
@@ -122,19 +122,24 @@ def fly(env: LTIMAEnv, expert: MILPExpert, seed: int | None = None,
     return env.trajectory
 
 
+def decision_sequence(labels: Iterable[str]) -> str:
+    """``"cruise x2 > split-S > cruise x7"``: runs of equal step labels, counted."""
+    runs: list[list] = []
+    for label in labels:
+        if runs and runs[-1][0] == label:
+            runs[-1][1] += 1
+        else:
+            runs.append([label, 1])
+    return " > ".join(f"{name}" + (f" x{n}" if n > 1 else "") for name, n in runs)
+
+
 def summarize(trajectory: Trajectory) -> dict[str, Any]:
     """Decision sequence, arrival, clearance and solve times of a flown trajectory."""
     solve = [s.extra.get("solve_time", math.nan) for s in trajectory.steps]
-    decisions = []
-    for s in trajectory.steps:
-        label = s.maneuver if s.maneuver is not None else s.mode
-        if not decisions or decisions[-1][0] != label:
-            decisions.append([label, 1])
-        else:
-            decisions[-1][1] += 1
     return {
         "scenario": trajectory.scenario,
-        "decisions": " > ".join(f"{name}" + (f" x{n}" if n > 1 else "") for name, n in decisions),
+        "decisions": decision_sequence(s.maneuver if s.maneuver is not None else s.mode
+                                       for s in trajectory.steps),
         "arrived": trajectory.arrived,
         "collided": trajectory.collided,
         "arrival_time": trajectory.arrival_time,

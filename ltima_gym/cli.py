@@ -117,16 +117,12 @@ def _shortest_time(name: str, horizon: int, config, time_limit: float):
 def _plan_decisions(plan) -> str:
     if not plan.ok:
         return "-"
+    from experts.policy import decision_sequence
     from ltima_gym.vehicle import XCELL
 
-    seq = []
-    for i, m in enumerate(plan.maneuvers[: plan.arrival_step]):
-        label = XCELL.maneuvers[m].name if m is not None else XCELL.modes[plan.modes[i]].name
-        if seq and seq[-1][0] == label:
-            seq[-1][1] += 1
-        else:
-            seq.append([label, 1])
-    return " > ".join(f"{n}" + (f" x{k}" if k > 1 else "") for n, k in seq)
+    return decision_sequence(
+        XCELL.maneuvers[m].name if m is not None else XCELL.modes[plan.modes[i]].name
+        for i, m in enumerate(plan.maneuvers[: plan.arrival_step]))
 
 
 def cmd_shortest_time(args: argparse.Namespace) -> int:
