@@ -20,12 +20,12 @@ from ltima_gym.scenarios import (
 )
 from ltima_gym.trajectory import StepRecord, Trajectory
 from ltima_gym.vehicle import XCELL, Vehicle
-from ltima_gym.world import inverse_directions, ranges_from_cast, ray_ranges, segment_meets
+from ltima_gym import kernel
+from ltima_gym.world import inverse_directions
 
 __all__ = ["LTIMAEnv", "RewardWeights"]
 
-_OBS_BOUND = 1.0e4
-_INV_TINY = float(inverse_directions(np.zeros(1))[0])  # what a zero component inverts to
+_OBS_BOUND = kernel.OBS_BOUND
 
 
 @dataclass(frozen=True)
@@ -150,7 +150,6 @@ class LTIMAEnv(gym.Env):
         self._random_options = dict(random_options or {})
         self._scenario_source = self._scenario_factory(scenario)
         self._dim = 2 if vehicle.planar else 3
-        self._planar = vehicle.planar
         angles = 2.0 * np.pi * np.arange(n_rays) / max(n_rays, 1)
         self._ray_dirs = np.stack([np.cos(angles), np.sin(angles), np.zeros(n_rays)], axis=1)
         self._ray_dirs[np.abs(self._ray_dirs) < 1e-15] = 0.0
@@ -167,11 +166,11 @@ class LTIMAEnv(gym.Env):
                         for name, a, b in zip(sizes, offsets[:-1], offsets[1:])}
         """Where each observation entry lies (see the table in the class docstring)."""
         self._obs = np.zeros(self._obs_size, dtype=np.float32)
+        self._mask_slice = self.observation_slices["maneuvers"]
         self._n_rays = n_rays
         self._ray_inv = inverse_directions(self._ray_dirs)
-        self._cast_origins = np.zeros((n_rays + 1, 3))
-        self._cast_inv = np.vstack([self._ray_inv, np.ones((1, 3))])
-        self._mode = 0
+        self._contact_only = collision_on == "contact"
+        self._path = np.zeros((max([m.n_samples for m in vehicle.maneuvers], default=0) + 2, 3))
         self.observation_space = spaces.Box(-_OBS_BOUND, _OBS_BOUND, (self._obs_size,), np.float32)
         self.maneuver_names: tuple[str, ...] = ("none",) + tuple(m.name for m in vehicle.maneuvers)
         self.scenario: Scenario | None = None
@@ -217,86 +216,48 @@ class LTIMAEnv(gym.Env):
             if state[2] != 0.0 or state[5] != 0.0:
                 raise ValueError(f"scenario {scenario.name!r}: a planar vehicle needs z = vz = 0 "
                                  f"at the start, got z={state[2]}, vz={state[5]}")
+        self.vehicle.mode_of(state)  # raises if the start speed lies in no mode
         self.scenario = scenario
-        self._geometry = scenario.world.geometry
-        self._contact = scenario.world.contact_geometry
-        self._goal = np.asarray(scenario.world.goal)
-        self._goal_radius2 = scenario.world.goal_radius ** 2
+        self._world_packed = scenario.world.packed
         self.state = state
         self.previous_velocity = state[3:6].copy()
-        self._mode = self.vehicle.mode_of(state)
         self.t = 0.0
         self.trajectory = Trajectory(scenario.name, scenario.world)
         self.trajectory.final_state = state
-        self._mask = self.vehicle.available_list(self.state, self.previous_velocity)
-        self._potential = -self._goal_distance(state) / self.vehicle.v_max
+        modes, params, table = self.vehicle.packed[:3]
+        _, clearance = kernel.observe(modes, params, table, *self._world_packed, self._ray_inv,
+                                      self.ray_range, state, self.previous_velocity, self._obs)
+        goal = self._world_packed[1][kernel.W_GOAL:kernel.W_GOAL + 3]
+        self._potential = -float(np.linalg.norm(goal - state[:3])) / self.vehicle.v_max
         if self.render_mode == "human":
             self.render()
-        ranges = ray_ranges(self._geometry, state[:3], self._ray_inv, self.ray_range,
-                            self._planar)
-        return self._observation(ranges), {"t": 0.0, "mode": self.vehicle.modes[self._mode].name,
-                                           "clearance": self._clearance()}
+        return self._obs.copy(), {"t": 0.0, "mode": self.vehicle.modes[self.vehicle.mode_of(
+            state)].name, "clearance": clearance}
 
     def step(self, action: dict[str, Any]) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.scenario is None:
             raise RuntimeError("call reset() before step()")
-        maneuver, command = self._parse_action(action)
-        vehicle, state, geometry = self.vehicle, self.state, self._geometry
-        rejected = executed = None
-        if maneuver > 0:
-            rejected = vehicle.entry_violation(state, self.previous_velocity, maneuver - 1)
-            if rejected is None:
-                executed = maneuver - 1
-        k = self._n_rays
-        if executed is None:
-            result = vehicle.lti_step(state, command)
-            nxt, applied, scale, flown_mode = result.state, result.command, result.scale, result.mode
+        maneuver, (cx, cy, cz) = self._parse_action(action)
+        vehicle, state, previous = self.vehicle, self.state, self.previous_velocity
+        nxt, applied = np.empty(6), np.empty(3)
+        (flown, scale, executed, n_path, duration, margin_hit, collided, arrived, distance,
+         clearance) = kernel.env_step(*vehicle.packed, *self._world_packed, self._ray_inv,
+                                      self.ray_range, self._contact_only, state, previous,
+                                      maneuver, cx, cy, cz, nxt, applied, self._path, self._obs)
+        if flown < 0:
+            vehicle.mode_of(state)  # raises: the speed lies in no mode
+        rejected = None
+        if executed < 0:
             path = None
-            duration = vehicle.dt
-            # One slab test for the step's segment (row k) and the rays from the new position.
-            origins, inv = self._cast_origins, self._cast_inv
-            a0, a1, a2 = state[:3].tolist()
-            b0, b1, b2 = nxt[:3].tolist()
-            origins[:k] = (b0, b1, b2)
-            origins[k] = (a0, a1, a2)
-            n0, n1, n2 = b0 - a0, b1 - a1, b2 - a2
-            inv[k] = (1.0 / n0 if n0 else _INV_TINY, 1.0 / n1 if n1 else _INV_TINY,
-                      1.0 / n2 if n2 else _INV_TINY)
-            y_lo, y_hi = geometry.band_in
-            margin_hit = not (y_lo <= b1 <= y_hi)
-            if geometry.n:
-                enter, leave = geometry.cast(origins, inv, self._planar)
-                margin_hit = margin_hit or bool(segment_meets(enter[k], leave[k]).any())
-                ranges = ranges_from_cast(geometry, nxt, inv[:k], enter[:k], leave[:k],
-                                          self.ray_range)
-            else:
-                ranges = ranges_from_cast(geometry, nxt, inv[:k], None, None, self.ray_range)
-            seg_from, seg_to = state[None, :3], nxt[None, :3]
+            if maneuver > 0:
+                rejected = vehicle.entry_violation(state, previous, maneuver - 1)
         else:
-            flown_mode = self._mode
-            nxt = vehicle.maneuver_step(state, executed)
-            path = vehicle.maneuver_path(state, executed)
-            duration = vehicle.maneuvers[executed].duration
-            applied, scale = None, 1.0
-            seg_from, seg_to = path[:-1], path[1:]
-            margin_hit = bool(geometry.segments_collide(seg_from, seg_to).any())
-            ranges = ray_ranges(geometry, nxt[:3], self._ray_inv, self.ray_range, self._planar)
-        if self.collision_on == "margin":
-            collided = margin_hit
-        else:
-            collided = bool(self._contact.segments_collide(seg_from, seg_to).any())
-        if collided:
-            arrived = False
-        elif path is None:
-            arrived = self._segment_reaches_goal(state, nxt)
-        else:
-            arrived = self._path_reaches_goal(seg_from, seg_to)
+            path, applied, scale = self._path[:n_path].copy(), None, 1.0
 
         potential_before = self._potential
-        self._potential = -self._goal_distance(nxt) / vehicle.v_max
+        self._potential = -distance / vehicle.v_max
         self.previous_velocity = state[3:6]
         self.state = nxt
-        self._mode = vehicle.mode_of(nxt)
         t0 = self.t
         self.t += duration
         components = {
@@ -310,11 +271,10 @@ class LTIMAEnv(gym.Env):
                   - w.collision * components["collision"] + w.progress * components["progress"])
         terminated = arrived or collided
         truncated = (not terminated) and self.t >= self.max_time - 1e-9
-        self._mask = vehicle.available_list(nxt, state[3:6])
 
         traj = self.trajectory
-        mode_name = vehicle.modes[flown_mode].name
-        maneuver_name = None if executed is None else vehicle.maneuvers[executed].name
+        mode_name = vehicle.modes[flown].name
+        maneuver_name = None if executed < 0 else vehicle.maneuvers[executed].name
         traj.steps.append(StepRecord(t0, state, mode_name, maneuver_name, applied, duration,
                                      nxt, path))
         traj.final_state = nxt
@@ -331,17 +291,17 @@ class LTIMAEnv(gym.Env):
             "saturation": 1.0 - scale,
             "rewards": components,
             "cost": float(margin_hit),
-            "clearance": self._clearance(),
+            "clearance": clearance,
             "arrived": arrived,
             "collided": collided,
         }
         if self.render_mode == "human":
             self.render()
-        return self._observation(ranges), float(reward), terminated, truncated, info
+        return self._obs.copy(), float(reward), terminated, truncated, info
 
     def action_masks(self) -> np.ndarray:
         """Which entries of ``Discrete(P + 1)`` can be executed now (0, no maneuver, always)."""
-        return np.array([True] + self._mask)
+        return np.concatenate([[True], self._obs[self._mask_slice] > 0.5])
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -390,44 +350,3 @@ class LTIMAEnv(gym.Env):
                              f"[-{self.vehicle.v_max}, {self.vehicle.v_max}] m/s, got "
                              f"{np.asarray(velocity).tolist()}")
         return int(maneuver), (vx, vy, vz)
-
-    def _goal_distance(self, state: np.ndarray) -> float:
-        (x, y, z), (gx, gy, gz) = state[:3].tolist(), self.scenario.world.goal
-        return math.sqrt((x - gx) ** 2 + (y - gy) ** 2 + (z - gz) ** 2)
-
-    def _segment_reaches_goal(self, a: np.ndarray, b: np.ndarray) -> bool:
-        (ax, ay, az), (bx, by, bz) = a[:3].tolist(), b[:3].tolist()
-        gx, gy, gz = self.scenario.world.goal
-        dx, dy, dz = bx - ax, by - ay, bz - az
-        rx, ry, rz = gx - ax, gy - ay, gz - az
-        dd = dx * dx + dy * dy + dz * dz
-        s = 0.0 if dd == 0.0 else min(max((rx * dx + ry * dy + rz * dz) / dd, 0.0), 1.0)
-        cx, cy, cz = rx - s * dx, ry - s * dy, rz - s * dz
-        return cx * cx + cy * cy + cz * cz <= self._goal_radius2
-
-    def _path_reaches_goal(self, p0: np.ndarray, p1: np.ndarray) -> bool:
-        d = p1 - p0
-        rel = self._goal - p0
-        dd = (d * d).sum(axis=1)
-        s = np.clip((rel * d).sum(axis=1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
-        closest = rel - s[:, None] * d
-        return bool(((closest * closest).sum(axis=1) <= self._goal_radius2).any())
-
-    def _clearance(self) -> float:
-        return self._contact.point_clearance(self.state[:3], self._planar)
-
-    def _observation(self, ranges: np.ndarray) -> np.ndarray:
-        # one list of floats and one copy: slice assignments cost ~1 us each on this size
-        s, d, b = self.state.tolist(), self._dim, _OBS_BOUND
-        g = self.scenario.world.goal
-        raw = [g[a] - s[a] for a in range(d)]
-        vel, goal = s[3:3 + d], [min(max(x, -b), b) for x in raw]
-        mode = [0.0] * self.vehicle.n_modes
-        mode[self._mode] = 1.0
-        head = (vel + [math.hypot(s[3], s[4])] + goal
-                + [min(math.sqrt(sum(x * x for x in raw)), b)]
-                + self.previous_velocity[:d].tolist() + mode + [float(m) for m in self._mask])
-        obs = self._obs
-        obs[: len(head)] = head
-        obs[len(head):] = ranges
-        return obs.copy()

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ltima_gym import kernel
+
 __all__ = ["Maneuver", "SPLIT_S", "HAMMERHEAD", "hermite_weights"]
 
 
@@ -164,12 +166,24 @@ class Maneuver:
         return self._maps[key]
 
     # -- eq. (34)-(35) entry conditions -------------------------------------------------------
+    def table_row(self) -> np.ndarray:
+        """This maneuver's row of the packed maneuver table (layout in :mod:`ltima_gym.kernel`)."""
+        if "row" not in self._maps:
+            row = np.zeros(kernel.MAN_COLS)
+            row[kernel.MN_VIN] = self.v_in
+            row[kernel.MN_SPEED_TOL] = self.speed_tolerance
+            row[kernel.MN_ACCEL_TOL] = self.accel_tolerance
+            row[kernel.MN_CLIMB_TOL] = self.climb_tolerance
+            row[kernel.MN_DURATION] = self.duration
+            row[kernel.MN_NPATH] = self.n_samples + 2
+            self._maps["row"] = row
+        return self._maps["row"]
+
     def entry_ok(self, vx: float, vy: float, vz: float, prev_vx: float, prev_vy: float,
                  dt: float) -> bool:
         """Whether eq. (34)-(35) hold within the tolerances (the fast form of ``entry_violation``)."""
-        return (abs(math.hypot(vx, vy) - self.v_in) <= self.speed_tolerance * self.v_in
-                and math.hypot(vx - prev_vx, vy - prev_vy) <= self.accel_tolerance * dt
-                and abs(vz) <= self.climb_tolerance)
+        return kernel.entry_ok(self.table_row(), float(vx), float(vy), float(vz),
+                               float(prev_vx), float(prev_vy), float(dt))
 
     def entry_violation(
         self, velocity: np.ndarray, previous_velocity: np.ndarray, dt: float

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ltima_gym import kernel
+
 __all__ = [
     "LTIMode",
     "ClimbDynamics",
@@ -167,14 +169,6 @@ def acceleration_circles(mode: LTIMode) -> tuple[float, float, bool]:
     return alpha, beta, along_velocity
 
 
-def _ray_exit(ax: float, ay: float, cx: float, cy: float, radius: float) -> float:
-    """Largest ``s >= 0`` with ``|s a - c| <= radius``, for a disc that contains the origin."""
-    aa = ax * ax + ay * ay
-    ac = ax * cx + ay * cy
-    disc = ac * ac - aa * (cx * cx + cy * cy - radius * radius)
-    return (ac + math.sqrt(max(disc, 0.0))) / aa
-
-
 def acceleration_scale(
     mode: LTIMode, vx: float, vy: float, ax: float, ay: float, v_floor: float
 ) -> float:
@@ -183,21 +177,11 @@ def acceleration_scale(
     Every admissible set is a disc containing the origin, so scaling the requested acceleration
     toward zero is a closed-form saturation that keeps its direction. Below ``v_floor`` [m/s] the
     heading is undefined and the profile is the disc of radius ``min(a_fwd_max, a_lat_max)``.
+    (Computed by :func:`ltima_gym.kernel.acceleration_scale`, which the step uses.)
     """
-    if ax == 0.0 and ay == 0.0:
-        return 1.0
-    speed = math.hypot(vx, vy)
-    if speed < v_floor:
-        return min(1.0, _ray_exit(ax, ay, 0.0, 0.0, mode.a_min))
     alpha, beta, along = mode.circles
-    ex, ey = (vx / speed, vy / speed) if along else (-vy / speed, vx / speed)
-    cx, cy = alpha * ex, alpha * ey
-    return min(
-        1.0,
-        _ray_exit(ax, ay, cx, cy, beta),
-        _ray_exit(ax, ay, -cx, -cy, beta),
-        _ray_exit(ax, ay, 0.0, 0.0, mode.a_max),
-    )
+    return kernel.acceleration_scale(alpha, beta, along, mode.a_max, mode.a_min, float(vx),
+                                     float(vy), float(ax), float(ay), float(v_floor))
 
 
 HOVER = LTIMode("hover", v_min=0.0, v_max=3.0, a_fwd_max=3.0, a_lat_max=3.14, tau=1.0, k=1.0)

@@ -13,13 +13,13 @@ from typing import NamedTuple
 import numpy as np
 
 from ltima_gym.maneuvers import HAMMERHEAD, SPLIT_S, Maneuver
+from ltima_gym import kernel
 from ltima_gym.modes import (
     CRUISE,
     HOVER,
     XCELL_CLIMB,
     ClimbDynamics,
     LTIMode,
-    acceleration_scale,
     bilinear_discretize,
     continuous_matrices,
 )
@@ -110,9 +110,40 @@ class Vehicle:
                 mask[[r, r, 3 + r], [r, 3 + r, 3 + r]] = True
             if np.any(a[~mask]) or np.any(b[~np.vstack([np.eye(3), np.eye(3)]).astype(bool)]):
                 raise ValueError("the LTI model must be decoupled per axis (eq. 20)")
-        self._cache["axes"] = tuple(
-            tuple((float(a[r, 3 + r]), float(b[r, r]), float(a[3 + r, 3 + r]), float(b[3 + r, r]))
-                  for r in range(3)) for a, b in mats)
+        self._cache["packed"] = self._pack(mats)
+
+    def _pack(self, mats: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, ...]:
+        """The model as the arrays :mod:`ltima_gym.kernel` steps (its layouts)."""
+        k = kernel
+        modes = np.zeros((self.n_modes, k.MODE_COLS))
+        for i, (m, (a, b)) in enumerate(zip(self.modes, mats)):
+            modes[i, k.M_LO], modes[i, k.M_HI] = self._cache["ranges"][i]
+            for r in range(3):  # per axis: apv, bp, avv, bv
+                modes[i, k.M_AXES + 4 * r: k.M_AXES + 4 * r + 4] = (
+                    a[r, 3 + r], b[r, r], a[3 + r, 3 + r], b[3 + r, r])
+            alpha, beta, along = m.circles
+            modes[i, [k.M_ALPHA, k.M_BETA, k.M_ALONG, k.M_AMAX, k.M_AMIN]] = (
+                alpha, beta, float(along), m.a_max, m.a_min)
+        params = np.zeros(k.PARAM_COLS)
+        c = self.climb
+        params[[k.P_VMAX, k.P_DT, k.P_VFLOOR, k.P_PLANAR, k.P_CR_MIN, k.P_CR_MAX, k.P_CA_MIN,
+                k.P_CA_MAX]] = (self.v_max, self.dt, self.v_floor, float(self.planar),
+                                c.climb_rate_min, c.climb_rate_max, c.climb_accel_min,
+                                c.climb_accel_max)
+        n_man = self.n_maneuvers
+        j_max = max([m.n_samples for m in self.maneuvers], default=0)
+        table = np.zeros((n_man, k.MAN_COLS))
+        aff = np.zeros((n_man, 6, 7))
+        path = np.zeros((n_man, j_max, 3, 6))
+        for i, m in enumerate(self.maneuvers):
+            table[i] = m.table_row()
+            mat, vec = m.affine_map(self.planar)
+            aff[i, :, :6], aff[i, :, 6] = mat, vec
+            big, small = m.path_maps(self.planar)
+            path[i, :, :, :5] = big[-1]  # padding repeats the last sample
+            path[i, :, :, 5] = small[-1]
+            path[i, :len(big), :, :5], path[i, :len(big), :, 5] = big, small
+        return modes, params, table, aff, path
 
     # -- model data ---------------------------------------------------------------------------
     @property
@@ -143,54 +174,33 @@ class Vehicle:
 
     def mode_of(self, state: np.ndarray) -> int:
         """The mode scheduled at ``state``: the slowest one whose speed range holds the speed."""
-        speed = math.hypot(float(state[3]), float(state[4]))
-        modes = self.applicable_modes(speed)
-        if not modes:
-            raise ValueError(f"planar speed {speed:.4f} m/s lies in no LTI mode "
-                             f"(ranges {[(m.v_min, m.v_max) for m in self.modes]})")
-        return modes[0]
+        mode = kernel.mode_of(self._cache["packed"][0], float(state[3]), float(state[4]))
+        if mode < 0:
+            raise ValueError(f"planar speed {math.hypot(state[3], state[4]):.4f} m/s lies in no "
+                             f"LTI mode (ranges {[(m.v_min, m.v_max) for m in self.modes]})")
+        return mode
 
     # -- one step of the automaton ------------------------------------------------------------
+    @property
+    def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(modes, params, maneuver table, affine maps, path maps)`` in the layouts of
+        :mod:`ltima_gym.kernel`, which every step of this vehicle runs through."""
+        return self._cache["packed"]
+
     def lti_step(self, state: np.ndarray, command: np.ndarray | tuple[float, ...]) -> LTIStep:
         """One LTI step of duration ``dt`` from ``state`` under velocity ``command`` (saturated)."""
-        px, py, pz, vx, vy, vz = state.tolist() if isinstance(state, np.ndarray) else state
-        cx, cy = float(command[0]), float(command[1])
+        state = np.ascontiguousarray(state, dtype=float)
+        if state.shape != (6,):
+            raise ValueError(f"state must be 6 numbers [x, y, z, vx, vy, vz], got {state.shape}")
         cz = 0.0 if self.planar or len(command) < 3 else float(command[2])
-        norm = math.hypot(cx, cy)
-        if norm > self.v_max:
-            cx, cy = cx * self.v_max / norm, cy * self.v_max / norm
-        climb = self.climb
-        cz = min(max(cz, climb.climb_rate_min), climb.climb_rate_max)
-        speed = math.hypot(vx, vy)
-        modes = self.applicable_modes(speed)
-        if not modes:
-            raise ValueError(f"planar speed {speed:.4f} m/s lies in no LTI mode")
-        coefs = self._cache["axes"]
-        best, best_scale = modes[0], -1.0
-        for i in modes:
-            (_, _, avx, bvx), (_, _, avy, bvy), _ = coefs[i]
-            ax = ((avx - 1.0) * vx + bvx * cx) / self.dt
-            ay = ((avy - 1.0) * vy + bvy * cy) / self.dt
-            s = acceleration_scale(self.modes[i], vx, vy, ax, ay, self.v_floor)
-            if s > best_scale:
-                best, best_scale = i, s
-        (apx, bpx, avx, bvx), (apy, bpy, avy, bvy), (apz, bpz, avz, bvz) = coefs[best]
-        if best_scale < 1.0:
-            # command that yields v+ = v + s (v+_req - v): u = v (1 - a)(1 - s) / b + s u_req
-            cx = (1.0 - best_scale) * (1.0 - avx) * vx / bvx + best_scale * cx
-            cy = (1.0 - best_scale) * (1.0 - avy) * vy / bvy + best_scale * cy
-        az = ((avz - 1.0) * vz + bvz * cz) / self.dt
-        if az > climb.climb_accel_max or az < climb.climb_accel_min:
-            s = (climb.climb_accel_max if az > 0 else climb.climb_accel_min) / az
-            cz = (1.0 - s) * (1.0 - avz) * vz / bvz + s * cz
-        if self.planar:
-            nxt = (px + apx * vx + bpx * cx, py + apy * vy + bpy * cy, 0.0,
-                   avx * vx + bvx * cx, avy * vy + bvy * cy, 0.0)
-        else:
-            nxt = (px + apx * vx + bpx * cx, py + apy * vy + bpy * cy, pz + apz * vz + bpz * cz,
-                   avx * vx + bvx * cx, avy * vy + bvy * cy, avz * vz + bvz * cz)
-        return LTIStep(state=np.array(nxt), mode=best, command=np.array((cx, cy, cz)),
-                       scale=best_scale)
+        nxt, applied = np.empty(6), np.empty(3)
+        modes, params = self._cache["packed"][:2]
+        mode, scale = kernel.lti_step(modes, params, state, float(command[0]),
+                                      float(command[1]), cz, nxt, applied)
+        if mode < 0:
+            raise ValueError(f"planar speed {math.hypot(state[3], state[4]):.4f} m/s lies in no "
+                             f"LTI mode (ranges {[(m.v_min, m.v_max) for m in self.modes]})")
+        return LTIStep(state=nxt, mode=mode, command=applied, scale=scale)
 
     def maneuver_step(self, state: np.ndarray, maneuver: int) -> np.ndarray:
         """Exit state of maneuver ``maneuver`` entered at ``state`` (eq. 33)."""

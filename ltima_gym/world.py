@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from ltima_gym import kernel
+
 __all__ = [
     "Box",
     "Street",
@@ -24,9 +26,6 @@ __all__ = [
     "CONTACT_TOLERANCE",
     "GeometryCache",
     "inverse_directions",
-    "segment_meets",
-    "ray_ranges",
-    "ranges_from_cast",
 ]
 
 CONTACT_TOLERANCE = 1e-6
@@ -160,6 +159,24 @@ class World:
             object.__setattr__(self, "_contact_geometry", cache)
         return cache
 
+    @property
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(boxes, scalars)`` in the layouts of :mod:`ltima_gym.kernel`."""
+        packed = self.__dict__.get("_packed")
+        if packed is None:
+            g, c, k = self.geometry, self.contact_geometry, kernel
+            boxes = np.ascontiguousarray(np.stack([g.lo_in, g.hi_in, c.lo_in, c.hi_in, g.raw_lo,
+                                                   g.raw_hi]))
+            scalars = np.zeros(k.WORLD_COLS)
+            scalars[k.W_MARGIN_BAND:k.W_MARGIN_BAND + 2] = g.band_in
+            scalars[k.W_CONTACT_BAND:k.W_CONTACT_BAND + 2] = c.band_in
+            scalars[k.W_RAW_BAND:k.W_RAW_BAND + 2] = g.raw_band
+            scalars[k.W_GOAL:k.W_GOAL + 3] = self.goal
+            scalars[k.W_GOAL_R2] = self.goal_radius ** 2
+            packed = (boxes, scalars)
+            object.__setattr__(self, "_packed", packed)
+        return packed
+
     def point_collides(self, p: np.ndarray) -> bool:
         """Whether point ``p`` lies inside an enlarged obstacle or beyond an enlarged wall."""
         p = np.asarray(p, dtype=float)
@@ -175,7 +192,7 @@ class World:
 
         Negative inside an obstacle (minus the depth); ``inf`` in an empty world.
         """
-        return float(self.geometry.point_clearance(np.asarray(p, dtype=float)))
+        return self.geometry.point_clearance(np.asarray(p, dtype=float))
 
     def path_clearance(self, points: np.ndarray) -> float:
         """Smallest clearance [m] along the polyline through ``points`` (exact up to 1e-9 m)."""
@@ -196,7 +213,10 @@ class World:
 
 
 class GeometryCache:
-    """Arrays of the world enlarged by ``margin``, built once, for the hot collision checks."""
+    """Arrays of the world enlarged by ``margin``, built once, for the hot collision checks.
+
+    The checks themselves are those of :mod:`ltima_gym.kernel`, which the environment runs.
+    """
 
     def __init__(self, world: World, margin: float) -> None:
         m, tol = margin, CONTACT_TOLERANCE
@@ -213,68 +233,28 @@ class GeometryCache:
             self.band = (world.street.y_min + m, world.street.y_max - m)
         self.band_in = (self.band[0] - tol, self.band[1] + tol)
         self.n = len(raw_lo)
-        # Axis-major copies for the hot loops, (3, 1, n); z = 0 facts for planar flight.
-        self._lo_t = np.ascontiguousarray(self.lo_in.T[:, None, :])
-        self._hi_t = np.ascontiguousarray(self.hi_in.T[:, None, :])
-        self._raw_lo_t = np.ascontiguousarray(raw_lo.T)
-        self._raw_hi_t = np.ascontiguousarray(raw_hi.T)
-        self._z0_block = np.where((self.lo_in[:, 2] < 0.0) & (self.hi_in[:, 2] > 0.0),
-                                  -math.inf, math.inf)
-        z_out = np.maximum(np.maximum(raw_lo[:, 2], -raw_hi[:, 2]), 0.0)
-        self._z0_dist2 = z_out * z_out
-
-    def cast(
-        self, origins: np.ndarray, inv_directions: np.ndarray, planar: bool = False
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Slab test of lines against the enlarged boxes: ``(enter, leave)``, each ``(R, n)``.
-
-        Line ``r`` is ``origins[r] + t / inv_directions[r]``; it is inside box ``k`` for
-        ``enter < t < leave``. Build ``inv_directions`` with :func:`inverse_directions`.
-        ``planar=True`` promises every line lies in the plane z = 0 and skips the z slabs.
-        """
-        k = 2 if planar else 3
-        o = origins.T[:k, :, None]
-        inv = inv_directions.T[:k, :, None]
-        t1 = (self._lo_t[:k] - o) * inv
-        t2 = (self._hi_t[:k] - o) * inv
-        near, far = np.minimum(t1, t2), np.maximum(t1, t2)
-        enter, leave = np.maximum(near[0], near[1]), np.minimum(far[0], far[1])
-        if planar:
-            np.maximum(enter, self._z0_block, out=enter)
-        else:
-            np.maximum(enter, near[2], out=enter)
-            np.minimum(leave, far[2], out=leave)
-        return enter, leave
 
     def segments_collide(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         """Per segment ``p0[s] -> p1[s]``: does it enter an enlarged obstacle or wall?"""
-        y_lo, y_hi = self.band_in
-        hit = ((p0[:, 1] < y_lo) | (p0[:, 1] > y_hi) | (p1[:, 1] < y_lo) | (p1[:, 1] > y_hi))
-        if self.n:
-            enter, leave = self.cast(p0, inverse_directions(p1 - p0))
-            hit |= segment_meets(enter, leave).any(axis=1)
-        return hit
+        p0 = np.ascontiguousarray(p0, dtype=float).reshape(-1, 3)
+        p1 = np.ascontiguousarray(p1, dtype=float).reshape(-1, 3)
+        out = np.empty(len(p0), dtype=bool)
+        kernel.segments_hit(self.lo_in, self.hi_in, *self.band_in, p0, p1, out)
+        return out
 
-    def point_clearance(self, p: np.ndarray, planar: bool = False) -> float:
-        """Distance from ``p`` to the nearest box or wall; minus the depth inside a box.
+    def point_clearance(self, p: np.ndarray) -> float:
+        """Distance from ``p`` to the nearest box or wall, not enlarged; minus the depth inside a
+        box; ``inf`` in an empty world."""
+        return kernel.point_clearance(self.raw_lo, self.raw_hi, *self.raw_band, float(p[0]),
+                                      float(p[1]), float(p[2]))
 
-        ``planar=True`` promises ``p[2] == 0``.
-        """
-        py = float(p[1])
-        best = min(py - self.raw_band[0], self.raw_band[1] - py)
-        if self.n:
-            k = 2 if planar else 3
-            q = p[:k, None]
-            out = np.maximum(np.maximum(self._raw_lo_t[:k] - q, q - self._raw_hi_t[:k]), 0.0)
-            d2 = (out * out).sum(axis=0)
-            if planar:
-                d2 += self._z0_dist2
-            nearest = float(d2.min())
-            if nearest == 0.0:
-                depth = np.minimum(p - self.raw_lo, self.raw_hi - p).min(axis=1)
-                return min(best, -float(depth[d2 == 0.0].max()))
-            best = min(best, math.sqrt(nearest))
-        return best
+    def ray_ranges(self, p: np.ndarray, directions: np.ndarray, max_range: float) -> np.ndarray:
+        """Distance [m] from ``p`` along each of the ``(K, 3)`` ``directions`` to the enlarged
+        world, capped at ``max_range``; 0 where ``p`` is inside an enlarged obstacle."""
+        out = np.empty(len(directions))
+        kernel.ray_ranges(self.lo_in, self.hi_in, *self.band_in, float(p[0]), float(p[1]),
+                          float(p[2]), inverse_directions(directions), float(max_range), out)
+        return out
 
     def segment_clearance(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         """Smallest signed clearance along each segment (negative: depth inside a box)."""
@@ -303,47 +283,9 @@ class GeometryCache:
         return np.minimum(walls, boxes.min(axis=1))
 
 
-_TINY = 1e-200
-
-
-def segment_meets(enter: np.ndarray, leave: np.ndarray) -> np.ndarray:
-    """From a :meth:`GeometryCache.cast` of segments (``t`` in ``[0, 1]``): does the segment
-    enter the open box, i.e. ``max(enter, 0) < min(leave, 1)``?"""
-    return np.maximum(enter, 0.0) < np.minimum(leave, 1.0)
-
-
 def inverse_directions(directions: np.ndarray) -> np.ndarray:
-    """``1 / d`` with zero components replaced by ``1 / 1e-200``, for :meth:`GeometryCache.cast`.
-
-    A line parallel to a slab then gets ``+-inf``-like parameters: inside the slab when its
-    origin is strictly between the faces, empty otherwise, with no special case.
-    """
-    return 1.0 / np.where(directions == 0.0, _TINY, directions)
-
-
-def ray_ranges(
-    cache: GeometryCache, p: np.ndarray, inv_directions: np.ndarray, max_range: float,
-    planar: bool = False,
-) -> np.ndarray:
-    """Distance [m] from ``p`` along each ray to the enlarged world, capped at ``max_range``.
-
-    ``inv_directions`` is :func:`inverse_directions` of ``(K, 3)`` unit horizontal directions.
-    0 where ``p`` is already inside an enlarged obstacle.
-    """
-    enter, leave = cache.cast(np.broadcast_to(p, inv_directions.shape), inv_directions, planar)
-    return ranges_from_cast(cache, p, inv_directions, enter, leave, max_range)
-
-
-def ranges_from_cast(
-    cache: GeometryCache, p: np.ndarray, inv_directions: np.ndarray, enter: np.ndarray,
-    leave: np.ndarray, max_range: float,
-) -> np.ndarray:
-    """Ray ranges from a :meth:`GeometryCache.cast` already done (rows = rays from ``p``)."""
-    inv_y = inv_directions[:, 1]
-    y_lo, y_hi = cache.band
-    to_wall = np.maximum((y_hi - p[1]) * inv_y, (y_lo - p[1]) * inv_y)
-    if cache.n:
-        hits = np.where((enter < leave) & (leave > 0.0), enter, np.inf).min(axis=1)
-        np.minimum(to_wall, hits, out=to_wall)
-    np.maximum(to_wall, 0.0, out=to_wall)  # np.clip costs several times more on small arrays
-    return np.minimum(to_wall, max_range, out=to_wall)
+    """``1 / d`` with components below ``1 / INV_ZERO`` replaced by
+    :data:`ltima_gym.kernel.INV_ZERO` (the slab test's convention)."""
+    d = np.asarray(directions, dtype=float)
+    tiny = np.abs(d) <= 1.0 / kernel.INV_ZERO
+    return np.ascontiguousarray(np.where(tiny, kernel.INV_ZERO, 1.0 / np.where(tiny, 1.0, d)))

@@ -3,39 +3,42 @@
 import numpy as np
 import pytest
 
-from ltima_gym import LTIMAEnv, random_street
+from ltima_gym import LTIMAEnv, Vehicle, random_street
 from ltima_gym.vector import LTIMAVectorEnv
 
 
-def _actions(rng, scenarios, steps):
+def _actions(rng, scenarios, steps, dim=2):
     """Random commands and maneuver requests, after a scripted split-S (accelerate to 15 m/s
     along the start heading, hold, enter) so that maneuvers are compared too."""
     n = len(scenarios)
     man = rng.choice(3, size=(steps, n), p=[0.85, 0.1, 0.05])
-    vel = np.stack([rng.uniform(-20, 20, (steps, n)), rng.uniform(-6, 6, (steps, n))], axis=-1)
+    vel = np.stack([rng.uniform(-20, 20, (steps, n)), rng.uniform(-6, 6, (steps, n)),
+                    rng.uniform(-3, 3, (steps, n))][:dim], axis=-1)
     heading = np.array([1.0 if sc.start_state[3] >= 0 else -1.0 for sc in scenarios])
     man[:7] = 0
     vel[:7, :, 0] = 15.0 * heading
-    vel[:7, :, 1] = 0.0
+    vel[:7, :, 1:] = 0.0
     man[7] = 1
     return man, vel
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_vector_env_matches_single_envs(seed):
+@pytest.mark.parametrize("seed, planar, collision_on",
+                         [(0, True, "margin"), (1, True, "margin"), (2, False, "contact")])
+def test_vector_env_matches_single_envs(seed, planar, collision_on):
+    vehicle = Vehicle(planar=planar)
     rng = np.random.default_rng(seed)
     scenarios = [random_street(np.random.default_rng(100 * seed + i), n_obstacles=(0, 8))
                  for i in range(10)]
     n, steps = len(scenarios), 40
-    vec = LTIMAVectorEnv(n, scenario=scenarios[0])
+    vec = LTIMAVectorEnv(n, scenario=scenarios[0], vehicle=vehicle, collision_on=collision_on)
     obs_v, _ = vec.reset(seed=seed)
     for i, sc in enumerate(scenarios):  # a different scenario in every slot
         vec._load(i, {"scenario": sc})
-    obs_v = vec._observe()
-    singles = [LTIMAEnv(sc) for sc in scenarios]
+    obs_v = vec._obs.copy()
+    singles = [LTIMAEnv(sc, vehicle=vehicle, collision_on=collision_on) for sc in scenarios]
     obs_s = np.stack([e.reset(seed=seed)[0] for e in singles])
     np.testing.assert_allclose(obs_v, obs_s, rtol=1e-5, atol=1e-4)
-    man, vel = _actions(rng, scenarios, steps)
+    man, vel = _actions(rng, scenarios, steps, dim=2 if planar else 3)
     done = np.zeros(n, dtype=bool)
     executed = 0
     for k in range(steps):

@@ -8,7 +8,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ltima_gym import Box, Street, World
-from ltima_gym.world import inverse_directions, ray_ranges
 
 BOX = Box((0.0, 0.0, -100.0), (10.0, 10.0, 100.0))
 
@@ -51,11 +50,27 @@ def test_clearance_hand_values():
 def test_rays_hand_values():
     w = world(margin=1.0, street=Street(width=40.0))
     dirs = np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0], [0, -1.0, 0]])
-    r = ray_ranges(w.geometry, np.array([-11.0, 5.0, 0.0]), inverse_directions(dirs), 60.0)
+    r = w.geometry.ray_ranges(np.array([-11.0, 5.0, 0.0]), dirs, 60.0)
     np.testing.assert_allclose(r, [10.0, 14.0, 60.0, 24.0])
-    r = ray_ranges(w.geometry, np.array([-11.0, 5.0, 0.0]), inverse_directions(dirs), 60.0,
-                   planar=True)
-    np.testing.assert_allclose(r, [10.0, 14.0, 60.0, 24.0])
+    # above the box (it spans z -100..100, enlarged to 101) the east ray sees nothing
+    r = w.geometry.ray_ranges(np.array([-11.0, 5.0, 102.0]), dirs, 60.0)
+    np.testing.assert_allclose(r, [60.0, 14.0, 60.0, 24.0])
+    assert w.geometry.ray_ranges(np.array([5.0, 5.0, 0.0]), dirs, 60.0).tolist() == [0.0] * 4
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-30, 30), st.floats(-30, 30), st.floats(0, 2 * math.pi))
+def test_ray_range_is_where_marching_along_the_ray_first_collides(x, y, angle):
+    w = world(margin=2.0, street=Street(width=50.0))
+    p, d = np.array([x, y, 0.0]), np.array([[math.cos(angle), math.sin(angle), 0.0]])
+    r = float(w.geometry.ray_ranges(p, d, 40.0)[0])
+    if w.point_collides(p):
+        assert r == 0.0
+        return
+    s = np.linspace(0.0, 40.0, 8001)
+    inside = [w.point_collides(p + t * d[0]) for t in s]
+    first = s[inside.index(True)] if any(inside) else 40.0
+    assert r == pytest.approx(first, abs=0.01)
 
 
 coords = st.floats(-20, 30, allow_nan=False)
