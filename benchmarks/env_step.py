@@ -1,5 +1,5 @@
 """Steps per second of the LTI-MA env: one env (raw and through gymnasium.make), Gymnasium's
-SyncVectorEnv of 8, and the hand-vectorised LTIMAVectorEnv (64 and 1024 envs).
+SyncVectorEnv of 8, and the compiled LTIMAVectorEnv (64 and 1024 envs).
 
 World: a random street with 10 obstacles; collision checks, rays and trajectory recording on.
 Actions: pre-drawn velocity commands with occasional maneuver requests. Prints medians over

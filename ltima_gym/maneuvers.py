@@ -1,6 +1,6 @@
 """Pre-programmed maneuvers as fixed-duration affine jumps of the state (paper section IV.B).
 
-Pure numpy. A maneuver is given by body-frame parameters (Table 3) and turned into
+No gymnasium. A maneuver is given by body-frame parameters (Table 3) and turned into
 
 * the affine exit map ``x+ = C x + d`` of eq. (33),
 * ``J`` sample points along the flown path, affine in entry position and velocity, eq. (37),

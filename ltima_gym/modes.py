@@ -1,6 +1,6 @@
 """LTI velocity-control modes of the helicopter (paper section IV.A, eq. 19-32).
 
-Pure numpy. Every quantity is SI: metres, seconds, m/s, m/s^2.
+No gymnasium. Every quantity is SI: metres, seconds, m/s, m/s^2.
 
 State ``x = [x, y, z, vx, vy, vz]`` (inertial, z up) and input ``u = [vx_cmd, vy_cmd, vz_cmd]``,
 as in eq. (20).

@@ -1,7 +1,8 @@
 """The LTI-maneuver automaton (LTI-MA, paper section II.D): modes, maneuvers and one step.
 
-Pure numpy. The environment and the MILP expert both read a :class:`Vehicle`; nothing physical
-is defined anywhere else.
+No gymnasium. The environment and the MILP expert both read a :class:`Vehicle`; nothing physical
+is defined anywhere else. Its steps run through :mod:`ltima_gym.kernel` on the arrays of
+:attr:`Vehicle.packed`, as the environments' steps do.
 """
 
 from __future__ import annotations

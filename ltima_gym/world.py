@@ -1,6 +1,6 @@
 """The world: a straight street, axis-aligned box obstacles, a goal, a safety margin.
 
-Pure numpy. Obstacles and walls are enlarged by the safety margin (paper section IV.C), and the
+No gymnasium. Obstacles and walls are enlarged by the safety margin (paper section IV.C), and the
 vehicle, a point, must stay out of the enlarged sets. Touching an enlarged boundary is allowed
 (to within ``CONTACT_TOLERANCE``), so a plan that rides a margin exactly, as the paper's 10 m
 street of scenario 6 forces, is not a collision.

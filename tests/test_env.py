@@ -86,6 +86,37 @@ def test_maneuver_rejected_then_executed():
     assert len(env.trajectory.steps[-1].path) == 5  # entry, 3 samples, exit
 
 
+@pytest.mark.parametrize("planar", [True, False])
+def test_env_maneuvers_are_the_models_affine_map_and_path(planar):
+    # a library whose maneuvers have different sample counts (the kernel pads the path maps)
+    loop = ltima_gym.Maneuver("loop", dx_h=0.0, dy_h=30.0, dz=5.0, dpsi_deg=0.0, duration=3.0,
+                              v_in=12.0, v_ex=12.0,
+                              path_body=((0, 5, 10), (0, 10, 20), (0, 20, 20), (0, 25, 10),
+                                         (0, 28, 5)))
+    vehicle = ltima_gym.Vehicle(maneuvers=(ltima_gym.SPLIT_S, loop), planar=planar)
+    world = World(goal=(-300, 0, 0), street=Street(200))
+    for k, v_in in ((1, 15.0), (2, 12.0)):
+        start = np.array([3.0, -4.0, 0.0, v_in * 0.6, v_in * 0.8, 0.0])
+        env = LTIMAEnv(Scenario("m", world, start), vehicle=vehicle)
+        env.reset(seed=0)
+        _, _, _, _, info = env.step({"maneuver": k, "velocity": np.zeros(2 if planar else 3)})
+        assert info["maneuver"] == vehicle.maneuvers[k - 1].name
+        np.testing.assert_allclose(env.state, vehicle.maneuver_step(start, k - 1), atol=1e-12)
+        np.testing.assert_allclose(env.trajectory.steps[-1].path,
+                                   vehicle.maneuver_path(start, k - 1), atol=1e-12)
+    # the loop's path samples climb 20 m; a box above the street's start, clear of both end
+    # points and of the straight segment between them, is hit by the sampled path only
+    box = Box((10.0, -5.0, 12.0), (20.0, 5.0, 30.0))
+    if not planar:
+        start = np.array([0.0, 0.0, 0.0, 12.0, 0.0, 0.0])
+        world = World(goal=(-300, 0, 0), obstacles=(box,), street=Street(200), safety_margin=0.0)
+        assert not world.path_collides(np.array([start[:3], [30.0, 0.0, 5.0]]))
+        env = LTIMAEnv(Scenario("m", world, start), vehicle=vehicle)
+        env.reset(seed=0)
+        _, _, term, _, info = env.step({"maneuver": 2, "velocity": np.zeros(3)})
+        assert info["maneuver"] == "loop" and term and info["collided"]
+
+
 def test_collision_terminates_with_penalty():
     world = World(goal=(-100, 0, 0), obstacles=(Box((20, -5, -100), (30, 5, 100)),),
                   street=Street(40))
