@@ -225,14 +225,15 @@ class LTIMAEnv(gym.Env):
         self.trajectory = Trajectory(scenario.name, scenario.world)
         self.trajectory.final_state = state
         modes, params, table = self.vehicle.packed[:3]
-        _, clearance = kernel.observe(modes, params, table, *self._world_packed, self._ray_inv,
-                                      self.ray_range, state, self.previous_velocity, self._obs)
-        goal = self._world_packed[1][kernel.W_GOAL:kernel.W_GOAL + 3]
+        mode, clearance = kernel.observe(modes, params, table, *self._world_packed,
+                                         self._ray_inv, self.ray_range, state,
+                                         self.previous_velocity, self._obs)
+        goal = np.asarray(scenario.world.goal)
         self._potential = -float(np.linalg.norm(goal - state[:3])) / self.vehicle.v_max
         if self.render_mode == "human":
             self.render()
-        return self._obs.copy(), {"t": 0.0, "mode": self.vehicle.modes[self.vehicle.mode_of(
-            state)].name, "clearance": clearance}
+        return self._obs.copy(), {"t": 0.0, "mode": self.vehicle.modes[mode].name,
+                                  "clearance": clearance}
 
     def step(self, action: dict[str, Any]) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.scenario is None:
