@@ -2,6 +2,9 @@
 SyncVectorEnv of 8, and the compiled LTIMAVectorEnv (64 and 1024 envs).
 
 World: a random street with 10 obstacles; collision checks, rays and trajectory recording on.
+Also the procedural RandomStreet-v0 under uniformly random actions (what an untrained RL policy
+sends): a new street is drawn at every reset, episodes last ~10 steps, and street generation
+(Python, ~0.13 ms) is then a large part of the time.
 Actions: pre-drawn velocity commands with occasional maneuver requests. Prints medians over
 repeats. Run: python benchmarks/env_step.py [--steps N] [--repeats R]
 """
@@ -55,10 +58,16 @@ def batched_actions(n_envs: int, steps: int, seed: int) -> list[dict]:
             for i in range(0, steps * n_envs, n_envs)]
 
 
-def run_vector(venv: gym.vector.VectorEnv, steps: int, seed: int) -> float:
+def random_actions(space: gym.Space, n: int, seed: int = 4) -> list:
+    space.seed(seed)
+    return [space.sample() for _ in range(n)]
+
+
+def run_vector(venv: gym.vector.VectorEnv, steps: int, seed: int, uniform: bool = False) -> float:
     """env-steps/s of ``venv`` over ``steps`` batched steps (autoreset included)."""
     venv.reset(seed=0)
-    batch = batched_actions(venv.num_envs, steps, seed)
+    batch = (random_actions(venv.action_space, steps, seed) if uniform
+             else batched_actions(venv.num_envs, steps, seed))
     t0 = time.perf_counter()
     for a in batch:
         venv.step(a)
@@ -85,8 +94,11 @@ def main() -> None:
     raw = LTIMAEnv(scenario=scenario, max_time=1e9)
     made = gym.make("ltima/Helicopter-v0", scenario=scenario, max_time=1e9,
                     max_episode_steps=10**9)
+    rnd = LTIMAEnv(scenario="random")
+    rnd_acts = random_actions(rnd.action_space, args.steps)
     rates = {"raw env": [], "gymnasium.make": [], "SyncVectorEnv x8": [],
-             "LTIMAVectorEnv x64": [], "LTIMAVectorEnv x1024": []}
+             "LTIMAVectorEnv x64": [], "LTIMAVectorEnv x1024": [],
+             "random streets, raw env": [], "random streets, vector x256": []}
     resets = 0
     for _ in range(args.repeats):
         rate, resets = run_single(raw, acts)
@@ -97,11 +109,16 @@ def main() -> None:
             LTIMAVectorEnv(64, scenario=scenario, max_time=1e9), max(args.steps // 64, 20), 3))
         rates["LTIMAVectorEnv x1024"].append(run_vector(
             LTIMAVectorEnv(1024, scenario=scenario, max_time=1e9), 30, 3))
-    print(f"episodes ended (collision or arrival) {resets} times in {args.steps} steps")
+        rate, random_resets = run_single(rnd, rnd_acts)
+        rates["random streets, raw env"].append(rate)
+        rates["random streets, vector x256"].append(run_vector(
+            LTIMAVectorEnv(256, scenario="random"), 40, 3, uniform=True))
+    print(f"episodes ended (collision or arrival) {resets} times in {args.steps} steps; "
+          f"on random streets {random_resets} times")
     base = statistics.median(rates["raw env"])
     for name, values in rates.items():
         med = statistics.median(values)
-        print(f"{name:20s} median {med:10.0f} env-steps/s   (x{med / base:.2f} of raw env)")
+        print(f"{name:28s} median {med:10.0f} env-steps/s   (x{med / base:.2f} of raw env)")
 
 
 if __name__ == "__main__":

@@ -192,38 +192,39 @@ def random_street(
     lo_n, hi_n = (n_obstacles, n_obstacles) if isinstance(n_obstacles, int) else n_obstacles
     if not (0 <= lo_n <= hi_n):
         raise ValueError(f"n_obstacles must be an int >= 0 or a range (lo, hi), got {n_obstacles}")
-    w = float(rng.uniform(*width))
+    def uniform(lo: float, hi: float) -> float:  # rng.uniform's draw, without its overhead
+        return lo + (hi - lo) * rng.random()
+
+    w = uniform(*width)
     if w < 2 * safety_margin + min_gap:
         raise ValueError(f"width {w:.1f} m cannot hold a {min_gap} m gap between two "
                          f"{safety_margin} m margins")
     half_free = 0.5 * w - safety_margin
     direction = 1.0 if rng.random() < 0.5 else -1.0
-    speed = float(rng.uniform(*start_speed))
-    start = np.array([0.0, float(rng.uniform(-0.5, 0.5) * half_free), 0.0,
-                      speed * direction, 0.0, 0.0])
-    goal_x = float(rng.uniform(*goal_distance)) * (1.0 if rng.random() < 0.5 else -1.0)
-    goal = (goal_x, float(rng.uniform(-0.8, 0.8) * half_free), 0.0)
+    speed = uniform(*start_speed)
+    start = np.array([0.0, uniform(-0.5, 0.5) * half_free, 0.0, speed * direction, 0.0, 0.0])
+    goal_x = uniform(*goal_distance) * (1.0 if rng.random() < 0.5 else -1.0)
+    goal = (goal_x, uniform(-0.8, 0.8) * half_free, 0.0)
     street = Street(width=w)
-    keep_clear = [start[:3], np.asarray(goal)]
+    keep_clear = ((0.0, float(start[1])), goal)
+    # keep clear of the goal, and of the start by more than its stopping distance
+    clears = (safety_margin + 8.0 + 0.5 * speed * speed / 3.0 + 2.0 * speed, safety_margin + 8.0)
     count = int(rng.integers(lo_n, hi_n + 1))
     obstacles: list[Box] = []
     span = max(abs(goal_x), 40.0) + 40.0
+    y_min, y_max = street.y_min, street.y_max
     for _ in range(max_tries):
         if len(obstacles) == count:
             break
-        size = rng.uniform(3.0, 12.0, size=2)
-        cx = float(rng.uniform(-span, span))
-        cy = float(rng.uniform(street.y_min, street.y_max))
-        lo = (cx - size[0] / 2, cy - size[1] / 2, -OBSTACLE_HEIGHT)
-        hi = (cx + size[0] / 2, cy + size[1] / 2, OBSTACLE_HEIGHT)
-        candidate = Box(lo, hi)
-        if not _leaves_passage(obstacles + [candidate], street, safety_margin, min_gap):
-            continue
-        # Keep clear of the goal, and of the start by more than its stopping distance.
-        clears = (safety_margin + 8.0 + 0.5 * speed * speed / 3.0 + 2.0 * speed,
-                  safety_margin + 8.0)
+        sx, sy = uniform(3.0, 12.0), uniform(3.0, 12.0)
+        cx, cy = uniform(-span, span), uniform(y_min, y_max)
+        lo = (cx - sx / 2, cy - sy / 2, -OBSTACLE_HEIGHT)
+        hi = (cx + sx / 2, cy + sy / 2, OBSTACLE_HEIGHT)
         if any(lo[0] - c < p[0] < hi[0] + c and lo[1] - c < p[1] < hi[1] + c
                for p, c in zip(keep_clear, clears)):
+            continue
+        candidate = Box(lo, hi)
+        if not _leaves_passage(obstacles + [candidate], street, safety_margin, min_gap):
             continue
         obstacles.append(candidate)
     if len(obstacles) < count:

@@ -33,6 +33,9 @@ CONTACT_TOLERANCE = 1e-6
 
 
 def _vec3(value: Any, what: str) -> tuple[float, float, float]:
+    if type(value) is tuple and len(value) == 3 and all(type(v) is float for v in value):
+        if all(map(math.isfinite, value)):  # the generator's fast path
+            return value
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
