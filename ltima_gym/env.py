@@ -167,7 +167,6 @@ class LTIMAEnv(gym.Env):
         """Where each observation entry lies (see the table in the class docstring)."""
         self._obs = np.zeros(self._obs_size, dtype=np.float32)
         self._mask_slice = self.observation_slices["maneuvers"]
-        self._n_rays = n_rays
         self._ray_inv = inverse_directions(self._ray_dirs)
         self._contact_only = collision_on == "contact"
         self._path = np.zeros((max([m.n_samples for m in vehicle.maneuvers], default=0) + 2, 3))
@@ -247,6 +246,7 @@ class LTIMAEnv(gym.Env):
                                       maneuver, cx, cy, cz, nxt, applied, self._path, self._obs)
         if flown < 0:
             vehicle.mode_of(state)  # raises: the speed lies in no mode
+            raise AssertionError("the kernel and Vehicle.mode_of disagree on the mode")
         rejected = None
         if executed < 0:
             path = None

@@ -140,6 +140,7 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
                                  np.ascontiguousarray(cmd), nxt, self._obs, out)
         if bad >= 0:
             veh.mode_of(self.state[bad])  # raises: the speed lies in no mode
+            raise AssertionError("the kernel and Vehicle.mode_of disagree on the mode")
         duration = out[:, _DURATION].copy()
         arrived, collided = out[:, _ARRIVED] > 0, out[:, _COLLIDED] > 0
         executed = out[:, _EXECUTED] >= 0

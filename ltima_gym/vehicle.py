@@ -223,13 +223,10 @@ class Vehicle:
 
     def available_maneuvers(self, state: np.ndarray, previous_velocity: np.ndarray) -> np.ndarray:
         """Boolean mask over the library: which maneuvers' entry conditions hold now."""
-        return np.array(self.available_list(state, previous_velocity), dtype=bool)
-
-    def available_list(self, state: np.ndarray, previous_velocity: np.ndarray) -> list[bool]:
-        """``available_maneuvers`` as a plain list (the environment's hot path)."""
-        vx, vy, vz = state[3:6].tolist()
-        px, py = previous_velocity[:2].tolist()
-        return [m.entry_ok(vx, vy, vz, px, py, self.dt) for m in self.maneuvers]
+        vx, vy, vz = (float(v) for v in state[3:6])
+        px, py = float(previous_velocity[0]), float(previous_velocity[1])
+        return np.array([m.entry_ok(vx, vy, vz, px, py, self.dt) for m in self.maneuvers],
+                        dtype=bool)
 
     def with_dt(self, dt: float) -> Vehicle:
         """The same vehicle discretised with another step ``dt`` [s]."""
