@@ -22,9 +22,12 @@ from numba import njit
 
 __all__ = [
     "INV_ZERO",
+    "OBS_BOUND",
     "acceleration_scale",
+    "mode_of",
     "lti_step",
     "entry_ok",
+    "maneuver_step",
     "segment_hits",
     "segments_hit",
     "path_hits",
@@ -441,13 +444,3 @@ def vector_step(modes: np.ndarray, params: np.ndarray, mtab: np.ndarray, maff: n
         out[i, 2], out[i, 3], out[i, 4] = res[5], res[6], res[7]
         out[i, 5], out[i, 6] = before, res[8]
     return -1
-
-
-@_jit
-def vector_observe(modes: np.ndarray, params: np.ndarray, mtab: np.ndarray, boxes: np.ndarray,
-                   counts: np.ndarray, world: np.ndarray, ray_inv: np.ndarray, ray_range: float,
-                   state: np.ndarray, prev_v: np.ndarray, obs: np.ndarray) -> None:
-    """:func:`observe` for each env of a batch."""
-    for i in range(state.shape[0]):
-        observe(modes, params, mtab, boxes[i, :, :counts[i]], world[i], ray_inv, ray_range,
-                state[i], prev_v[i], obs[i])
