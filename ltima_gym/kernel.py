@@ -413,8 +413,10 @@ def env_step(modes: np.ndarray, params: np.ndarray, mtab: np.ndarray, maff: np.n
                            state[3:6], obs)
     rx, ry, rz = world[W_GOAL] - nxt[0], world[W_GOAL + 1] - nxt[1], world[W_GOAL + 2] - nxt[2]
     distance = math.sqrt(rx * rx + ry * ry + rz * rz)
-    return (flown, scale, executed, n_path, duration, margin_hit, collided, arrived, distance,
-            clearance)
+    # float()/bool() are no-ops compiled; under NUMBA_DISABLE_JIT they turn numpy scalars into
+    # the Python types the env returns.
+    return (flown, float(scale), executed, n_path, float(duration), bool(margin_hit),
+            bool(collided), bool(arrived), float(distance), float(clearance))
 
 
 @_jit

@@ -1,6 +1,9 @@
 """The Gymnasium environment: API checks, determinism, step semantics, rewards, errors, export."""
 
 import json
+import os
+import subprocess
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -28,6 +31,26 @@ def test_register_envs_is_idempotent():
     gym.register_envs(ltima_gym)
     ltima_gym.register_envs()
     assert all(i in gym.registry for i in ENV_IDS)
+
+
+def test_uncompiled_kernel_gives_the_same_rollout():
+    """NUMBA_DISABLE_JIT=1 (the README's debugging mode) runs the kernel as plain Python: the
+    checker passes and a rollout equals the compiled one to the last bit."""
+    script = (
+        "import gymnasium as gym, numpy as np, ltima_gym\n"
+        "from gymnasium.utils.env_checker import check_env\n"
+        "env = gym.make('ltima/RandomStreet-v0'); check_env(env.unwrapped, skip_render_check=True)\n"
+        "env.action_space.seed(3); obs, _ = env.reset(seed=3); out = [obs]\n"
+        "for _ in range(40):\n"
+        "    obs, r, te, tr, _ = env.step(env.action_space.sample()); out.append(np.append(obs, r))\n"
+        "    if te or tr: obs, _ = env.reset()\n"
+        "print(np.concatenate(out).astype(np.float64).tobytes().hex())\n")
+    runs = [subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                           env={**os.environ, "NUMBA_DISABLE_JIT": flag}, timeout=300)
+            for flag in ("0", "1")]
+    for run in runs:
+        assert run.returncode == 0, run.stderr[-2000:]
+    assert runs[0].stdout == runs[1].stdout
 
 
 @pytest.mark.parametrize("env_id", ["ltima/RandomStreet-v0", "ltima/PaperScenario3-v0"])
