@@ -365,7 +365,7 @@ def observe(modes: np.ndarray, params: np.ndarray, mtab: np.ndarray, boxes: np.n
                state[0], state[1], state[2], ray_inv, min(ray_range, OBS_BOUND), obs[i:i + k])
     clearance = point_clearance(boxes[B_RAW_LO], boxes[B_RAW_HI], world[W_RAW_BAND],
                                 world[W_RAW_BAND + 1], state[0], state[1], state[2])
-    return mode, clearance
+    return mode, float(clearance)  # a Python float under NUMBA_DISABLE_JIT too
 
 
 @_jit
@@ -414,9 +414,9 @@ def env_step(modes: np.ndarray, params: np.ndarray, mtab: np.ndarray, maff: np.n
     rx, ry, rz = world[W_GOAL] - nxt[0], world[W_GOAL + 1] - nxt[1], world[W_GOAL + 2] - nxt[2]
     distance = math.sqrt(rx * rx + ry * ry + rz * rz)
     # float()/bool() are no-ops compiled; under NUMBA_DISABLE_JIT they turn numpy scalars into
-    # the Python types the env returns.
+    # the Python types the env returns (observe already returns clearance as a float).
     return (flown, float(scale), executed, n_path, float(duration), bool(margin_hit),
-            bool(collided), bool(arrived), float(distance), float(clearance))
+            bool(collided), bool(arrived), float(distance), clearance)
 
 
 @_jit

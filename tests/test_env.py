@@ -33,43 +33,40 @@ def test_register_envs_is_idempotent():
     assert all(i in gym.registry for i in ENV_IDS)
 
 
+def rollout(env_id: str, seed: int, steps: int = 30) -> np.ndarray:
+    """Observations and rewards of ``steps`` uniformly random actions, resetting on episode end."""
+    env = gym.make(env_id)
+    env.action_space.seed(seed)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, r, term, trunc, _ = env.step(env.action_space.sample())
+        out.append(np.append(obs, r))
+        if term or trunc:
+            obs, _ = env.reset()
+    return np.concatenate(out)
+
+
 def test_uncompiled_kernel_gives_the_same_rollout():
     """NUMBA_DISABLE_JIT=1 (the README's debugging mode) runs the kernel as plain Python: the
-    checker passes and a rollout equals the compiled one to the last bit."""
+    checker passes and a rollout equals the compiled one (this process's) to the last bit."""
     script = (
-        "import gymnasium as gym, numpy as np, ltima_gym\n"
+        "import gymnasium as gym, numpy as np, test_env\n"
         "from gymnasium.utils.env_checker import check_env\n"
-        "env = gym.make('ltima/RandomStreet-v0'); check_env(env.unwrapped, skip_render_check=True)\n"
-        "env.action_space.seed(3); obs, _ = env.reset(seed=3); out = [obs]\n"
-        "for _ in range(40):\n"
-        "    obs, r, te, tr, _ = env.step(env.action_space.sample()); out.append(np.append(obs, r))\n"
-        "    if te or tr: obs, _ = env.reset()\n"
-        "print(np.concatenate(out).astype(np.float64).tobytes().hex())\n")
-    runs = [subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                           env={**os.environ, "NUMBA_DISABLE_JIT": flag}, timeout=300)
-            for flag in ("0", "1")]
-    for run in runs:
-        assert run.returncode == 0, run.stderr[-2000:]
-    assert runs[0].stdout == runs[1].stdout
+        "check_env(gym.make('ltima/RandomStreet-v0').unwrapped, skip_render_check=True)\n"
+        "print(test_env.rollout('ltima/RandomStreet-v0', 3, 40).tobytes().hex())\n")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         cwd=os.path.dirname(__file__), timeout=300,
+                         env={**os.environ, "NUMBA_DISABLE_JIT": "1"})
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.strip() == rollout("ltima/RandomStreet-v0", 3, 40).tobytes().hex()
 
 
 @pytest.mark.parametrize("env_id", ["ltima/RandomStreet-v0", "ltima/PaperScenario3-v0"])
 def test_same_seed_same_rollout(env_id):
-    def rollout(seed):
-        env = gym.make(env_id)
-        env.action_space.seed(seed)
-        obs, _ = env.reset(seed=seed)
-        out = [obs]
-        for _ in range(30):
-            obs, r, term, trunc, _ = env.step(env.action_space.sample())
-            out.append(np.append(obs, r))
-            if term or trunc:
-                obs, _ = env.reset()
-        return np.concatenate(out)
-
-    np.testing.assert_array_equal(rollout(7), rollout(7))
+    np.testing.assert_array_equal(rollout(env_id, 7), rollout(env_id, 7))
     if env_id.startswith("ltima/Random"):
-        assert not np.array_equal(rollout(7), rollout(8))
+        assert not np.array_equal(rollout(env_id, 7), rollout(env_id, 8))
 
 
 def test_step_is_the_automaton_step_and_info_reports_it():
