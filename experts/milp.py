@@ -371,10 +371,11 @@ class Formulation:
         vec = self.v[i] if which == "v" else self.u[i]
         return lin([(float(normal[0]), vec[0]), (float(normal[1]), vec[1])])
 
-    def obstacles_in_reach(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
-        """``(k, lo, hi)`` of the enlarged obstacles the vehicle can reach within the horizon."""
+    def obstacles_in_reach(self, extra: float = 0.0) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """``(k, lo, hi)`` of the enlarged obstacles within the horizon's reach (plus ``extra``
+        metres, e.g. a stopping distance beyond it)."""
         geo = self.world.geometry
-        reach = self.step_reach * self.horizon
+        reach = self.step_reach * self.horizon + extra
         p0 = self.x_init[:3]
         out = []
         for k in range(geo.n):

@@ -11,15 +11,20 @@ from typing import Mapping
 import numpy as np
 import pulp
 
-from experts.milp import Formulation, _Infeasible, _is_const, build_core
+from experts.cost_to_go import cost_to_go
+from experts.milp import Formulation, _Infeasible, _is_const, build_core, lin
 from experts.solvers import BACKENDS, SolveResult, solve
+from experts.terminal import cost_to_go_objective, safe_stop
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
 __all__ = ["PlannerConfig", "Plan", "receding_horizon_plan", "fixed_horizon_plan",
-           "shortest_time_plan", "TERMINALS"]
+           "shortest_time_plan", "arrival_rows", "TERMINALS", "ARRIVAL_INSET"]
 
-TERMINALS = ("eq39", "time_to_go")
+TERMINALS = ("cost_to_go", "eq39", "time_to_go")
+ARRIVAL_INSET = 1e-4
+"""The MILP's arrival region lies this far inside the environment's goal disc [m], so that a
+plan the solver places on its edge still arrives when flown."""
 
 
 @dataclass(frozen=True)
@@ -34,9 +39,13 @@ class PlannerConfig:
     """Weight of the velocity term of eq. (39), per m/s of velocity toward the goal."""
     r: float = 1.0
     """Weight of the terminal 1-norm distance of eq. (39) [1/m]."""
-    terminal: str = "eq39"
-    """``"eq39"``: the paper's heuristic cost; ``"time_to_go"``: elapsed time plus a
-    piecewise-linear time-to-go estimate (section VI)."""
+    terminal: str = "cost_to_go"
+    """``"cost_to_go"`` (default): elapsed time plus the shortest path around the obstacles from
+    the horizon's end (:mod:`experts.terminal`); ``"eq39"``: the paper's heuristic cost;
+    ``"time_to_go"``: elapsed time plus section VI's straight-line time-to-go."""
+    safe_terminal: bool = True
+    """Every receding-horizon plan ends in a state from which braking stays in free space
+    (:func:`experts.terminal.safe_stop`; planar vehicles)."""
     normalize_direction: bool = True
     """Use the unit vector toward the goal in eq. (39); the paper's raw ``p_f - p_0`` makes the
     velocity term outweigh the position term by the distance to the goal."""
@@ -234,20 +243,30 @@ def receding_horizon_plan(
                        "receding_horizon")
     except _Infeasible as err:
         return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
-    if config.terminal == "eq39":
-        eq39_objective(f, config)
-    else:
-        time_to_go_objective(f, config)
+    try:
+        if config.safe_terminal and vehicle.planar:
+            safe_stop(f)
+        if config.terminal == "eq39":
+            eq39_objective(f, config)
+        elif config.terminal == "time_to_go":
+            time_to_go_objective(f, config)
+        else:
+            cost_to_go_objective(f, config, elapsed_time(f))
+    except _Infeasible as err:
+        return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
     return _solve_formulation(f, "receding_horizon", config, t0, warm)
 
 
 def _goal_within_reach(vehicle: Vehicle, world: World, state: np.ndarray,
                        config: PlannerConfig) -> bool:
     """Whether LTI flight could reach the goal within the horizon: accelerating toward it at
-    the largest acceleration from the current velocity component, capped at ``v_max``."""
+    the largest acceleration from the current velocity component, capped at ``v_max``, over
+    the shortest path around the obstacles."""
     axes = [0, 1] if vehicle.planar else [0, 1, 2]
     gap = np.asarray(world.goal)[axes] - np.asarray(state)[axes]
     dist = float(np.linalg.norm(gap))
+    if dist > world.goal_radius and world.obstacles:
+        dist = max(dist, cost_to_go(world).value(np.asarray(state)))
     if dist <= world.goal_radius:
         return True
     toward = float(np.asarray(state)[[3 + a for a in axes]] @ gap) / dist
@@ -259,12 +278,27 @@ def _goal_within_reach(vehicle: Vehicle, world: World, state: np.ndarray,
     return dist - world.goal_radius <= reach
 
 
-def _arrival_tolerance(world: World, f: Formulation, epsilon: float | None) -> float:
-    # a box of half-width eps inside the goal disc: eps = goal_radius / sqrt(#axes)
-    eps = world.goal_radius / math.sqrt(len(f.axes)) if epsilon is None else epsilon
-    if not (math.isfinite(eps) and eps > 0):
-        raise ValueError(f"arrival tolerance epsilon must be > 0 m, got {epsilon}")
-    return eps
+def _arrival_radius(world: World, epsilon: float | None) -> float:
+    radius = world.goal_radius - ARRIVAL_INSET if epsilon is None else epsilon
+    if not (math.isfinite(radius) and 0 < radius <= world.goal_radius):
+        raise ValueError(f"arrival radius epsilon must be in (0, goal_radius = "
+                         f"{world.goal_radius}] m, got {epsilon}")
+    return radius
+
+
+def arrival_rows(f: Formulation, i: int, off, radius: float, name: str) -> None:
+    """``p_i`` inside the ball of ``radius`` around the goal when ``off = 0``: the N-gon
+    inscribed in the planar circle (and, in 3-D, the inscribed cylinder ``|dz| <= radius /
+    sqrt 2`` under the N-gon of radius ``radius / sqrt 2``), so every point it admits arrives."""
+    goal = f.world.goal
+    rho = radius if f.vehicle.planar else radius / math.sqrt(2.0)
+    for n, (sx, cy) in enumerate(f.normals):
+        row = lin([(float(sx), f.p[i][0]), (float(cy), f.p[i][1])],
+                  -float(sx) * goal[0] - float(cy) * goal[1] - rho * f.shrink)
+        f.add_relaxed(row, off, f"{name}_i{i}_n{n}")
+    if not f.vehicle.planar:
+        f.add_relaxed(lin([(1.0, f.p[i][2])], -goal[2] - rho), off, f"{name}_i{i}_z_up")
+        f.add_relaxed(lin([(-1.0, f.p[i][2])], goal[2] - rho), off, f"{name}_i{i}_z_lo")
 
 
 def fixed_horizon_plan(
@@ -272,16 +306,14 @@ def fixed_horizon_plan(
     horizon: int, config: PlannerConfig = PlannerConfig(), epsilon: float | None = None,
     time_limit: float | None = None,
 ) -> Plan:
-    """Eq. (15): arrive within ``epsilon`` per axis of the goal at step ``T``; minimise the
+    """Eq. (15): arrive within ``epsilon`` (default: the goal radius less
+    :data:`ARRIVAL_INSET`) of the goal at step ``T`` (:func:`arrival_rows`); minimise the
     horizon's duration (maneuvers cost ``dT_m - dt`` more than an LTI step)."""
     t0 = time.perf_counter()
     try:
         f = _formulate(vehicle, world, state, previous_velocity, horizon, config,
                        "fixed_horizon")
-        eps = _arrival_tolerance(world, f, epsilon)
-        for a in f.axes:
-            f.add(f.p[horizon][a] - world.goal[a] <= eps, f"eq15_arrive_up_{'xyz'[a]}")
-            f.add(world.goal[a] - f.p[horizon][a] <= eps, f"eq15_arrive_lo_{'xyz'[a]}")
+        arrival_rows(f, horizon, 0.0, _arrival_radius(world, epsilon), "eq15_arrive")
     except _Infeasible as err:
         return _failed("fixed_horizon", config, t0, f"row {err} cannot hold")
     f.prob += elapsed_time(f)
@@ -305,19 +337,17 @@ def shortest_time_plan(
     try:
         f = _formulate(vehicle, world, state, previous_velocity, horizon, config,
                        "shortest_time")
-        eps = _arrival_tolerance(world, f, epsilon)
+        radius = _arrival_radius(world, epsilon)
         goal = world.goal
         reach = f.step_reach
         dist0 = float(np.linalg.norm(np.asarray(goal)[list(f.axes)]
                                      - f.x_init[list(f.axes)]))
         r = {}
         for i in range(1, horizon + 1):
-            if dist0 - i * reach > eps * math.sqrt(len(f.axes)):
+            if dist0 - i * reach > radius:
                 continue
             r[i] = f.binary(f"r_{i}")
-            for a in f.axes:
-                f.add_relaxed(f.p[i][a] - goal[a] - eps, 1 - r[i], f"eq16_arrive_up_i{i}_{'xyz'[a]}")
-                f.add_relaxed(goal[a] - f.p[i][a] - eps, 1 - r[i], f"eq16_arrive_lo_i{i}_{'xyz'[a]}")
+            arrival_rows(f, i, 1 - r[i], radius, "eq16_arrive")
         if not r:
             raise _Infeasible("eq16_no_step_can_arrive")
         f.add(pulp.lpSum(r.values()) == 1, "eq16_one_arrival")

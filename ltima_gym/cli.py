@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -21,7 +22,7 @@ def _config(args: argparse.Namespace):
     from experts.strategies import PlannerConfig
 
     return PlannerConfig(horizon=args.horizon, backend=args.solver, time_limit=args.time_limit,
-                         terminal=args.terminal)
+                         terminal=args.terminal, safe_terminal=not args.no_safe_terminal)
 
 
 def _fmt(x: Any, spec: str = ".1f") -> str:
@@ -65,12 +66,24 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     config = _config(args)
-    rows = []
-    results = {}
+    # the paper's decisions are judged under the paper's formulation (eq. 39-40, no terminal
+    # safety); the expert as configured (default: cost-to-go, safe terminal) flies beside it
+    paper_config = dataclasses.replace(config, terminal="eq39", safe_terminal=False)
+    rows, default_rows = [], []
+    results, defaults = {}, {}
     for name in PAPER_SCENARIOS:
-        result = run_scenario(name, config)
+        result = run_scenario(name, paper_config)
         results[name] = result
         print(_summary_line(result), flush=True)
+        if config != paper_config:
+            alt = run_scenario(name, config).summary
+            print(f"  {config.terminal} terminal: {alt['decisions']} | arrived {alt['arrived']} "
+                  f"at {_fmt(alt['arrival_time'])} s | solve median "
+                  f"{1000 * alt['solve_median']:.0f} ms", flush=True)
+            default_rows.append(f"| {name} | {_fmt(result.summary['arrival_time'])} | "
+                                f"{alt['decisions']} | {_fmt(alt['arrival_time'])} | "
+                                f"{1000 * alt['solve_median']:.0f} / {1000 * alt['solve_max']:.0f} |")
+            defaults[name] = alt
         result.trajectory.save(out / f"{name}.json")
         save_figure(result.trajectory, out / f"{name}.png",
                     f"{name}: {result.summary['decisions']}")
@@ -83,6 +96,10 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
               [f"{n}: {r.summary['decisions']}" for n, r in results.items()], out / "all.png")
     table = ["| scenario | paper | decisions flown | arrival [s] | min clearance [m] | "
              "solve median / max [ms] | reproduced |", "|---|---|---|---|---|---|---|", *rows]
+    if default_rows:
+        table += ["", f"| scenario | eq. (39) arrival [s] | {config.terminal} terminal decisions | "
+                  f"{config.terminal} arrival [s] | solve median / max [ms] |",
+                  "|---|---|---|---|---|", *default_rows]
     if not args.no_shortest_time:
         table += ["", "| scenario | receding horizon arrival [s] | eq. (16) shortest time [s] | "
                   "eq. (16) decisions | eq. (16) solve [s] | status |", "|---|---|---|---|---|---|"]
@@ -99,7 +116,9 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     (out / "scenarios.md").write_text("\n".join(table) + "\n")
     print(f"wrote {out / 'scenarios.md'}, {out / 'all.png'} and a figure and trajectory per "
           f"scenario in {out}/")
-    return 0 if all(r.trajectory.arrived for r in results.values()) else 1
+    arrived = [r.trajectory.arrived for r in results.values()]
+    arrived += [s["arrived"] for s in defaults.values()]
+    return 0 if all(arrived) else 1
 
 
 def _shortest_time(name: str, horizon: int, config, time_limit: float):
@@ -134,6 +153,7 @@ def cmd_shortest_time(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    TERMINALS = ("cost_to_go", "eq39", "time_to_go")  # experts.strategies.TERMINALS, not imported here
     parser = argparse.ArgumentParser(prog="ltima", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -142,7 +162,10 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--solver", choices=("highs", "cbc"), default="highs")
         p.add_argument("--horizon", type=int, default=horizon, help="decision steps T")
         p.add_argument("--time-limit", type=float, default=limit, help="per solve [s]")
-        p.add_argument("--terminal", choices=("eq39", "time_to_go"), default="eq39")
+        p.add_argument("--terminal", choices=TERMINALS, default="cost_to_go",
+                       help="terminal cost of the receding-horizon plan (default cost_to_go)")
+        p.add_argument("--no-safe-terminal", action="store_true",
+                       help="drop the safe-stop condition on every plan's last state")
 
     p = sub.add_parser("scenario", help="fly one paper scenario (paper1..paper6) or a file")
     p.add_argument("name")

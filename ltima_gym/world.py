@@ -118,7 +118,8 @@ class World:
     obstacles: tuple[Box, ...] = ()
     street: Street | None = None
     goal_radius: float = 5.0
-    """Arrival when the path comes within this distance of the goal [m]."""
+    """Arrival when the path comes within this distance of the goal [m] (to within
+    ``CONTACT_TOLERANCE``, as for touching an obstacle)."""
     safety_margin: float = 5.0
     """Enlargement of every obstacle and wall [m]."""
 
@@ -175,7 +176,8 @@ class World:
             scalars[k.W_CONTACT_BAND:k.W_CONTACT_BAND + 2] = c.band_in
             scalars[k.W_RAW_BAND:k.W_RAW_BAND + 2] = g.raw_band
             scalars[k.W_GOAL:k.W_GOAL + 3] = self.goal
-            scalars[k.W_GOAL_R2] = self.goal_radius ** 2
+            # arrival allows the same tolerance as touching an obstacle
+            scalars[k.W_GOAL_R2] = (self.goal_radius + CONTACT_TOLERANCE) ** 2
             packed = (boxes, scalars)
             object.__setattr__(self, "_packed", packed)
         return packed

@@ -1,0 +1,235 @@
+"""Cost-to-go around the obstacles (Bellingham, Richards and How, ACC 2002; paper section VI).
+
+The shortest planar path from a point to the goal among the enlarged boxes bends only at box
+corners. So the cost-to-go is computed once per world on a visibility graph: nodes are the goal
+and the corners of the enlarged obstacles that lie in free space, edges join mutually visible
+nodes, and Dijkstra from the goal gives every node its cost ``c_j`` and next hop. From any free
+point ``p`` the cost-to-go is ``min_j |p - q_j| + c_j`` over the nodes ``q_j`` visible from ``p``.
+
+For the MILP, visibility is pre-computed per region: the free space is cut into rectangular
+cells (a vertical decomposition at every enlarged box's x-edges), and each cell gets the nodes
+visible from *all* of its points (the convex hull of the cell and the node is clear). A node
+whose next hop is also visible from the whole cell is dropped: by the triangle inequality the
+next hop never costs more. Cells that see no node are split until they do.
+
+Only obstacles that cross the plane ``z = 0`` take part (the planar vehicle's world); walls are
+the street's band, which is convex and needs no nodes.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ltima_gym.world import World
+
+__all__ = ["CostToGo", "Cell", "cost_to_go"]
+
+_MAX_SPLITS = 6
+"""Depth to which a cell that sees no node is halved before it keeps an optimistic candidate."""
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A free rectangle ``lo <= (x, y) <= hi`` and the node indices it may aim for."""
+
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+    candidates: tuple[int, ...]
+    exact: bool = True
+    """False when no node is visible from the whole cell and the candidate is a best guess."""
+
+    @property
+    def center(self) -> np.ndarray:
+        return 0.5 * (np.asarray(self.lo) + np.asarray(self.hi))
+
+
+class CostToGo:
+    """Visibility graph, Dijkstra costs and cells of one world (see the module docstring)."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        geo = world.geometry
+        spans = (geo.lo[:, 2] < 0.0) & (geo.hi[:, 2] > 0.0) if geo.n else np.zeros(0, bool)
+        self.box_lo = geo.lo[spans, :2].copy()
+        self.box_hi = geo.hi[spans, :2].copy()
+        self._lo_in, self._hi_in = geo.lo_in[spans], geo.hi_in[spans]
+        self.band = geo.band
+        corners = []
+        for lo, hi in zip(self.box_lo, self.box_hi):
+            corners += [(lo[0], lo[1]), (hi[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1])]
+        corners = np.array(corners, dtype=float).reshape(-1, 2)
+        if len(corners):
+            free = ~self._points_blocked(corners)
+            corners = corners[free]
+        self.nodes = np.vstack([np.asarray(world.goal[:2], dtype=float)[None], corners])
+        """``(n, 2)``: node 0 is the goal, then the free corners of the enlarged boxes [m]."""
+        self.cost, self.next_hop = self._dijkstra()
+        """``cost[j]``: shortest path length from node j to the goal [m] (inf if cut off);
+        ``next_hop[j]``: the node after j on that path (-1 for the goal and cut-off nodes)."""
+
+    # -- geometry -----------------------------------------------------------------------------
+    def _points_blocked(self, pts: np.ndarray) -> np.ndarray:
+        inside = np.zeros(len(pts), dtype=bool)
+        if len(self._lo_in):
+            inside = ((pts[:, None, :] > self._lo_in[None, :, :2])
+                      & (pts[:, None, :] < self._hi_in[None, :, :2])).all(axis=2).any(axis=1)
+        tol = 1e-6
+        return inside | (pts[:, 1] < self.band[0] - tol) | (pts[:, 1] > self.band[1] + tol)
+
+    def segments_clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Per segment ``a[s] -> b[s]`` (planar): does it stay out of every enlarged box and
+        inside the band (touching allowed)?"""
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        z = np.zeros((len(a), 1))
+        return ~self.world.geometry.segments_collide(np.hstack([a, z]), np.hstack([b, z]))
+
+    def _dijkstra(self) -> tuple[np.ndarray, np.ndarray]:
+        nodes = self.nodes
+        n = len(nodes)
+        ii, jj = np.triu_indices(n, 1)
+        clear = self.segments_clear(nodes[ii], nodes[jj])
+        dist = np.full((n, n), np.inf)
+        length = np.linalg.norm(nodes[ii] - nodes[jj], axis=1)
+        dist[ii[clear], jj[clear]] = length[clear]
+        dist[jj[clear], ii[clear]] = length[clear]
+        cost = np.full(n, np.inf)
+        hop = np.full(n, -1, dtype=int)
+        done = np.zeros(n, dtype=bool)
+        cost[0] = 0.0
+        for _ in range(n):
+            open_cost = np.where(done, np.inf, cost)
+            k = int(np.argmin(open_cost))
+            if not math.isfinite(open_cost[k]):
+                break
+            done[k] = True
+            better = ~done & (cost[k] + dist[k] < cost)
+            cost[better] = cost[k] + dist[k, better]
+            hop[better] = k
+        return cost, hop
+
+    # -- queries ------------------------------------------------------------------------------
+    def value(self, p: np.ndarray) -> float:
+        """Exact cost-to-go [m] of the free planar point ``p``; inf if the goal is cut off."""
+        j = self.first_node(p)
+        return math.inf if j < 0 else float(np.linalg.norm(self.nodes[j] - p[:2]) + self.cost[j])
+
+    def first_node(self, p: np.ndarray) -> int:
+        """The node a shortest path from ``p`` heads for first (-1 if none is reachable)."""
+        p = np.asarray(p, dtype=float)[:2]
+        visible = self.segments_clear(np.broadcast_to(p, self.nodes.shape), self.nodes)
+        total = np.where(visible, np.linalg.norm(self.nodes - p, axis=1) + self.cost, np.inf)
+        j = int(np.argmin(total))
+        return j if math.isfinite(total[j]) else -1
+
+    def path(self, p: np.ndarray) -> np.ndarray:
+        """The shortest path from ``p`` to the goal, ``(k, 2)`` points starting at ``p``."""
+        pts = [np.asarray(p, dtype=float)[:2]]
+        j = self.first_node(p)
+        while j >= 0:
+            pts.append(self.nodes[j])
+            j = self.next_hop[j]
+        return np.array(pts)
+
+    # -- cells --------------------------------------------------------------------------------
+    def cells(self, region: tuple[float, float, float, float]) -> list[Cell]:
+        """The cells of the free space inside ``region = (x0, y0, x1, y1)`` (clipped to the
+        band), each with its candidate nodes."""
+        return list(_cells(self, tuple(float(v) for v in region)))
+
+    def decompose(self, region: tuple[float, float, float, float]) -> list[tuple]:
+        """Free rectangles ``((x0, y0), (x1, y1))`` of the vertical decomposition of ``region``."""
+        x0, y0, x1, y1 = region
+        y0, y1 = max(y0, self.band[0]), min(y1, self.band[1])
+        lo, hi = self.box_lo, self.box_hi
+        cuts = sorted({x0, x1} | {float(v) for v in np.concatenate([lo[:, 0], hi[:, 0]])
+                                  if x0 < v < x1})
+        # a band narrowed to a line (a street exactly two margins wide) has cells of no height
+        min_height = -1e-9 if y1 - y0 <= 1e-9 else 1e-9
+        rects = []
+        for xa, xb in zip(cuts, cuts[1:]):
+            if xb - xa <= 1e-9:
+                continue
+            over = (lo[:, 0] < xb - 1e-9) & (hi[:, 0] > xa + 1e-9)
+            blocked = sorted(zip(lo[over, 1], hi[over, 1]))
+            cursor = y0
+            for ya, yb in blocked + [(y1, y1)]:
+                if ya - cursor > min_height:
+                    rects.append(((xa, cursor), (xb, min(ya, y1))))
+                cursor = max(cursor, yb)
+                if cursor > y1 or (cursor == y1 and min_height > 0):
+                    break
+        return rects
+
+    def visible_from_cells(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """``(C, n)``: is node j visible from every point of cell c (separating-axis test of the
+        convex hull of the cell and the node against every enlarged box)?"""
+        lo, hi = np.asarray(lo, float).reshape(-1, 2), np.asarray(hi, float).reshape(-1, 2)
+        C, n = len(lo), len(self.nodes)
+        corners = np.stack([lo, np.stack([hi[:, 0], lo[:, 1]], 1), hi,
+                            np.stack([lo[:, 0], hi[:, 1]], 1)], axis=1)  # (C, 4, 2)
+        q = self.nodes
+        d = q[None, :, None, :] - corners[:, None, :, :]  # (C, n, 4, 2) node minus corner
+        normals = np.stack([-d[..., 1], d[..., 0]], axis=-1)
+        norm = np.linalg.norm(normals, axis=-1, keepdims=True)
+        normals = np.where(norm > 1e-12, normals / np.maximum(norm, 1e-12), 0.0)
+        axes = np.concatenate([normals, np.broadcast_to(np.eye(2), (C, n, 2, 2))], axis=2)
+        # a node on a cell corner gives a zero axis, which must not count as separating
+        valid = np.concatenate([norm[..., 0] > 1e-12, np.ones((C, n, 2), bool)], axis=2)
+        poly = np.concatenate([np.broadcast_to(corners[:, None], (C, n, 4, 2)),
+                               np.broadcast_to(q[None, :, None, :], (C, n, 1, 2))], axis=2)
+        proj = np.einsum("cnap,cnkp->cnak", axes, poly)  # (C, n, 6, 5)
+        pmin, pmax = proj.min(-1), proj.max(-1)
+        visible = np.ones((C, n), dtype=bool)
+        blo, bhi = self._lo_in[:, :2], self._hi_in[:, :2]
+        for k in range(len(blo)):
+            bc = np.array([[blo[k, 0], blo[k, 1]], [bhi[k, 0], blo[k, 1]],
+                           [bhi[k, 0], bhi[k, 1]], [blo[k, 0], bhi[k, 1]]])
+            bproj = np.einsum("cnap,kp->cnak", axes, bc)
+            sep = (pmax <= bproj.min(-1) + 1e-9) | (bproj.max(-1) <= pmin + 1e-9)
+            visible &= (sep & valid).any(axis=-1)
+        return visible
+
+
+@functools.lru_cache(maxsize=64)
+def _cells(ctg: CostToGo, region: tuple[float, float, float, float]) -> tuple[Cell, ...]:
+    rects = ctg.decompose(region)
+    out: list[Cell] = []
+    depth = 0
+    while rects:
+        lo = np.array([r[0] for r in rects])
+        hi = np.array([r[1] for r in rects])
+        vis = ctg.visible_from_cells(lo, hi) & np.isfinite(ctg.cost)[None]
+        hop = ctg.next_hop
+        hop_vis = np.where(hop[None] >= 0, vis[:, np.maximum(hop, 0)], False)
+        cand = vis & ~hop_vis
+        retry = []
+        for c, r in enumerate(rects):
+            idx = tuple(int(j) for j in np.flatnonzero(cand[c]))
+            if idx:
+                out.append(Cell(r[0], r[1], idx))
+            elif depth < _MAX_SPLITS:
+                (xa, ya), (xb, yb) = r
+                if xb - xa >= yb - ya:
+                    xm = 0.5 * (xa + xb)
+                    retry += [((xa, ya), (xm, yb)), ((xm, ya), (xb, yb))]
+                else:
+                    ym = 0.5 * (ya + yb)
+                    retry += [((xa, ya), (xb, ym)), ((xa, ym), (xb, yb))]
+            else:  # optimistic: the best node by distance from the centre, visible or not
+                centre = 0.5 * (np.asarray(r[0]) + np.asarray(r[1]))
+                total = np.linalg.norm(ctg.nodes - centre, axis=1) + ctg.cost
+                if np.isfinite(total.min()):
+                    out.append(Cell(r[0], r[1], (int(np.argmin(total)),), exact=False))
+        rects, depth = retry, depth + 1
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=64)
+def cost_to_go(world: World) -> CostToGo:
+    """The :class:`CostToGo` of ``world``, computed once and cached."""
+    return CostToGo(world)

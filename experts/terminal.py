@@ -1,0 +1,171 @@
+"""What the receding-horizon plan owes beyond its horizon: a cost-to-go that knows the obstacles
+(Bellingham, Richards and How, ACC 2002) and a terminal state that can stop safely
+(Schouwenaars, How and Feron, ACC 2004).
+
+Safety beyond the horizon (:func:`safe_stop`)
+--------------------------------------------
+The braking law ``B``: keep the velocity's direction and let the speed fall as a zero command
+would, ``|v+| = a |v|`` (``a = A_vv``, 1/3 for the X-Cell), but by no more than ``r dt``, ``r``
+the radius of the MILP's acceleration disc (:func:`experts.milp._disc_radius`). The MILP can fly
+``B`` at every step ``i >= 1`` (the disc), the environment's zero command brakes at least as
+hard (its lens reaches ``a_fwd >= r`` along ``v``), and both move along the ray of ``v``. From
+``x_T`` the braking path is the segment from ``p_T`` to ``p_T + L(|v_T|) v_T / |v_T|``, ``L``
+its stopping distance. The plan must keep that segment in free space, with ``L`` bounded
+linearly per speed band: ``v_T = sum_j y_j``, band ``j`` holding ``|y_j|`` within ``V_j`` (one
+binary per band), the stop point ``p_T + sum_j kappa_j y_j``. Bands are ``r dt`` wide, so one
+braking step always drops the speed a band, and ``kappa_j`` is computed from ``kappa_{j-1}``.
+
+Guarantee (planar vehicles): if ``x_T`` satisfies this, then (1) braking with a zero velocity
+command from ``x_T`` keeps the vehicle in free space forever, coming to hover on the segment, and
+(2) the previous plan's steps 1..T-1 followed by one step of ``B`` satisfy every row of the next
+iteration's MILP, the terminal row included: a feasible plan always exists. So the expert's
+fallback (the previous plan, then braking) never flies into a wall. Not covered: a start state
+that is not itself safe, obstacles that do not cross ``z = 0``, and the climb channel.
+
+Cost-to-go (:func:`cost_to_go_objective`)
+----------------------------------------
+The horizon's end ``p_T`` lies in one cell of :class:`experts.cost_to_go.CostToGo` and aims for
+one of that cell's nodes ``q_j`` (binary ``w_k`` per cell-node pair). The terminal time is
+``(|p_T - q_j| + c_j) / v_max + (v_max - e_k . v_T) / (2 a_fwd)``: the shortest path around the
+obstacles at top speed, plus the time to turn the velocity toward the node (``e_k`` the unit
+vector from the cell's centre to the node, section VI's time-to-go). A tie-break charges
+``epsilon`` per metre that each planned position lags along the first leg of the current
+shortest path, so "wait, then go" never ties with "go now".
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pulp
+
+from experts.cost_to_go import cost_to_go
+from experts.milp import Formulation, _disc_radius, _Infeasible, lin
+from ltima_gym.vehicle import Vehicle
+
+__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "stop_reach", "TIE_BREAK"]
+
+TIE_BREAK = 1e-3
+"""Weight of the earlier-progress tie-break [s per m of lag, summed over the horizon]."""
+
+
+@functools.lru_cache(maxsize=16)
+def braking_bands(vehicle: Vehicle, n_sides: int) -> tuple[tuple[float, float], ...]:
+    """``((V_j, kappa_j), ...)``: speed bands (rows ``n . y <= V_j``, so ``|y| <= V_j / cos(pi/N)``)
+    and the stop-point factor that bounds braking law ``B``'s stopping distance in each."""
+    A, B = vehicle.A(0), vehicle.B(0)
+    dt = vehicle.dt
+    a = float(A[3, 3])
+    alpha = float(A[0, 3] - B[0, 0] * A[3, 3] / B[3, 0])  # p+ = p + alpha v + beta v+
+    beta = float(B[0, 0] / B[3, 0])
+    shrink = math.cos(math.pi / n_sides)
+    r = min(_disc_radius(m, shrink) for m in vehicle.modes) * dt
+    if not (0.0 <= a < 1.0 and r > 0):
+        raise ValueError("safe_stop needs a stable velocity loop (0 <= A_vv < 1) and r > 0")
+    top = shrink * r / (1.0 - a)  # below top / cos the zero command never saturates
+    kappa = (alpha + beta * a) / (1.0 - a)  # geometric series of the zero-command steps
+    bands = [(top, kappa)]
+    while top / shrink < vehicle.v_max:
+        prev_top, prev_kappa = top, kappa
+        top = shrink * (prev_top + r)
+        v = np.linspace(prev_top, top / shrink, 200)
+        w = np.maximum(v - r, a * v)  # one braking step; w <= prev_top: the band below
+        kappa = float(np.max((alpha * v + beta * w + prev_kappa * w) / v)) * (1 + 1e-9)
+        bands.append((top, kappa))
+    return tuple(bands)
+
+
+def stop_reach(vehicle: Vehicle, n_sides: int) -> float:
+    """Longest stopping segment the bands allow [m]."""
+    top, kappa = braking_bands(vehicle, n_sides)[-1]
+    return kappa * min(top / math.cos(math.pi / n_sides), vehicle.v_max)
+
+
+def safe_stop(f: Formulation) -> None:
+    """The braking segment from ``x_T`` stays in free space (module docstring)."""
+    veh = f.vehicle
+    T = f.horizon
+    bands = braking_bands(veh, f.n_sides)
+    planar = (0, 1)
+    w = [f.binary(f"sb_{j}") for j in range(len(bands))]
+    f.add(pulp.lpSum(w) == 1, "safe_one_band")
+    copies = []
+    for j, (top, _) in enumerate(bands):
+        vmax = top / f.shrink
+        y = [f.var(f"sy_{j}_{'xy'[a]}", -vmax, vmax) for a in planar]
+        for n, (sx, cy) in enumerate(f.normals):
+            f.add(lin([(float(sx), y[0]), (float(cy), y[1]), (-top, w[j])]) <= 0,
+                  f"safe_band_j{j}_n{n}")
+        copies.append(y)
+    for a in planar:
+        f.add(f.v[T][a] == pulp.lpSum(y[a] for y in copies), f"safe_split_{'xy'[a]}")
+    stop = [lin([(1.0, f.p[T][a])] + [(kappa, y[a]) for (_, kappa), y in zip(bands, copies)])
+            for a in planar]
+    band = f.world.geometry.band
+    if math.isfinite(band[1]):
+        f.add(stop[1] <= band[1], "safe_street_n")
+        f.add(stop[1] >= band[0], "safe_street_s")
+    faces = [(a, s) for a in planar for s in (-1.0, 1.0)]
+    for k, lo, hi in f.obstacles_in_reach(extra=stop_reach(veh, f.n_sides)):
+        sel = [f.binary(f"sf_{k}_{h}") for h in range(len(faces))]
+        f.add(pulp.lpSum(sel) == 1, f"safe_one_face_k{k}")
+        for h, (a, s) in enumerate(faces):
+            bound = float(lo[a]) if s < 0 else float(hi[a])
+            for e, point in (("p", f.p[T][a]), ("stop", stop[a])):
+                f.add_relaxed(lin([(-s, point)], s * bound), 1 - sel[h],
+                              f"safe_avoid_k{k}_f{h}_{e}")
+
+
+def _region(f: Formulation) -> tuple[float, float, float, float]:
+    """The decomposition's region: obstacles, goal and the horizon's reach, on a 100 m grid (so
+    that the cached cells are reused while the vehicle flies)."""
+    geo = f.world.geometry
+    reach = f.step_reach * f.horizon + 1.0
+    pts = [f.x_init[:2] - reach, f.x_init[:2] + reach, np.asarray(f.world.goal[:2])]
+    if geo.n:
+        pts += [geo.lo[:, :2].min(axis=0), geo.hi[:, :2].max(axis=0)]
+    lo = np.floor(np.min(pts, axis=0) / 100.0 - 1.0) * 100.0
+    hi = np.ceil(np.max(pts, axis=0) / 100.0 + 1.0) * 100.0
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+def cost_to_go_objective(f: Formulation, config, weight_time) -> None:
+    """Set the objective ``weight_time + theta + tie-break`` (module docstring)."""
+    veh, T = f.vehicle, f.horizon
+    ctg = cost_to_go(f.world)
+    reach = f.step_reach * T
+    x0 = f.x_init[:2]
+    pairs = []
+    for cell in ctg.cells(_region(f)):
+        if (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
+                or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach):
+            continue
+        pairs += [(cell, j) for j in cell.candidates]
+    if not pairs:
+        raise _Infeasible("ctg_no_free_cell_in_reach")
+    w = [f.binary(f"ctg_{k}") for k in range(len(pairs))]
+    f.add(pulp.lpSum(w) == 1, "ctg_one_node")
+    for a in (0, 1):
+        f.add(f.p[T][a] >= pulp.lpSum(float(c.lo[a]) * wk for (c, _), wk in zip(pairs, w)),
+              f"ctg_cell_lo_{'xy'[a]}")
+        f.add(f.p[T][a] <= pulp.lpSum(float(c.hi[a]) * wk for (c, _), wk in zip(pairs, w)),
+              f"ctg_cell_hi_{'xy'[a]}")
+    theta = f.var("ctg_time", 0.0, 1e5)
+    for k, ((cell, j), wk) in enumerate(zip(pairs, w)):
+        q = ctg.nodes[j]
+        const = float(ctg.cost[j]) / veh.v_max
+        for n, (sx, cy) in enumerate(f.normals):
+            sx, cy = float(sx) / veh.v_max, float(cy) / veh.v_max
+            row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)],
+                      const - sx * q[0] - cy * q[1])
+            f.add_relaxed(row, 1 - wk, f"ctg_time_k{k}_n{n}")
+    first = ctg.first_node(f.x_init)
+    lead = (ctg.nodes[first] - x0) if first >= 0 else np.zeros(2)
+    norm = float(np.linalg.norm(lead))
+    tie = []
+    if norm > 1e-9:
+        lead = lead / norm
+        tie = [(-TIE_BREAK * float(lead[a]), f.p[i][a]) for i in range(1, T + 1) for a in (0, 1)]
+    f.prob += lin([(1.0, weight_time), (1.0, theta)] + tie)
