@@ -16,7 +16,11 @@ from ltima_gym.scenarios import Scenario
 from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import XCELL, Vehicle
 
-__all__ = ["PAPER_OUTCOMES", "paper_outcome", "run_scenario", "ScenarioResult"]
+__all__ = ["PAPER_OUTCOMES", "PAPER_CONFIG", "paper_outcome", "run_scenario", "ScenarioResult"]
+
+PAPER_CONFIG = PlannerConfig(terminal="eq39", safe_terminal=False)
+"""The paper's own formulation (eq. 39-40, nothing beyond the horizon), under which its
+decisions of section V.B are judged. The default expert differs: see the README."""
 
 PAPER_OUTCOMES = {
     "paper1": "speeds up to 15 m/s and executes the split-S; ~12 s to near the goal",

@@ -89,15 +89,15 @@ def safe_stop(f: Formulation) -> None:
     T = f.horizon
     bands = braking_bands(veh, f.n_sides)
     planar = (0, 1)
-    w = [f.binary(f"sb_{j}") for j in range(len(bands))]
-    f.add(pulp.lpSum(w) == 1, "safe_one_band")
+    w = [f.binary(f"safe_band_j{j}") for j in range(len(bands))]
+    f.add(pulp.lpSum(w) == 1, "safe_one_band")  # names not indexed by step: never shifted
     copies = []
     for j, (top, _) in enumerate(bands):
         vmax = top / f.shrink
-        y = [f.var(f"sy_{j}_{'xy'[a]}", -vmax, vmax) for a in planar]
+        y = [f.var(f"safe_y_j{j}_{'xy'[a]}", -vmax, vmax) for a in planar]
         for n, (sx, cy) in enumerate(f.normals):
             f.add(lin([(float(sx), y[0]), (float(cy), y[1]), (-top, w[j])]) <= 0,
-                  f"safe_band_j{j}_n{n}")
+                  f"safe_band_j{j}_row_n{n}")
         copies.append(y)
     for a in planar:
         f.add(f.v[T][a] == pulp.lpSum(y[a] for y in copies), f"safe_split_{'xy'[a]}")
@@ -109,7 +109,7 @@ def safe_stop(f: Formulation) -> None:
         f.add(stop[1] >= band[0], "safe_street_s")
     faces = [(a, s) for a in planar for s in (-1.0, 1.0)]
     for k, lo, hi in f.obstacles_in_reach(extra=stop_reach(veh, f.n_sides)):
-        sel = [f.binary(f"sf_{k}_{h}") for h in range(len(faces))]
+        sel = [f.binary(f"safe_face_k{k}_f{h}") for h in range(len(faces))]
         f.add(pulp.lpSum(sel) == 1, f"safe_one_face_k{k}")
         for h, (a, s) in enumerate(faces):
             bound = float(lo[a]) if s < 0 else float(hi[a])
@@ -145,7 +145,7 @@ def cost_to_go_objective(f: Formulation, config, weight_time) -> None:
         pairs += [(cell, j) for j in cell.candidates]
     if not pairs:
         raise _Infeasible("ctg_no_free_cell_in_reach")
-    w = [f.binary(f"ctg_{k}") for k in range(len(pairs))]
+    w = [f.binary(f"ctg_pair_k{k}") for k in range(len(pairs))]
     f.add(pulp.lpSum(w) == 1, "ctg_one_node")
     for a in (0, 1):
         f.add(f.p[T][a] >= pulp.lpSum(float(c.lo[a]) * wk for (c, _), wk in zip(pairs, w)),

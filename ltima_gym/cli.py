@@ -59,7 +59,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
-    from experts.paper import PAPER_OUTCOMES, run_scenario
+    from experts.paper import PAPER_CONFIG, PAPER_OUTCOMES, run_scenario
     from ltima_gym.rendering import save_figure, save_grid
     from ltima_gym.scenarios import PAPER_SCENARIOS
 
@@ -68,7 +68,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     config = _config(args)
     # the paper's decisions are judged under the paper's formulation (eq. 39-40, no terminal
     # safety); the expert as configured (default: cost-to-go, safe terminal) flies beside it
-    paper_config = dataclasses.replace(config, terminal="eq39", safe_terminal=False)
+    paper_config = dataclasses.replace(config, terminal=PAPER_CONFIG.terminal,
+                                       safe_terminal=PAPER_CONFIG.safe_terminal)
     rows, default_rows = [], []
     results, defaults = {}, {}
     for name in PAPER_SCENARIOS:

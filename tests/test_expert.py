@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import experts.solvers as solvers
-from experts.paper import PAPER_OUTCOMES, run_scenario
+from experts.paper import PAPER_CONFIG, PAPER_OUTCOMES, run_scenario
 from experts.policy import MILPExpert, fly
 from experts.strategies import PlannerConfig, shortest_time_plan
 from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World, paper_scenario
@@ -15,7 +15,7 @@ from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World, paper_scena
 
 @pytest.mark.parametrize("name", list(PAPER_OUTCOMES))
 def test_paper_scenarios_reproduce_the_reported_decisions(name):
-    result = run_scenario(name)
+    result = run_scenario(name, PAPER_CONFIG)
     traj = result.trajectory
     assert traj.arrived and not traj.collided
     assert traj.min_clearance() >= traj.world.safety_margin - 1e-3
@@ -134,6 +134,7 @@ def test_shifted_binaries_move_one_step_earlier():
 
 
 def test_warm_started_expert_flies_the_same_scenario():
-    traj = fly(LTIMAEnv("paper5"), MILPExpert(XCELL, PlannerConfig(warm_start=True)))
+    cfg = dataclasses.replace(PAPER_CONFIG, warm_start=True)
+    traj = fly(LTIMAEnv("paper5"), MILPExpert(XCELL, cfg))
     assert traj.arrived and not traj.collided
     assert [s.maneuver for s in traj.steps if s.maneuver] == ["split-S"]

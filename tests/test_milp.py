@@ -142,9 +142,8 @@ def _oracle_max_distance(steps):
 
 def test_eq16_matches_an_exact_oracle():
     reach = _oracle_max_distance(8)
-    eps = 5.0 / math.sqrt(2)
     goal = reach[6] - 1.0
-    assert reach[5] < goal - eps  # the oracle says: step 6 and not earlier
+    assert reach[5] < goal - 5.0  # the oracle says: step 6 and not earlier
     world = World(goal=(goal, 0.0, 0.0), goal_radius=5.0)
     plan = shortest_time_plan(Vehicle(), world, np.zeros(6), np.zeros(3), 8, time_limit=60)
     assert plan.status == "optimal"
@@ -195,8 +194,7 @@ def test_fixed_horizon_arrives_within_tolerance():
     x = np.array([0, 0, 0, 10.0, 0, 0])
     plan = fixed_horizon_plan(Vehicle(), world, x, x[3:], 6)
     assert plan.ok
-    eps = world.goal_radius / math.sqrt(2)
-    assert np.all(np.abs(plan.states[-1][:2] - [60.0, 10.0]) <= eps + 1e-6)
+    assert np.linalg.norm(plan.states[-1][:2] - [60.0, 10.0]) <= world.goal_radius - 1e-5
 
 
 def test_eq28_command_polygon():
