@@ -17,6 +17,8 @@ passed with the sparse ``setSolution``, and the MIP gap is read back.
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 import warnings
 from dataclasses import dataclass
@@ -70,6 +72,29 @@ def solve(
     return SolveResult(status, obj, gap, time.perf_counter() - t0, backend, msg)
 
 
+_HIGHS_BANNER_SHOWN = False
+
+
+def _new_highs(highspy):
+    """A ``highspy.Highs``; the first one of the process prints a banner on the C-level stdout
+    before any option can silence it, so that one is built with stdout sent to /dev/null
+    (nothing but results belongs on stdout, e.g. ``ltima shortest-time``'s JSON)."""
+    global _HIGHS_BANNER_SHOWN
+    if _HIGHS_BANNER_SHOWN:
+        return highspy.Highs()
+    sys.stdout.flush()
+    saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        h = highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+    _HIGHS_BANNER_SHOWN = True
+    return h
+
+
 def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     import highspy
 
@@ -114,7 +139,7 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     if any(integer):
         lp.integrality_ = [highspy.HighsVarType.kInteger if k else highspy.HighsVarType.kContinuous
                            for k in integer]
-    h = highspy.Highs()
+    h = _new_highs(highspy)
     h.setOptionValue("output_flag", False)
     h.setOptionValue("threads", int(threads))
     h.setOptionValue("mip_rel_gap", float(mip_gap))

@@ -52,7 +52,7 @@ class LTIMAEnv(gym.Env):
     """Fly the X-Cell LTI-maneuver automaton down a street to a goal, as fast as possible.
 
     ## Description
-    The vehicle of Schouwenaars et al. (AIAA GNC 2005): velocity-controlled LTI modes (hover,
+    The vehicle of Schouwenaars et al. (AIAA JACIC 2004): velocity-controlled LTI modes (hover,
     cruise) scheduled by planar speed, and pre-programmed maneuvers (split-S, hammerhead) that
     jump the state by a fixed affine map over a fixed duration. The world is a straight street
     with box obstacles, each enlarged by a safety margin. The model lives in
@@ -101,7 +101,8 @@ class LTIMAEnv(gym.Env):
     reset. ``reset(options={"scenario": ...})`` switches scenario for one episode.
 
     ## Episode End
-    Terminated on arrival (the path passes within ``goal_radius`` of the goal) or collision (the
+    Terminated on arrival (the path passes within ``goal_radius`` of the goal, to the 1e-6 m
+    ``CONTACT_TOLERANCE``, so the MILP's arrival and the env's agree) or collision (the
     path enters an enlarged obstacle or wall when ``collision_on="margin"``, the default; the
     obstacle itself when ``"contact"``). Truncated once ``max_time`` seconds have elapsed.
 

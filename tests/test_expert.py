@@ -138,3 +138,13 @@ def test_warm_started_expert_flies_the_same_scenario():
     traj = fly(LTIMAEnv("paper5"), MILPExpert(XCELL, cfg))
     assert traj.arrived and not traj.collided
     assert [s.maneuver for s in traj.steps if s.maneuver] == ["split-S"]
+
+
+def test_shortest_time_cli_prints_nothing_but_json():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "ltima_gym.cli", "shortest-time", "paper2",
+                          "--horizon", "12"], capture_output=True, text=True, check=True).stdout
+    data = json.loads(out)  # the HiGHS banner used to come first on stdout
+    assert data["status"] == "optimal" and data["arrival_time"] == pytest.approx(11.0)

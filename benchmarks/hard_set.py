@@ -1,0 +1,98 @@
+"""The expert on the hard set (ltima_gym.hard_set): arrival, collisions, stalls, fallbacks and
+solve times, per terminal cost, side by side in one run; and the gap to eq. (16)'s exact time.
+
+Each case is flown in closed loop with every configuration named in ``--terminals``
+(``cost_to_go`` = the default expert, ``eq39`` = the paper's formulation without the safe
+terminal). With ``--exact``, eq. (16) is solved from each start with ``T`` = the default
+expert's arrival steps + 2 (at most ``--max-horizon``) and ``--st-time-limit`` seconds, and the
+receding-horizon arrival is compared with it where it proves optimality.
+
+    python benchmarks/hard_set.py [--terminals cost_to_go eq39] [--exact] [--cases NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from experts.policy import MILPExpert, fly, summarize
+from experts.strategies import PlannerConfig, shortest_time_plan
+from ltima_gym import XCELL, LTIMAEnv
+from ltima_gym.hard_set import hard_scenarios
+
+CONFIGS = {
+    "cost_to_go": PlannerConfig(),
+    "eq39": PlannerConfig(terminal="eq39", safe_terminal=False),
+    "eq39+safe": PlannerConfig(terminal="eq39"),
+    "cost_to_go-unsafe": PlannerConfig(safe_terminal=False),
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--terminals", nargs="+", default=["cost_to_go", "eq39"],
+                        choices=list(CONFIGS))
+    parser.add_argument("--cases", nargs="+", default=None)
+    parser.add_argument("--exact", action="store_true", help="also solve eq. (16)")
+    parser.add_argument("--max-horizon", type=int, default=25)
+    parser.add_argument("--st-time-limit", type=float, default=60.0)
+    parser.add_argument("--max-time", type=float, default=120.0, help="flight limit [s]")
+    args = parser.parse_args()
+    cases = hard_scenarios()
+    names = args.cases or list(cases)
+    solves = {t: [] for t in args.terminals}
+    arrivals: dict[str, dict[str, float | None]] = {t: {} for t in args.terminals}
+    print(f"{'case':20s} " + " | ".join(f"{t:>38s}" for t in args.terminals))
+    for name in names:
+        cells = []
+        for t in args.terminals:
+            traj = fly(LTIMAEnv(cases[name], max_time=args.max_time),
+                       MILPExpert(XCELL, CONFIGS[t]))
+            s = summarize(traj)
+            solves[t] += [st.extra["solve_time"] for st in traj.steps]
+            arrivals[t][name] = s["arrival_time"] if s["arrived"] else None
+            state = ("COLLIDED" if s["collided"] else
+                     f"{s['arrival_time']:5.1f} s" if s["arrived"] else "STALLED ")
+            cells.append(f"{state} fb {s['fallbacks']:2d} solve {1000 * s['solve_median']:4.0f}/"
+                         f"{1000 * s['solve_max']:4.0f} ms")
+        print(f"{name:20s} " + " | ".join(f"{c:>38s}" for c in cells), flush=True)
+    for t in args.terminals:
+        a = 1000 * np.asarray(solves[t])
+        ok = sum(v is not None for v in arrivals[t].values())
+        print(f"{t}: arrived {ok}/{len(names)}; solve median {np.median(a):.0f} ms, p95 "
+              f"{np.percentile(a, 95):.0f} ms, max {a.max():.0f} ms over {len(a)} solves")
+    if not args.exact:
+        return
+    ref = args.terminals[0]
+    print(f"\neq. (16) from each start (T = {ref} arrival steps + 2, at most "
+          f"{args.max_horizon}; {args.st_time_limit:g} s limit), gap of {ref}'s arrival:")
+    gaps = []
+    for name in names:
+        rh = arrivals[ref][name]
+        sc = cases[name]
+        horizon = args.max_horizon if rh is None else min(int(math.ceil(rh)) + 2,
+                                                          args.max_horizon)
+        x = np.array(sc.start_state)
+        t0 = time.perf_counter()
+        plan = shortest_time_plan(XCELL, sc.world, x, x[3:], horizon, CONFIGS[ref],
+                                  time_limit=args.st_time_limit)
+        wall = time.perf_counter() - t0
+        exact = plan.arrival_time if plan.ok else None
+        gap = None if (exact is None or rh is None) else rh - exact
+        if plan.status == "optimal" and gap is not None:
+            gaps.append(gap)
+        print(f"{name:20s} T={horizon:2d} {plan.status:11s} exact "
+              f"{'-' if exact is None else f'{exact:5.1f}'} s  rh "
+              f"{'-' if rh is None else f'{rh:5.1f}'} s  gap "
+              f"{'-' if gap is None else f'{gap:+.1f}'} s  ({wall:.1f} s)", flush=True)
+    if gaps:
+        g = np.asarray(gaps)
+        print(f"gap over {len(g)} proven cases: median {np.median(g):.1f} s, max {g.max():.1f} s,"
+              f" within 1 s: {(g <= 1.0 + 1e-9).sum()}/{len(g)}")
+
+
+if __name__ == "__main__":
+    main()
