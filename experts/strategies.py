@@ -251,7 +251,7 @@ def receding_horizon_plan(
         elif config.terminal == "time_to_go":
             time_to_go_objective(f, config)
         else:
-            cost_to_go_objective(f, config, elapsed_time(f))
+            cost_to_go_objective(f, elapsed_time(f))
     except _Infeasible as err:
         return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
     return _solve_formulation(f, "receding_horizon", config, t0, warm)

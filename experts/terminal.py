@@ -131,8 +131,9 @@ def _region(f: Formulation) -> tuple[float, float, float, float]:
     return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
 
-def cost_to_go_objective(f: Formulation, config, weight_time) -> None:
-    """Set the objective ``weight_time + theta + tie-break`` (module docstring)."""
+def cost_to_go_objective(f: Formulation, elapsed) -> None:
+    """Set the objective ``elapsed + theta + tie-break`` (module docstring); ``elapsed`` is the
+    horizon's duration (:func:`experts.strategies.elapsed_time`)."""
     veh, T = f.vehicle, f.horizon
     ctg = cost_to_go(f.world)
     reach = f.step_reach * T
@@ -168,4 +169,4 @@ def cost_to_go_objective(f: Formulation, config, weight_time) -> None:
     if norm > 1e-9:
         lead = lead / norm
         tie = [(-TIE_BREAK * float(lead[a]), f.p[i][a]) for i in range(1, T + 1) for a in (0, 1)]
-    f.prob += lin([(1.0, weight_time), (1.0, theta)] + tie)
+    f.prob += lin([(1.0, elapsed), (1.0, theta)] + tie)
