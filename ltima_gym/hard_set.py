@@ -5,8 +5,8 @@ are taken off, a street 70 % blocked, reversals at 3-18 m/s in 30 m and 50 m str
 with the goal behind and to the side, a 300 m flight and a pop-out around a long building.
 None of them is a paper scenario or a random street, so they can serve as held-out cases.
 
-``hard_scenarios()`` builds them (a dict by name); ``ltima hard-set --out DIR`` writes them as
-scenario files. Every length in metres.
+``hard_scenarios()`` builds them (a dict by name); ``save_scenario`` writes any of them as a
+scenario file for ``ltima scenario FILE``. Every length in metres.
 """
 
 from __future__ import annotations
