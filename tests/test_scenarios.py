@@ -75,3 +75,15 @@ def test_generator_is_seeded_and_valid():
             for y0, y1 in blocked:
                 best, cursor = max(best, y0 - cursor), max(cursor, y1)
             assert not blocked or max(best, free[1] - cursor) >= 6.0 - 1e-9
+
+
+def test_hard_set_cases_round_trip_through_scenario_files(tmp_path):
+    from ltima_gym.hard_set import HARD_SET, hard_scenarios
+    from ltima_gym.scenarios import load_scenario, save_scenario
+
+    cases = hard_scenarios()
+    assert tuple(cases) == HARD_SET and len(HARD_SET) == 14
+    for name, sc in cases.items():
+        save_scenario(sc, tmp_path / f"{name}.json")
+        back = load_scenario(tmp_path / f"{name}.json")
+        assert back.world == sc.world and (back.start_state == sc.start_state).all()
