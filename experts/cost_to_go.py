@@ -42,10 +42,6 @@ class Cell:
     exact: bool = True
     """False when no node is visible from the whole cell and the candidate is a best guess."""
 
-    @property
-    def center(self) -> np.ndarray:
-        return 0.5 * (np.asarray(self.lo) + np.asarray(self.hi))
-
 
 class CostToGo:
     """Visibility graph, Dijkstra costs and cells of one world (see the module docstring)."""
@@ -62,9 +58,8 @@ class CostToGo:
         for lo, hi in zip(self.box_lo, self.box_hi):
             corners += [(lo[0], lo[1]), (hi[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1])]
         corners = np.array(corners, dtype=float).reshape(-1, 2)
-        if len(corners):
-            free = ~self._points_blocked(corners)
-            corners = corners[free]
+        if len(corners):  # drop corners inside another enlarged box or beyond the band
+            corners = corners[self.segments_clear(corners, corners)]
         self.nodes = np.vstack([np.asarray(world.goal[:2], dtype=float)[None], corners])
         """``(n, 2)``: node 0 is the goal, then the free corners of the enlarged boxes [m]."""
         self.cost, self.next_hop = self._dijkstra()
@@ -72,14 +67,6 @@ class CostToGo:
         ``next_hop[j]``: the node after j on that path (-1 for the goal and cut-off nodes)."""
 
     # -- geometry -----------------------------------------------------------------------------
-    def _points_blocked(self, pts: np.ndarray) -> np.ndarray:
-        inside = np.zeros(len(pts), dtype=bool)
-        if len(self._lo_in):
-            inside = ((pts[:, None, :] > self._lo_in[None, :, :2])
-                      & (pts[:, None, :] < self._hi_in[None, :, :2])).all(axis=2).any(axis=1)
-        tol = 1e-6
-        return inside | (pts[:, 1] < self.band[0] - tol) | (pts[:, 1] > self.band[1] + tol)
-
     def segments_clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Per segment ``a[s] -> b[s]`` (planar): does it stay out of every enlarged box and
         inside the band (touching allowed)?"""

@@ -695,12 +695,22 @@ def eq36_obstacles(f: Formulation) -> None:
             # a face is chosen only for an LTI step: sum_j f = 1 - sum_m d_im
             sel = [f.binary(f"f_{i}_{k}_{j}") for j in range(len(faces))]
             f.add(pulp.lpSum(sel) == 1 - f.sum_d(i), f"eq36_one_face_i{i}_k{k}")
-            for j, (a, s) in enumerate(faces):
-                bound = float(lo[a]) if s < 0 else float(hi[a])
-                for end in (i, i + 1):
-                    # outside means p <= lo (s = -1) or p >= hi (s = +1): s * (bound - p) <= 0
-                    f.add_relaxed(lin([(-s, f.p[end][a])], s * bound), 1 - sel[j],
-                                  f"eq36_avoid_i{i}_k{k}_f{j}_e{end - i}")
+            beyond_selected_face(f, (f.p[i], f.p[i + 1]), faces, sel, lo, hi,
+                                 f"eq36_avoid_i{i}_k{k}")
+
+
+def beyond_selected_face(f: Formulation, points: Sequence[Sequence[Expr]],
+                         faces: Sequence[tuple[int, float]], sel: Sequence[Expr],
+                         lo: np.ndarray, hi: np.ndarray, name: str) -> None:
+    """Every point beyond face ``h`` of box ``[lo, hi]`` when ``sel[h] = 1`` (eq. 36's rows).
+
+    Outside means ``p <= lo`` (``s = -1``) or ``p >= hi`` (``s = +1``): ``s (bound - p) <= 0``.
+    All points beyond one common face keep the segments between them out of the box.
+    """
+    for h, (a, s) in enumerate(faces):
+        bound = float(lo[a]) if s < 0 else float(hi[a])
+        for e, point in enumerate(points):
+            f.add_relaxed(lin([(-s, point[a])], s * bound), 1 - sel[h], f"{name}_f{h}_e{e}")
 
 
 def eq37_38_maneuver_paths(f: Formulation) -> None:

@@ -241,9 +241,6 @@ def receding_horizon_plan(
     try:
         f = _formulate(vehicle, world, state, previous_velocity, config.horizon, config,
                        "receding_horizon")
-    except _Infeasible as err:
-        return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
-    try:
         if config.safe_terminal and vehicle.planar:
             safe_stop(f)
         if config.terminal == "eq39":

@@ -26,9 +26,10 @@ Cost-to-go (:func:`cost_to_go_objective`)
 ----------------------------------------
 The horizon's end ``p_T`` lies in one cell of :class:`experts.cost_to_go.CostToGo` and aims for
 one of that cell's nodes ``q_j`` (binary ``w_k`` per cell-node pair). The terminal time is
-``(|p_T - q_j| + c_j) / v_max + (v_max - e_k . v_T) / (2 a_fwd)``: the shortest path around the
-obstacles at top speed, plus the time to turn the velocity toward the node (``e_k`` the unit
-vector from the cell's centre to the node, section VI's time-to-go). A tie-break charges
+``(|p_T - q_j| + c_j) / v_max``, the shortest path around the obstacles at top speed (polygonal
+norm). Section VI's velocity-alignment term is left out on purpose: with the safe terminal it
+values a fast final state above a far one, and waiting in order to end fast brings the stall
+back. A tie-break charges
 ``epsilon`` per metre that each planned position lags along the first leg of the current
 shortest path, so "wait, then go" never ties with "go now".
 """
@@ -42,7 +43,7 @@ import numpy as np
 import pulp
 
 from experts.cost_to_go import cost_to_go
-from experts.milp import Formulation, _disc_radius, _Infeasible, lin
+from experts.milp import Formulation, _disc_radius, _Infeasible, beyond_selected_face, lin
 from ltima_gym.vehicle import Vehicle
 
 __all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "stop_reach", "TIE_BREAK"]
@@ -111,11 +112,7 @@ def safe_stop(f: Formulation) -> None:
     for k, lo, hi in f.obstacles_in_reach(extra=stop_reach(veh, f.n_sides)):
         sel = [f.binary(f"safe_face_k{k}_f{h}") for h in range(len(faces))]
         f.add(pulp.lpSum(sel) == 1, f"safe_one_face_k{k}")
-        for h, (a, s) in enumerate(faces):
-            bound = float(lo[a]) if s < 0 else float(hi[a])
-            for e, point in (("p", f.p[T][a]), ("stop", stop[a])):
-                f.add_relaxed(lin([(-s, point)], s * bound), 1 - sel[h],
-                              f"safe_avoid_k{k}_f{h}_{e}")
+        beyond_selected_face(f, (f.p[T], stop), faces, sel, lo, hi, f"safe_avoid_k{k}")
 
 
 def _region(f: Formulation) -> tuple[float, float, float, float]:

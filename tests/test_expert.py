@@ -148,3 +148,12 @@ def test_shortest_time_cli_prints_nothing_but_json():
                           "--horizon", "12"], capture_output=True, text=True, check=True).stdout
     data = json.loads(out)  # the HiGHS banner used to come first on stdout
     assert data["status"] == "optimal" and data["arrival_time"] == pytest.approx(11.0)
+
+
+def test_cli_terminal_choices_are_the_planner_terminals():
+    from experts.strategies import TERMINALS
+    from ltima_gym.cli import build_parser
+
+    action = next(a for a in build_parser()._subparsers._group_actions[0].choices["scenario"]
+                  ._actions if a.dest == "terminal")
+    assert tuple(action.choices) == TERMINALS
