@@ -57,6 +57,11 @@ class MILPExpert:
     def reset(self) -> None:
         self.last, self._previous, self._offset = None, None, 0
 
+    @property
+    def fell_back(self) -> bool:
+        """Whether the last action came from a fallback rather than a fresh plan."""
+        return self.last is not None and self.last.fallback is not None
+
     def act(self, observation: np.ndarray | None, env: LTIMAEnv) -> dict[str, Any]:
         env = env.unwrapped if hasattr(env, "unwrapped") else env
         return self.decide(env.state, env.previous_velocity, env.world).action

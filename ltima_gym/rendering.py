@@ -9,23 +9,17 @@ import numpy as np
 
 from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import Vehicle
+from ltima_gym.world import World
 
-__all__ = ["Renderer", "plot_trajectory", "save_figure", "save_grid"]
+__all__ = ["Renderer", "plot_world", "plot_trajectory", "save_figure", "save_grid"]
 
 
-def plot_trajectory(ax: Any, trajectory: Trajectory, title: str | None = None) -> None:
-    """Draw walls, obstacles with their safety margins, the goal and the flown path on ``ax``.
-
-    LTI steps are solid with a dot per decision step; maneuvers are dashed jumps from entry to
-    exit (as in the paper's figures) with their sampled path dotted.
-    """
+def plot_world(ax: Any, world: World, x_lo: float, x_hi: float) -> None:
+    """Draw the walls from ``x_lo`` to ``x_hi``, the obstacles with their safety margins
+    (dotted) and the goal disc on ``ax``."""
     from matplotlib.patches import Circle, Rectangle
 
-    world = trajectory.world
     m = world.safety_margin
-    path = trajectory.path()
-    xs = [world.goal[0]] + ([] if len(path) == 0 else list(path[:, 0]))
-    x_lo, x_hi = min(xs) - 30.0, max(xs) + 30.0
     for box in world.obstacles:
         (x0, y0, _), (x1, y1, _) = box.min, box.max
         ax.add_patch(Rectangle((x0 - m, y0 - m), x1 - x0 + 2 * m, y1 - y0 + 2 * m,
@@ -39,6 +33,19 @@ def plot_trajectory(ax: Any, trajectory: Trajectory, title: str | None = None) -
             ax.plot([x_lo, x_hi], [y - sign * m] * 2, color="0.5", ls=":", lw=1)
     ax.add_patch(Circle(world.goal[:2], world.goal_radius, facecolor="none", edgecolor="g"))
     ax.plot(*world.goal[:2], "g*", ms=12)
+
+
+def plot_trajectory(ax: Any, trajectory: Trajectory, title: str | None = None) -> None:
+    """Draw walls, obstacles with their safety margins, the goal and the flown path on ``ax``.
+
+    LTI steps are solid with a dot per decision step; maneuvers are dashed jumps from entry to
+    exit (as in the paper's figures) with their sampled path dotted.
+    """
+    world = trajectory.world
+    path = trajectory.path()
+    xs = [world.goal[0]] + ([] if len(path) == 0 else list(path[:, 0]))
+    x_lo, x_hi = min(xs) - 30.0, max(xs) + 30.0
+    plot_world(ax, world, x_lo, x_hi)
     for step in trajectory.steps:
         p = step.path
         if step.maneuver is None:

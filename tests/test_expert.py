@@ -105,7 +105,7 @@ def test_shortest_time_is_never_worse_than_receding_horizon_paper(name):
 
 
 def test_cli_scenario_writes_figure_and_trajectory(tmp_path, capsys):
-    from ltima_gym.cli import main
+    from ltima.cli import main
 
     rc = main(["scenario", "paper6", "--json", str(tmp_path / "t.json"),
                "--plot", str(tmp_path / "f.png")])
@@ -118,7 +118,7 @@ def test_cli_scenario_writes_figure_and_trajectory(tmp_path, capsys):
 
 
 def test_cli_bad_input_is_a_clear_error(capsys):
-    from ltima_gym.cli import main
+    from ltima.cli import main
 
     assert main(["scenario", "paper9"]) == 2
     assert "paper1" in capsys.readouterr().err
@@ -144,7 +144,7 @@ def test_shortest_time_cli_prints_nothing_but_json():
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-m", "ltima_gym.cli", "shortest-time", "paper2",
+    out = subprocess.run([sys.executable, "-m", "ltima", "shortest-time", "paper2",
                           "--horizon", "12"], capture_output=True, text=True, check=True).stdout
     data = json.loads(out)  # the HiGHS banner used to come first on stdout
     assert data["status"] == "optimal" and data["arrival_time"] == pytest.approx(11.0)
@@ -152,7 +152,7 @@ def test_shortest_time_cli_prints_nothing_but_json():
 
 def test_cli_terminal_choices_are_the_planner_terminals():
     from experts.strategies import TERMINALS
-    from ltima_gym.cli import build_parser
+    from ltima.cli import build_parser
 
     action = next(a for a in build_parser()._subparsers._group_actions[0].choices["scenario"]
                   ._actions if a.dest == "terminal")

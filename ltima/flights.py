@@ -1,9 +1,4 @@
-"""The ``ltima`` command line: wires the model, the env and the MILP expert together.
-
-    ltima scenario NAME [--solver highs|cbc] [--plot out.png] [--json out.json]
-    ltima scenarios [--out DIR] [--solver highs|cbc] [--no-shortest-time]
-    ltima shortest-time NAME [--horizon 14] [--solver highs|cbc] [--time-limit 600]
-"""
+"""``ltima scenario``, ``ltima scenarios`` and ``ltima shortest-time``: flights of the MILP expert."""
 
 from __future__ import annotations
 
@@ -15,10 +10,10 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-__all__ = ["main"]
+__all__ = ["cmd_scenario", "cmd_scenarios", "cmd_shortest_time", "config_from_args"]
 
 
-def _config(args: argparse.Namespace):
+def config_from_args(args: argparse.Namespace):
     from experts.strategies import PlannerConfig
 
     return PlannerConfig(horizon=args.horizon, backend=args.solver, time_limit=args.time_limit,
@@ -49,7 +44,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         from ltima_gym.scenarios import load_scenario
 
         scenario = load_scenario(scenario)
-    result = run_scenario(scenario, _config(args))
+    result = run_scenario(scenario, config_from_args(args))
     print(_summary_line(result))
     if args.json:
         result.trajectory.save(args.json)
@@ -65,7 +60,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    config = _config(args)
+    config = config_from_args(args)
     # the paper's decisions are judged under the paper's formulation (eq. 39-40, no terminal
     # safety); the expert as configured (default: cost-to-go, safe terminal) flies beside it
     paper_config = dataclasses.replace(config, terminal=PAPER_CONFIG.terminal,
@@ -146,59 +141,8 @@ def _plan_decisions(plan) -> str:
 
 
 def cmd_shortest_time(args: argparse.Namespace) -> int:
-    plan = _shortest_time(args.name, args.horizon, _config(args), args.time_limit)
+    plan = _shortest_time(args.name, args.horizon, config_from_args(args), args.time_limit)
     print(json.dumps({"scenario": args.name, "status": plan.status,
                       "arrival_time": plan.arrival_time, "decisions": _plan_decisions(plan),
                       "solve_time": plan.solve_time, "gap": plan.gap}))
     return 0 if plan.ok else 1
-
-
-def build_parser() -> argparse.ArgumentParser:
-    TERMINALS = ("cost_to_go", "eq39", "time_to_go")  # experts.strategies.TERMINALS, not imported here
-    parser = argparse.ArgumentParser(prog="ltima", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    def planner_args(p: argparse.ArgumentParser, horizon: int = 5, limit: float = 1.0) -> None:
-        p.add_argument("--solver", choices=("highs", "cbc"), default="highs")
-        p.add_argument("--horizon", type=int, default=horizon, help="decision steps T")
-        p.add_argument("--time-limit", type=float, default=limit, help="per solve [s]")
-        p.add_argument("--terminal", choices=TERMINALS, default="cost_to_go",
-                       help="terminal cost of the receding-horizon plan (default cost_to_go)")
-        p.add_argument("--no-safe-terminal", action="store_true",
-                       help="drop the safe-stop condition on every plan's last state")
-
-    p = sub.add_parser("scenario", help="fly one paper scenario (paper1..paper6) or a file")
-    p.add_argument("name")
-    p.add_argument("--plot", help="write the paper-style figure here (PNG, PDF, SVG)")
-    p.add_argument("--json", help="write the trajectory file here")
-    planner_args(p)
-    p.set_defaults(func=cmd_scenario)
-
-    p = sub.add_parser("scenarios", help="fly all six paper scenarios and write the table")
-    p.add_argument("--out", default="out", help="folder for the table, figures, trajectories")
-    p.add_argument("--no-shortest-time", action="store_true",
-                   help="skip the exact shortest time (eq. 16) of scenarios 1 and 2")
-    p.add_argument("--st-horizon", type=int, default=14)
-    p.add_argument("--st-time-limit", type=float, default=600.0)
-    planner_args(p)
-    p.set_defaults(func=cmd_scenarios)
-
-    p = sub.add_parser("shortest-time", help="exact shortest arrival time, eq. (16)")
-    p.add_argument("name")
-    planner_args(p, horizon=14, limit=600.0)
-    p.set_defaults(func=cmd_shortest_time)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except ValueError as err:  # bad input: say what was wrong, no traceback
-        print(f"ltima: error: {err}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

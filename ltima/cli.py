@@ -1,0 +1,75 @@
+"""The ``ltima`` command line.
+
+    ltima scenario NAME|FILE [--plot out.png] [--json out.json] [planner options]
+    ltima scenarios [--out DIR] [--no-shortest-time] [planner options]
+    ltima shortest-time NAME [--horizon 14] [planner options]
+    ltima evaluate [--policy milp|random|PATH|shield:PATH ...] [--suite paper|heldout|all]
+                   [--episodes N] [--workers K] [--out DIR]
+    ltima demos --episodes N [--suite train] [--workers K] [--out DIR]
+    ltima train bc|dagger [--data DIR] [--out DIR] [--seed S] ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Sequence
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from experts.strategies import TERMINALS
+    from ltima import flights, learning
+
+    parser = argparse.ArgumentParser(prog="ltima", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def planner_args(p: argparse.ArgumentParser, horizon: int = 5, limit: float = 1.0) -> None:
+        p.add_argument("--solver", choices=("highs", "cbc"), default="highs")
+        p.add_argument("--horizon", type=int, default=horizon, help="decision steps T")
+        p.add_argument("--time-limit", type=float, default=limit, help="per solve [s]")
+        p.add_argument("--terminal", choices=TERMINALS, default="cost_to_go",
+                       help="terminal cost of the receding-horizon plan (default cost_to_go)")
+        p.add_argument("--no-safe-terminal", action="store_true",
+                       help="drop the safe-stop condition on every plan's last state")
+
+    p = sub.add_parser("scenario", help="fly one paper scenario (paper1..paper6) or a file")
+    p.add_argument("name")
+    p.add_argument("--plot", help="write the paper-style figure here (PNG, PDF, SVG)")
+    p.add_argument("--json", help="write the trajectory file here")
+    planner_args(p)
+    p.set_defaults(func=flights.cmd_scenario)
+
+    p = sub.add_parser("scenarios", help="fly all six paper scenarios and write the table")
+    p.add_argument("--out", default="out", help="folder for the table, figures, trajectories")
+    p.add_argument("--no-shortest-time", action="store_true",
+                   help="skip the exact shortest time (eq. 16) of scenarios 1 and 2")
+    p.add_argument("--st-horizon", type=int, default=14)
+    p.add_argument("--st-time-limit", type=float, default=600.0)
+    planner_args(p)
+    p.set_defaults(func=flights.cmd_scenarios)
+
+    p = sub.add_parser("shortest-time", help="exact shortest arrival time, eq. (16)")
+    p.add_argument("name")
+    planner_args(p, horizon=14, limit=600.0)
+    p.set_defaults(func=flights.cmd_shortest_time)
+
+    learning.add_commands(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    args.argv = argv  # for the "reproduce" line of reports
+    try:
+        return args.func(args)
+    except ValueError as err:  # bad input: say what was wrong, no traceback
+        print(f"ltima: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""``ltima evaluate``, ``ltima demos`` and ``ltima train``: the learning layer's commands."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+__all__ = ["add_commands", "cmd_evaluate", "shipped_policies"]
+
+CHECKPOINTS = Path(__file__).resolve().parent.parent / "training" / "checkpoints"
+
+
+def shipped_policies() -> list[str]:
+    """The checkpoints shipped in ``training/checkpoints`` (and the shielded DAgger policy)."""
+    found = sorted(str(p) for p in CHECKPOINTS.glob("*.pt"))
+    shielded = [f"shield:{p}" for p in found if Path(p).stem == "dagger"]
+    return found + shielded
+
+
+def _positive(kind: type, what: str):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be a {kind.__name__}, got {text!r}")
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{what} must be >= 1, got {text!r}")
+        return value
+    return parse
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from training.evaluate import evaluate
+    from training.report import markdown_table, write_report
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; name a folder for the evaluation")
+    policies = args.policy if args.policy else shipped_policies()
+    evaluation = evaluate(policies, args.suite, args.episodes, args.workers,
+                          progress=not args.quiet)
+    command = "ltima " + shlex.join(args.argv)
+    paths = write_report(evaluation, out, command)
+    print(markdown_table(evaluation))
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    failed = [r.case for r in evaluation["results"]["milp"] if not r.success]
+    if failed:
+        print(f"ltima: the MILP expert did not arrive safely on {len(failed)} case(s): "
+              f"{', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    from training.suites import SUITES
+
+    p = sub.add_parser("evaluate", help="score policies against the MILP expert on a suite")
+    p.add_argument("--policy", action="append",
+                   help="milp, random, a checkpoint path or shield:PATH; repeat for several "
+                        "(default: the shipped checkpoints). The expert and random are always "
+                        "flown: they anchor the score")
+    p.add_argument("--suite", choices=SUITES, default="paper")
+    p.add_argument("--episodes", type=_positive(int, "--episodes"),
+                   help="fly only the first N cases of the suite")
+    p.add_argument("--workers", type=_positive(int, "--workers"), default=1,
+                   help="processes (default 1)")
+    p.add_argument("--out", default="out/evaluation", help="folder for evaluation.md/.json, figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_evaluate)

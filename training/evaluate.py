@@ -1,0 +1,312 @@
+"""The evaluation suite: every policy flown over the same scenarios by the same code, scored.
+
+``evaluate(["milp", "random", "runs/bc/policy.pt"], "heldout")`` flies each policy over every
+case of the suite (one process per worker, a progress bar), then scores it (:func:`score`):
+success (arrived without collision), collisions, safety-margin cost rate, timeouts, mean arrival
+time over successes, arrival-time regret against the receding-horizon expert and against the
+exact shortest time (eq. 16, shipped per case in ``training/suites/exact.json``), agreement with
+the expert's choices on the expert's own states, a normalised score (100 = expert, 0 = random),
+and decision latency at batch size 1. Rates carry bootstrap 95 % intervals over cases.
+
+The expert's and random policy's flights are cached (``$LTIMA_CACHE``, default
+``~/.cache/ltima-gym``) under a key made of the suite version, the case, the policy and a digest
+of the model's and the expert's source, so re-evaluating a learned policy costs seconds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from ltima_gym.env import LTIMAEnv
+from training.suites import SUITE_VERSION, SuiteCase, suite
+
+__all__ = ["EpisodeResult", "run_episode", "fly_suite", "score", "evaluate", "EXACT_FILE",
+           "source_digest", "bootstrap_interval"]
+
+EXACT_FILE = Path(__file__).parent / "suites" / "exact.json"
+MAX_TIME = 60.0
+_CACHED = ("milp", "random")
+
+
+@dataclass
+class EpisodeResult:
+    """One policy's flight over one case."""
+
+    case: str
+    policy: str
+    arrived: bool
+    collided: bool
+    timeout: bool
+    arrival_time: float | None
+    episode_return: float
+    steps: int
+    cost_steps: int
+    fallbacks: int
+    latencies: list[float]
+    """Seconds per decision, wall time of ``act`` at batch size 1."""
+    choices: list[int]
+    path: list[list[float]]
+    """x, y of every point flown (maneuver samples included)."""
+    wall_time: float
+    observations: list[list[float]] = field(default_factory=list)
+    masks: list[list[bool]] = field(default_factory=list)
+    """Kept for the expert only: its states, to measure the learners' agreement on them."""
+
+    @property
+    def success(self) -> bool:
+        return self.arrived and not self.collided
+
+
+def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float = MAX_TIME,
+                keep_states: bool = False) -> EpisodeResult:
+    """Fly ``policy`` over ``case`` once, in a fresh env, timing every decision."""
+    import torch
+
+    env = LTIMAEnv(case.scenario(), max_time=max_time)
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    latencies, choices, observations, masks = [], [], [], []
+    total, cost_steps, fallbacks = 0.0, 0, 0
+    t_start = time.perf_counter()
+    terminated = truncated = False
+    with torch.inference_mode():
+        while not (terminated or truncated):
+            if keep_states:
+                observations.append(obs.tolist())
+                masks.append(env.action_masks().tolist())
+            t0 = time.perf_counter()
+            action = policy.act(obs, env)
+            latencies.append(time.perf_counter() - t0)
+            fallbacks += bool(getattr(policy, "fell_back", False))
+            choices.append(int(action["maneuver"]))
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += reward
+            cost_steps += int(info["cost"] > 0)
+    traj = env.trajectory
+    return EpisodeResult(
+        case=case.key, policy=policy_name, arrived=bool(traj.arrived),
+        collided=bool(traj.collided), timeout=bool(truncated and not terminated),
+        arrival_time=traj.arrival_time, episode_return=float(total), steps=len(traj.steps),
+        cost_steps=cost_steps, fallbacks=fallbacks, latencies=latencies, choices=choices,
+        path=np.round(traj.path()[:, :2], 3).tolist(), wall_time=time.perf_counter() - t_start,
+        observations=observations, masks=masks)
+
+
+# -- the cache ---------------------------------------------------------------------------------
+def source_digest() -> str:
+    """A digest of the model's and the expert's source: cached flights are stale without it."""
+    import experts
+    import ltima_gym
+
+    h = hashlib.sha256(SUITE_VERSION.encode())
+    for pkg in (ltima_gym, experts):
+        for p in sorted(Path(pkg.__path__[0]).glob("*.py")):
+            h.update(p.name.encode() + p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("LTIMA_CACHE", Path.home() / ".cache" / "ltima-gym"))
+
+
+def _cache_path(policy: str, case: SuiteCase, digest: str) -> Path:
+    safe = case.key.replace(":", "-")
+    return cache_dir() / "evaluation" / f"{policy}-{digest}" / f"{safe}.json"
+
+
+# -- flying a suite ----------------------------------------------------------------------------
+_WORKER: dict[str, Any] = {}
+
+
+def _policy_for(spec: str) -> Any:
+    from training.policies import make_policy
+
+    if spec not in _WORKER:
+        _WORKER[spec] = make_policy(spec)
+    return _WORKER[spec]
+
+
+def _fly_one(spec: str, key: str, max_time: float) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(1)
+    case = SuiteCase(key)
+    policy = _policy_for(spec)
+    if spec == "random":
+        from training.policies import RandomPolicy
+
+        policy = RandomPolicy(int(hashlib.sha256(key.encode()).hexdigest()[:8], 16))
+    return asdict(run_episode(policy, case, spec, max_time, keep_states=spec == "milp"))
+
+
+def fly_suite(spec: str, cases: Sequence[SuiteCase], workers: int = 1, progress: bool = True,
+              max_time: float = MAX_TIME, use_cache: bool = True) -> list[EpisodeResult]:
+    """Fly policy ``spec`` (``milp``, ``random``, a checkpoint path, ``shield:PATH``) over
+    ``cases`` in ``workers`` processes; the expert's and random flights come from the cache."""
+    from tqdm import tqdm
+
+    digest = source_digest()
+    cacheable = use_cache and spec in _CACHED and max_time == MAX_TIME
+    out: dict[str, dict] = {}
+    todo = []
+    for case in cases:
+        p = _cache_path(spec, case, digest)
+        if cacheable and p.is_file():
+            out[case.key] = json.loads(p.read_text())
+        else:
+            todo.append(case)
+    if spec not in _CACHED:
+        _policy_for(spec)  # a bad path or checkpoint fails here, before any process starts
+    bar = tqdm(total=len(cases), initial=len(cases) - len(todo), desc=f"{Path(spec).name}",
+               disable=not progress, unit="ep", leave=False)
+
+    def done(result: dict) -> None:
+        out[result["case"]] = result
+        if cacheable:
+            p = _cache_path(spec, SuiteCase(result["case"]), digest)
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.with_suffix(".tmp").write_text(json.dumps(result))
+            p.with_suffix(".tmp").replace(p)
+        bar.update()
+
+    if workers <= 1 or len(todo) <= 1:
+        for case in todo:
+            done(_fly_one(spec, case.key, max_time))
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(_fly_one, spec, c.key, max_time) for c in todo]
+            for fut in as_completed(futures):
+                done(fut.result())
+    bar.close()
+    return [EpisodeResult(**out[c.key]) for c in cases]
+
+
+# -- scoring -----------------------------------------------------------------------------------
+def bootstrap_interval(values: Sequence[float], statistic=np.mean, n: int = 2000,
+                       seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap 95 % interval of ``statistic`` over ``values`` (resampling cases)."""
+    v = np.asarray(values, dtype=float)
+    if len(v) == 0:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    stats = np.array([statistic(v[rng.integers(0, len(v), len(v))]) for _ in range(n)])
+    return float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
+
+
+def _rate(flags: Iterable[bool]) -> dict[str, Any]:
+    f = np.asarray(list(flags), dtype=float)
+    lo, hi = bootstrap_interval(f)
+    return {"value": float(f.mean()) if len(f) else math.nan, "ci95": [lo, hi]}
+
+
+def _regret(times: dict[str, float], reference: dict[str, float]) -> dict[str, Any]:
+    r = [times[k] / reference[k] - 1.0 for k in times if k in reference and reference[k] > 0]
+    if not r:
+        return {"n": 0, "median": math.nan, "p95": math.nan}
+    return {"n": len(r), "median": float(np.median(r)), "p95": float(np.percentile(r, 95))}
+
+
+def load_exact() -> dict[str, float]:
+    """Proven-optimal eq. (16) arrival times shipped with the suites, by case key."""
+    if not EXACT_FILE.is_file():
+        return {}
+    data = json.loads(EXACT_FILE.read_text())
+    return {k: v["arrival_time"] for k, v in data.get("cases", {}).items()
+            if v.get("status") == "optimal"}
+
+
+def agreement(policy: Any, expert: Sequence[EpisodeResult]) -> dict[str, Any] | None:
+    """How often ``policy`` picks the expert's choice on the expert's own states: over all
+    steps, over the contested ones (where a maneuver could start, so there was a choice), and
+    over those where the expert starts one; None for policies that need the env."""
+    if not hasattr(policy, "predict"):
+        return None
+    obs = np.array([o for r in expert for o in r.observations], dtype=np.float32)
+    masks = np.array([m for r in expert for m in r.masks], dtype=bool)
+    target = np.array([c for r in expert for c in r.choices])
+    if len(obs) == 0:
+        return None
+    choice, _ = policy.predict(obs, masks)
+    hit = choice == target
+    man, contested = target > 0, masks.sum(axis=1) > 1
+    return {"all": float(hit.mean()),
+            "contested_steps": int(contested.sum()),
+            "contested": float(hit[contested].mean()) if contested.any() else math.nan,
+            "maneuver_steps": int(man.sum()),
+            "maneuver_recall": float(hit[man].mean()) if man.any() else math.nan}
+
+
+def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
+          random: Sequence[EpisodeResult], exact: dict[str, float] | None = None
+          ) -> dict[str, Any]:
+    """The suite's metrics of one policy's ``results`` (same cases as ``expert``, ``random``)."""
+    exact = load_exact() if exact is None else exact
+    t_exp = {r.case: r.arrival_time for r in expert if r.success}
+    times = {r.case: r.arrival_time for r in results if r.success}
+    ret = np.array([r.episode_return for r in results])
+    r_exp = np.array([r.episode_return for r in expert])
+    r_rnd = np.array([r.episode_return for r in random])
+    span = r_exp.mean() - r_rnd.mean()
+
+    def norm(idx: np.ndarray) -> float:
+        s = r_exp[idx].mean() - r_rnd[idx].mean()
+        return float(100 * (ret[idx].mean() - r_rnd[idx].mean()) / s) if s else math.nan
+
+    rng = np.random.default_rng(0)
+    boots = [norm(rng.integers(0, len(ret), len(ret))) for _ in range(2000)]
+    lat = np.array([x for r in results for x in r.latencies]) * 1e3
+    steps = sum(r.steps for r in results)
+    return {
+        "episodes": len(results),
+        "success": _rate(r.success for r in results),
+        "collision": _rate(r.collided for r in results),
+        "timeout": _rate(r.timeout for r in results),
+        "cost_rate": sum(r.cost_steps for r in results) / max(steps, 1),
+        "mean_arrival_time": float(np.mean(list(times.values()))) if times else math.nan,
+        "regret_vs_expert": _regret(times, t_exp),
+        "regret_vs_exact": _regret(times, exact),
+        "score": {"value": float(100 * (ret.mean() - r_rnd.mean()) / span) if span else math.nan,
+                  "ci95": [float(np.nanpercentile(boots, 2.5)), float(np.nanpercentile(boots, 97.5))]},
+        "mean_return": float(ret.mean()),
+        "latency_ms": {q: float(np.percentile(lat, p)) if len(lat) else math.nan
+                       for q, p in (("p50", 50), ("p95", 95), ("p99", 99))},
+        "decisions": int(len(lat)),
+        "fallback_rate": sum(r.fallbacks for r in results) / max(len(lat), 1),
+        "wall_time_s": float(sum(r.wall_time for r in results)),
+    }
+
+
+def evaluate(policies: Sequence[str], suite_name: str = "heldout", episodes: int | None = None,
+             workers: int = 1, progress: bool = True) -> dict[str, Any]:
+    """Fly and score ``policies`` (plus the expert and random, the two anchors) on a suite;
+    returns ``{"suite", "version", "cases", "policies": {name: metrics}, "results": ...}``."""
+    from training.policies import make_policy
+
+    cases = suite(suite_name, episodes)
+    names = list(dict.fromkeys(["milp", "random", *policies]))
+    for name in names:  # a bad name or checkpoint fails before any flight
+        if name not in _CACHED:
+            make_policy(name)
+    results = {n: fly_suite(n, cases, workers, progress) for n in names}
+    exact = load_exact()
+    metrics = {}
+    for n in names:
+        metrics[n] = score(results[n], results["milp"], results["random"], exact)
+        metrics[n]["agreement"] = (
+            {"all": 1.0, "contested": 1.0, "maneuver_recall": 1.0} if n == "milp"
+            else agreement(make_policy(n) if n != "random" else _policy_for("random"),
+                           results["milp"]))
+    return {"suite": suite_name, "version": SUITE_VERSION, "cases": [c.key for c in cases],
+            "exact_cases": sorted(k for k in exact if k in {c.key for c in cases}),
+            "policies": metrics, "results": results}

@@ -1,0 +1,259 @@
+"""Policies the evaluation suite can fly, and the learned policy's network and checkpoint.
+
+Every policy has ``reset()`` and ``act(observation, env) -> {"maneuver", "velocity"}``
+(:class:`experts.policy.Policy`); observation-only policies also have
+``predict(observations, masks) -> (maneuvers, velocities)`` on batches, which the suite uses to
+measure agreement with the expert on the expert's own states.
+
+A learned policy is a :class:`HybridPolicyNet`: an MLP trunk, logits over the ``P + 1`` discrete
+choices ("fly the mode" and the maneuvers) masked by the action mask, and for every choice a
+mixture of ``K`` Gaussians over the velocity command. The expert is multimodal (left or right of
+a building): a mixture keeps both modes where a mean would average them into the building.
+Acting picks the most likely allowed choice and the mean of its most likely component.
+
+Checkpoint (``torch.save`` of a dict, format ``ltima-policy/1``): ``state_dict``, ``net``
+(constructor arguments), ``obs_mean``/``obs_std`` (normalisation), ``env_spec`` (what the
+observation and action mean; a mismatch with the env is refused), ``kind`` (bc, dagger, ...),
+``args`` (the training arguments) and ``versions``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from ltima_gym.env import LTIMAEnv
+from ltima_gym.vehicle import XCELL, Vehicle
+
+__all__ = ["HybridPolicyNet", "LearnedPolicy", "RandomPolicy", "load_policy", "save_policy",
+           "make_policy", "env_spec", "CHECKPOINT_FORMAT", "POLICY_NAMES"]
+
+CHECKPOINT_FORMAT = "ltima-policy/1"
+POLICY_NAMES = ("milp", "random")
+"""Built-in policy names of ``make_policy``; anything else is a checkpoint path."""
+
+
+def env_spec(env: LTIMAEnv) -> dict[str, Any]:
+    """What an observation and an action of ``env`` mean: a checkpoint is valid only for this."""
+    env = env.unwrapped if hasattr(env, "unwrapped") else env
+    return {
+        "obs_size": int(env.observation_space.shape[0]),
+        "observation_slices": {k: [s.start, s.stop] for k, s in env.observation_slices.items()},
+        "choices": list(env.maneuver_names),
+        "velocity_dim": int(env.action_space["velocity"].shape[0]),
+        "v_max": float(env.vehicle.v_max),
+        "ray_range": float(env.ray_range),
+        "modes": [m.name for m in env.vehicle.modes],
+        "dt": float(env.vehicle.dt),
+    }
+
+
+class HybridPolicyNet(nn.Module):
+    """Masked categorical over the choices, a Gaussian mixture over the command per choice."""
+
+    def __init__(self, obs_size: int, n_choices: int, velocity_dim: int,
+                 hidden: tuple[int, ...] = (256, 256), components: int = 4) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        size = obs_size
+        for h in hidden:
+            layers += [nn.Linear(size, h), nn.ReLU()]
+            size = h
+        self.trunk = nn.Sequential(*layers)
+        self.n_choices, self.dim, self.components = n_choices, velocity_dim, components
+        self.choice = nn.Linear(size, n_choices)
+        self.mixture = nn.Linear(size, n_choices * components)
+        self.mean = nn.Linear(size, n_choices * components * velocity_dim)
+        self.log_std = nn.Linear(size, n_choices * components * velocity_dim)
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """``(choice logits (B, C), mixture logits (B, C, K), means (B, C, K, D) in [-1, 1],
+        log std (B, C, K, D))``, commands in units of ``v_max``."""
+        h = self.trunk(obs)
+        b, c, k, d = obs.shape[0], self.n_choices, self.components, self.dim
+        return (self.choice(h), self.mixture(h).view(b, c, k),
+                torch.tanh(self.mean(h)).view(b, c, k, d),
+                self.log_std(h).view(b, c, k, d).clamp(-5.0, 1.0))
+
+    def loss(self, obs: torch.Tensor, masks: torch.Tensor, choices: torch.Tensor,
+             commands: torch.Tensor, weights: torch.Tensor | None = None
+             ) -> tuple[torch.Tensor, dict[str, float]]:
+        """Cross-entropy of the masked choice plus the mixture's negative log-likelihood of the
+        command (in units of ``v_max``) under the chosen branch."""
+        logits, mix, mean, log_std = self(obs)
+        masks = masks | nn.functional.one_hot(choices, self.n_choices).bool()
+        logits = logits.masked_fill(~masks, -1e9)
+        ce = nn.functional.cross_entropy(logits, choices, reduction="none")
+        idx = torch.arange(obs.shape[0])
+        mix_b, mean_b, ls_b = mix[idx, choices], mean[idx, choices], log_std[idx, choices]
+        z = (commands[:, None, :] - mean_b) / ls_b.exp()
+        comp_ll = (-0.5 * z * z - ls_b - 0.5 * np.log(2 * np.pi)).sum(-1)
+        nll = -torch.logsumexp(torch.log_softmax(mix_b, -1) + comp_ll, -1)
+        w = torch.ones_like(ce) if weights is None else weights
+        total = ((ce + nll) * w).sum() / w.sum()
+        return total, {"ce": float((ce * w).sum() / w.sum()), "nll": float((nll * w).sum() / w.sum())}
+
+    @torch.no_grad()
+    def decide(self, obs: torch.Tensor, masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Most likely allowed choice and its most likely component's mean (units of v_max)."""
+        logits, mix, mean, _ = self(obs)
+        choice = logits.masked_fill(~masks, -torch.inf).argmax(-1)
+        idx = torch.arange(obs.shape[0])
+        comp = mix[idx, choice].argmax(-1)
+        return choice, mean[idx, choice, comp]
+
+
+class LearnedPolicy:
+    """A trained :class:`HybridPolicyNet` acting on raw observations (normalised inside)."""
+
+    def __init__(self, net: HybridPolicyNet, obs_mean: np.ndarray, obs_std: np.ndarray,
+                 spec: dict[str, Any], kind: str = "bc", meta: dict[str, Any] | None = None,
+                 path: str | None = None) -> None:
+        self.net = net.eval()
+        self.obs_mean = np.asarray(obs_mean, dtype=np.float32)
+        self.obs_std = np.asarray(obs_std, dtype=np.float32)
+        self.spec, self.kind, self.meta, self.path = spec, kind, dict(meta or {}), path
+        self.v_max = float(spec["v_max"])
+        sl = spec["observation_slices"]["maneuvers"]
+        self._mask_slice = slice(sl[0], sl[1])
+        self._checked: int | None = None
+
+    def reset(self) -> None:
+        pass
+
+    def check_env(self, env: LTIMAEnv) -> None:
+        """Refuse an env whose observation or action means something else than at training."""
+        env = env.unwrapped if hasattr(env, "unwrapped") else env
+        if self._checked == id(env):
+            return
+        theirs = env_spec(env)
+        diff = [k for k in self.spec if theirs.get(k) != self.spec[k]]
+        if diff:
+            k = diff[0]
+            raise ValueError(f"policy {self.path or self.kind} was trained on another env: {k} is "
+                             f"{self.spec[k]!r} there and {theirs.get(k)!r} here")
+        self._checked = id(env)
+
+    def masks_from(self, obs: np.ndarray) -> np.ndarray:
+        """The action mask an observation carries (0 = fly the mode, always allowed)."""
+        obs = np.atleast_2d(obs)
+        return np.concatenate([np.ones((obs.shape[0], 1), bool),
+                               obs[:, self._mask_slice] > 0.5], axis=1)
+
+    def predict(self, observations: np.ndarray, masks: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Choices ``(B,)`` and commands ``(B, D)`` [m/s] for a batch of raw observations."""
+        obs = np.atleast_2d(np.asarray(observations, dtype=np.float32))
+        if obs.shape[1] != self.spec["obs_size"]:
+            raise ValueError(f"observations must have {self.spec['obs_size']} entries, got "
+                             f"{obs.shape[1]}")
+        masks = self.masks_from(obs) if masks is None else np.atleast_2d(masks).astype(bool)
+        x = torch.from_numpy((obs - self.obs_mean) / self.obs_std)
+        choice, command = self.net.decide(x, torch.from_numpy(masks))
+        return choice.numpy(), command.numpy().astype(np.float32) * self.v_max
+
+    def act(self, observation: np.ndarray, env: LTIMAEnv | None = None) -> dict[str, Any]:
+        mask = None
+        if env is not None:
+            self.check_env(env)
+            mask = (env.unwrapped if hasattr(env, "unwrapped") else env).action_masks()
+        choice, command = self.predict(observation, None if mask is None else mask[None])
+        return {"maneuver": int(choice[0]), "velocity": command[0]}
+
+
+class RandomPolicy:
+    """Uniform over the allowed choices and the velocity box: the 0 of the normalised score."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]:
+        env = env.unwrapped if hasattr(env, "unwrapped") else env
+        allowed = np.flatnonzero(env.action_masks())
+        v_max = env.vehicle.v_max
+        dim = env.action_space["velocity"].shape[0]
+        return {"maneuver": int(self.rng.choice(allowed)),
+                "velocity": self.rng.uniform(-v_max, v_max, dim).astype(np.float32)}
+
+    def predict(self, observations: np.ndarray, masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        masks = np.atleast_2d(masks)
+        choices = np.array([self.rng.choice(np.flatnonzero(m)) for m in masks])
+        return choices, self.rng.uniform(-1, 1, (len(masks), 2)).astype(np.float32)
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+
+    import ltima_gym
+
+    return {"ltima_gym": ltima_gym.__version__, "torch": torch.__version__,
+            "gymnasium": gymnasium.__version__, "numpy": np.__version__}
+
+
+def save_policy(policy: LearnedPolicy, path: str | Path) -> Path:
+    """Write ``policy`` as a checkpoint at ``path`` (a few hundred kB)."""
+    net = policy.net
+    hidden = tuple(m.out_features for m in net.trunk if isinstance(m, nn.Linear))
+    data = {
+        "format": CHECKPOINT_FORMAT, "kind": policy.kind,
+        "net": {"obs_size": policy.spec["obs_size"], "n_choices": net.n_choices,
+                "velocity_dim": net.dim, "hidden": list(hidden), "components": net.components},
+        "state_dict": net.state_dict(),
+        "obs_mean": policy.obs_mean.tolist(), "obs_std": policy.obs_std.tolist(),
+        "env_spec": policy.spec, "meta": policy.meta, "versions": _versions(),
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(data, tmp)
+    tmp.replace(path)
+    return path
+
+
+def load_policy(path: str | Path) -> LearnedPolicy:
+    """Load a checkpoint written by :func:`save_policy` (BC, DAgger or hybrid PPO)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"no policy checkpoint at {path} (and it is not one of {POLICY_NAMES})")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:
+        raise ValueError(f"{path} is not a readable policy checkpoint "
+                         f"({type(err).__name__}: {str(err).splitlines()[0][:200]})") from None
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint")
+    n = data["net"]
+    net = HybridPolicyNet(n["obs_size"], n["n_choices"], n["velocity_dim"], tuple(n["hidden"]),
+                          n["components"])
+    net.load_state_dict(data["state_dict"])
+    return LearnedPolicy(net, np.array(data["obs_mean"]), np.array(data["obs_std"]),
+                         data["env_spec"], data["kind"], data.get("meta"), str(path))
+
+
+def file_digest(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def make_policy(spec: str, vehicle: Vehicle = XCELL, seed: int = 0) -> Any:
+    """``"milp"`` (the receding-horizon expert, default config), ``"random"``, or a checkpoint
+    path; ``"shield:PATH"`` wraps a checkpoint in the safety shield."""
+    if spec == "milp":
+        from experts.policy import MILPExpert
+
+        return MILPExpert(vehicle)
+    if spec == "random":
+        return RandomPolicy(seed)
+    if spec.startswith("shield:"):
+        from training.shield import ShieldedPolicy
+
+        return ShieldedPolicy(load_policy(spec[len("shield:"):]), vehicle)
+    return load_policy(spec)
