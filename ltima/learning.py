@@ -40,7 +40,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {out} is a file; name a folder for the evaluation")
     policies = args.policy if args.policy else shipped_policies()
     evaluation = evaluate(policies, args.suite, args.episodes, args.workers,
-                          progress=not args.quiet)
+                          progress=not args.quiet, ray_address=args.ray)
     command = "ltima " + shlex.join(args.argv)
     paths = write_report(evaluation, out, command)
     print(markdown_table(evaluation))
@@ -50,6 +50,18 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"ltima: the MILP expert did not arrive safely on {len(failed)} case(s): "
               f"{', '.join(failed)}", file=sys.stderr)
         return 1
+    return 0
+
+
+def cmd_demos(args: argparse.Namespace) -> int:
+    from training.demos import generate, train_cases
+
+    if args.suite != "train":
+        raise ValueError(f"demonstrations are flown on the train suite only, got {args.suite!r}")
+    counts = generate(args.out, train_cases(args.episodes, args.first_seed), workers=args.workers,
+                      ray_address=args.ray, progress=not args.quiet)
+    print(f"{args.out}: {counts['written']} episodes written ({counts['steps']} labels, "
+          f"{counts['failed_labels']} flagged as failed solves), {counts['skipped']} already there")
     return 0
 
 
@@ -68,4 +80,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="processes (default 1)")
     p.add_argument("--out", default="out/evaluation", help="folder for evaluation.md/.json, figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local' starts one)")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("demos", help="the MILP expert's demonstrations on training streets")
+    p.add_argument("--episodes", type=_positive(int, "--episodes"), required=True)
+    p.add_argument("--suite", default="train", help="only 'train': training seeds")
+    p.add_argument("--first-seed", type=int, default=0, help="first training seed (default 0)")
+    p.add_argument("--workers", type=_positive(int, "--workers"), default=1)
+    p.add_argument("--out", default="data/demos", help="dataset folder (resumes if it exists)")
+    p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local' starts one)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_demos)

@@ -20,15 +20,14 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
 from ltima_gym.env import LTIMAEnv
+from training.parallel import run_tasks
 from training.suites import SUITE_VERSION, SuiteCase, suite
 
 __all__ = ["EpisodeResult", "run_episode", "fly_suite", "score", "evaluate", "EXACT_FILE",
@@ -151,9 +150,10 @@ def _fly_one(spec: str, key: str, max_time: float) -> dict[str, Any]:
 
 
 def fly_suite(spec: str, cases: Sequence[SuiteCase], workers: int = 1, progress: bool = True,
-              max_time: float = MAX_TIME, use_cache: bool = True) -> list[EpisodeResult]:
+              max_time: float = MAX_TIME, use_cache: bool = True,
+              ray_address: str | None = None) -> list[EpisodeResult]:
     """Fly policy ``spec`` (``milp``, ``random``, a checkpoint path, ``shield:PATH``) over
-    ``cases`` in ``workers`` processes; the expert's and random flights come from the cache."""
+    ``cases`` in ``workers`` processes (or on Ray); the expert's and random flights are cached."""
     from tqdm import tqdm
 
     digest = source_digest()
@@ -180,14 +180,9 @@ def fly_suite(spec: str, cases: Sequence[SuiteCase], workers: int = 1, progress:
             p.with_suffix(".tmp").replace(p)
         bar.update()
 
-    if workers <= 1 or len(todo) <= 1:
-        for case in todo:
-            done(_fly_one(spec, case.key, max_time))
-    else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(_fly_one, spec, c.key, max_time) for c in todo]
-            for fut in as_completed(futures):
-                done(fut.result())
+    for result in run_tasks(_fly_one, [(spec, c.key, max_time) for c in todo], workers,
+                            ray_address):
+        done(result)
     bar.close()
     return [EpisodeResult(**out[c.key]) for c in cases]
 
@@ -288,7 +283,8 @@ def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
 
 
 def evaluate(policies: Sequence[str], suite_name: str = "heldout", episodes: int | None = None,
-             workers: int = 1, progress: bool = True) -> dict[str, Any]:
+             workers: int = 1, progress: bool = True, ray_address: str | None = None
+             ) -> dict[str, Any]:
     """Fly and score ``policies`` (plus the expert and random, the two anchors) on a suite;
     returns ``{"suite", "version", "cases", "policies": {name: metrics}, "results": ...}``."""
     from training.policies import make_policy
@@ -298,7 +294,8 @@ def evaluate(policies: Sequence[str], suite_name: str = "heldout", episodes: int
     for name in names:  # a bad name or checkpoint fails before any flight
         if name not in _CACHED:
             make_policy(name)
-    results = {n: fly_suite(n, cases, workers, progress) for n in names}
+    results = {n: fly_suite(n, cases, workers, progress, ray_address=ray_address)
+               for n in names}
     exact = load_exact()
     metrics = {}
     for n in names:

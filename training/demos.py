@@ -1,0 +1,180 @@
+"""Demonstrations: the receding-horizon expert flies training streets, or labels the states a
+learner visits (DAgger), and every episode lands in a dataset (:mod:`training.dataset`).
+
+Only training seeds are flown (:func:`training.suites.check_seeds`): the paper scenarios and the
+held-out files and seeds are evaluation cases and are refused here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import platform
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from experts.policy import MILPExpert
+from experts.strategies import PlannerConfig
+from ltima_gym.env import LTIMAEnv
+from ltima_gym.vehicle import XCELL
+from training.dataset import episode_id, episode_ids, init_dataset, read_episode, write_episode
+from training.parallel import run_tasks
+from training.suites import SuiteCase, check_seeds, train_seeds
+
+__all__ = ["rollout", "generate", "train_cases", "state_key"]
+
+MAX_TIME = 60.0
+
+
+def train_cases(count: int, start: int = 0) -> list[SuiteCase]:
+    """Training streets ``street:<seed>`` for ``count`` training seeds from ``start``."""
+    return [SuiteCase(f"street:{s}") for s in train_seeds(count, start)]
+
+
+def _check_training_case(case: SuiteCase) -> None:
+    kind, ident = case.key.split(":", 1)
+    if kind != "street":
+        raise ValueError(f"{case.key} is an evaluation case; demonstrations fly training "
+                         f"streets only (street:<seed> with a training seed)")
+    check_seeds([int(ident)], "train")
+
+
+def state_key(state: np.ndarray, previous_velocity: np.ndarray) -> str:
+    """What the expert's label depends on besides the world: the state and the last velocity."""
+    return ",".join(f"{v:.9g}" for v in (*state, *previous_velocity))
+
+
+def rollout(case_key: str, source: str = "expert", learner: str | None = None,
+            beta: float = 1.0, seed: int = 0, config: dict[str, Any] | None = None,
+            known_labels: dict[str, tuple] | None = None) -> dict[str, Any]:
+    """Fly one episode of ``case_key``, labelling every state with the expert.
+
+    At each step the expert's label is flown with probability ``beta``, else the ``learner``
+    checkpoint's action (DAgger's mixture; ``learner=None`` means the expert flies throughout).
+    ``known_labels`` (``state_key -> (choice, velocity, ok, status)``) skips solves for states
+    labelled before. Returns the episode's fields (:data:`training.dataset.FIELDS`).
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    case = SuiteCase(case_key)
+    env = LTIMAEnv(case.scenario(), max_time=MAX_TIME)
+    expert = MILPExpert(XCELL, PlannerConfig(**(config or {})))
+    policy = None
+    if learner is not None:
+        from training.policies import load_policy
+
+        policy = load_policy(learner)
+    rng = np.random.default_rng(seed)
+    known = known_labels or {}
+    obs, _ = env.reset(seed=0)
+    rec: dict[str, list] = {k: [] for k in ("obs", "masks", "states", "prev_velocities",
+                                            "choices", "velocities", "label_ok", "label_status",
+                                            "solve_time", "flown_choices", "flown_velocities",
+                                            "rewards")}
+    terminated = truncated = False
+    while not (terminated or truncated):
+        rec["obs"].append(obs)
+        rec["masks"].append(env.action_masks())
+        state, prev = env.state.copy(), env.previous_velocity.copy()
+        rec["states"].append(state)
+        rec["prev_velocities"].append(prev)
+        key = state_key(state, prev)
+        if key in known:
+            choice, velocity, ok, status = known[key]
+            solve_time = 0.0
+        else:
+            decision = expert.decide(state, prev, env.world)
+            choice = int(decision.action["maneuver"])
+            velocity = np.asarray(decision.action["velocity"], dtype=np.float32)
+            ok = decision.fallback is None and decision.plan.status == "optimal"
+            status, solve_time = decision.plan.status, decision.plan.solve_time
+        label = {"maneuver": choice, "velocity": np.asarray(velocity, dtype=np.float32)}
+        rec["choices"].append(choice)
+        rec["velocities"].append(label["velocity"])
+        rec["label_ok"].append(bool(ok))
+        rec["label_status"].append(str(status))
+        rec["solve_time"].append(float(solve_time))
+        action = label if (policy is None or rng.random() < beta) else policy.act(obs, env)
+        rec["flown_choices"].append(int(action["maneuver"]))
+        rec["flown_velocities"].append(np.asarray(action["velocity"], dtype=np.float32))
+        obs, reward, terminated, truncated, _ = env.step(action)
+        rec["rewards"].append(float(reward))
+    rec["obs"].append(obs)
+    rec["masks"].append(env.action_masks())
+    out: dict[str, Any] = {k: np.asarray(v) for k, v in rec.items()}
+    out["label_status"] = np.asarray(rec["label_status"], dtype="U16")
+    out.update(terminated=terminated, truncated=truncated, arrived=env.trajectory.arrived,
+               collided=env.trajectory.collided, case=case_key, source=source, beta=float(beta))
+    return out
+
+
+def _manifest(config: PlannerConfig) -> dict[str, Any]:
+    import gymnasium
+    import highspy
+    import pulp
+
+    import ltima_gym
+    from training.policies import env_spec
+
+    return {
+        "env_spec": env_spec(LTIMAEnv("paper1")),
+        "expert_config": dataclasses.asdict(config),
+        "max_time": MAX_TIME,
+        "versions": {"ltima_gym": ltima_gym.__version__, "gymnasium": gymnasium.__version__,
+                     "pulp": pulp.__version__, "highspy": getattr(highspy, "__version__", "?"),
+                     "numpy": np.__version__, "python": platform.python_version()},
+    }
+
+
+def known_labels(root: str | Path, case_key: str) -> dict[str, tuple]:
+    """Labels of every state already labelled for ``case_key`` in the dataset at ``root``."""
+    out: dict[str, tuple] = {}
+    folder = Path(root) / "episodes"
+    suffix = "-" + case_key.replace(":", "-")
+    for stem in episode_ids(root):
+        if not stem.endswith(suffix):
+            continue
+        ep = read_episode(folder / f"{stem}.npz")
+        for i in range(len(ep["choices"])):
+            out[state_key(ep["states"][i], ep["prev_velocities"][i])] = (
+                int(ep["choices"][i]), ep["velocities"][i], bool(ep["label_ok"][i]),
+                str(ep["label_status"][i]))
+    return out
+
+
+def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert",
+             learner: str | None = None, beta: float = 1.0, workers: int = 1,
+             config: PlannerConfig | None = None, ray_address: str | None = None,
+             progress: bool = True, label_roots: Sequence[str | Path] = ()) -> dict[str, int]:
+    """Fly ``cases`` into the dataset at ``out``, skipping episodes it already holds (resume).
+
+    Returns counts: ``written``, ``skipped``, ``steps``, ``failed_labels``."""
+    from tqdm import tqdm
+
+    for case in cases:
+        _check_training_case(case)
+    config = config or PlannerConfig()
+    root = init_dataset(out, _manifest(config))
+    have = episode_ids(root)
+    todo = [c for c in cases if episode_id(source, c.key) not in have]
+    cfg = dataclasses.asdict(config)
+    tasks = []
+    for i, c in enumerate(todo):
+        labels: dict[str, tuple] = {}
+        for r in (*label_roots, root):
+            labels.update(known_labels(r, c.key) if learner is not None else {})
+        seed = int(c.key.split(":")[1]) * 1000 + len(source)
+        tasks.append((c.key, source, learner, beta, seed, cfg, labels))
+    counts = {"written": 0, "skipped": len(cases) - len(todo), "steps": 0, "failed_labels": 0}
+    bar = tqdm(total=len(cases), initial=counts["skipped"], desc=source, unit="ep",
+               disable=not progress, leave=False)
+    for episode in run_tasks(rollout, tasks, workers, ray_address):
+        write_episode(root, episode)
+        counts["written"] += 1
+        counts["steps"] += len(episode["choices"])
+        counts["failed_labels"] += int((~episode["label_ok"]).sum())
+        bar.update()
+    bar.close()
+    return counts

@@ -1,0 +1,49 @@
+"""Run independent tasks in local processes or on a Ray cluster: the same function either way.
+
+``run_tasks(fn, tasks, workers, ray_address)`` yields ``fn(*task)`` results as they finish
+(order not kept). ``fn`` must be importable at module level (it is pickled by reference).
+Ray is an optional extra (``pip install "ltima-gym[ray]"``); ``ray_address="local"`` starts a
+local Ray instance, any other address joins that cluster.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from typing import Any, Callable, Iterator, Sequence
+
+__all__ = ["run_tasks"]
+
+
+def _ray(address: str):
+    try:
+        import ray
+    except ImportError:
+        raise ValueError('--ray needs Ray: pip install "ltima-gym[ray]" (or pip install ray)') from None
+    if not ray.is_initialized():
+        ray.init(address=None if address == "local" else address, include_dashboard=False,
+                 log_to_driver=False, configure_logging=False)
+    return ray
+
+
+def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int = 1,
+              ray_address: str | None = None) -> Iterator[Any]:
+    """Yield ``fn(*task)`` for every task: inline when ``workers <= 1`` (and no Ray), else in
+    ``workers`` spawned processes, or as Ray tasks on ``ray_address``."""
+    if not tasks:
+        return
+    if ray_address:
+        ray = _ray(ray_address)
+        remote = ray.remote(fn)
+        pending = [remote.remote(*t) for t in tasks]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(ready[0])
+        return
+    if workers <= 1 or len(tasks) == 1:
+        for t in tasks:
+            yield fn(*t)
+        return
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        for fut in as_completed([pool.submit(fn, *t) for t in tasks]):
+            yield fut.result()
