@@ -65,6 +65,27 @@ def cmd_demos(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from training.bc import BCArgs, train_bc
+    from training.dagger import DAggerArgs, train_dagger
+
+    data = tuple(args.data or ["data/demos"])
+    if not 0.0 <= args.beta0 <= 1.0:
+        raise ValueError(f"--beta0 is a probability in [0, 1], got {args.beta0}")
+    bc = BCArgs(data=data, out=args.out, seed=args.seed, epochs=args.epochs)
+    if args.algo == "bc":
+        path = train_bc(bc)
+    elif args.algo == "dagger":
+        path = train_dagger(DAggerArgs(
+            demos=data, out=args.out, run=args.run, seed=args.seed,
+            rounds=args.rounds, episodes_per_round=args.episodes_per_round, beta0=args.beta0,
+            workers=args.workers, ray=args.ray, bc=bc))
+    else:  # argparse's choices make this unreachable
+        raise ValueError(f"unknown algorithm {args.algo!r}")
+    print(f"wrote {path}")
+    return 0
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     from training.suites import SUITES
 
@@ -92,3 +113,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local' starts one)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demos)
+
+    p = sub.add_parser("train", help="train a policy from the expert: bc or dagger")
+    p.add_argument("algo", choices=("bc", "dagger"))
+    p.add_argument("--data", action="append", default=None,
+                   help="dataset folder(s) of expert demonstrations (default data/demos)")
+    p.add_argument("--out", default="runs", help="parent of the run folder")
+    p.add_argument("--run", help="dagger: an existing run folder to resume")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--epochs", type=_positive(int, "--epochs"), default=60)
+    p.add_argument("--rounds", type=_positive(int, "--rounds"), default=4, help="dagger rounds")
+    p.add_argument("--episodes-per-round", type=_positive(int, "--episodes-per-round"),
+                   default=120)
+    p.add_argument("--beta0", type=float, default=0.5,
+                   help="dagger: probability of flying the expert's label in round 0")
+    p.add_argument("--workers", type=_positive(int, "--workers"), default=2)
+    p.add_argument("--ray", metavar="ADDRESS", help="label on a Ray cluster ('local' starts one)")
+    p.set_defaults(func=cmd_train)

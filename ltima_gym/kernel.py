@@ -37,6 +37,7 @@ __all__ = [
     "observe",
     "env_step",
     "vector_step",
+    "step_then_brake",
 ]
 
 INV_ZERO = 1e200
@@ -446,3 +447,36 @@ def vector_step(modes: np.ndarray, params: np.ndarray, mtab: np.ndarray, maff: n
         out[i, 2], out[i, 3], out[i, 4] = res[5], res[6], res[7]
         out[i, 5], out[i, 6] = before, res[8]
     return -1
+
+
+BRAKE_STEPS = 40
+"""Braking steps :func:`step_then_brake` flies at most before it calls the vehicle stopped."""
+STOPPED_SPEED = 1e-3
+"""Speed [m/s] below which braking counts as stopped (a hover that stays put)."""
+
+
+@_jit
+def step_then_brake(modes: np.ndarray, params: np.ndarray, mtab: np.ndarray, maff: np.ndarray,
+                    mpath: np.ndarray, boxes: np.ndarray, world: np.ndarray, ray_inv: np.ndarray,
+                    ray_range: float, state: np.ndarray, prev_v: np.ndarray, maneuver: int,
+                    cx: float, cy: float, cz: float, path: np.ndarray, obs: np.ndarray) -> int:
+    """Whether one step, then braking with a zero velocity command until stopped, stays out of
+    every enlarged obstacle and wall: 1 it arrives on the way, 2 it stops safely, 0 it enters a
+    margin (or does not stop within ``BRAKE_STEPS``). A safety filter's check: a state that can
+    brake to hover inside the free space can stay safe indefinitely."""
+    nxt, command = np.empty(6), np.empty(3)
+    s, pv = state.copy(), prev_v.copy()
+    m, ux, uy, uz = maneuver, cx, cy, cz
+    for _ in range(BRAKE_STEPS + 1):
+        res = env_step(modes, params, mtab, maff, mpath, boxes, world, ray_inv, ray_range, False,
+                       s, pv, m, ux, uy, uz, nxt, command, path, obs)
+        if res[0] < 0 or res[5]:
+            return 0
+        if res[7]:
+            return 1
+        pv[0], pv[1], pv[2] = s[3], s[4], s[5]
+        s[:] = nxt
+        if math.sqrt(s[3] * s[3] + s[4] * s[4] + s[5] * s[5]) < STOPPED_SPEED:
+            return 2
+        m, ux, uy, uz = 0, 0.0, 0.0, 0.0
+    return 0

@@ -96,7 +96,9 @@ class HybridPolicyNet(nn.Module):
         nll = -torch.logsumexp(torch.log_softmax(mix_b, -1) + comp_ll, -1)
         w = torch.ones_like(ce) if weights is None else weights
         total = ((ce + nll) * w).sum() / w.sum()
-        return total, {"ce": float((ce * w).sum() / w.sum()), "nll": float((nll * w).sum() / w.sum())}
+        with torch.no_grad():
+            parts = {"ce": float((ce * w).sum() / w.sum()), "nll": float((nll * w).sum() / w.sum())}
+        return total, parts
 
     @torch.no_grad()
     def decide(self, obs: torch.Tensor, masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -195,7 +197,7 @@ def _versions() -> dict[str, str]:
 
     import ltima_gym
 
-    return {"ltima_gym": ltima_gym.__version__, "torch": torch.__version__,
+    return {"ltima_gym": ltima_gym.__version__, "torch": str(torch.__version__),
             "gymnasium": gymnasium.__version__, "numpy": np.__version__}
 
 

@@ -1,0 +1,254 @@
+"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from experts.paper import PAPER_CONFIG
+from experts.policy import MILPExpert
+from ltima_gym import XCELL, LTIMAEnv, Scenario, World
+from ltima_gym import kernel
+from training.bc import BCArgs, fit
+from training.dataset import FIELDS, load_dataset, read_episode, write_episode
+from training.demos import generate, rollout, train_cases
+from training.policies import (HybridPolicyNet, LearnedPolicy, RandomPolicy, env_spec,
+                               load_policy, save_policy)
+from training.shield import ShieldedPolicy, proposal_is_safe
+from training.suites import SEED_RANGES, SuiteCase, check_seeds, suite
+
+
+@pytest.fixture(autouse=True)
+def _own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("LTIMA_CACHE", str(tmp_path / "cache"))
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    root = tmp_path_factory.mktemp("demos")
+    counts = generate(root, train_cases(3), workers=1, progress=False)
+    assert counts["written"] == 3
+    return root
+
+
+@pytest.fixture(scope="module")
+def maneuver_data(tmp_path_factory):
+    """The paper's formulation flies split-S in scenarios 1, 3 and 5: labels with maneuvers."""
+    root = tmp_path_factory.mktemp("paper-demos")
+    from training.demos import _manifest, init_dataset
+
+    init_dataset(root, _manifest(PAPER_CONFIG))
+    for name in ("paper1", "paper3", "paper5", "paper2"):
+        write_episode(root, rollout(f"paper:{name}", config=dataclasses.asdict(PAPER_CONFIG)))
+    return load_dataset(root)
+
+
+def _spec():
+    return env_spec(LTIMAEnv("paper1"))
+
+
+# -- the seed split ------------------------------------------------------------------------------
+def test_heldout_suite_uses_only_heldout_seeds_and_training_refuses_them(tmp_path):
+    cases = suite("heldout")
+    seeds = [int(c.key.split(":")[1]) for c in cases if c.key.startswith("street:")]
+    assert len(seeds) >= 200 and all(s in SEED_RANGES["heldout"] for s in seeds)
+    assert not set(SEED_RANGES["train"]) & set(SEED_RANGES["heldout"])
+    assert {c.key.split(":")[0] for c in cases} == {"file", "street"}
+    with pytest.raises(ValueError, match="heldout"):
+        check_seeds([seeds[0]], "train")
+    with pytest.raises(ValueError, match="evaluation case"):
+        generate(tmp_path / "d", [SuiteCase("paper:paper1")], progress=False)
+    with pytest.raises(ValueError, match="not a train seed"):
+        generate(tmp_path / "d", [SuiteCase(f"street:{seeds[0]}")], progress=False)
+    assert not (tmp_path / "d").exists()  # refused before anything was written
+    from training.dagger import DAggerArgs
+
+    a = DAggerArgs()
+    last = a.first_seed + a.rounds * a.episodes_per_round
+    assert last in SEED_RANGES["train"]
+
+
+# -- datasets -----------------------------------------------------------------------------------
+def test_dataset_round_trips_exactly_and_resumes(demos, tmp_path):
+    episode = rollout("street:7")
+    root = tmp_path / "d"
+    from training.demos import _manifest, init_dataset
+
+    init_dataset(root, _manifest(MILPExpert(XCELL).config))
+    path = write_episode(root, episode)
+    back = read_episode(path)
+    for f in FIELDS:
+        np.testing.assert_array_equal(back[f], np.asarray(episode[f]), err_msg=f)
+    t = len(episode["choices"])
+    assert back["obs"].shape[0] == t + 1 and episode["label_ok"].all()
+    # resume: the three episodes there are kept, one new is written, none twice
+    counts = generate(demos, train_cases(4), progress=False)
+    assert counts == {"written": 1, "skipped": 3, "steps": counts["steps"], "failed_labels": 0}
+    data = load_dataset(demos)
+    assert sorted(e["case"] for e in data.episodes) == [f"street:{i}" for i in range(4)]
+    # an interrupted write leaves a temp file, which loading ignores
+    (demos / "episodes" / "expert-street-9.tmp.npz").write_bytes(b"partial")
+    assert len(load_dataset(demos).episodes) == 4
+
+
+def test_dataset_bad_input_is_a_clear_error(tmp_path, demos):
+    with pytest.raises(ValueError, match="no dataset"):
+        load_dataset(tmp_path / "missing")
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(demos, broken)
+    f = sorted((broken / "episodes").glob("*.npz"))[0]
+    f.write_bytes(f.read_bytes()[:200])
+    with pytest.raises(ValueError, match="truncated"):
+        load_dataset(broken)
+    other = dataclasses.replace(MILPExpert(XCELL).config, horizon=7)
+    with pytest.raises(ValueError, match="expert_config"):
+        generate(demos, train_cases(1), config=other, progress=False)
+
+
+# -- the policy network ---------------------------------------------------------------------------
+def test_masked_head_never_picks_an_unavailable_maneuver():
+    torch.manual_seed(0)
+    spec = _spec()
+    net = HybridPolicyNet(spec["obs_size"], 3, 2)
+    with torch.no_grad():
+        net.choice.bias[:] = torch.tensor([-5.0, 5.0, 5.0])  # it wants maneuvers
+    policy = LearnedPolicy(net, np.zeros(spec["obs_size"]), np.ones(spec["obs_size"]), spec)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(500, spec["obs_size"])).astype(np.float32)
+    masks = np.ones((500, 3), bool)
+    masks[:, 1:] = rng.random((500, 2)) < 0.5
+    choice, command = policy.predict(obs, masks)
+    assert masks[np.arange(500), choice].all()
+    assert (choice > 0).mean() > 0.5  # where a maneuver is allowed, it takes it
+    assert np.all(np.abs(command) <= XCELL.v_max)
+
+
+def test_bc_loss_falls_and_beats_chance_at_choosing_maneuvers(maneuver_data):
+    data = maneuver_data
+    contested = data.masks.sum(1) > 1
+    assert (data.choices > 0).sum() >= 3 and contested.sum() >= 3
+    args = BCArgs(epochs=150, batch_size=64, val_fraction=0.0, hidden=(64, 64))
+    policy, info = fit(data, args, data.manifest["env_spec"])
+    h = info["history"]
+    assert h[-1]["train_loss"] < h[0]["train_loss"] - 1.0
+    choice, command = policy.predict(data.obs, data.masks)
+    # on contested steps (a maneuver could start) chance, uniform over the allowed choices,
+    # is at most 1/2; the learned head gets them all
+    accuracy = (choice[contested] == data.choices[contested]).mean()
+    assert accuracy == 1.0, accuracy
+    err = np.linalg.norm(command - data.velocities, axis=1)
+    assert np.median(err[data.choices == 0]) < 1.5  # m/s, against a 0-20 m/s range
+
+
+def test_checkpoint_round_trips_and_refuses_another_env(tmp_path, maneuver_data):
+    data = maneuver_data
+    policy, _ = fit(data, BCArgs(epochs=2, val_fraction=0.0, hidden=(16,)),
+                    data.manifest["env_spec"])
+    path = save_policy(policy, tmp_path / "p.pt")
+    back = load_policy(path)
+    np.testing.assert_array_equal(back.predict(data.obs)[1], policy.predict(data.obs)[1])
+    env = LTIMAEnv("paper1", n_rays=8)
+    obs, _ = env.reset()
+    with pytest.raises(ValueError, match="obs_size"):
+        back.act(obs, env)
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a readable"):
+        load_policy(tmp_path / "junk.pt")
+    with pytest.raises(ValueError, match="no policy checkpoint"):
+        load_policy(tmp_path / "nothing.pt")
+
+
+# -- DAgger -----------------------------------------------------------------------------------------
+def test_dagger_labels_the_learners_own_states(tmp_path, demos):
+    data = load_dataset(demos)
+    policy, _ = fit(data, BCArgs(epochs=3, val_fraction=0.0, hidden=(16,)),
+                    data.manifest["env_spec"], "bc")
+    ckpt = save_policy(policy, tmp_path / "p.pt")
+    counts = generate(tmp_path / "r1", train_cases(1, start=500), source="dagger-r1",
+                      learner=str(ckpt), beta=0.0, progress=False)
+    ep = read_episode(next((tmp_path / "r1" / "episodes").glob("*.npz")))
+    # the learner flew (beta = 0): the flown commands are its own ...
+    choice, command = policy.predict(ep["obs"][:-1], ep["masks"][:-1])
+    np.testing.assert_allclose(ep["flown_velocities"], command, atol=1e-5)
+    # ... and every state it visited carries the expert's label for that state
+    i = len(ep["choices"]) // 2
+    decision = MILPExpert(XCELL).decide(ep["states"][i], ep["prev_velocities"][i],
+                                        SuiteCase("street:500").scenario().world)
+    np.testing.assert_allclose(ep["velocities"][i], decision.action["velocity"], atol=1e-3)
+    assert not np.allclose(ep["velocities"], ep["flown_velocities"], atol=1e-2)
+    both = load_dataset([demos, tmp_path / "r1"])
+    assert len(both) == len(data) + counts["steps"]
+    # a re-run labels nothing again: every state is known or the episode is there
+    assert generate(tmp_path / "r1", train_cases(1, start=500), source="dagger-r1",
+                    learner=str(ckpt), beta=0.0, progress=False)["written"] == 0
+
+
+def test_dagger_beta_falls_linearly_to_zero():
+    from training.dagger import beta_schedule
+
+    assert [beta_schedule(i, 4, 0.5) for i in range(1, 5)] == [0.375, 0.25, 0.125, 0.0]
+
+
+# -- the shield -------------------------------------------------------------------------------------
+def test_step_then_brake_agrees_with_the_braking_distance():
+    """Flying at a wall across open space: safe exactly when the braking distance (the sum of
+    the zero-command steps' displacements) ends short of the wall's margin."""
+    v0 = np.array([0.0, 0.0, 0.0, 12.0, 0.0, 0.0])
+    s, travelled = v0.copy(), 0.0
+    while np.hypot(s[3], s[4]) >= kernel.STOPPED_SPEED:
+        nxt = XCELL.lti_step(s, (0.0, 0.0)).state
+        travelled += nxt[0] - s[0]
+        s = nxt
+    for gap, safe in ((travelled + 0.05, True), (travelled - 0.05, False)):
+        from ltima_gym import Box
+
+        wall = Box((gap + 5.0, -50.0, -100.0), (gap + 15.0, 50.0, 100.0))  # margin at x = gap
+        env = LTIMAEnv(Scenario("wall", World(goal=(-200.0, 0.0, 0.0), obstacles=(wall,)), v0))
+        env.reset()
+        assert proposal_is_safe(env, {"maneuver": 0, "velocity": np.zeros(2)}) is safe
+
+
+def test_shielded_random_policy_never_collides():
+    env = LTIMAEnv("paper4", max_time=30.0)
+    shield = ShieldedPolicy(RandomPolicy(3), XCELL)
+    obs, _ = env.reset()
+    done = False
+    while not done:
+        obs, _, term, trunc, _ = env.step(shield.act(obs, env))
+        done = term or trunc
+    assert not env.trajectory.collided and shield.fallbacks > 0
+
+
+# -- evaluation -----------------------------------------------------------------------------------
+def test_evaluate_scores_the_expert_100_and_random_0(tmp_path):
+    from training.evaluate import evaluate
+    from training.report import write_report
+
+    out = evaluate([], "paper", episodes=2, progress=False)
+    m = out["policies"]
+    assert m["milp"]["score"]["value"] == pytest.approx(100.0)
+    assert m["random"]["score"]["value"] == pytest.approx(0.0)
+    assert m["milp"]["success"]["value"] == 1.0 and m["random"]["collision"]["value"] == 1.0
+    assert m["milp"]["regret_vs_expert"]["median"] == 0.0
+    assert m["milp"]["regret_vs_exact"]["n"] == 2  # paper1 and paper2 ship their eq. (16) times
+    paths = write_report(out, tmp_path)
+    data = json.loads((tmp_path / "evaluation.json").read_text())
+    assert set(data["policies"]) == {"milp", "random"} and all(p.is_file() for p in paths)
+    # the second evaluation reads the expert from the cache
+    again = evaluate([], "paper", episodes=2, progress=False)
+    assert again["results"]["milp"][0].latencies == out["results"]["milp"][0].latencies
+
+
+def test_cli_refuses_unknown_policy_and_suite(capsys):
+    from ltima.cli import main
+
+    assert main(["evaluate", "--policy", "no/such.pt"]) == 2
+    assert "no policy checkpoint" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--suite", "mine"])
+    assert main(["demos", "--episodes", "1", "--first-seed", "2000000"]) == 2
+    assert "heldout" in capsys.readouterr().err

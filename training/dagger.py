@@ -1,0 +1,112 @@
+"""DAgger (Ross, Gordon and Bagnell 2011) with the MILP expert as the labeller.
+
+Round 0 is behaviour cloning on the expert's demonstrations. Round ``i = 1 .. R``: fly the
+current policy on fresh training streets, flying the expert's label instead with probability
+``beta_i = beta0 * (1 - i / R)`` (falling linearly to 0, the ``imitation`` library's schedule);
+label every visited state with the expert (``MILPExpert.decide`` plans from any state; a state
+labelled before is not solved again); aggregate every round's data; retrain. Each round's
+policy is scored on validation streets (never held-out ones) and the best is kept.
+
+A run folder holds ``round-<i>/`` (that round's dataset, resumable), ``policy-<i>.pt``,
+``validation.json`` and ``policy.pt`` (the best round). Re-running with the same folder resumes
+after the last round it finished.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from training.bc import BCArgs, _jsonable, fit, run_dir
+from training.dataset import load_dataset
+from training.demos import generate, train_cases
+from training.policies import load_policy, save_policy
+from training.suites import SEED_RANGES, SuiteCase, check_seeds
+
+__all__ = ["DAggerArgs", "train_dagger", "beta_schedule", "validate"]
+
+
+@dataclass
+class DAggerArgs:
+    demos: Sequence[str] = ("data/demos",)
+    """The expert's demonstrations (round 0)."""
+    out: str = "runs"
+    run: str | None = None
+    """An existing run folder to resume; default a new ``runs/dagger__<seed>__<time>``."""
+    seed: int = 0
+    rounds: int = 4
+    episodes_per_round: int = 120
+    first_seed: int = 500_000
+    """Training seeds of round i are ``first_seed + (i - 1) * episodes_per_round ...``."""
+    beta0: float = 0.5
+    workers: int = 2
+    ray: str | None = None
+    validation_episodes: int = 40
+    bc: BCArgs = field(default_factory=BCArgs)
+
+
+def beta_schedule(round_: int, rounds: int, beta0: float) -> float:
+    """Probability of flying the expert's label in DAgger round ``round_`` (1-based)."""
+    return max(0.0, beta0 * (1.0 - round_ / rounds))
+
+
+def validate(policy_path: str | Path, episodes: int, workers: int = 1) -> dict[str, Any]:
+    """Success and collision rate of a checkpoint on the first validation streets."""
+    from training.evaluate import fly_suite
+
+    start = SEED_RANGES["validation"].start
+    cases = [SuiteCase(f"street:{s}") for s in check_seeds(range(start, start + episodes),
+                                                            "validation")]
+    results = fly_suite(str(policy_path), cases, workers, progress=False)
+    return {"success": float(np.mean([r.success for r in results])),
+            "collision": float(np.mean([r.collided for r in results])),
+            "mean_return": float(np.mean([r.episode_return for r in results]))}
+
+
+def train_dagger(args: DAggerArgs) -> Path:
+    """Run (or resume) DAgger; returns the best round's checkpoint path."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    run = Path(args.run) if args.run else run_dir("dagger", args.seed, args.out)
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "args.json").write_text(json.dumps(_jsonable(dataclasses.asdict(args)), indent=1))
+    vpath = run / "validation.json"
+    scores: dict[str, Any] = json.loads(vpath.read_text()) if vpath.is_file() else {}
+    roots: list[str] = [str(p) for p in args.demos]
+    bc = dataclasses.replace(args.bc, seed=args.seed)
+    with SummaryWriter(str(run / "tb")) as writer:
+        for i in range(args.rounds + 1):
+            ckpt = run / f"policy-{i}.pt"
+            if i > 0:
+                beta = beta_schedule(i, args.rounds, args.beta0)
+                cases = train_cases(args.episodes_per_round,
+                                    args.first_seed + (i - 1) * args.episodes_per_round)
+                counts = generate(run / f"round-{i}", cases, source=f"dagger-r{i}",
+                                  learner=str(run / f"policy-{i - 1}.pt"), beta=beta,
+                                  workers=args.workers, ray_address=args.ray,
+                                  label_roots=roots[1:], progress=False)
+                roots.append(str(run / f"round-{i}"))
+                writer.add_scalar("dagger/beta", beta, i)
+                writer.add_scalar("dagger/labels_added", counts["steps"], i)
+            if not ckpt.is_file():
+                data = load_dataset(roots)
+                policy, info = fit(data, bc, data.manifest["env_spec"], "dagger")
+                policy.meta["round"] = i
+                policy.meta["datasets"] = roots
+                save_policy(policy, ckpt)
+                writer.add_scalar("dagger/rows", len(data), i)
+            if str(i) not in scores:
+                scores[str(i)] = validate(ckpt, args.validation_episodes, args.workers)
+                vpath.write_text(json.dumps(scores, indent=1))
+            for k, v in scores[str(i)].items():
+                writer.add_scalar(f"dagger/validation_{k}", v, i)
+    best = max(scores, key=lambda k: (scores[k]["success"], scores[k]["mean_return"]))
+    policy = load_policy(run / f"policy-{best}.pt")
+    policy.kind = "dagger"
+    policy.meta["best_round"] = int(best)
+    return save_policy(policy, run / "policy.pt")
