@@ -9,7 +9,14 @@ from pathlib import Path
 
 __all__ = ["add_commands", "cmd_evaluate", "shipped_policies"]
 
-CHECKPOINTS = Path(__file__).resolve().parent.parent / "training" / "checkpoints"
+def _checkpoints() -> Path:
+    import training
+
+    return Path(training.__file__).resolve().parent / "checkpoints"
+
+
+CHECKPOINTS = _checkpoints()
+"""The shipped checkpoints (``bc.pt``, ``dagger.pt``), each with its ``.md`` note."""
 
 
 def shipped_policies() -> list[str]:
@@ -58,10 +65,16 @@ def cmd_demos(args: argparse.Namespace) -> int:
 
     if args.suite != "train":
         raise ValueError(f"demonstrations are flown on the train suite only, got {args.suite!r}")
-    counts = generate(args.out, train_cases(args.episodes, args.first_seed), workers=args.workers,
+    counts = generate(args.out, train_cases(args.episodes, args.first_seed, args.kind),
+                      workers=args.workers,
                       ray_address=args.ray, progress=not args.quiet)
     print(f"{args.out}: {counts['written']} episodes written ({counts['steps']} labels, "
           f"{counts['failed_labels']} flagged as failed solves), {counts['skipped']} already there")
+    if args.minari:
+        from training.minari_export import export_minari
+
+        ds = export_minari(args.out, args.minari)
+        print(f"Minari dataset {args.minari}: {ds.total_episodes} episodes, {ds.total_steps} steps")
     return 0
 
 
@@ -79,6 +92,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         path = train_dagger(DAggerArgs(
             demos=data, out=args.out, run=args.run, seed=args.seed,
             rounds=args.rounds, episodes_per_round=args.episodes_per_round, beta0=args.beta0,
+            hard_fraction=args.hard_fraction,
             workers=args.workers, ray=args.ray, bc=bc))
     else:  # argparse's choices make this unreachable
         raise ValueError(f"unknown algorithm {args.algo!r}")
@@ -108,9 +122,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=_positive(int, "--episodes"), required=True)
     p.add_argument("--suite", default="train", help="only 'train': training seeds")
     p.add_argument("--first-seed", type=int, default=0, help="first training seed (default 0)")
+    p.add_argument("--kind", choices=("street", "hard"), default="street",
+                   help="random streets (RandomStreet-v0's generator) or hard streets")
     p.add_argument("--workers", type=_positive(int, "--workers"), default=1)
     p.add_argument("--out", default="data/demos", help="dataset folder (resumes if it exists)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local' starts one)")
+    p.add_argument("--minari", metavar="DATASET_ID",
+                   help="also export the expert episodes as a Minari dataset (e.g. "
+                        "ltima/milp-expert-v0; needs the minari extra)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demos)
 
@@ -127,6 +146,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    default=120)
     p.add_argument("--beta0", type=float, default=0.5,
                    help="dagger: probability of flying the expert's label in round 0")
+    p.add_argument("--hard-fraction", type=float, default=0.5,
+                   help="dagger: fraction of each round's streets that are hard streets")
     p.add_argument("--workers", type=_positive(int, "--workers"), default=2)
     p.add_argument("--ray", metavar="ADDRESS", help="label on a Ray cluster ('local' starts one)")
     p.set_defaults(func=cmd_train)

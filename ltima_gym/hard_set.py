@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ltima_gym.scenarios import OBSTACLE_HEIGHT, Scenario
+from ltima_gym.scenarios import OBSTACLE_HEIGHT, Scenario, leaves_passage
 from ltima_gym.world import Box, Street, World
 
-__all__ = ["hard_scenarios", "HARD_SET", "staggered_street"]
+__all__ = ["hard_scenarios", "HARD_SET", "staggered_street", "hard_street"]
 
 _H = OBSTACLE_HEIGHT
 _MARGIN = 5.0
@@ -94,3 +94,57 @@ def hard_scenarios() -> dict[str, Scenario]:
 
 HARD_SET: tuple[str, ...] = tuple(hard_scenarios())
 """Names of the hard-set cases, in a fixed order."""
+
+
+def hard_street(rng: np.random.Generator, difficulty: float | None = None) -> Scenario:
+    """A random hard street: buildings standing alternately on either wall (a slalom, or a
+    chicane when they stand close), optional dead-end pockets beside them, and a free passage
+    beside each building's margin of ``6 - 4 * difficulty`` to ``8 - 5 * difficulty`` m (2-3 m at
+    difficulty 1, 6-8 m at 0). ``difficulty`` in [0, 1], drawn from ``rng`` when None; it also
+    sets the number of buildings (1 + 4 * difficulty, rounded). The passages guarantee a way
+    through: every building's enlarged box leaves its passage, and enlarged boxes of buildings on
+    opposite walls never overlap along x, so the lane between them is open across the street.
+    Start at the origin flying east (a fifth of the streets: the goal lies behind, a reversal)."""
+    if difficulty is None:
+        difficulty = float(rng.random())
+    if not (isinstance(difficulty, (int, float)) and 0.0 <= difficulty <= 1.0):
+        raise ValueError(f"difficulty must be a number in [0, 1], got {difficulty!r}")
+    d = float(difficulty)
+    width = 30.0 + 20.0 * rng.random()
+    street = Street(width=width)
+    band = 0.5 * width - _MARGIN
+    count = int(round(1 + 4 * d))
+    side = -1.0 if rng.random() < 0.5 else 1.0
+    x = 35.0 + 15.0 * rng.random()
+    boxes: list[Box] = []
+    reverse = rng.random() < 0.2
+    for _ in range(count):
+        passage = (6.0 - 4.0 * d) + (2.0 - d) * rng.random()
+        depth = 6.0 + 8.0 * rng.random()
+        reach = band - passage - _MARGIN  # the building's face: its margin leaves `passage`
+        lo_y, hi_y = (-0.5 * width - 1.0, reach) if side < 0 else (-reach, 0.5 * width + 1.0)
+        boxes.append(_box(x, x + depth, lo_y, hi_y))
+        if rng.random() < 0.4 * d:  # a dead-end pocket: a second building on the same wall
+            gap = 2 * _MARGIN + 4.0 + 6.0 * rng.random()
+            reach2 = reach - (4.0 + 8.0 * rng.random())
+            x2 = x + depth + gap
+            lo2, hi2 = (-0.5 * width - 1.0, reach2) if side < 0 else (-reach2, 0.5 * width + 1.0)
+            boxes.append(_box(x2, x2 + 6.0, lo2, hi2))
+            depth = x2 + 6.0 - x
+        # the next building, on the other wall, leaves an open lane of at least `passage`
+        x += depth + 2 * _MARGIN + passage + 25.0 * (1.0 - 0.6 * d) * rng.random()
+        side = -side
+    speed = 12.0 * rng.random()
+    goal_x = x + 25.0 + 15.0 * rng.random()
+    goal = (-goal_x * 0.5 if reverse else goal_x, (rng.random() - 0.5) * band, 0.0)
+    start_x = 0.0
+    if reverse:  # start east of the buildings flying east, the goal west of them
+        start_x = x + 10.0
+        goal = (10.0 - 30.0 * rng.random(), goal[1], 0.0)
+    if not leaves_passage(boxes, street, _MARGIN, min_gap=2.0 - 1e-9):
+        raise AssertionError("hard_street built a blocked street")  # the construction forbids it
+    world = World(goal=goal, obstacles=tuple(boxes), street=street)
+    return Scenario("hard-street", world,
+                    np.array([start_x, 0.0, 0.0, speed, 0.0, 0.0]),
+                    f"{len(boxes)} buildings, difficulty {d:.2f}, {width:.0f} m street"
+                    f"{', reversal' if reverse else ''}")

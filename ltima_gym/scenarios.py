@@ -224,7 +224,7 @@ def random_street(
                for p, c in zip(keep_clear, clears)):
             continue
         candidate = Box(lo, hi)
-        if not _leaves_passage(obstacles + [candidate], street, safety_margin, min_gap):
+        if not leaves_passage(obstacles + [candidate], street, safety_margin, min_gap):
             continue
         obstacles.append(candidate)
     if len(obstacles) < count:
@@ -236,7 +236,7 @@ def random_street(
 
 
 
-def _leaves_passage(obstacles: list[Box], street: Street, margin: float, min_gap: float) -> bool:
+def leaves_passage(obstacles: list[Box], street: Street, margin: float, min_gap: float) -> bool:
     """Whether, at every x where enlarged obstacles stand, a free interval of the street's band
     at least ``min_gap`` wide remains beside them."""
     band = (street.y_min + margin, street.y_max - margin)

@@ -87,3 +87,43 @@ def test_hard_set_cases_round_trip_through_scenario_files(tmp_path):
         save_scenario(sc, tmp_path / f"{name}.json")
         back = load_scenario(tmp_path / f"{name}.json")
         assert back.world == sc.world and (back.start_state == sc.start_state).all()
+
+
+def _free_path_exists(world, start, goal, cell=0.25):
+    """Flood fill over a grid of the free space (enlarged obstacles and walls): an oracle for
+    'a way through exists' that shares no code with the generator."""
+    m = world.safety_margin
+    xs = np.arange(min(start[0], goal[0]) - 20, max(start[0], goal[0]) + 20, cell)
+    ys = np.arange(world.street.y_min + m + cell / 2, world.street.y_max - m, cell)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    free = np.ones(X.shape, bool)
+    for b in world.obstacles:
+        free &= ~((X > b.min[0] - m) & (X < b.max[0] + m) & (Y > b.min[1] - m) & (Y < b.max[1] + m))
+    def idx(p):
+        return int(np.argmin(abs(xs - p[0]))), int(np.argmin(abs(ys - p[1])))
+    seen = np.zeros_like(free)
+    stack = [idx(start)]
+    while stack:
+        i, j = stack.pop()
+        if 0 <= i < len(xs) and 0 <= j < len(ys) and free[i, j] and not seen[i, j]:
+            seen[i, j] = True
+            stack += [(i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)]
+    gi, gj = idx(goal)
+    return bool(seen[max(gi - 8, 0):gi + 8, max(gj - 8, 0):gj + 8].any())
+
+
+def test_hard_streets_always_leave_a_way_through_and_tighten_with_difficulty():
+    from ltima_gym.hard_set import hard_street
+
+    narrowest = {}
+    for seed in range(30):
+        for d in (0.0, 1.0):
+            sc = hard_street(np.random.default_rng(seed), d)
+            w = sc.world
+            assert _free_path_exists(w, sc.start_state[:2], w.goal[:2]), (seed, d)
+            band = (w.street.y_min + 5.0, w.street.y_max - 5.0)
+            gaps = [max(b.min[1] - 5.0 - band[0], band[1] - b.max[1] - 5.0) for b in w.obstacles]
+            narrowest[d] = min(narrowest.get(d, np.inf), min(gaps))
+    assert 2.0 - 1e-9 <= narrowest[1.0] <= 3.0 and narrowest[0.0] >= 6.0 - 1e-9
+    with pytest.raises(ValueError, match="difficulty"):
+        hard_street(np.random.default_rng(0), 1.5)

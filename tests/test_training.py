@@ -52,10 +52,11 @@ def _spec():
 # -- the seed split ------------------------------------------------------------------------------
 def test_heldout_suite_uses_only_heldout_seeds_and_training_refuses_them(tmp_path):
     cases = suite("heldout")
-    seeds = [int(c.key.split(":")[1]) for c in cases if c.key.startswith("street:")]
-    assert len(seeds) >= 200 and all(s in SEED_RANGES["heldout"] for s in seeds)
+    seeds = [int(c.key.split(":")[1]) for c in cases if c.key.split(":")[0] in ("street", "hard")]
+    assert len(seeds) >= 250 and all(s in SEED_RANGES["heldout"] for s in seeds)
     assert not set(SEED_RANGES["train"]) & set(SEED_RANGES["heldout"])
-    assert {c.key.split(":")[0] for c in cases} == {"file", "street"}
+    assert not set(SEED_RANGES["validation"]) & set(SEED_RANGES["heldout"])
+    assert {c.key.split(":")[0] for c in cases} == {"file", "street", "hard"}
     with pytest.raises(ValueError, match="heldout"):
         check_seeds([seeds[0]], "train")
     with pytest.raises(ValueError, match="evaluation case"):
@@ -68,6 +69,9 @@ def test_heldout_suite_uses_only_heldout_seeds_and_training_refuses_them(tmp_pat
     a = DAggerArgs()
     last = a.first_seed + a.rounds * a.episodes_per_round
     assert last in SEED_RANGES["train"]
+    assert a.validation_episodes < len(SEED_RANGES["validation"])
+    with pytest.raises(ValueError, match="heldout"):
+        train_cases(1, start=SEED_RANGES["heldout"].start, kind="hard")
 
 
 # -- datasets -----------------------------------------------------------------------------------
@@ -252,3 +256,51 @@ def test_cli_refuses_unknown_policy_and_suite(capsys):
         main(["evaluate", "--suite", "mine"])
     assert main(["demos", "--episodes", "1", "--first-seed", "2000000"]) == 2
     assert "heldout" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_ray_round_trip_matches_local_processes(tmp_path):
+    """The same tasks on a local Ray instance give the same flights and the same episodes."""
+    pytest.importorskip("ray")
+    from training.evaluate import fly_suite
+
+    cases = suite("paper", 2)
+    local = fly_suite("random", cases, workers=1, progress=False, use_cache=False)
+    remote = fly_suite("random", cases, progress=False, use_cache=False, ray_address="local")
+    assert [r.path for r in remote] == [r.path for r in local]
+    generate(tmp_path / "ray", train_cases(2), ray_address="local", progress=False)
+    generate(tmp_path / "inline", train_cases(2), progress=False)
+    for a, b in zip(sorted((tmp_path / "ray" / "episodes").glob("*.npz")),
+                    sorted((tmp_path / "inline" / "episodes").glob("*.npz"))):
+        ea, eb = read_episode(a), read_episode(b)
+        np.testing.assert_allclose(ea["obs"], eb["obs"], atol=1e-4)
+
+
+def test_shipped_checkpoints_fit_the_env():
+    from ltima.learning import CHECKPOINTS, shipped_policies
+
+    found = [p for p in shipped_policies() if not p.startswith("shield:")]
+    assert {p.rsplit("/", 1)[-1] for p in found} >= {"bc.pt", "dagger.pt"}
+    env = LTIMAEnv("paper1")
+    obs, _ = env.reset()
+    for path in found:
+        policy = load_policy(path)
+        policy.check_env(env)
+        assert env.action_space.contains(policy.act(obs, env))
+        assert (CHECKPOINTS / (path.rsplit("/", 1)[-1][:-3] + ".md")).is_file()
+
+
+def test_minari_export_reloads_the_expert_episodes(demos, tmp_path, monkeypatch):
+    minari = pytest.importorskip("minari")
+    pytest.importorskip("h5py")
+    from training.minari_export import export_minari
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    export_minari(demos, "ltima/test-expert-v0")
+    data = minari.load_dataset("ltima/test-expert-v0")
+    ours = load_dataset(demos)
+    assert data.total_episodes == len(ours.episodes) and data.total_steps == len(ours)
+    ep = next(data.iterate_episodes())
+    first = read_episode(next(iter(sorted((demos / "episodes").glob("*.npz")))))
+    np.testing.assert_array_equal(ep.observations, first["obs"])
+    np.testing.assert_array_equal(ep.actions["velocity"], first["flown_velocities"])

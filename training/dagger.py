@@ -44,9 +44,11 @@ class DAggerArgs:
     first_seed: int = 500_000
     """Training seeds of round i are ``first_seed + (i - 1) * episodes_per_round ...``."""
     beta0: float = 0.5
+    hard_fraction: float = 0.5
+    """Fraction of each round's streets drawn by ``hard_street`` (the rest by ``random_street``)."""
     workers: int = 2
     ray: str | None = None
-    validation_episodes: int = 40
+    validation_episodes: int = 100
     bc: BCArgs = field(default_factory=BCArgs)
 
 
@@ -55,13 +57,17 @@ def beta_schedule(round_: int, rounds: int, beta0: float) -> float:
     return max(0.0, beta0 * (1.0 - round_ / rounds))
 
 
-def validate(policy_path: str | Path, episodes: int, workers: int = 1) -> dict[str, Any]:
-    """Success and collision rate of a checkpoint on the first validation streets."""
+def validate(policy_path: str | Path, episodes: int, workers: int = 1,
+             hard_fraction: float = 0.5) -> dict[str, Any]:
+    """Success and collision rate of a checkpoint on the first validation streets (random and
+    hard ones, never held-out seeds)."""
     from training.evaluate import fly_suite
 
     start = SEED_RANGES["validation"].start
-    cases = [SuiteCase(f"street:{s}") for s in check_seeds(range(start, start + episodes),
-                                                            "validation")]
+    n_hard = int(round(hard_fraction * episodes))
+    seeds = check_seeds(range(start, start + episodes), "validation")
+    cases = ([SuiteCase(f"street:{s}") for s in seeds[: episodes - n_hard]]
+             + [SuiteCase(f"hard:{s}") for s in seeds[:n_hard]])
     results = fly_suite(str(policy_path), cases, workers, progress=False)
     return {"success": float(np.mean([r.success for r in results])),
             "collision": float(np.mean([r.collided for r in results])),
@@ -84,8 +90,10 @@ def train_dagger(args: DAggerArgs) -> Path:
             ckpt = run / f"policy-{i}.pt"
             if i > 0:
                 beta = beta_schedule(i, args.rounds, args.beta0)
-                cases = train_cases(args.episodes_per_round,
-                                    args.first_seed + (i - 1) * args.episodes_per_round)
+                start = args.first_seed + (i - 1) * args.episodes_per_round
+                n_hard = int(round(args.hard_fraction * args.episodes_per_round))
+                cases = (train_cases(args.episodes_per_round - n_hard, start, "street")
+                         + train_cases(n_hard, start, "hard"))
                 counts = generate(run / f"round-{i}", cases, source=f"dagger-r{i}",
                                   learner=str(run / f"policy-{i - 1}.pt"), beta=beta,
                                   workers=args.workers, ray_address=args.ray,
@@ -101,7 +109,8 @@ def train_dagger(args: DAggerArgs) -> Path:
                 save_policy(policy, ckpt)
                 writer.add_scalar("dagger/rows", len(data), i)
             if str(i) not in scores:
-                scores[str(i)] = validate(ckpt, args.validation_episodes, args.workers)
+                scores[str(i)] = validate(ckpt, args.validation_episodes, args.workers,
+                                          args.hard_fraction)
                 vpath.write_text(json.dumps(scores, indent=1))
             for k, v in scores[str(i)].items():
                 writer.add_scalar(f"dagger/validation_{k}", v, i)

@@ -20,23 +20,26 @@ from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import XCELL
 from training.dataset import episode_id, episode_ids, init_dataset, read_episode, write_episode
 from training.parallel import run_tasks
-from training.suites import SuiteCase, check_seeds, train_seeds
+from training.suites import KINDS, SuiteCase, check_seeds, train_seeds
 
 __all__ = ["rollout", "generate", "train_cases", "state_key"]
 
 MAX_TIME = 60.0
 
 
-def train_cases(count: int, start: int = 0) -> list[SuiteCase]:
-    """Training streets ``street:<seed>`` for ``count`` training seeds from ``start``."""
-    return [SuiteCase(f"street:{s}") for s in train_seeds(count, start)]
+def train_cases(count: int, start: int = 0, kind: str = "street") -> list[SuiteCase]:
+    """Training cases ``<kind>:<seed>`` (kind ``street`` or ``hard``) for ``count`` training
+    seeds from ``start``."""
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    return [SuiteCase(f"{kind}:{s}") for s in train_seeds(count, start)]
 
 
 def _check_training_case(case: SuiteCase) -> None:
     kind, ident = case.key.split(":", 1)
-    if kind != "street":
-        raise ValueError(f"{case.key} is an evaluation case; demonstrations fly training "
-                         f"streets only (street:<seed> with a training seed)")
+    if kind not in KINDS:
+        raise ValueError(f"{case.key} is an evaluation case; demonstrations fly generated "
+                         f"training streets only (street:<seed> or hard:<seed>, training seeds)")
     check_seeds([int(ident)], "train")
 
 

@@ -1,7 +1,10 @@
 """Evaluation suites and the seed split: which scenarios train, which validate, which judge.
 
 Every random street is ``random_street(np.random.default_rng(seed))`` (the generator behind
-``ltima/RandomStreet-v0``) and named ``street-<seed>``. Seeds are split once, here:
+``ltima/RandomStreet-v0``), named ``street-<seed>``; every hard street is
+``hard_street(np.random.default_rng(seed))`` (slaloms, chicanes and pockets with 2-8 m
+passages, :func:`ltima_gym.hard_set.hard_street`), named ``hard-<seed>``. Seeds are split once,
+here, for both kinds:
 
 =========== ======================= ==============================================
 purpose     seeds                   used by
@@ -13,9 +16,10 @@ heldout     2,000,000 .. 2,999,999  ``ltima evaluate --suite heldout`` only
 
 Training code asks :func:`check_seeds` before it draws a street, so a held-out seed can never
 reach a learner. Suites are fixed and versioned (:data:`SUITE_VERSION`): ``paper`` is the six
-paper scenarios, ``heldout`` the first 200 held-out seeds plus the hand-made files in
-``training/suites/heldout/`` (slalom, chicane, narrowing, a street 70 % blocked, reversals at 3,
-9 and 18 m/s). Changing a suite means bumping the version, which invalidates cached results.
+paper scenarios, ``heldout`` the hand-made files in ``training/suites/heldout/`` (slalom,
+chicane, narrowing, a street 70 % blocked, reversals at 3, 9 and 18 m/s), 200 random streets
+(held-out seeds 2,000,000 ..) and 50 hard streets (held-out seeds 2,500,000 ..). Changing a
+suite means bumping the version, which invalidates cached results.
 """
 
 from __future__ import annotations
@@ -28,16 +32,20 @@ import numpy as np
 
 from ltima_gym.scenarios import PAPER_SCENARIOS, Scenario, load_scenario, paper_scenario, random_street
 
-__all__ = ["SEED_RANGES", "SUITE_VERSION", "SUITES", "SuiteCase", "suite", "street",
-           "check_seeds", "HANDMADE_DIR"]
+__all__ = ["SEED_RANGES", "SUITE_VERSION", "SUITES", "KINDS", "SuiteCase", "suite", "street",
+           "hard", "check_seeds", "train_seeds", "HANDMADE_DIR"]
 
 SEED_RANGES: dict[str, range] = {
     "train": range(0, 1_000_000),
     "validation": range(1_000_000, 1_100_000),
     "heldout": range(2_000_000, 3_000_000),
 }
-SUITE_VERSION = "1"
+SUITE_VERSION = "2"
 HELDOUT_STREETS = 200
+HELDOUT_HARD = 50
+HARD_SEEDS_START = 2_500_000
+KINDS = ("street", "hard")
+"""Generated case kinds: ``street:<seed>`` (random_street), ``hard:<seed>`` (hard_street)."""
 HANDMADE_DIR = Path(__file__).parent / "suites" / "heldout"
 SUITES = ("paper", "heldout", "all")
 
@@ -47,12 +55,12 @@ class SuiteCase:
     """One scenario of a suite, rebuilt the same way in every process from its ``key``."""
 
     key: str
-    """``paper:paper3``, ``street:2000017`` or ``file:chicane``."""
+    """``paper:paper3``, ``street:2000017``, ``hard:2500003`` or ``file:chicane``."""
 
     @property
     def name(self) -> str:
-        return self.key.split(":", 1)[1] if not self.key.startswith("street:") else \
-            f"street-{self.key.split(':', 1)[1]}"
+        kind, ident = self.key.split(":", 1)
+        return f"{kind}-{ident}" if kind in KINDS else ident
 
     def scenario(self) -> Scenario:
         kind, ident = self.key.split(":", 1)
@@ -60,6 +68,8 @@ class SuiteCase:
             return paper_scenario(ident)
         if kind == "street":
             return street(int(ident))
+        if kind == "hard":
+            return hard(int(ident))
         if kind == "file":
             return load_scenario(HANDMADE_DIR / f"{ident}.json")
         raise ValueError(f"unknown suite case {self.key!r}")
@@ -69,6 +79,14 @@ def street(seed: int) -> Scenario:
     """The random street of ``seed`` (any purpose); named ``street-<seed>``."""
     sc = random_street(np.random.default_rng(int(seed)))
     return Scenario(f"street-{int(seed)}", sc.world, sc.start_state, sc.description)
+
+
+def hard(seed: int) -> Scenario:
+    """The hard street of ``seed`` (difficulty drawn from the seed too); named ``hard-<seed>``."""
+    from ltima_gym.hard_set import hard_street
+
+    sc = hard_street(np.random.default_rng(int(seed)))
+    return Scenario(f"hard-{int(seed)}", sc.world, sc.start_state, sc.description)
 
 
 def check_seeds(seeds: Iterable[int], purpose: str = "train") -> list[int]:
@@ -104,7 +122,9 @@ def suite(name: str, episodes: int | None = None) -> list[SuiteCase]:
     elif name == "heldout":
         start = SEED_RANGES["heldout"].start
         cases = ([SuiteCase(f"file:{n}") for n in _handmade()]
-                 + [SuiteCase(f"street:{s}") for s in range(start, start + HELDOUT_STREETS)])
+                 + [SuiteCase(f"street:{s}") for s in range(start, start + HELDOUT_STREETS)]
+                 + [SuiteCase(f"hard:{s}") for s in range(HARD_SEEDS_START,
+                                                         HARD_SEEDS_START + HELDOUT_HARD)])
     elif name == "all":
         cases = suite("paper") + suite("heldout")
     else:
