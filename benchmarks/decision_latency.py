@@ -1,0 +1,92 @@
+"""Cost per decision: the MILP expert against the learned policies, on the same states, one run.
+
+    python benchmarks/decision_latency.py [--cases 20] [--policy PATH ...]
+
+The states are those the expert visits flying the first ``--cases`` cases of the held-out
+suite (hand-made files, then random streets). For each state: the expert's ``decide`` (model
+build and HiGHS solve, from a fresh expert so no warm start helps it) and each policy's ``act``
+at batch size 1 (torch, one thread), timed with ``perf_counter``; also the policy's ``predict``
+on all states in one batch. Prints medians, p95, p99 and the ratio of medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from experts.policy import MILPExpert  # noqa: E402
+from ltima.learning import shipped_policies  # noqa: E402
+from ltima_gym.env import LTIMAEnv  # noqa: E402
+from ltima_gym.vehicle import XCELL  # noqa: E402
+from training.policies import load_policy  # noqa: E402
+from training.suites import suite  # noqa: E402
+
+
+def _states(n_cases: int):
+    """(env positioned at the state, observation) for every state the expert visits."""
+    out = []
+    for case in suite("heldout", n_cases):
+        env = LTIMAEnv(case.scenario())
+        obs, _ = env.reset()
+        expert = MILPExpert(XCELL)
+        done = False
+        while not done:
+            out.append((case.key, env.state.copy(), env.previous_velocity.copy(), obs.copy(),
+                        env.action_masks().copy(), env.world))
+            obs, _, term, trunc, _ = env.step(expert.act(obs, env))
+            done = term or trunc
+    return out
+
+
+def _q(ms: np.ndarray) -> str:
+    return (f"median {np.median(ms):8.3f}  p95 {np.percentile(ms, 95):8.3f}  "
+            f"p99 {np.percentile(ms, 99):8.3f} ms")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--cases", type=int, default=20)
+    p.add_argument("--policy", action="append")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    paths = args.policy or [s for s in shipped_policies() if not s.startswith("shield:")]
+    states = _states(args.cases)
+    print(f"{len(states)} states from the first {args.cases} held-out cases")
+    expert_ms = []
+    for _, state, prev, _, _, world in states:
+        t0 = time.perf_counter()
+        MILPExpert(XCELL).decide(state, prev, world)
+        expert_ms.append(1e3 * (time.perf_counter() - t0))
+    expert_ms = np.array(expert_ms)
+    print(f"{'MILP expert decide':28s} {_q(expert_ms)}")
+    env = LTIMAEnv("paper1")
+    env.reset()
+    obs_all = np.array([s[3] for s in states])
+    masks_all = np.array([s[4] for s in states])
+    for path in paths:
+        policy = load_policy(path)
+        policy.act(obs_all[0], env)  # warm-up
+        ms = []
+        with torch.inference_mode():
+            for o in obs_all:
+                t0 = time.perf_counter()
+                policy.act(o, env)
+                ms.append(1e3 * (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            policy.predict(obs_all, masks_all)
+            batch = time.perf_counter() - t0
+        ms = np.array(ms)
+        name = f"{Path(path).name} act (batch 1)"
+        print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
+        print(f"{'':28s} batch of {len(obs_all)}: {1e6 * batch / len(obs_all):.2f} us per decision")
+
+
+if __name__ == "__main__":
+    main()
