@@ -65,9 +65,16 @@ def cmd_demos(args: argparse.Namespace) -> int:
 
     if args.suite != "train":
         raise ValueError(f"demonstrations are flown on the train suite only, got {args.suite!r}")
+    env_kwargs = {"n_rays": args.rays, "ray_range": args.ray_range}
+    if args.reobserve:
+        from training.demos import reobserve
+
+        n = reobserve(args.reobserve, args.out, env_kwargs, args.workers)
+        print(f"{args.out}: {n} episodes of {args.reobserve} replayed with {args.rays} rays")
+        return 0
     counts = generate(args.out, train_cases(args.episodes, args.first_seed, args.kind),
-                      workers=args.workers,
-                      ray_address=args.ray, progress=not args.quiet)
+                      workers=args.workers, ray_address=args.ray, progress=not args.quiet,
+                      env_kwargs=env_kwargs)
     print(f"{args.out}: {counts['written']} episodes written ({counts['steps']} labels, "
           f"{counts['failed_labels']} flagged as failed solves), {counts['skipped']} already there")
     if args.minari:
@@ -85,7 +92,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     data = tuple(args.data or ["data/demos"])
     if not 0.0 <= args.beta0 <= 1.0:
         raise ValueError(f"--beta0 is a probability in [0, 1], got {args.beta0}")
-    bc = BCArgs(data=data, out=args.out, seed=args.seed, epochs=args.epochs)
+    bc = BCArgs(data=data, out=args.out, seed=args.seed, epochs=args.epochs,
+                features=tuple(args.features or ()), learner_weight=args.learner_weight)
     if args.algo == "bc":
         path = train_bc(bc)
     elif args.algo == "dagger":
@@ -119,7 +127,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("demos", help="the MILP expert's demonstrations on training streets")
-    p.add_argument("--episodes", type=_positive(int, "--episodes"), required=True)
+    p.add_argument("--episodes", type=_positive(int, "--episodes"), default=100)
     p.add_argument("--suite", default="train", help="only 'train': training seeds")
     p.add_argument("--first-seed", type=int, default=0, help="first training seed (default 0)")
     p.add_argument("--kind", choices=("street", "hard"), default="street",
@@ -127,6 +135,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=_positive(int, "--workers"), default=1)
     p.add_argument("--out", default="data/demos", help="dataset folder (resumes if it exists)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local' starts one)")
+    p.add_argument("--rays", type=_positive(int, "--rays"), default=16,
+                   help="range readings in the recorded observation (the env's n_rays)")
+    p.add_argument("--ray-range", type=float, default=60.0, help="their cap [m]")
+    p.add_argument("--reobserve", metavar="DATASET",
+                   help="replay DATASET's episodes into --out with this observation (no solves)")
     p.add_argument("--minari", metavar="DATASET_ID",
                    help="also export the expert episodes as a Minari dataset (e.g. "
                         "ltima/milp-expert-v0; needs the minari extra)")
@@ -141,6 +154,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--run", help="dagger: an existing run folder to resume")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=_positive(int, "--epochs"), default=60)
+    p.add_argument("--features", action="append", choices=("route",),
+                   help="extra inputs: route = the cost-to-go's next waypoints (repeatable)")
+    p.add_argument("--learner-weight", type=float, default=1.0,
+                   help="dagger: weight of rows from the learner's own states")
     p.add_argument("--rounds", type=_positive(int, "--rounds"), default=4, help="dagger rounds")
     p.add_argument("--episodes-per-round", type=_positive(int, "--episodes-per-round"),
                    default=120)

@@ -39,6 +39,10 @@ class BCArgs:
     components: int = 4
     maneuver_weight: float = 10.0
     """Weight of a row whose label is a maneuver (they are ~1 % of the labels)."""
+    features: tuple[str, ...] = ()
+    """Extra inputs: ``("route",)`` adds the cost-to-go route (:mod:`training.features`)."""
+    learner_weight: float = 1.0
+    """Weight of a row from a state the learner visited (DAgger rounds) against the expert's."""
     val_fraction: float = 0.1
     """Fraction of episodes held out to pick the best epoch."""
     threads: int = 1
@@ -69,7 +73,7 @@ def fit(data: Dataset, args: BCArgs, spec: dict[str, Any], kind: str = "bc",
     train_idx, val_idx = _split(data, args.val_fraction, args.seed)
     if len(train_idx) == 0:
         raise ValueError("the dataset holds no good labels to train on")
-    obs = data.obs
+    obs = inputs(data, tuple(args.features))
     mean = obs[train_idx].mean(0)
     std = np.maximum(obs[train_idx].std(0), 1e-3)
     if init is not None:
@@ -80,6 +84,8 @@ def fit(data: Dataset, args: BCArgs, spec: dict[str, Any], kind: str = "bc",
     c = torch.from_numpy(data.choices)
     u = torch.from_numpy(np.clip(data.velocities / v_max, -1.0, 1.0))
     w = torch.where(c > 0, args.maneuver_weight, 1.0)
+    from_learner = np.array([e["source"] != "expert" for e in data.episodes])[data.episode]
+    w = w * torch.from_numpy(np.where(from_learner, args.learner_weight, 1.0)).float()
     n_choices, dim = data.masks.shape[1], data.velocities.shape[1]
     net = HybridPolicyNet(obs.shape[1], n_choices, dim, tuple(args.hidden), args.components)
     if init is not None:
@@ -125,7 +131,26 @@ def fit(data: Dataset, args: BCArgs, spec: dict[str, Any], kind: str = "bc",
     meta = {"args": _jsonable(dataclasses.asdict(args)), "train_rows": int(len(train_idx)),
             "val_rows": int(len(val_idx)), "best_val_loss": best,
             "trained_on_cases": sorted(data.cases)}
-    return LearnedPolicy(net, mean, std, spec, kind, meta), {"history": history, "best": best}
+    return (LearnedPolicy(net, mean, std, spec, kind, meta, features=tuple(args.features)),
+            {"history": history, "best": best})
+
+
+def inputs(data: Dataset, features: tuple[str, ...]) -> np.ndarray:
+    """The network's inputs for every row: the observation, then the requested features."""
+    from training.features import FEATURES, route_features
+    from training.suites import SuiteCase
+
+    unknown = [f for f in features if f not in FEATURES]
+    if unknown:
+        raise ValueError(f"unknown features {unknown}; choose from {FEATURES}")
+    if not features:
+        return data.obs
+    extra = np.empty((len(data), 5), dtype=np.float32)
+    for e, ep in enumerate(data.episodes):
+        rows = np.flatnonzero(data.episode == e)
+        world = SuiteCase(ep["case"]).scenario().world
+        extra[rows] = route_features(world, data.states[rows, :2])
+    return np.concatenate([data.obs, extra], axis=1)
 
 
 def _jsonable(x: Any) -> Any:

@@ -84,6 +84,11 @@ def train_dagger(args: DAggerArgs) -> Path:
     vpath = run / "validation.json"
     scores: dict[str, Any] = json.loads(vpath.read_text()) if vpath.is_file() else {}
     roots: list[str] = [str(p) for p in args.demos]
+    manifest = json.loads((Path(roots[0]) / "manifest.json").read_text()) \
+        if (Path(roots[0]) / "manifest.json").is_file() else None
+    if manifest is None:
+        raise ValueError(f"no dataset at {roots[0]} (no manifest.json); make one with ltima demos")
+    env_kwargs = manifest.get("env_kwargs", {})  # the learner observes what the demos recorded
     bc = dataclasses.replace(args.bc, seed=args.seed)
     with SummaryWriter(str(run / "tb")) as writer:
         for i in range(args.rounds + 1):
@@ -97,7 +102,8 @@ def train_dagger(args: DAggerArgs) -> Path:
                 counts = generate(run / f"round-{i}", cases, source=f"dagger-r{i}",
                                   learner=str(run / f"policy-{i - 1}.pt"), beta=beta,
                                   workers=args.workers, ray_address=args.ray,
-                                  label_roots=roots[1:], progress=False)
+                                  label_roots=roots[1:], progress=False,
+                                  env_kwargs=env_kwargs)
                 roots.append(str(run / f"round-{i}"))
                 writer.add_scalar("dagger/beta", beta, i)
                 writer.add_scalar("dagger/labels_added", counts["steps"], i)

@@ -133,6 +133,8 @@ class Dataset:
     """Index into ``episodes`` of each row."""
     episodes: list[dict[str, Any]]
     manifest: dict[str, Any]
+    states: np.ndarray
+    """The env state of each row (what the expert planned from)."""
 
     def __len__(self) -> int:
         return len(self.choices)
@@ -146,7 +148,7 @@ def load_dataset(roots: str | Path | Iterable[str | Path]) -> Dataset:
     """Load one or several dataset folders (DAgger aggregates rounds) into one :class:`Dataset`."""
     roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
     parts: dict[str, list] = {k: [] for k in ("obs", "masks", "choices", "velocities", "label_ok",
-                                             "episode")}
+                                             "episode", "states")}
     episodes: list[dict[str, Any]] = []
     manifest: dict[str, Any] = {}
     for root in roots:
@@ -168,6 +170,7 @@ def load_dataset(roots: str | Path | Iterable[str | Path]) -> Dataset:
             parts["choices"].append(ep["choices"])
             parts["velocities"].append(ep["velocities"])
             parts["label_ok"].append(ep["label_ok"])
+            parts["states"].append(ep["states"])
             parts["episode"].append(np.full(t, len(episodes)))
             episodes.append({"id": stem, "root": str(root), "case": str(ep["case"]),
                              "source": str(ep["source"]), "steps": t,
@@ -177,4 +180,5 @@ def load_dataset(roots: str | Path | Iterable[str | Path]) -> Dataset:
     cat = {k: np.concatenate(v) for k, v in parts.items()}
     return Dataset(cat["obs"].astype(np.float32), cat["masks"].astype(bool),
                    cat["choices"].astype(np.int64), cat["velocities"].astype(np.float32),
-                   cat["label_ok"].astype(bool), cat["episode"], episodes, manifest)
+                   cat["label_ok"].astype(bool), cat["episode"], episodes, manifest,
+                   cat["states"].astype(float))

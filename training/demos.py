@@ -22,7 +22,7 @@ from training.dataset import episode_id, episode_ids, init_dataset, read_episode
 from training.parallel import run_tasks
 from training.suites import KINDS, SuiteCase, check_seeds, train_seeds
 
-__all__ = ["rollout", "generate", "train_cases", "state_key"]
+__all__ = ["rollout", "generate", "train_cases", "state_key", "reobserve"]
 
 MAX_TIME = 60.0
 
@@ -50,19 +50,21 @@ def state_key(state: np.ndarray, previous_velocity: np.ndarray) -> str:
 
 def rollout(case_key: str, source: str = "expert", learner: str | None = None,
             beta: float = 1.0, seed: int = 0, config: dict[str, Any] | None = None,
-            known_labels: dict[str, tuple] | None = None) -> dict[str, Any]:
+            known_labels: dict[str, tuple] | None = None,
+            env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
     """Fly one episode of ``case_key``, labelling every state with the expert.
 
     At each step the expert's label is flown with probability ``beta``, else the ``learner``
     checkpoint's action (DAgger's mixture; ``learner=None`` means the expert flies throughout).
     ``known_labels`` (``state_key -> (choice, velocity, ok, status)``) skips solves for states
-    labelled before. Returns the episode's fields (:data:`training.dataset.FIELDS`).
+    labelled before. ``env_kwargs`` (``n_rays``, ``ray_range``) set the observation recorded.
+    Returns the episode's fields (:data:`training.dataset.FIELDS`).
     """
     import torch
 
     torch.set_num_threads(1)
     case = SuiteCase(case_key)
-    env = LTIMAEnv(case.scenario(), max_time=MAX_TIME)
+    env = LTIMAEnv(case.scenario(), max_time=MAX_TIME, **(env_kwargs or {}))
     expert = MILPExpert(XCELL, PlannerConfig(**(config or {})))
     policy = None
     if learner is not None:
@@ -113,7 +115,7 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     return out
 
 
-def _manifest(config: PlannerConfig) -> dict[str, Any]:
+def _manifest(config: PlannerConfig, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
     import gymnasium
     import highspy
     import pulp
@@ -122,7 +124,8 @@ def _manifest(config: PlannerConfig) -> dict[str, Any]:
     from training.policies import env_spec
 
     return {
-        "env_spec": env_spec(LTIMAEnv("paper1")),
+        "env_spec": env_spec(LTIMAEnv("paper1", **(env_kwargs or {}))),
+        "env_kwargs": dict(env_kwargs or {}),
         "expert_config": dataclasses.asdict(config),
         "max_time": MAX_TIME,
         "versions": {"ltima_gym": ltima_gym.__version__, "gymnasium": gymnasium.__version__,
@@ -150,8 +153,10 @@ def known_labels(root: str | Path, case_key: str) -> dict[str, tuple]:
 def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert",
              learner: str | None = None, beta: float = 1.0, workers: int = 1,
              config: PlannerConfig | None = None, ray_address: str | None = None,
-             progress: bool = True, label_roots: Sequence[str | Path] = ()) -> dict[str, int]:
-    """Fly ``cases`` into the dataset at ``out``, skipping episodes it already holds (resume).
+             progress: bool = True, label_roots: Sequence[str | Path] = (),
+             env_kwargs: dict[str, Any] | None = None) -> dict[str, int]:
+    """Fly ``cases`` into the dataset at ``out``, skipping episodes it already holds (resume);
+    ``env_kwargs`` (``n_rays``, ``ray_range``) set the observation recorded.
 
     Returns counts: ``written``, ``skipped``, ``steps``, ``failed_labels``."""
     from tqdm import tqdm
@@ -159,7 +164,7 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
     for case in cases:
         _check_training_case(case)
     config = config or PlannerConfig()
-    root = init_dataset(out, _manifest(config))
+    root = init_dataset(out, _manifest(config, env_kwargs))
     have = episode_ids(root)
     todo = [c for c in cases if episode_id(source, c.key) not in have]
     cfg = dataclasses.asdict(config)
@@ -169,7 +174,7 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
         for r in (*label_roots, root):
             labels.update(known_labels(r, c.key) if learner is not None else {})
         seed = int(c.key.split(":")[1]) * 1000 + len(source)
-        tasks.append((c.key, source, learner, beta, seed, cfg, labels))
+        tasks.append((c.key, source, learner, beta, seed, cfg, labels, env_kwargs))
     counts = {"written": 0, "skipped": len(cases) - len(todo), "steps": 0, "failed_labels": 0}
     bar = tqdm(total=len(cases), initial=counts["skipped"], desc=source, unit="ep",
                disable=not progress, leave=False)
@@ -181,3 +186,44 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
         bar.update()
     bar.close()
     return counts
+
+
+def _replay(path: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    episode = dict(read_episode(path))
+    env = LTIMAEnv(SuiteCase(str(episode["case"])).scenario(), max_time=MAX_TIME, **env_kwargs)
+    obs, _ = env.reset(seed=0)
+    observations, masks = [obs], [env.action_masks()]
+    for i in range(len(episode["choices"])):
+        if not np.allclose(env.state, episode["states"][i], atol=1e-9):
+            raise ValueError(f"{path}: replay left the recorded states at step {i}")
+        obs, *_ = env.step({"maneuver": int(episode["flown_choices"][i]),
+                            "velocity": episode["flown_velocities"][i]})
+        observations.append(obs)
+        masks.append(env.action_masks())
+    episode["obs"], episode["masks"] = np.asarray(observations), np.asarray(masks)
+    return episode
+
+
+def reobserve(source: str | Path, out: str | Path, env_kwargs: dict[str, Any],
+              workers: int = 1) -> int:
+    """Copy the dataset at ``source`` to ``out`` with observations of another env setting
+    (``n_rays``, ``ray_range``): every episode is replayed (the automaton is deterministic, and
+    the replay is checked against the recorded states), no solve is repeated. Resumes."""
+    import json
+
+    source, out = Path(source), Path(out)
+    manifest = json.loads((source / "manifest.json").read_text()) \
+        if (source / "manifest.json").is_file() else None
+    if manifest is None:
+        raise ValueError(f"no dataset at {source} (no manifest.json)")
+    config = PlannerConfig(**{k: tuple(v) if isinstance(v, list) else v
+                              for k, v in manifest["expert_config"].items()})
+    meta = _manifest(config, env_kwargs)
+    meta["reobserved_from"] = str(source)
+    root = init_dataset(out, meta)
+    have = episode_ids(root)
+    tasks = [(str(source / "episodes" / f"{stem}.npz"), env_kwargs)
+             for stem in sorted(episode_ids(source)) if stem not in have]
+    for episode in run_tasks(_replay, tasks, workers):
+        write_episode(root, episode)
+    return len(tasks)

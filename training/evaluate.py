@@ -69,10 +69,12 @@ class EpisodeResult:
 
 def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float = MAX_TIME,
                 keep_states: bool = False) -> EpisodeResult:
-    """Fly ``policy`` over ``case`` once, in a fresh env, timing every decision."""
+    """Fly ``policy`` over ``case`` once, in a fresh env, timing every decision. A learned
+    policy's observation settings (``policy.env_kwargs``: its rays) configure the env; the
+    automaton, the world and the rules are the same for every policy."""
     import torch
 
-    env = LTIMAEnv(case.scenario(), max_time=max_time)
+    env = LTIMAEnv(case.scenario(), max_time=max_time, **getattr(policy, "env_kwargs", {}))
     obs, _ = env.reset(seed=0)
     policy.reset()
     latencies, choices, observations, masks = [], [], [], []
@@ -230,9 +232,21 @@ def agreement(policy: Any, expert: Sequence[EpisodeResult]) -> dict[str, Any] | 
     obs = np.array([o for r in expert for o in r.observations], dtype=np.float32)
     masks = np.array([m for r in expert for m in r.masks], dtype=bool)
     target = np.array([c for r in expert for c in r.choices])
-    if len(obs) == 0:
-        return None
-    choice, _ = policy.predict(obs, masks)
+    spec = getattr(policy, "spec", None)
+    if len(obs) == 0 or (spec is not None and spec["obs_size"] != obs.shape[1]):
+        return None  # no expert states in this policy's observation
+    extra = None
+    if getattr(policy, "features", ()):
+        from training.features import route_features
+
+        parts = []
+        for r in expert:  # the position is the goal minus the observation's goal vector
+            world = SuiteCase(r.case).scenario().world
+            goal = slice(*spec["observation_slices"]["goal"])
+            o = np.array(r.observations)
+            parts.append(route_features(world, np.asarray(world.goal)[:2] - o[:, goal][:, :2]))
+        extra = np.concatenate(parts)
+    choice, _ = policy.predict(obs, masks, extra)
     hit = choice == target
     man, contested = target > 0, masks.sum(axis=1) > 1
     return {"all": float(hit.mean()),

@@ -115,7 +115,7 @@ class LearnedPolicy:
 
     def __init__(self, net: HybridPolicyNet, obs_mean: np.ndarray, obs_std: np.ndarray,
                  spec: dict[str, Any], kind: str = "bc", meta: dict[str, Any] | None = None,
-                 path: str | None = None) -> None:
+                 path: str | None = None, features: tuple[str, ...] = ()) -> None:
         self.net = net.eval()
         self.obs_mean = np.asarray(obs_mean, dtype=np.float32)
         self.obs_std = np.asarray(obs_std, dtype=np.float32)
@@ -124,9 +124,17 @@ class LearnedPolicy:
         sl = spec["observation_slices"]["maneuvers"]
         self._mask_slice = slice(sl[0], sl[1])
         self._checked: int | None = None
+        self.features = tuple(features)
+        """Extra inputs besides the observation (``("route",)``: :mod:`training.features`)."""
 
     def reset(self) -> None:
         pass
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env's observation settings at training (``LTIMAEnv(..., **env_kwargs)``)."""
+        a, b = self.spec["observation_slices"]["ranges"]
+        return {"n_rays": b - a, "ray_range": self.spec["ray_range"]}
 
     def check_env(self, env: LTIMAEnv) -> None:
         """Refuse an env whose observation or action means something else than at training."""
@@ -147,25 +155,69 @@ class LearnedPolicy:
         return np.concatenate([np.ones((obs.shape[0], 1), bool),
                                obs[:, self._mask_slice] > 0.5], axis=1)
 
-    def predict(self, observations: np.ndarray, masks: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """Choices ``(B,)`` and commands ``(B, D)`` [m/s] for a batch of raw observations."""
+    def predict(self, observations: np.ndarray, masks: np.ndarray | None = None,
+                extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Choices ``(B,)`` and commands ``(B, D)`` [m/s] for a batch of raw observations
+        (and, for a policy trained with features, their ``extra`` inputs ``(B, F)``)."""
         obs = np.atleast_2d(np.asarray(observations, dtype=np.float32))
         if obs.shape[1] != self.spec["obs_size"]:
             raise ValueError(f"observations must have {self.spec['obs_size']} entries, got "
                              f"{obs.shape[1]}")
         masks = self.masks_from(obs) if masks is None else np.atleast_2d(masks).astype(bool)
+        if self.features:
+            if extra is None:
+                raise ValueError(f"this policy also takes {self.features} features: pass extra=")
+            obs = np.concatenate([obs, np.atleast_2d(extra).astype(np.float32)], axis=1)
         x = torch.from_numpy((obs - self.obs_mean) / self.obs_std)
         choice, command = self.net.decide(x, torch.from_numpy(masks))
         return choice.numpy(), command.numpy().astype(np.float32) * self.v_max
 
+    def proposals(self, observation: np.ndarray, env: LTIMAEnv, limit: int = 8
+                  ) -> list[dict[str, Any]]:
+        """Up to ``limit`` actions, most likely first: every allowed choice with each of its
+        mixture components' mean command, ranked by their joint probability."""
+        self.check_env(env)
+        return _proposals(self, observation, env, limit)
+
     def act(self, observation: np.ndarray, env: LTIMAEnv | None = None) -> dict[str, Any]:
-        mask = None
+        mask = extra = None
         if env is not None:
+            env = env.unwrapped if hasattr(env, "unwrapped") else env
             self.check_env(env)
-            mask = (env.unwrapped if hasattr(env, "unwrapped") else env).action_masks()
-        choice, command = self.predict(observation, None if mask is None else mask[None])
+            mask = env.action_masks()
+        if self.features:
+            if env is None:
+                raise ValueError(f"this policy computes {self.features} features from the env: "
+                                 f"pass it to act()")
+            from training.features import route_features
+
+            extra = route_features(env.world, env.state[None, :2])
+        choice, command = self.predict(observation, None if mask is None else mask[None], extra)
         return {"maneuver": int(choice[0]), "velocity": command[0]}
+
+
+def _proposals(policy: "LearnedPolicy", observation: np.ndarray, env: LTIMAEnv,
+               limit: int) -> list[dict[str, Any]]:
+    env = env.unwrapped if hasattr(env, "unwrapped") else env
+    obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
+    if policy.features:
+        from training.features import route_features
+
+        obs = np.concatenate([obs, route_features(env.world, env.state[None, :2])], axis=1)
+    x = torch.from_numpy((obs - policy.obs_mean) / policy.obs_std)
+    with torch.no_grad():
+        logits, mix, mean, _ = policy.net(x)
+    mask = torch.from_numpy(env.action_masks()[None])
+    logp = torch.log_softmax(logits.masked_fill(~mask, -torch.inf), -1)[0]
+    score = logp[:, None] + torch.log_softmax(mix[0], -1)  # (C, K) joint log-probability
+    order = torch.argsort(score.flatten(), descending=True)
+    out = []
+    for flat in order[:limit].tolist():
+        c, k = divmod(flat, score.shape[1])
+        if not torch.isfinite(score[c, k]):
+            break
+        out.append({"maneuver": c, "velocity": mean[0, c, k].numpy() * policy.v_max})
+    return out
 
 
 class RandomPolicy:
@@ -186,7 +238,8 @@ class RandomPolicy:
         return {"maneuver": int(self.rng.choice(allowed)),
                 "velocity": self.rng.uniform(-v_max, v_max, dim).astype(np.float32)}
 
-    def predict(self, observations: np.ndarray, masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def predict(self, observations: np.ndarray, masks: np.ndarray,
+                extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         masks = np.atleast_2d(masks)
         choices = np.array([self.rng.choice(np.flatnonzero(m)) for m in masks])
         return choices, self.rng.uniform(-1, 1, (len(masks), 2)).astype(np.float32)
@@ -207,11 +260,12 @@ def save_policy(policy: LearnedPolicy, path: str | Path) -> Path:
     hidden = tuple(m.out_features for m in net.trunk if isinstance(m, nn.Linear))
     data = {
         "format": CHECKPOINT_FORMAT, "kind": policy.kind,
-        "net": {"obs_size": policy.spec["obs_size"], "n_choices": net.n_choices,
+        "net": {"obs_size": net.trunk[0].in_features, "n_choices": net.n_choices,
                 "velocity_dim": net.dim, "hidden": list(hidden), "components": net.components},
         "state_dict": net.state_dict(),
         "obs_mean": policy.obs_mean.tolist(), "obs_std": policy.obs_std.tolist(),
         "env_spec": policy.spec, "meta": policy.meta, "versions": _versions(),
+        "features": list(policy.features),
     }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -238,7 +292,8 @@ def load_policy(path: str | Path) -> LearnedPolicy:
                           n["components"])
     net.load_state_dict(data["state_dict"])
     return LearnedPolicy(net, np.array(data["obs_mean"]), np.array(data["obs_std"]),
-                         data["env_spec"], data["kind"], data.get("meta"), str(path))
+                         data["env_spec"], data["kind"], data.get("meta"), str(path),
+                         tuple(data.get("features", ())))
 
 
 def file_digest(path: str | Path) -> str:

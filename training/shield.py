@@ -3,8 +3,9 @@
 The check (:func:`ltima_gym.kernel.step_then_brake`): the proposed step, followed by braking
 with a zero velocity command until the vehicle stops, stays out of every enlarged obstacle and
 wall (or arrives on the way). A proposal that passes leaves the vehicle in a state from which it
-can stay safe indefinitely; one that fails is replaced by the MILP expert's decision from the
-current state, and counted (``fell_back``, ``fallbacks``).
+can stay safe indefinitely. The learner's proposals are tried most likely first (its choice and
+mixture components, up to ``alternatives``); when none passes, the MILP expert decides from the
+current state, and the step is counted (``fell_back``, ``fallbacks``).
 """
 
 from __future__ import annotations
@@ -36,13 +37,16 @@ def proposal_is_safe(env: LTIMAEnv, action: dict[str, Any]) -> bool:
 class ShieldedPolicy:
     """``learner`` behind a safety filter, with the MILP expert as the fallback."""
 
-    def __init__(self, learner: Any, vehicle: Vehicle, expert: MILPExpert | None = None) -> None:
+    def __init__(self, learner: Any, vehicle: Vehicle, expert: MILPExpert | None = None,
+                 alternatives: int = 8) -> None:
         self.learner = learner
+        self.alternatives = alternatives
         self.expert = expert or MILPExpert(vehicle)
         self.fell_back = False
         self.fallbacks = 0
         self.steps = 0
         self.path = getattr(learner, "path", None)
+        self.env_kwargs = getattr(learner, "env_kwargs", {})
 
     def reset(self) -> None:
         self.learner.reset()
@@ -51,13 +55,27 @@ class ShieldedPolicy:
 
     def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]:
         env = env.unwrapped if hasattr(env, "unwrapped") else env
-        proposal = self.learner.act(observation, env)
         self.steps += 1
-        self.fell_back = not proposal_is_safe(env, proposal)
-        if not self.fell_back:
-            return proposal
+        if hasattr(self.learner, "proposals"):
+            proposals = self.learner.proposals(observation, env, self.alternatives)
+        else:
+            proposals = [self.learner.act(observation, env)]
+        for proposal in proposals:
+            if proposal_is_safe(env, proposal):
+                self.fell_back = False
+                return proposal
+        self.fell_back = True
         self.fallbacks += 1
         return self.expert.decide(env.state, env.previous_velocity, env.world).action
 
-    def predict(self, observations: np.ndarray, masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.learner.predict(observations, masks)
+    @property
+    def spec(self) -> dict[str, Any] | None:
+        return getattr(self.learner, "spec", None)
+
+    @property
+    def features(self) -> tuple[str, ...]:
+        return getattr(self.learner, "features", ())
+
+    def predict(self, observations: np.ndarray, masks: np.ndarray,
+                extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        return self.learner.predict(observations, masks, extra)
