@@ -66,6 +66,8 @@ def cmd_demos(args: argparse.Namespace) -> int:
     if args.suite != "train":
         raise ValueError(f"demonstrations are flown on the train suite only, got {args.suite!r}")
     env_kwargs = {"n_rays": args.rays, "ray_range": args.ray_range}
+    if not 0.0 <= args.label_margin <= 5.0:
+        raise ValueError(f"--label-margin must lie in [0, 5] m, got {args.label_margin}")
     if args.reobserve:
         from training.demos import reobserve
 
@@ -74,7 +76,7 @@ def cmd_demos(args: argparse.Namespace) -> int:
         return 0
     counts = generate(args.out, train_cases(args.episodes, args.first_seed, args.kind),
                       workers=args.workers, ray_address=args.ray, progress=not args.quiet,
-                      env_kwargs=env_kwargs)
+                      env_kwargs=env_kwargs, label_margin=args.label_margin)
     print(f"{args.out}: {counts['written']} episodes written ({counts['steps']} labels, "
           f"{counts['failed_labels']} flagged as failed solves), {counts['skipped']} already there")
     if args.minari:
@@ -138,6 +140,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rays", type=_positive(int, "--rays"), default=16,
                    help="range readings in the recorded observation (the env's n_rays)")
     p.add_argument("--ray-range", type=float, default=60.0, help="their cap [m]")
+    p.add_argument("--label-margin", type=float, default=0.0,
+                   help="robust demonstrator: the expert plans with every safety margin widened "
+                        "by this [m] (the env still judges the true margin)")
     p.add_argument("--reobserve", metavar="DATASET",
                    help="replay DATASET's episodes into --out with this observation (no solves)")
     p.add_argument("--minari", metavar="DATASET_ID",

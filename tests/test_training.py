@@ -304,3 +304,58 @@ def test_minari_export_reloads_the_expert_episodes(demos, tmp_path, monkeypatch)
     first = read_episode(next(iter(sorted((demos / "episodes").glob("*.npz")))))
     np.testing.assert_array_equal(ep.observations, first["obs"])
     np.testing.assert_array_equal(ep.actions["velocity"], first["flown_velocities"])
+
+
+def test_route_features_point_at_the_corner_round_a_building():
+    from ltima_gym import Box
+    from training.features import route_features
+
+    # a wall of a building between start and goal: the shortest path turns at its enlarged corner
+    world = World(goal=(100.0, 0.0, 0.0), obstacles=(Box((40.0, -30.0, -100.0), (50.0, 10.0, 100.0)),))
+    f = route_features(world, np.array([[0.0, 0.0]]))[0]
+    np.testing.assert_allclose(f[0:2], [35.0, 15.0], atol=1e-6)  # corner (40-5, 10+5)
+    np.testing.assert_allclose(f[2:4], [55.0, 15.0], atol=1e-6)  # then (50+5, 10+5)
+    expected = np.hypot(35, 15) + 20.0 + np.hypot(45, 15)
+    assert f[4] == pytest.approx(expected, rel=1e-6)
+    open_space = route_features(World(goal=(30.0, 40.0, 0.0)), np.array([[0.0, 0.0]]))[0]
+    np.testing.assert_allclose(open_space, [30, 40, 30, 40, 50], atol=1e-5)
+
+
+def test_reobserve_replays_the_states_with_another_observation(demos, tmp_path):
+    from training.demos import reobserve
+
+    n = reobserve(demos, tmp_path / "r64", {"n_rays": 64}, workers=1)
+    a, b = load_dataset(demos), load_dataset(tmp_path / "r64")
+    assert n == len(a.episodes) and b.obs.shape == (len(a), a.obs.shape[1] + 48)
+    np.testing.assert_array_equal(a.states, b.states)
+    np.testing.assert_array_equal(a.obs[:, :12], b.obs[:, :12])  # everything but the rays
+    assert b.manifest["env_kwargs"] == {"n_rays": 64}
+
+
+def test_route_feature_policy_learns_and_shield_prefers_its_own_alternatives(demos, tmp_path):
+    data = load_dataset(demos)
+    policy, info = fit(data, BCArgs(epochs=20, val_fraction=0.0, hidden=(32,), features=("route",)),
+                       data.manifest["env_spec"])
+    assert info["history"][-1]["train_loss"] < info["history"][0]["train_loss"]
+    back = load_policy(save_policy(policy, tmp_path / "r.pt"))
+    assert back.features == ("route",)
+    env = LTIMAEnv(SuiteCase("street:1").scenario())
+    obs, _ = env.reset()
+    proposals = back.proposals(obs, env, limit=4)
+    assert len(proposals) >= 1 and proposals[0]["maneuver"] == back.act(obs, env)["maneuver"]
+    with pytest.raises(ValueError, match="features"):
+        back.predict(obs)
+
+
+def test_robust_demonstrator_keeps_the_widened_margin():
+    """With label_margin the expert plans round margins widened by it: its flight keeps that
+    much more clearance than the nominal expert's, which rides the true margin."""
+    world = SuiteCase("hard:3").scenario().world
+    clearance = {}
+    for margin in (0.0, 0.75):
+        ep = rollout("hard:3", label_margin=margin)
+        assert ep["arrived"] and not ep["collided"]
+        pts = np.c_[ep["states"][:, :2], np.zeros(len(ep["states"]))]
+        clearance[margin] = world.path_clearance(pts)
+    assert 5.0 - 1e-3 <= clearance[0.0] < 5.5
+    assert clearance[0.75] >= 5.75 - 1e-3

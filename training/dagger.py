@@ -89,6 +89,7 @@ def train_dagger(args: DAggerArgs) -> Path:
     if manifest is None:
         raise ValueError(f"no dataset at {roots[0]} (no manifest.json); make one with ltima demos")
     env_kwargs = manifest.get("env_kwargs", {})  # the learner observes what the demos recorded
+    label_margin = manifest["expert_config"].get("label_margin", 0.0)  # and is labelled alike
     bc = dataclasses.replace(args.bc, seed=args.seed)
     with SummaryWriter(str(run / "tb")) as writer:
         for i in range(args.rounds + 1):
@@ -103,7 +104,7 @@ def train_dagger(args: DAggerArgs) -> Path:
                                   learner=str(run / f"policy-{i - 1}.pt"), beta=beta,
                                   workers=args.workers, ray_address=args.ray,
                                   label_roots=roots[1:], progress=False,
-                                  env_kwargs=env_kwargs)
+                                  env_kwargs=env_kwargs, label_margin=label_margin)
                 roots.append(str(run / f"round-{i}"))
                 writer.add_scalar("dagger/beta", beta, i)
                 writer.add_scalar("dagger/labels_added", counts["steps"], i)

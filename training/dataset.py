@@ -72,6 +72,7 @@ def init_dataset(root: str | Path, manifest: dict[str, Any]) -> Path:
         if old.get("format") != DATASET_FORMAT:
             raise ValueError(f"{root} holds something else than a {DATASET_FORMAT} dataset")
         new = json.loads(json.dumps(manifest, default=str))  # as it would read back
+        old["expert_config"] = {"label_margin": 0.0, **old.get("expert_config", {})}
         for key in ("env_spec", "expert_config"):
             if old.get(key) != new.get(key):
                 raise ValueError(f"{root} holds a dataset with another {key}; use a new --out "

@@ -51,13 +51,18 @@ def state_key(state: np.ndarray, previous_velocity: np.ndarray) -> str:
 def rollout(case_key: str, source: str = "expert", learner: str | None = None,
             beta: float = 1.0, seed: int = 0, config: dict[str, Any] | None = None,
             known_labels: dict[str, tuple] | None = None,
-            env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+            env_kwargs: dict[str, Any] | None = None, label_margin: float = 0.0
+            ) -> dict[str, Any]:
     """Fly one episode of ``case_key``, labelling every state with the expert.
 
     At each step the expert's label is flown with probability ``beta``, else the ``learner``
     checkpoint's action (DAgger's mixture; ``learner=None`` means the expert flies throughout).
     ``known_labels`` (``state_key -> (choice, velocity, ok, status)``) skips solves for states
     labelled before. ``env_kwargs`` (``n_rays``, ``ray_range``) set the observation recorded.
+    ``label_margin`` > 0 makes a robust demonstrator: the expert plans with every safety margin
+    widened by it (the env still judges the true margin), so a learner's small imitation errors
+    stay outside the margin; where the widened problem has no plan (a state inside the widened
+    margin, a passage it closes) the label comes from the true margin.
     Returns the episode's fields (:data:`training.dataset.FIELDS`).
     """
     import torch
@@ -74,6 +79,13 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     rng = np.random.default_rng(seed)
     known = known_labels or {}
     obs, _ = env.reset(seed=0)
+    world, tight = env.scenario.world, None
+    if label_margin > 0:
+        try:
+            tight = dataclasses.replace(world, safety_margin=world.safety_margin + label_margin)
+        except ValueError:  # the widened margin swallows the goal or the street
+            tight = None
+        robust = MILPExpert(XCELL, expert.config)
     rec: dict[str, list] = {k: [] for k in ("obs", "masks", "states", "prev_velocities",
                                             "choices", "velocities", "label_ok", "label_status",
                                             "solve_time", "flown_choices", "flown_velocities",
@@ -90,7 +102,13 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
             choice, velocity, ok, status = known[key]
             solve_time = 0.0
         else:
-            decision = expert.decide(state, prev, env.world)
+            decision = None
+            if tight is not None and not tight.point_collides(state[:3]):
+                decision = robust.decide(state, prev, tight)
+                if decision.fallback is not None or decision.plan.status != "optimal":
+                    decision = None
+            if decision is None:
+                decision = expert.decide(state, prev, world)
             choice = int(decision.action["maneuver"])
             velocity = np.asarray(decision.action["velocity"], dtype=np.float32)
             ok = decision.fallback is None and decision.plan.status == "optimal"
@@ -115,7 +133,8 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     return out
 
 
-def _manifest(config: PlannerConfig, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+def _manifest(config: PlannerConfig, env_kwargs: dict[str, Any] | None = None,
+              label_margin: float = 0.0) -> dict[str, Any]:
     import gymnasium
     import highspy
     import pulp
@@ -126,7 +145,7 @@ def _manifest(config: PlannerConfig, env_kwargs: dict[str, Any] | None = None) -
     return {
         "env_spec": env_spec(LTIMAEnv("paper1", **(env_kwargs or {}))),
         "env_kwargs": dict(env_kwargs or {}),
-        "expert_config": dataclasses.asdict(config),
+        "expert_config": {**dataclasses.asdict(config), "label_margin": float(label_margin)},
         "max_time": MAX_TIME,
         "versions": {"ltima_gym": ltima_gym.__version__, "gymnasium": gymnasium.__version__,
                      "pulp": pulp.__version__, "highspy": getattr(highspy, "__version__", "?"),
@@ -154,9 +173,11 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
              learner: str | None = None, beta: float = 1.0, workers: int = 1,
              config: PlannerConfig | None = None, ray_address: str | None = None,
              progress: bool = True, label_roots: Sequence[str | Path] = (),
-             env_kwargs: dict[str, Any] | None = None) -> dict[str, int]:
+             env_kwargs: dict[str, Any] | None = None, label_margin: float = 0.0
+             ) -> dict[str, int]:
     """Fly ``cases`` into the dataset at ``out``, skipping episodes it already holds (resume);
-    ``env_kwargs`` (``n_rays``, ``ray_range``) set the observation recorded.
+    ``env_kwargs`` (``n_rays``, ``ray_range``) set the observation recorded; ``label_margin``
+    widens the expert's margins (see :func:`rollout`).
 
     Returns counts: ``written``, ``skipped``, ``steps``, ``failed_labels``."""
     from tqdm import tqdm
@@ -164,7 +185,7 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
     for case in cases:
         _check_training_case(case)
     config = config or PlannerConfig()
-    root = init_dataset(out, _manifest(config, env_kwargs))
+    root = init_dataset(out, _manifest(config, env_kwargs, label_margin))
     have = episode_ids(root)
     todo = [c for c in cases if episode_id(source, c.key) not in have]
     cfg = dataclasses.asdict(config)
@@ -174,7 +195,7 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
         for r in (*label_roots, root):
             labels.update(known_labels(r, c.key) if learner is not None else {})
         seed = int(c.key.split(":")[1]) * 1000 + len(source)
-        tasks.append((c.key, source, learner, beta, seed, cfg, labels, env_kwargs))
+        tasks.append((c.key, source, learner, beta, seed, cfg, labels, env_kwargs, label_margin))
     counts = {"written": 0, "skipped": len(cases) - len(todo), "steps": 0, "failed_labels": 0}
     bar = tqdm(total=len(cases), initial=counts["skipped"], desc=source, unit="ep",
                disable=not progress, leave=False)
@@ -216,9 +237,10 @@ def reobserve(source: str | Path, out: str | Path, env_kwargs: dict[str, Any],
         if (source / "manifest.json").is_file() else None
     if manifest is None:
         raise ValueError(f"no dataset at {source} (no manifest.json)")
-    config = PlannerConfig(**{k: tuple(v) if isinstance(v, list) else v
-                              for k, v in manifest["expert_config"].items()})
-    meta = _manifest(config, env_kwargs)
+    cfg = dict(manifest["expert_config"])
+    label_margin = cfg.pop("label_margin", 0.0)
+    config = PlannerConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
+    meta = _manifest(config, env_kwargs, label_margin)
     meta["reobserved_from"] = str(source)
     root = init_dataset(out, meta)
     have = episode_ids(root)
