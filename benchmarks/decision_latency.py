@@ -6,7 +6,8 @@ The states are those the expert visits flying the first ``--cases`` cases of the
 suite (hand-made files, then random streets). For each state: the expert's ``decide`` (model
 build and HiGHS solve, from a fresh expert so no warm start helps it) and each policy's ``act``
 at batch size 1 (torch, one thread), timed with ``perf_counter``; also the policy's ``predict``
-on all states in one batch. Prints medians, p95, p99 and the ratio of medians.
+on all states in one batch (route features, where the policy takes them, computed inside the
+timing). Prints medians, p95, p99 and the ratio of medians.
 """
 
 from __future__ import annotations
@@ -80,7 +81,12 @@ def main() -> None:
                 policy.act(o, env)
                 ms.append(1e3 * (time.perf_counter() - t0))
             t0 = time.perf_counter()
-            policy.predict(obs_all, masks_all)
+            extra = None
+            if policy.features:
+                from training.features import route_features
+
+                extra = np.concatenate([route_features(s[5], s[1][None, :2]) for s in states])
+            policy.predict(obs_all, masks_all, extra)
             batch = time.perf_counter() - t0
         ms = np.array(ms)
         name = f"{Path(path).name} act (batch 1)"
