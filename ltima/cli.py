@@ -18,6 +18,16 @@ from typing import Sequence
 __all__ = ["main", "build_parser"]
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     from experts.strategies import TERMINALS
     from ltima import flights, learning
@@ -47,7 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-shortest-time", action="store_true",
                    help="skip the exact shortest time (eq. 16) of scenarios 1 and 2")
     p.add_argument("--st-horizon", type=int, default=14)
-    p.add_argument("--st-time-limit", type=float, default=600.0)
+    p.add_argument("--st-time-limit", type=_positive_float, default=600.0,
+                   help="eq. (16) time limit [s] (> 0)")
     planner_args(p)
     p.set_defaults(func=flights.cmd_scenarios)
 

@@ -50,6 +50,12 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         result.trajectory.save(args.json)
     if args.plot:
         save_figure(result.trajectory, args.plot, f"{result.name}: {result.summary['decisions']}")
+    traj = result.trajectory
+    if traj.collided or not traj.arrived:
+        flown = sum(step.duration for step in traj.steps)
+        why = "collided" if traj.collided else f"did not arrive within {flown:g} s"
+        print(f"ltima: the flight {why}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -179,6 +179,7 @@ class LTIMAEnv(gym.Env):
         self.t = 0.0
         self.trajectory: Trajectory | None = None
         self._renderer: Any = None
+        self._ended: str | None = None
 
     # -- scenarios ----------------------------------------------------------------------------
     def _scenario_factory(self, scenario: Any) -> Callable[[np.random.Generator], Scenario]:
@@ -216,8 +217,12 @@ class LTIMAEnv(gym.Env):
             if state[2] != 0.0 or state[5] != 0.0:
                 raise ValueError(f"scenario {scenario.name!r}: a planar vehicle needs z = vz = 0 "
                                  f"at the start, got z={state[2]}, vz={state[5]}")
+            if scenario.world.goal[2] != 0.0:
+                raise ValueError(f"scenario {scenario.name!r}: a planar vehicle flies at z = 0, "
+                                 f"so it can never reach a goal at z = {scenario.world.goal[2]}")
         self.vehicle.mode_of(state)  # raises if the start speed lies in no mode
         self.scenario = scenario
+        self._ended: str | None = None
         self._world_packed = scenario.world.packed
         self.state = state
         self.previous_velocity = state[3:6].copy()
@@ -238,6 +243,9 @@ class LTIMAEnv(gym.Env):
     def step(self, action: dict[str, Any]) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.scenario is None:
             raise RuntimeError("call reset() before step()")
+        if self._ended is not None:
+            raise RuntimeError(f"the episode ended ({self._ended} at t = {self.t:g} s); call "
+                               f"reset() before stepping again")
         maneuver, (cx, cy, cz) = self._parse_action(action)
         vehicle, state, previous = self.vehicle, self.state, self.previous_velocity
         nxt, applied = np.empty(6), np.empty(3)
@@ -273,6 +281,8 @@ class LTIMAEnv(gym.Env):
                   - w.collision * components["collision"] + w.progress * components["progress"])
         terminated = arrived or collided
         truncated = (not terminated) and self.t >= self.max_time - 1e-9
+        if terminated:
+            self._ended = "collided" if collided else "arrived"
 
         traj = self.trajectory
         mode_name = vehicle.modes[flown].name

@@ -87,6 +87,19 @@ _KEYS = {"format", "name", "description", "start", "goal", "goal_radius", "safet
          "street", "obstacles"}
 
 
+def _number(value: Any, what: str) -> float:
+    """A JSON number (not a string, not a boolean), as float."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{what} must be a number, got {value!r}")
+    return float(value)
+
+
+def _numbers(value: Any, what: str) -> list[float]:
+    if not isinstance(value, list) or len(value) != 3:
+        raise ValueError(f"{what} must be a list of 3 numbers [x, y, z], got {value!r}")
+    return [_number(v, what) for v in value]
+
+
 def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
     """Build a :class:`Scenario` from the file format above, with errors that name the entry."""
     if not isinstance(data, dict):
@@ -108,16 +121,22 @@ def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
         if street is not None:
             if not isinstance(street, dict) or not set(street) <= {"width", "center_y"}:
                 raise ValueError(f'"street" must be {{"width": w, "center_y": y}}, got {street!r}')
-            street = Street(width=float(street["width"]),
-                            center_y=float(street.get("center_y", 0.0)))
+            street = Street(width=_number(street["width"], '"street.width"'),
+                            center_y=_number(street.get("center_y", 0.0), '"street.center_y"'))
         obstacles = data.get("obstacles", [])
         if not isinstance(obstacles, list):
             raise ValueError(f'"obstacles" must be a list of boxes, got {obstacles!r}')
-        world = World(goal=data["goal"], obstacles=tuple(Box.from_dict(b) for b in obstacles),
-                      street=street, goal_radius=float(data.get("goal_radius", 5.0)),
-                      safety_margin=float(data.get("safety_margin", 5.0)))
-        state = np.concatenate([np.asarray(start["position"], dtype=float).reshape(-1),
-                                np.asarray(start["velocity"], dtype=float).reshape(-1)])
+        for i, b in enumerate(obstacles):
+            if isinstance(b, dict):
+                for k in ("min", "max"):
+                    if k in b:
+                        _numbers(b[k], f'"obstacles[{i}].{k}"')
+        world = World(goal=_numbers(data["goal"], '"goal"'),
+                      obstacles=tuple(Box.from_dict(b) for b in obstacles), street=street,
+                      goal_radius=_number(data.get("goal_radius", 5.0), '"goal_radius"'),
+                      safety_margin=_number(data.get("safety_margin", 5.0), '"safety_margin"'))
+        state = np.array(_numbers(start["position"], '"start.position"')
+                         + _numbers(start["velocity"], '"start.velocity"'))
         return Scenario(str(data["name"]), world, state, str(data.get("description", "")))
     except (ValueError, TypeError, KeyError) as err:
         raise ValueError(f"{source}: {err}") from None

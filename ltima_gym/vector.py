@@ -122,11 +122,20 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
     # -- the batched automaton ----------------------------------------------------------------
     def step(self, actions: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         B, veh = self.num_envs, self.vehicle
-        man = np.asarray(actions["maneuver"]).reshape(-1)
-        cmd = np.asarray(actions["velocity"], dtype=float).reshape(B, -1)
+        try:
+            man = np.asarray(actions["maneuver"])
+            cmd = np.asarray(actions["velocity"])
+        except (KeyError, TypeError, IndexError):
+            raise ValueError('actions must be a dict {"maneuver": (B,) integers, "velocity": '
+                             f'(B, {self._dim}) numbers}}, got {type(actions).__name__}') from None
         if man.shape != (B,) or cmd.shape != (B, self._dim):
             raise ValueError(f"actions need maneuver shape ({B},) and velocity ({B}, "
                              f"{self._dim}), got {man.shape} and {cmd.shape}")
+        if man.dtype.kind not in "iu":  # 1.9 is not a maneuver; True is not an index
+            raise ValueError(f"maneuver must hold integers, got dtype {man.dtype}")
+        if cmd.dtype.kind not in "iuf":
+            raise ValueError(f"velocity must hold numbers, got dtype {cmd.dtype}")
+        cmd = cmd.astype(float)
         if not (np.all((man >= 0) & (man <= veh.n_maneuvers)) and np.all(
                 np.abs(cmd) <= veh.v_max * (1 + 1e-6))):  # False for NaN
             raise ValueError(f"maneuver must be in [0, {veh.n_maneuvers}] and velocity finite "

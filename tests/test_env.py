@@ -246,3 +246,29 @@ def test_flat_box_wrapper_maps_both_ways():
     np.testing.assert_allclose(back["velocity"], [10.0, -5.0], rtol=1e-6)
     with pytest.raises(ValueError, match="shape"):
         env.action(np.zeros(2))
+
+
+def test_stepping_after_the_episode_ended_is_refused():
+    import numpy as np
+    from ltima_gym import LTIMAEnv
+
+    env = LTIMAEnv("paper6")
+    env.reset()
+    done = False
+    while not done:  # fly west into the wall of the 10 m street's single free line
+        _, _, term, trunc, _ = env.step({"maneuver": 0, "velocity": np.array([0.0, 20.0])})
+        done = term or trunc
+    assert env.trajectory.collided
+    with pytest.raises(RuntimeError, match="collided .* call reset"):
+        env.step({"maneuver": 0, "velocity": np.zeros(2)})
+    env.reset()  # and a reset starts afresh
+    env.step({"maneuver": 0, "velocity": np.zeros(2)})
+
+
+def test_planar_goal_off_the_plane_is_refused():
+    import numpy as np
+    from ltima_gym import LTIMAEnv, Scenario, World
+
+    sc = Scenario("high-goal", World(goal=(50.0, 0.0, 10.0)), np.zeros(6))
+    with pytest.raises(ValueError, match="z = 10"):
+        LTIMAEnv(sc).reset()

@@ -157,3 +157,18 @@ def test_cli_terminal_choices_are_the_planner_terminals():
     action = next(a for a in build_parser()._subparsers._group_actions[0].choices["scenario"]
                   ._actions if a.dest == "terminal")
     assert tuple(action.choices) == TERMINALS
+
+
+def test_cli_scenario_exit_code_reports_a_failed_flight(tmp_path, capsys):
+    from ltima.cli import main
+    from ltima_gym import Box, save_scenario
+
+    # the goal walled off: the expert hovers at the wall until max_time
+    walled = Scenario("walled", World(goal=(-100.0, 0.0, 0.0), street=Street(width=40.0),
+                                      obstacles=(Box((-60.0, -21.0, -100.0), (-50.0, 21.0, 100.0)),)),
+                      np.array([0.0, 0.0, 0.0, 3.0, 0.0, 0.0]))
+    save_scenario(walled, tmp_path / "walled.json")
+    assert main(["scenario", str(tmp_path / "walled.json")]) == 1
+    assert "did not arrive" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["scenarios", "--st-time-limit", "0"])

@@ -34,7 +34,12 @@ def test_json_round_trip(tmp_path):
 @pytest.mark.parametrize("patch, match", [
     ({"speed": 3}, "unknown keys"),
     ({"start": {"position": [0, 0, 0]}}, '"start"'),
-    ({"goal": [1, 2]}, "3 finite numbers"),
+    ({"goal": [1, 2]}, "3 numbers"),
+    ({"goal_radius": "5"}, '"goal_radius" must be a number'),
+    ({"goal_radius": True}, '"goal_radius" must be a number'),
+    ({"street": {"width": "40"}}, '"street.width" must be a number'),
+    ({"start": {"position": [0, 0, 0], "velocity": ["15", 0, 0]}}, '"start.velocity"'),
+    ({"obstacles": [{"min": [0, "1", 0], "max": [5, 5, 5]}]}, r'"obstacles\[0\].min"'),
     ({"obstacles": [{"min": [-5, -5, -5], "max": [5, 5, 5]}]}, "start"),
     ({"obstacles": [{"lo": [0, 0, 0]}]}, "a box must be"),
     ({"format": "other/2"}, "format"),

@@ -86,3 +86,19 @@ def test_make_vec_uses_the_vector_entry_point_with_its_time_limit():
     stop = {"maneuver": np.zeros(3, int), "velocity": np.zeros((3, 2))}
     flags = [vec.step(stop)[3].tolist() for _ in range(4)]
     assert flags == [[False] * 3, [False] * 3, [False] * 3, [True] * 3]
+
+
+def test_vector_env_refuses_float_maneuvers_and_transposed_commands():
+    import numpy as np
+    import pytest
+    from ltima_gym import LTIMAVectorEnv
+
+    vec = LTIMAVectorEnv(3, scenario="paper1")
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match="integers"):
+        vec.step({"maneuver": np.array([0, 1.9, 0]), "velocity": np.zeros((3, 2))})
+    with pytest.raises(ValueError, match=r"velocity \(3, 2\)"):
+        vec.step({"maneuver": np.zeros(3, int), "velocity": np.zeros((2, 3))})
+    with pytest.raises(ValueError, match="numbers"):
+        vec.step({"maneuver": np.zeros(3, int), "velocity": np.array([["1", "2"]] * 3)})
+    vec.step({"maneuver": np.zeros(3, int), "velocity": np.zeros((3, 2))})
