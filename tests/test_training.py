@@ -359,3 +359,19 @@ def test_robust_demonstrator_keeps_the_widened_margin():
         clearance[margin] = world.path_clearance(pts)
     assert 5.0 - 1e-3 <= clearance[0.0] < 5.5
     assert clearance[0.75] >= 5.75 - 1e-3
+
+
+def test_numpy_act_matches_the_torch_network(maneuver_data):
+    data = maneuver_data
+    policy, _ = fit(data, BCArgs(epochs=5, val_fraction=0.0, hidden=(32, 32)),
+                    data.manifest["env_spec"])
+    env = LTIMAEnv("paper3")
+    obs, _ = env.reset()
+    for _ in range(6):
+        action = policy.act(obs, env)
+        choice, command = policy.predict(obs, env.action_masks()[None])
+        assert action["maneuver"] == choice[0]
+        np.testing.assert_allclose(action["velocity"], command[0], atol=1e-4)
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            break

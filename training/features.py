@@ -32,13 +32,14 @@ def route_features(world: World, positions: np.ndarray) -> np.ndarray:
     pos = np.atleast_2d(np.asarray(positions, dtype=float))[:, :2]
     out = np.empty((len(pos), ROUTE_SIZE), dtype=np.float32)
     for i, p in enumerate(pos):
-        path = ctg.path(p)
-        if len(path) < 2:
+        j = ctg.first_node(p)
+        if j < 0:  # the goal is cut off from here
             w1 = w2 = goal
             length = float(np.linalg.norm(goal - p))
         else:
-            w1 = path[1]
-            w2 = path[2] if len(path) > 2 else w1
-            length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+            w1 = ctg.nodes[j]
+            k = ctg.next_hop[j]
+            w2 = ctg.nodes[k] if k >= 0 else w1
+            length = float(np.linalg.norm(w1 - p) + ctg.cost[j])
         out[i, 0:2], out[i, 2:4], out[i, 4] = w1 - p, w2 - p, length
     return np.clip(out, -1e4, 1e4)
