@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import platform
+from multiprocessing import parent_process
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -67,7 +68,8 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     """
     import torch
 
-    torch.set_num_threads(1)
+    if parent_process() is not None:  # a worker: one thread each; the caller keeps its own
+        torch.set_num_threads(1)
     case = SuiteCase(case_key)
     env = LTIMAEnv(case.scenario(), max_time=MAX_TIME, **(env_kwargs or {}))
     expert = MILPExpert(XCELL, PlannerConfig(**(config or {})))

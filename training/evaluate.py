@@ -21,6 +21,7 @@ import math
 import os
 import time
 from dataclasses import asdict, dataclass, field
+from multiprocessing import parent_process
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -141,7 +142,8 @@ def _policy_for(spec: str) -> Any:
 def _fly_one(spec: str, key: str, max_time: float) -> dict[str, Any]:
     import torch
 
-    torch.set_num_threads(1)
+    if parent_process() is not None:  # a worker: one thread each; the caller keeps its own
+        torch.set_num_threads(1)
     case = SuiteCase(key)
     policy = _policy_for(spec)
     if spec == "random":
