@@ -119,6 +119,17 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         self._autoreset[:] = False
         return self._obs.copy(), {}
 
+    def reset_done(self, done: np.ndarray) -> np.ndarray:
+        """Restart now the envs where ``done`` (a ``(B,)`` bool array) instead of at the next
+        step (same-step autoreset, what stable-baselines3 expects); returns the observations."""
+        done = np.asarray(done, dtype=bool)
+        if done.shape != (self.num_envs,):
+            raise ValueError(f"done must be a ({self.num_envs},) bool array, got {done.shape}")
+        for i in np.flatnonzero(done):
+            self._load(i, None)
+        self._autoreset &= ~done
+        return self._obs.copy()
+
     # -- the batched automaton ----------------------------------------------------------------
     def step(self, actions: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         B, veh = self.num_envs, self.vehicle

@@ -8,7 +8,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["FlatBoxAction"]
+__all__ = ["FlatBoxAction", "flat_to_hybrid"]
+
+
+def flat_to_hybrid(actions: np.ndarray, n_choices: int, v_max: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """:class:`FlatBoxAction`'s map on a batch ``(B, P + 1 + D)``: maneuver indices ``(B,)``
+    (argmax of the preferences, ties to the lowest) and commands ``(B, D)`` [m/s]."""
+    a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+    return np.argmax(a[:, :n_choices], axis=1), a[:, n_choices:] * v_max
 
 
 class FlatBoxAction(gym.ActionWrapper):
@@ -34,9 +42,8 @@ class FlatBoxAction(gym.ActionWrapper):
         if a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
             raise ValueError(f"action must be a finite array of shape {self.action_space.shape}, "
                              f"got {a!r}")
-        a = np.clip(a, -1.0, 1.0)
-        return {"maneuver": int(np.argmax(a[: self._n_choices])),
-                "velocity": a[self._n_choices:] * self._v_max}
+        maneuver, velocity = flat_to_hybrid(a[None], self._n_choices, self._v_max)
+        return {"maneuver": int(maneuver[0]), "velocity": velocity[0]}
 
     def to_flat(self, action: dict[str, Any]) -> np.ndarray:
         """The flat action that this wrapper maps back to ``action`` (for demonstrations)."""

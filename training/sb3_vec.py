@@ -1,0 +1,96 @@
+"""An SB3 ``VecEnv`` over the compiled :class:`~ltima_gym.vector.LTIMAVectorEnv`.
+
+``LTIMAVecEnv(n_envs, env_kwargs)`` steps every env in one compiled loop, with the flat Box
+action of :class:`~ltima_gym.wrappers.FlatBoxAction` (what SB3's PPO and SAC act on), SB3's
+same-step autoreset, and ``info["terminal_observation"]``, ``info["is_success"]`` and
+``info["episode"]`` on the step an episode ends, as SB3 and the RL Zoo read them. ``DummyVecEnv`` of ``FlatBoxAction(LTIMAEnv)``
+is the same MDP, stepped one Python env at a time.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from ltima_gym.vector import LTIMAVectorEnv
+from ltima_gym.wrappers import flat_to_hybrid
+
+__all__ = ["LTIMAVecEnv"]
+
+
+class LTIMAVecEnv(VecEnv):
+    """``n_envs`` LTI-MA envs for SB3, stepped by the compiled vector kernel."""
+
+    def __init__(self, n_envs: int, env_kwargs: dict[str, Any] | None = None,
+                 max_episode_steps: int | None = 100) -> None:
+        self.vec = LTIMAVectorEnv(n_envs, max_episode_steps=max_episode_steps,
+                                  **(env_kwargs or {}))
+        single = self.vec.single_action_space
+        self._n_choices = int(single["maneuver"].n)
+        self._v_max = float(single["velocity"].high[0])
+        dim = int(single["velocity"].shape[0])
+        box = spaces.Box(-1.0, 1.0, (self._n_choices + dim,), np.float32)
+        super().__init__(n_envs, self.vec.single_observation_space, box)
+        self._actions: np.ndarray | None = None
+        self._seed: int | None = None
+        self._returns = np.zeros(n_envs)
+        self._lengths = np.zeros(n_envs, dtype=np.int64)
+
+    def reset(self) -> np.ndarray:
+        obs, _ = self.vec.reset(seed=self._seed)
+        self._seed = None
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        man, vel = flat_to_hybrid(self._actions, self._n_choices, self._v_max)
+        obs, reward, terminated, truncated, info = self.vec.step(
+            {"maneuver": man.astype(np.int64), "velocity": vel})
+        done = terminated | truncated
+        self._returns += reward
+        self._lengths += 1
+        arrived = info["rewards"]["goal"] > 0
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if done.any():
+            terminal = obs.copy()
+            obs = self.vec.reset_done(done)
+            for i in np.flatnonzero(done):
+                infos[i] = {"terminal_observation": terminal[i],
+                            "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
+                            "is_success": bool(arrived[i]),
+                            "episode": {"r": float(self._returns[i]),
+                                        "l": int(self._lengths[i])}}
+            self._returns[done] = 0.0
+            self._lengths[done] = 0
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        pass
+
+    def seed(self, seed: int | None = None) -> Sequence[None]:
+        self._seed = seed
+        return [None] * self.num_envs
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.vec, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.vec, attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        raise NotImplementedError("LTIMAVecEnv has no per-env methods; use .vec")
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
