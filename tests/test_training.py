@@ -375,3 +375,15 @@ def test_numpy_act_matches_the_torch_network(maneuver_data):
         obs, _, term, trunc, _ = env.step(action)
         if term or trunc:
             break
+
+
+def test_label_widening_is_graded_by_the_room_a_state_leaves():
+    from ltima_gym import Box
+    from training.demos import _widening
+
+    world = World(goal=(100.0, 0.0, 0.0), obstacles=(Box((40.0, -30.0, -100.0), (50.0, -10.0, 100.0)),))
+    at = lambda y: np.array([45.0, y, 0.0, 0.0, 0.0, 0.0])  # above the box's top face at y = -10
+    assert _widening(world, at(0.0), 1.5) == 1.5           # 10 m from the box: room for all of it
+    assert _widening(world, at(-4.4), 1.5) == 0.5          # 0.6 m beyond the 5 m margin
+    assert _widening(world, at(-4.9), 1.5) == 0.0          # 0.1 m: no widening, the true margin
+    assert _widening(world, at(0.0), 0.0) == 0.0

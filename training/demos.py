@@ -8,6 +8,7 @@ held-out files and seeds are evaluation cases and are refused here.
 from __future__ import annotations
 
 import dataclasses
+import math
 import platform
 from multiprocessing import parent_process
 from pathlib import Path
@@ -62,8 +63,9 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     labelled before. ``env_kwargs`` (``n_rays``, ``ray_range``) set the observation recorded.
     ``label_margin`` > 0 makes a robust demonstrator: the expert plans with every safety margin
     widened by it (the env still judges the true margin), so a learner's small imitation errors
-    stay outside the margin; where the widened problem has no plan (a state inside the widened
-    margin, a passage it closes) the label comes from the true margin.
+    stay outside the margin. A state closer than that to the margin is labelled with the
+    widening it leaves room for (graded, in 0.25 m steps); where the widened problem has no plan
+    (a passage it closes) the label comes from the true margin.
     Returns the episode's fields (:data:`training.dataset.FIELDS`).
     """
     import torch
@@ -81,13 +83,9 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     rng = np.random.default_rng(seed)
     known = known_labels or {}
     obs, _ = env.reset(seed=0)
-    world, tight = env.scenario.world, None
-    if label_margin > 0:
-        try:
-            tight = dataclasses.replace(world, safety_margin=world.safety_margin + label_margin)
-        except ValueError:  # the widened margin swallows the goal or the street
-            tight = None
-        robust = MILPExpert(XCELL, expert.config)
+    world = env.scenario.world
+    widened: dict[float, Any] = {}  # extra margin -> the widened world (None: it swallows the goal)
+    robust = MILPExpert(XCELL, expert.config)
     rec: dict[str, list] = {k: [] for k in ("obs", "masks", "states", "prev_velocities",
                                             "choices", "velocities", "label_ok", "label_status",
                                             "solve_time", "flown_choices", "flown_velocities",
@@ -105,10 +103,18 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
             solve_time = 0.0
         else:
             decision = None
-            if tight is not None and not tight.point_collides(state[:3]):
-                decision = robust.decide(state, prev, tight)
-                if decision.fallback is not None or decision.plan.status != "optimal":
-                    decision = None
+            extra = _widening(world, state, label_margin)
+            if extra > 0:
+                if extra not in widened:
+                    try:
+                        widened[extra] = dataclasses.replace(
+                            world, safety_margin=world.safety_margin + extra)
+                    except ValueError:  # the widened margin swallows the goal or the street
+                        widened[extra] = None
+                if widened[extra] is not None:
+                    decision = robust.decide(state, prev, widened[extra])
+                    if decision.fallback is not None or decision.plan.status != "optimal":
+                        decision = None
             if decision is None:
                 decision = expert.decide(state, prev, world)
             choice = int(decision.action["maneuver"])
@@ -133,6 +139,21 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     out.update(terminated=terminated, truncated=truncated, arrived=env.trajectory.arrived,
                collided=env.trajectory.collided, case=case_key, source=source, beta=float(beta))
     return out
+
+
+WIDENING_STEP = 0.25
+"""The robust demonstrator widens margins in steps of this [m] (a few cached worlds a case)."""
+
+
+def _widening(world: Any, state: np.ndarray, label_margin: float) -> float:
+    """How much to widen the margins for labelling ``state``: ``label_margin``, or less where the
+    state lies closer than that beyond the true margin (graded, so that a learner's state near a
+    building still gets a label with some room), in steps of ``WIDENING_STEP``; 0 for none."""
+    if label_margin <= 0:
+        return 0.0
+    room = world.clearance(state[:3]) - world.safety_margin - 0.01
+    steps = math.floor(min(label_margin, room) / WIDENING_STEP + 1e-9)
+    return max(0, steps) * WIDENING_STEP
 
 
 def _manifest(config: PlannerConfig, env_kwargs: dict[str, Any] | None = None,
