@@ -136,11 +136,11 @@ def hard_street(rng: np.random.Generator, difficulty: float | None = None) -> Sc
         side = -side
     speed = 12.0 * rng.random()
     goal_x = x + 25.0 + 15.0 * rng.random()
-    goal = (-goal_x * 0.5 if reverse else goal_x, (rng.random() - 0.5) * band, 0.0)
+    goal_y = (rng.random() - 0.5) * band
     start_x = 0.0
     if reverse:  # start east of the buildings flying east, the goal west of them
-        start_x = x + 10.0
-        goal = (10.0 - 30.0 * rng.random(), goal[1], 0.0)
+        start_x, goal_x = x + 10.0, 10.0 - 30.0 * rng.random()
+    goal = (goal_x, goal_y, 0.0)
     if not leaves_passage(boxes, street, _MARGIN, min_gap=2.0 - 1e-9):
         raise AssertionError("hard_street built a blocked street")  # the construction forbids it
     world = World(goal=goal, obstacles=tuple(boxes), street=street)

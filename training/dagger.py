@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from training.bc import BCArgs, _jsonable, fit, run_dir
-from training.dataset import load_dataset
+from training.dataset import load_dataset, read_manifest
 from training.demos import generate, train_cases
 from training.policies import load_policy, save_policy
 from training.suites import SEED_RANGES, SuiteCase, check_seeds
@@ -84,10 +84,7 @@ def train_dagger(args: DAggerArgs) -> Path:
     vpath = run / "validation.json"
     scores: dict[str, Any] = json.loads(vpath.read_text()) if vpath.is_file() else {}
     roots: list[str] = [str(p) for p in args.demos]
-    manifest = json.loads((Path(roots[0]) / "manifest.json").read_text()) \
-        if (Path(roots[0]) / "manifest.json").is_file() else None
-    if manifest is None:
-        raise ValueError(f"no dataset at {roots[0]} (no manifest.json); make one with ltima demos")
+    manifest = read_manifest(roots[0])
     env_kwargs = manifest.get("env_kwargs", {})  # the learner observes what the demos recorded
     label_margin = manifest["expert_config"].get("label_margin", 0.0)  # and is labelled alike
     bc = dataclasses.replace(args.bc, seed=args.seed)

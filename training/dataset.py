@@ -47,7 +47,7 @@ from typing import Any, Iterable
 import numpy as np
 
 __all__ = ["DATASET_FORMAT", "FIELDS", "write_episode", "read_episode", "episode_ids",
-           "init_dataset", "load_dataset", "Dataset", "episode_id"]
+           "init_dataset", "load_dataset", "read_manifest", "Dataset", "episode_id"]
 
 DATASET_FORMAT = "ltima-demos/1"
 FIELDS = ("obs", "masks", "states", "prev_velocities", "choices", "velocities", "label_ok",
@@ -145,6 +145,18 @@ class Dataset:
         return {e["case"] for e in self.episodes}
 
 
+def read_manifest(root: str | Path) -> dict[str, Any]:
+    """The manifest of the dataset at ``root``; a clear error where there is none."""
+    root = Path(root)
+    path = root / "manifest.json"
+    if not path.is_file():
+        raise ValueError(f"no dataset at {root} (no manifest.json); make one with ltima demos")
+    m = json.loads(path.read_text())
+    if m.get("format") != DATASET_FORMAT:
+        raise ValueError(f"{root} is not a {DATASET_FORMAT} dataset")
+    return m
+
+
 def load_dataset(roots: str | Path | Iterable[str | Path]) -> Dataset:
     """Load one or several dataset folders (DAgger aggregates rounds) into one :class:`Dataset`."""
     roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
@@ -154,12 +166,7 @@ def load_dataset(roots: str | Path | Iterable[str | Path]) -> Dataset:
     manifest: dict[str, Any] = {}
     for root in roots:
         root = Path(root)
-        mpath = root / "manifest.json"
-        if not mpath.is_file():
-            raise ValueError(f"no dataset at {root} (no manifest.json); make one with ltima demos")
-        m = json.loads(mpath.read_text())
-        if m.get("format") != DATASET_FORMAT:
-            raise ValueError(f"{root} is not a {DATASET_FORMAT} dataset")
+        m = read_manifest(root)
         if manifest and m["env_spec"] != manifest["env_spec"]:
             raise ValueError(f"{root} was made for another env than {roots[0]}")
         manifest = manifest or m

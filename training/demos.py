@@ -12,7 +12,7 @@ import math
 import platform
 from multiprocessing import parent_process
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -20,13 +20,13 @@ from experts.policy import MILPExpert
 from experts.strategies import PlannerConfig
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import XCELL
-from training.dataset import episode_id, episode_ids, init_dataset, read_episode, write_episode
+from training.dataset import (episode_id, episode_ids, init_dataset, read_episode,
+                              read_manifest, write_episode)
 from training.parallel import run_tasks
-from training.suites import KINDS, SuiteCase, check_seeds, train_seeds
+from training.suites import KINDS, MAX_TIME, SuiteCase, check_seeds, train_seeds
 
 __all__ = ["rollout", "generate", "train_cases", "state_key", "reobserve"]
 
-MAX_TIME = 60.0
 
 
 def train_cases(count: int, start: int = 0, kind: str = "street") -> list[SuiteCase]:
@@ -176,12 +176,14 @@ def _manifest(config: PlannerConfig, env_kwargs: dict[str, Any] | None = None,
     }
 
 
-def known_labels(root: str | Path, case_key: str) -> dict[str, tuple]:
-    """Labels of every state already labelled for ``case_key`` in the dataset at ``root``."""
+def known_labels(root: str | Path, case_key: str,
+                 stems: Iterable[str] | None = None) -> dict[str, tuple]:
+    """Labels of every state already labelled for ``case_key`` in the dataset at ``root``
+    (``stems``: its episode ids, when the caller has listed them already)."""
     out: dict[str, tuple] = {}
     folder = Path(root) / "episodes"
     suffix = "-" + case_key.replace(":", "-")
-    for stem in episode_ids(root):
+    for stem in episode_ids(root) if stems is None else stems:
         if not stem.endswith(suffix):
             continue
         ep = read_episode(folder / f"{stem}.npz")
@@ -212,11 +214,13 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
     have = episode_ids(root)
     todo = [c for c in cases if episode_id(source, c.key) not in have]
     cfg = dataclasses.asdict(config)
+    # a learner's states may repeat ones labelled before: list each dataset's episodes once
+    listed = {r: episode_ids(r) for r in (*label_roots, root)} if learner is not None else {}
     tasks = []
-    for i, c in enumerate(todo):
+    for c in todo:
         labels: dict[str, tuple] = {}
-        for r in (*label_roots, root):
-            labels.update(known_labels(r, c.key) if learner is not None else {})
+        for r, stems in listed.items():
+            labels.update(known_labels(r, c.key, stems))
         seed = int(c.key.split(":")[1]) * 1000 + len(source)
         tasks.append((c.key, source, learner, beta, seed, cfg, labels, env_kwargs, label_margin))
     counts = {"written": 0, "skipped": len(cases) - len(todo), "steps": 0, "failed_labels": 0}
@@ -253,14 +257,8 @@ def reobserve(source: str | Path, out: str | Path, env_kwargs: dict[str, Any],
     """Copy the dataset at ``source`` to ``out`` with observations of another env setting
     (``n_rays``, ``ray_range``): every episode is replayed (the automaton is deterministic, and
     the replay is checked against the recorded states), no solve is repeated. Resumes."""
-    import json
-
     source, out = Path(source), Path(out)
-    manifest = json.loads((source / "manifest.json").read_text()) \
-        if (source / "manifest.json").is_file() else None
-    if manifest is None:
-        raise ValueError(f"no dataset at {source} (no manifest.json)")
-    cfg = dict(manifest["expert_config"])
+    cfg = dict(read_manifest(source)["expert_config"])
     label_margin = cfg.pop("label_margin", 0.0)
     config = PlannerConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
     meta = _manifest(config, env_kwargs, label_margin)

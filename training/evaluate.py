@@ -15,6 +15,7 @@ of the model's and the expert's source, so re-evaluating a learned policy costs 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -29,13 +30,12 @@ import numpy as np
 
 from ltima_gym.env import LTIMAEnv
 from training.parallel import run_tasks
-from training.suites import SUITE_VERSION, SuiteCase, suite
+from training.suites import MAX_TIME, SUITE_VERSION, SuiteCase, suite
 
 __all__ = ["EpisodeResult", "run_episode", "fly_suite", "score", "evaluate", "EXACT_FILE",
            "source_digest", "bootstrap_interval"]
 
 EXACT_FILE = Path(__file__).parent / "suites" / "exact.json"
-MAX_TIME = 60.0
 _CACHED = ("milp", "random")
 
 
@@ -106,6 +106,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
 
 
 # -- the cache ---------------------------------------------------------------------------------
+@functools.cache
 def source_digest() -> str:
     """A digest of the model's and the expert's source: cached flights are stale without it."""
     import experts
@@ -145,11 +146,12 @@ def _fly_one(spec: str, key: str, max_time: float) -> dict[str, Any]:
     if parent_process() is not None:  # a worker: one thread each; the caller keeps its own
         torch.set_num_threads(1)
     case = SuiteCase(key)
-    policy = _policy_for(spec)
-    if spec == "random":
+    if spec == "random":  # seeded by the case, so its flights are the same in any process
         from training.policies import RandomPolicy
 
         policy = RandomPolicy(int(hashlib.sha256(key.encode()).hexdigest()[:8], 16))
+    else:
+        policy = _policy_for(spec)
     return asdict(run_episode(policy, case, spec, max_time, keep_states=spec == "milp"))
 
 
@@ -303,13 +305,11 @@ def evaluate(policies: Sequence[str], suite_name: str = "heldout", episodes: int
              ) -> dict[str, Any]:
     """Fly and score ``policies`` (plus the expert and random, the two anchors) on a suite;
     returns ``{"suite", "version", "cases", "policies": {name: metrics}, "results": ...}``."""
-    from training.policies import make_policy
-
     cases = suite(suite_name, episodes)
     names = list(dict.fromkeys(["milp", "random", *policies]))
     for name in names:  # a bad name or checkpoint fails before any flight
         if name not in _CACHED:
-            make_policy(name)
+            _policy_for(name)
     results = {n: fly_suite(n, cases, workers, progress, ray_address=ray_address)
                for n in names}
     exact = load_exact()
@@ -318,8 +318,7 @@ def evaluate(policies: Sequence[str], suite_name: str = "heldout", episodes: int
         metrics[n] = score(results[n], results["milp"], results["random"], exact)
         metrics[n]["agreement"] = (
             {"all": 1.0, "contested": 1.0, "maneuver_recall": 1.0} if n == "milp"
-            else agreement(make_policy(n) if n != "random" else _policy_for("random"),
-                           results["milp"]))
+            else agreement(_policy_for(n), results["milp"]))
     return {"suite": suite_name, "version": SUITE_VERSION, "cases": [c.key for c in cases],
             "exact_cases": sorted(k for k in exact if k in {c.key for c in cases}),
             "policies": metrics, "results": results}

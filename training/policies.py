@@ -173,12 +173,47 @@ class LearnedPolicy:
         choice, command = self.net.decide(x, torch.from_numpy(masks))
         return choice.numpy(), command.numpy().astype(np.float32) * self.v_max
 
+    def _input(self, observation: np.ndarray, env: LTIMAEnv | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """The normalised network input for one raw observation, and its action mask (both
+        read from ``env`` where given: the mask, and the features the policy takes)."""
+        mask = None
+        if env is not None:
+            env = env.unwrapped if hasattr(env, "unwrapped") else env
+            self.check_env(env)
+            mask = env.action_masks()
+        obs = np.asarray(observation, dtype=np.float32).reshape(-1)
+        if obs.shape[0] != self.spec["obs_size"]:
+            raise ValueError(f"observations must have {self.spec['obs_size']} entries, got "
+                             f"{obs.shape[0]}")
+        if mask is None:
+            mask = self.masks_from(obs)[0]
+        if self.features:
+            if env is None:
+                raise ValueError(f"this policy computes {self.features} features from the env: "
+                                 f"pass it to act()")
+            from training.features import route_features
+
+            obs = np.concatenate([obs, route_features(env.world, env.state[None, :2])[0]])
+        return (obs - self.obs_mean) / self.obs_std, mask
+
     def proposals(self, observation: np.ndarray, env: LTIMAEnv, limit: int = 8
                   ) -> list[dict[str, Any]]:
         """Up to ``limit`` actions, most likely first: every allowed choice with each of its
         mixture components' mean command, ranked by their joint probability."""
-        self.check_env(env)
-        return _proposals(self, observation, env, limit)
+        x, mask = self._input(observation, env)
+        with torch.no_grad():
+            logits, mix, mean, _ = self.net(torch.from_numpy(x[None]))
+        logp = torch.log_softmax(logits.masked_fill(~torch.from_numpy(mask[None]), -torch.inf),
+                                 -1)[0]
+        score = logp[:, None] + torch.log_softmax(mix[0], -1)  # (C, K) joint log-probability
+        out = []
+        for flat in torch.argsort(score.flatten(), descending=True)[:limit].tolist():
+            c, k = divmod(flat, score.shape[1])
+            if not torch.isfinite(score[c, k]):
+                break
+            out.append({"maneuver": c, "velocity": mean[0, c, k].numpy() * self.v_max})
+        return out
 
     def _numpy_decide(self, x: np.ndarray, mask: np.ndarray) -> tuple[int, np.ndarray]:
         """:meth:`HybridPolicyNet.decide` for one input in numpy (no torch call overhead)."""
@@ -204,52 +239,9 @@ class LearnedPolicy:
         """The action for one raw observation (the action mask and any features read from
         ``env``), computed in numpy: the same decision as :meth:`predict`, ~10x faster at
         batch size 1."""
-        mask = extra = None
-        if env is not None:
-            env = env.unwrapped if hasattr(env, "unwrapped") else env
-            self.check_env(env)
-            mask = env.action_masks()
-        if self.features:
-            if env is None:
-                raise ValueError(f"this policy computes {self.features} features from the env: "
-                                 f"pass it to act()")
-            from training.features import route_features
-
-            extra = route_features(env.world, env.state[None, :2])
-        obs = np.asarray(observation, dtype=np.float32).reshape(-1)
-        if obs.shape[0] != self.spec["obs_size"]:
-            raise ValueError(f"observations must have {self.spec['obs_size']} entries, got "
-                             f"{obs.shape[0]}")
-        if mask is None:
-            mask = self.masks_from(obs)[0]
-        if extra is not None:
-            obs = np.concatenate([obs, extra[0]])
-        choice, command = self._numpy_decide((obs - self.obs_mean) / self.obs_std, mask)
+        x, mask = self._input(observation, env)
+        choice, command = self._numpy_decide(x, mask)
         return {"maneuver": choice, "velocity": (command * self.v_max).astype(np.float32)}
-
-
-def _proposals(policy: "LearnedPolicy", observation: np.ndarray, env: LTIMAEnv,
-               limit: int) -> list[dict[str, Any]]:
-    env = env.unwrapped if hasattr(env, "unwrapped") else env
-    obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
-    if policy.features:
-        from training.features import route_features
-
-        obs = np.concatenate([obs, route_features(env.world, env.state[None, :2])], axis=1)
-    x = torch.from_numpy((obs - policy.obs_mean) / policy.obs_std)
-    with torch.no_grad():
-        logits, mix, mean, _ = policy.net(x)
-    mask = torch.from_numpy(env.action_masks()[None])
-    logp = torch.log_softmax(logits.masked_fill(~mask, -torch.inf), -1)[0]
-    score = logp[:, None] + torch.log_softmax(mix[0], -1)  # (C, K) joint log-probability
-    order = torch.argsort(score.flatten(), descending=True)
-    out = []
-    for flat in order[:limit].tolist():
-        c, k = divmod(flat, score.shape[1])
-        if not torch.isfinite(score[c, k]):
-            break
-        out.append({"maneuver": c, "velocity": mean[0, c, k].numpy() * policy.v_max})
-    return out
 
 
 class RandomPolicy:

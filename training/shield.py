@@ -44,8 +44,7 @@ class ShieldedPolicy:
         self.expert = expert or MILPExpert(vehicle)
         self.fell_back = False
         self.fallbacks = 0
-        self.steps = 0
-        self.path = getattr(learner, "path", None)
+        """Steps handed to the expert since the policy was made."""
         self.env_kwargs = getattr(learner, "env_kwargs", {})
 
     def reset(self) -> None:
@@ -55,7 +54,6 @@ class ShieldedPolicy:
 
     def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]:
         env = env.unwrapped if hasattr(env, "unwrapped") else env
-        self.steps += 1
         if hasattr(self.learner, "proposals"):
             proposals = self.learner.proposals(observation, env, self.alternatives)
         else:

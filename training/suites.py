@@ -33,7 +33,7 @@ import numpy as np
 from ltima_gym.scenarios import PAPER_SCENARIOS, Scenario, load_scenario, paper_scenario, random_street
 
 __all__ = ["SEED_RANGES", "SUITE_VERSION", "SUITES", "KINDS", "SuiteCase", "suite", "street",
-           "hard", "check_seeds", "train_seeds", "HANDMADE_DIR"]
+           "hard", "check_seeds", "train_seeds", "HANDMADE_DIR", "MAX_TIME"]
 
 SEED_RANGES: dict[str, range] = {
     "train": range(0, 1_000_000),
@@ -48,6 +48,8 @@ KINDS = ("street", "hard")
 """Generated case kinds: ``street:<seed>`` (random_street), ``hard:<seed>`` (hard_street)."""
 HANDMADE_DIR = Path(__file__).parent / "suites" / "heldout"
 SUITES = ("paper", "heldout", "all")
+MAX_TIME = 60.0
+"""Every case is flown for at most this long [s], by demonstrations and evaluation alike."""
 
 
 @dataclass(frozen=True)
