@@ -15,17 +15,21 @@ import argparse
 import sys
 from typing import Sequence
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "positive"]
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return value
+def positive(kind: type, what: str):
+    """An argparse type: a ``kind`` (int or float) that must be > 0, errors naming ``what``."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be a {kind.__name__}, got {text!r}")
+        if not value > 0:
+            raise argparse.ArgumentTypeError(
+                f"{what} must be {'>= 1' if kind is int else '> 0'}, got {text!r}")
+        return value
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-shortest-time", action="store_true",
                    help="skip the exact shortest time (eq. 16) of scenarios 1 and 2")
     p.add_argument("--st-horizon", type=int, default=14)
-    p.add_argument("--st-time-limit", type=_positive_float, default=600.0,
+    p.add_argument("--st-time-limit", type=positive(float, "--st-time-limit"), default=600.0,
                    help="eq. (16) time limit [s] (> 0)")
     planner_args(p)
     p.set_defaults(func=flights.cmd_scenarios)

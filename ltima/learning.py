@@ -7,7 +7,10 @@ import shlex
 import sys
 from pathlib import Path
 
+from ltima.cli import positive
+
 __all__ = ["add_commands", "cmd_evaluate", "shipped_policies"]
+
 
 def _checkpoints() -> Path:
     import training
@@ -24,18 +27,6 @@ def shipped_policies() -> list[str]:
     found = sorted(str(p) for p in CHECKPOINTS.glob("*.pt"))
     shielded = [f"shield:{p}" for p in found if Path(p).stem == "dagger"]
     return found + shielded
-
-
-def _positive(kind: type, what: str):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what} must be a {kind.__name__}, got {text!r}")
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{what} must be >= 1, got {text!r}")
-        return value
-    return parse
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -119,9 +110,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "(default: the shipped checkpoints). The expert and random are always "
                         "flown: they anchor the score")
     p.add_argument("--suite", choices=SUITES, default="paper")
-    p.add_argument("--episodes", type=_positive(int, "--episodes"),
+    p.add_argument("--episodes", type=positive(int, "--episodes"),
                    help="fly only the first N cases of the suite")
-    p.add_argument("--workers", type=_positive(int, "--workers"), default=1,
+    p.add_argument("--workers", type=positive(int, "--workers"), default=1,
                    help="processes (default 1)")
     p.add_argument("--out", default="out/evaluation", help="folder for evaluation.md/.json, figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -129,15 +120,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("demos", help="the MILP expert's demonstrations on training streets")
-    p.add_argument("--episodes", type=_positive(int, "--episodes"), default=100)
+    p.add_argument("--episodes", type=positive(int, "--episodes"), default=100)
     p.add_argument("--suite", default="train", help="only 'train': training seeds")
     p.add_argument("--first-seed", type=int, default=0, help="first training seed (default 0)")
     p.add_argument("--kind", choices=("street", "hard"), default="street",
                    help="random streets (RandomStreet-v0's generator) or hard streets")
-    p.add_argument("--workers", type=_positive(int, "--workers"), default=1)
+    p.add_argument("--workers", type=positive(int, "--workers"), default=1)
     p.add_argument("--out", default="data/demos", help="dataset folder (resumes if it exists)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local' starts one)")
-    p.add_argument("--rays", type=_positive(int, "--rays"), default=16,
+    p.add_argument("--rays", type=positive(int, "--rays"), default=16,
                    help="range readings in the recorded observation (the env's n_rays)")
     p.add_argument("--ray-range", type=float, default=60.0, help="their cap [m]")
     p.add_argument("--label-margin", type=float, default=0.0,
@@ -158,18 +149,18 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="runs", help="parent of the run folder")
     p.add_argument("--run", help="dagger: an existing run folder to resume")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--epochs", type=_positive(int, "--epochs"), default=60)
+    p.add_argument("--epochs", type=positive(int, "--epochs"), default=60)
     p.add_argument("--features", action="append", choices=("route",),
                    help="extra inputs: route = the cost-to-go's next waypoints (repeatable)")
     p.add_argument("--learner-weight", type=float, default=1.0,
                    help="dagger: weight of rows from the learner's own states")
-    p.add_argument("--rounds", type=_positive(int, "--rounds"), default=4, help="dagger rounds")
-    p.add_argument("--episodes-per-round", type=_positive(int, "--episodes-per-round"),
+    p.add_argument("--rounds", type=positive(int, "--rounds"), default=4, help="dagger rounds")
+    p.add_argument("--episodes-per-round", type=positive(int, "--episodes-per-round"),
                    default=120)
     p.add_argument("--beta0", type=float, default=0.5,
                    help="dagger: probability of flying the expert's label in round 0")
     p.add_argument("--hard-fraction", type=float, default=0.5,
                    help="dagger: fraction of each round's streets that are hard streets")
-    p.add_argument("--workers", type=_positive(int, "--workers"), default=2)
+    p.add_argument("--workers", type=positive(int, "--workers"), default=2)
     p.add_argument("--ray", metavar="ADDRESS", help="label on a Ray cluster ('local' starts one)")
     p.set_defaults(func=cmd_train)
