@@ -180,6 +180,7 @@ class LTIMAEnv(gym.Env):
         self.trajectory: Trajectory | None = None
         self._renderer: Any = None
         self._ended: str | None = None
+        """How the episode ended ("arrived", "collided"), None while it runs."""
 
     # -- scenarios ----------------------------------------------------------------------------
     def _scenario_factory(self, scenario: Any) -> Callable[[np.random.Generator], Scenario]:
@@ -222,7 +223,7 @@ class LTIMAEnv(gym.Env):
                                  f"so it can never reach a goal at z = {scenario.world.goal[2]}")
         self.vehicle.mode_of(state)  # raises if the start speed lies in no mode
         self.scenario = scenario
-        self._ended: str | None = None
+        self._ended = None
         self._world_packed = scenario.world.packed
         self.state = state
         self.previous_velocity = state[3:6].copy()
