@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from experts.paper import PAPER_CONFIG
 from experts.policy import MILPExpert, fly, summarize
 from experts.strategies import PlannerConfig, shortest_time_plan
 from ltima_gym import XCELL, LTIMAEnv
@@ -25,7 +26,7 @@ from ltima_gym.hard_set import hard_scenarios
 
 CONFIGS = {
     "cost_to_go": PlannerConfig(),
-    "eq39": PlannerConfig(terminal="eq39", safe_terminal=False),
+    "eq39": PAPER_CONFIG,
     "eq39+safe": PlannerConfig(terminal="eq39"),
     "cost_to_go-unsafe": PlannerConfig(safe_terminal=False),
 }
