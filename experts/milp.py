@@ -23,6 +23,13 @@ Conventions
   same face of an enlarged box (eq. 36 with one binary set per segment), which keeps the whole
   segment out: no corner cutting. Maneuvers are checked segment by segment along their
   sampled path (eq. 37-38), with binaries shared by all maneuvers as in the paper.
+* Obstacle rows are added per obstacle-step ``(k, i)`` through :meth:`Formulation.constrain`
+  (``obstacle_rows``): ``"all"`` every box within the horizon's reach at every step;
+  ``"reachable"`` only the steps at which the vehicle can reach the box (exact: a box out of
+  reach at step ``i`` lies beyond a face of the region step ``i`` can occupy); ``"lazy"`` none up
+  front, for iterative constraint generation (Earl and D'Andrea, IEEE T-RO 2005):
+  :meth:`Formulation.violations` checks a solution against every reachable obstacle-step's rows
+  and the caller adds the violated ones and re-solves (:func:`experts.strategies.solve_lazily`).
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pulp
@@ -38,7 +45,9 @@ import pulp
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
-__all__ = ["Formulation", "build_core", "polygon_normals"]
+__all__ = ["Formulation", "build_core", "polygon_normals", "OBSTACLE_ROWS"]
+
+OBSTACLE_ROWS = ("all", "reachable", "lazy")
 
 Expr = Any  # float | pulp.LpVariable | pulp.LpAffineExpression
 
@@ -83,6 +92,11 @@ def lin(pairs: Sequence[tuple[float, Expr]], const: float = 0.0) -> pulp.LpAffin
     return pulp.LpAffineExpression(terms, constant=const)
 
 
+def hamming(bits: Sequence[Expr], code: Sequence[int]) -> Expr:
+    """Hamming distance of binaries ``bits`` to ``code``: 0 when they spell it, >= 1 otherwise."""
+    return pulp.lpSum((1 - z) if c else z for z, c in zip(bits, code))
+
+
 def _is_const(expr: Expr) -> bool:
     return isinstance(expr, (int, float)) or (
         isinstance(expr, pulp.LpAffineExpression) and len(expr) == 0)
@@ -111,6 +125,9 @@ class Formulation:
     """Acceleration rows for steps ``i >= 1`` (step 0 is always exact): ``"disc"`` keeps the
     direction-free disc of radius ``min(a_fwd, a_lat)`` inside every lens (conservative);
     ``"v0"`` is the paper's eq. (31) with ``|v_i|`` replaced by ``v0``."""
+    obstacle_rows: str = "reachable"
+    """Which obstacle-steps get rows up front: ``"all"``, ``"reachable"`` or ``"lazy"`` (module
+    docstring)."""
 
     def __post_init__(self) -> None:
         veh, T, N = self.vehicle, self.horizon, self.n_sides
@@ -133,6 +150,9 @@ class Formulation:
                     f"with N = {N} sides the entry polygon of eq. (34a) admits speeds "
                     f"{100 * overshoot:.2f}% above v_in of {m.name}, beyond its "
                     f"{100 * m.speed_tolerance:g}% tolerance; use more sides")
+        if self.obstacle_rows not in OBSTACLE_ROWS:
+            raise ValueError(f"obstacle_rows must be one of {OBSTACLE_ROWS}, got "
+                             f"{self.obstacle_rows!r}")
         self.prob = pulp.LpProblem(self.name, pulp.LpMinimize)
         self.axes = (0, 1) if veh.planar else (0, 1, 2)
         self.normals = polygon_normals(N)
@@ -154,6 +174,9 @@ class Formulation:
         binaries for ``i >= 1`` (section VI pruning); the environment schedules the mode."""
         """All modes share ``(A, B)``: steps use the convex-hull form of the LTI/maneuver choice."""
         self._copies: dict[int, tuple] = {}
+        self._families: dict[str, tuple[Callable, Callable, Sequence[int], float]] = {}
+        self.constrained: set[tuple[str, int, int]] = set()
+        """``(family, k, i)``: obstacle-steps whose rows are in the model."""
         self._build_variables()
 
     # -- variables ----------------------------------------------------------------------------
@@ -205,11 +228,10 @@ class Formulation:
         # ceil(log2 N) binaries per step instead of N
         need_sector = any(m.v_min > 0 for m in veh.modes) and not self.merged
         bits = max(1, math.ceil(math.log2(self.n_sides)))
-        self.sector_bits = [None] + [
-            [self.binary(f"s_{i}_{k}") for k in range(bits)]
-            if need_sector else None for i in range(1, T)]
         gray = [n ^ (n >> 1) for n in range(self.n_sides)]
         self.sector_codes = [[(g >> k) & 1 for k in range(bits)] for g in gray]
+        self.sector_bits = [None] + [self.sector_code(f"s_{i}") if need_sector else None
+                                     for i in range(1, T)]
 
     @functools.cached_property
     def step_reach(self) -> float:
@@ -309,10 +331,20 @@ class Formulation:
         self._copies[i] = (zl, on, zm)
         return self._copies[i]
 
+    def sector_code(self, name: str) -> list[pulp.LpVariable]:
+        """``ceil(log2 N)`` binaries ``name_k`` selecting one of the N polygon sectors in a Gray
+        code (adjacent sectors differ in one bit); the codes that name no sector are cut off."""
+        bits = [self.binary(f"{name}_{k}") for k in range(len(self.sector_codes[0]))]
+        used = {tuple(c) for c in self.sector_codes}
+        for g in range(2 ** len(bits)):
+            code = [(g >> k) & 1 for k in range(len(bits))]
+            if tuple(code) not in used:
+                self.add(hamming(bits, code) >= 1, f"{name}_no_code{g}")
+        return bits
+
     def not_sector(self, i: int, n: int) -> Expr:
         """0 when step i's velocity sector is n, >= 1 otherwise (Hamming distance of the codes)."""
-        z = self.sector_bits[i]
-        return pulp.lpSum((1 - zk) if ck else zk for zk, ck in zip(z, self.sector_codes[n]))
+        return hamming(self.sector_bits[i], self.sector_codes[n])
 
     def sum_d(self, i: int) -> Expr:
         return pulp.lpSum(self.d[i]) if any(not _is_const(x) for x in self.d[i]) else 0.0
@@ -374,8 +406,14 @@ class Formulation:
     def obstacles_in_reach(self, extra: float = 0.0) -> list[tuple[int, np.ndarray, np.ndarray]]:
         """``(k, lo, hi)`` of the enlarged obstacles within the horizon's reach (plus ``extra``
         metres, e.g. a stopping distance beyond it)."""
-        geo = self.world.geometry
         reach = self.step_reach * self.horizon + extra
+        geo = self.world.geometry
+        return [(k, geo.lo[k], geo.hi[k]) for k, gap in self._gaps if gap <= reach]
+
+    @functools.cached_property
+    def _gaps(self) -> list[tuple[int, float]]:
+        """``(k, distance from p_0 to enlarged box k)`` for the boxes the vehicle can meet."""
+        geo = self.world.geometry
         p0 = self.x_init[:3]
         out = []
         for k in range(geo.n):
@@ -383,9 +421,69 @@ class Formulation:
             if self.vehicle.planar and not (lo[2] < 0.0 < hi[2]):
                 continue
             gap = np.maximum(np.maximum(lo - p0, p0 - hi), 0.0)[list(self.axes)]
-            if math.sqrt(float(gap @ gap)) <= reach:
-                out.append((k, lo, hi))
+            out.append((k, math.sqrt(float(gap @ gap))))
         return out
+
+    def reachable_steps(self, steps: Sequence[int], extra: float = 0.0
+                        ) -> list[tuple[int, int]]:
+        """``(k, i)`` for the steps ``i`` at which box k may be met: within ``(i + 1)`` step
+        reaches of ``p_0`` (plus ``extra``; a step's segment and maneuver path stay within one
+        reach of ``p_i``), or within the horizon's reach at every step under ``"all"``."""
+        R = self.step_reach
+        out = []
+        for k, gap in self._gaps:
+            for i in steps:
+                reach = (self.horizon if self.obstacle_rows == "all" else min(i + 1, self.horizon))
+                if gap <= reach * R + extra:
+                    out.append((k, i))
+        return out
+
+    def obstacle_family(self, family: str, steps: Sequence[int],
+                        rows: Callable[[int, int], None],
+                        segments: Callable[[int], list[tuple[np.ndarray, np.ndarray]]],
+                        extra: float = 0.0) -> None:
+        """Register a family of obstacle rows: ``rows(k, i)`` keeps step ``i`` clear of box k;
+        ``segments(i)`` gives, from a solution, the point pairs those rows hold beyond one common
+        face of the box. Rows go in now for every reachable obstacle-step unless lazy."""
+        self._families[family] = (rows, segments, tuple(steps), extra)
+        if self.obstacle_rows != "lazy":
+            for k, i in self.reachable_steps(steps, extra):
+                self.constrain(family, k, i)
+
+    def constrain(self, family: str, k: int, i: int) -> None:
+        """Add the rows of ``family`` for obstacle k at step i (once)."""
+        if (family, k, i) not in self.constrained:
+            self.constrained.add((family, k, i))
+            self._families[family][0](k, i)
+
+    def violations(self, tol: float = 1e-6) -> list[tuple[str, int, int]]:
+        """Obstacle-steps left out of the model whose rows the current solution breaks: some
+        segment of the step not beyond any single face of the box (by more than ``tol``)."""
+        geo = self.world.geometry
+        axes = list(self.axes)
+        out = []
+        for family, (_, segments, steps, extra) in self._families.items():
+            todo: dict[int, list[int]] = {}
+            for k, i in self.reachable_steps(steps, extra):
+                if (family, k, i) not in self.constrained:
+                    todo.setdefault(i, []).append(k)
+            for i, ks in todo.items():
+                pairs = segments(i)
+                if not pairs:
+                    continue
+                lo, hi = geo.lo[ks][:, axes], geo.hi[ks][:, axes]
+                bad = np.zeros(len(ks), dtype=bool)
+                for a, b in pairs:
+                    a, b = np.asarray(a, float)[axes], np.asarray(b, float)[axes]
+                    below = np.maximum(a, b)[None] <= lo + tol
+                    above = np.minimum(a, b)[None] >= hi - tol
+                    bad |= ~(below | above).any(axis=1)
+                out += [(family, k, i) for k, b in zip(ks, bad) if b]
+        return out
+
+    def point(self, exprs: Sequence[Expr]) -> np.ndarray:
+        """Value of a point's expressions in the current solution."""
+        return np.array([_value(e) for e in exprs])
 
     # -- solution -----------------------------------------------------------------------------
     def values(self) -> dict[str, np.ndarray]:
@@ -529,9 +627,6 @@ def eq29_speed_min(f: Formulation) -> None:
     for i in range(1, f.horizon):
         if f.sector_bits[i] is None:
             continue
-        if f.n_sides < 2 ** len(f.sector_bits[i]):  # codes beyond N are not sectors
-            f.add(pulp.lpSum(2 ** k * z for k, z in enumerate(f.sector_bits[i])) <= f.n_sides - 1,
-                  f"eq29_sector_code_i{i}")
         slowest = f.slowest_speed(i)
         for l, mode in enumerate(veh.modes):
             if mode.v_min <= slowest or (_is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0):
@@ -638,20 +733,25 @@ def eq34_entry_speed(f: Formulation) -> None:
     """
     veh = f.vehicle
     for i in range(1, f.horizon):
-        for m, man in enumerate(veh.maneuvers):
-            if _is_const(f.d[i][m]):
-                continue
+        live = [m for m in range(veh.n_maneuvers) if not _is_const(f.d[i][m])]
+        if not live:
+            continue
+        # the paper's (34c) sector binaries c_imn, one-hot per maneuver, become one sector per
+        # step in a Gray code (one maneuver at most starts at a step, all from v_i), all zero
+        # when none starts
+        code = f.sector_code(f"e_{i}")
+        for z in code:
+            f.add(z <= f.sum_d(i), f"eq34c_sector_off_i{i}_{z.name}")
+        for m in live:
+            man = veh.maneuvers[m]
             top = man.v_in
             bottom = man.v_in * (1.0 - 0.5 * man.speed_tolerance)
-            # sector binaries of the paper's (34c), one-hot and tied to the maneuver:
-            # sum_n sigma_imn = d_im (the paper's c_imn = 1 - sigma_imn, sum c <= N - 1)
-            sigma = [f.binary(f"sigma_{i}_{m}_{n}") for n in range(f.n_sides)]
-            f.add(pulp.lpSum(sigma) == f.d[i][m], f"eq34c_sector_i{i}_m{m}")
             for n, normal in enumerate(f.normals):
                 dot = f.velocity_dot(i, normal)
                 f.add_relaxed(lin([(1.0, dot)], -top), 1 - f.d[i][m],
                               f"eq34a_entry_max_i{i}_m{m}_n{n}")
-                f.add_relaxed(lin([(-1.0, dot)], bottom), 1 - sigma[n],
+                f.add_relaxed(lin([(-1.0, dot)], bottom),
+                              hamming(code, f.sector_codes[n]) + (1 - f.d[i][m]),
                               f"eq34b_entry_min_i{i}_m{m}_n{n}")
 
 
@@ -690,13 +790,21 @@ def eq36_obstacles(f: Formulation) -> None:
     (eq. 38 checks the maneuver's own path, whose end points are ``p_i`` and ``p_{i+1}``).
     """
     faces = _faces(f)
-    for k, lo, hi in f.obstacles_in_reach():
-        for i in range(f.horizon):
-            # a face is chosen only for an LTI step: sum_j f = 1 - sum_m d_im
-            sel = [f.binary(f"f_{i}_{k}_{j}") for j in range(len(faces))]
-            f.add(pulp.lpSum(sel) == 1 - f.sum_d(i), f"eq36_one_face_i{i}_k{k}")
-            beyond_selected_face(f, (f.p[i], f.p[i + 1]), faces, sel, lo, hi,
-                                 f"eq36_avoid_i{i}_k{k}")
+    geo = f.world.geometry
+
+    def rows(k: int, i: int) -> None:
+        # a face is chosen only for an LTI step: sum_j f = 1 - sum_m d_im
+        sel = [f.binary(f"f_{i}_{k}_{j}") for j in range(len(faces))]
+        f.add(pulp.lpSum(sel) == 1 - f.sum_d(i), f"eq36_one_face_i{i}_k{k}")
+        beyond_selected_face(f, (f.p[i], f.p[i + 1]), faces, sel, geo.lo[k], geo.hi[k],
+                             f"eq36_avoid_i{i}_k{k}")
+
+    def segments(i: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        if any(_value(d) > 0.5 for d in f.d[i]):
+            return []
+        return [(f.point(f.p[i]), f.point(f.p[i + 1]))]
+
+    f.obstacle_family("eq36", range(f.horizon), rows, segments)
 
 
 def beyond_selected_face(f: Formulation, points: Sequence[Sequence[Expr]],
@@ -722,33 +830,47 @@ def eq37_38_maneuver_paths(f: Formulation) -> None:
     """
     veh = f.vehicle
     faces = _faces(f)
-    obstacles = f.obstacles_in_reach()
     band = f.world.geometry.band
+    geo = f.world.geometry
+    live_at, paths_at = {}, {}
     for i in range(f.horizon):
         live = [m for m in range(veh.n_maneuvers) if not _is_const(f.d[i][m])]
         if not live:
             continue
-        paths = {m: _maneuver_points(f, i, m) for m in live}
-        n_seg = len(next(iter(paths.values()))) - 1
+        live_at[i] = live
+        paths_at[i] = paths = {m: _maneuver_points(f, i, m) for m in live}
         for m in live:
             off = 1 - f.d[i][m]
             for j, q in enumerate(paths[m][1:-1], start=1):
                 if math.isfinite(band[1]):
                     f.add_relaxed(q[1] - band[1], off, f"eq38_street_n_i{i}_m{m}_j{j}")
                     f.add_relaxed(band[0] - q[1], off, f"eq38_street_s_i{i}_m{m}_j{j}")
+
+    def rows(k: int, i: int) -> None:
+        live, paths = live_at[i], paths_at[i]
+        lo, hi = geo.lo[k], geo.hi[k]
+        n_seg = len(next(iter(paths.values()))) - 1
         single = len(live) == 1
-        for k, lo, hi in obstacles:
-            for j in range(n_seg):
-                # a face is chosen only when a maneuver is flown: sum_h g = sum_m d_im
-                sel = [f.binary(f"g_{i}_{j}_{k}_{h}") for h in range(len(faces))]
-                f.add(pulp.lpSum(sel) == f.sum_d(i), f"eq38_one_face_i{i}_j{j}_k{k}")
-                for h, (a, s) in enumerate(faces):
-                    bound = float(lo[a]) if s < 0 else float(hi[a])
-                    for m in live:
-                        off = (1 - sel[h]) if single else (1 - sel[h]) + (1 - f.d[i][m])
-                        for e, q in enumerate((paths[m][j], paths[m][j + 1])):
-                            f.add_relaxed(lin([(-s, q[a])], s * bound), off,
-                                          f"eq38_avoid_i{i}_j{j}_k{k}_f{h}_m{m}_e{e}")
+        for j in range(n_seg):
+            # a face is chosen only when a maneuver is flown: sum_h g = sum_m d_im
+            sel = [f.binary(f"g_{i}_{j}_{k}_{h}") for h in range(len(faces))]
+            f.add(pulp.lpSum(sel) == f.sum_d(i), f"eq38_one_face_i{i}_j{j}_k{k}")
+            for h, (a, s) in enumerate(faces):
+                bound = float(lo[a]) if s < 0 else float(hi[a])
+                for m in live:
+                    off = (1 - sel[h]) if single else (1 - sel[h]) + (1 - f.d[i][m])
+                    for e, q in enumerate((paths[m][j], paths[m][j + 1])):
+                        f.add_relaxed(lin([(-s, q[a])], s * bound), off,
+                                      f"eq38_avoid_i{i}_j{j}_k{k}_f{h}_m{m}_e{e}")
+
+    def segments(i: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        flown = [m for m in live_at.get(i, ()) if _value(f.d[i][m]) > 0.5]
+        if not flown:
+            return []
+        pts = [f.point(q) for q in paths_at[i][flown[0]]]
+        return list(zip(pts[:-1], pts[1:]))
+
+    f.obstacle_family("eq38", sorted(live_at), rows, segments)
 
 
 def _maneuver_points(f: Formulation, i: int, m: int) -> list[list[Expr]]:

@@ -12,7 +12,7 @@ import numpy as np
 import pulp
 
 from experts.cost_to_go import cost_to_go
-from experts.milp import Formulation, _Infeasible, _is_const, build_core, lin
+from experts.milp import OBSTACLE_ROWS, Formulation, _Infeasible, _is_const, build_core, lin
 from experts.solvers import BACKENDS, SolveResult, solve
 from experts.terminal import cost_to_go_objective, safe_stop
 from ltima_gym.vehicle import Vehicle
@@ -68,6 +68,10 @@ class PlannerConfig:
     """Once the goal may be reached within the horizon, solve eq. (16) over the horizon (the
     paper's "arrival constraints as soon as the waypoint is reachable") and fall back to the
     receding-horizon cost when that fails."""
+    obstacle_rows: str = "lazy"
+    """Obstacle rows (:mod:`experts.milp`): ``"all"`` (every box in reach at every step),
+    ``"reachable"`` (only the steps that can reach each box) or ``"lazy"`` (iterative
+    constraint generation: solve, add the violated obstacle-steps, re-solve; exact)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):
@@ -88,6 +92,9 @@ class PlannerConfig:
         if self.acceleration_model not in ("disc", "v0"):
             raise ValueError(f'acceleration_model must be "disc" or "v0", got '
                              f'{self.acceleration_model!r}')
+        if self.obstacle_rows not in OBSTACLE_ROWS:
+            raise ValueError(f"obstacle_rows must be one of {OBSTACLE_ROWS}, got "
+                             f"{self.obstacle_rows!r}")
 
 
 @dataclass
@@ -115,6 +122,11 @@ class Plan:
     arrival_step: int | None = None
     """Step index at which eq. (16) places the arrival."""
     binaries: dict[str, float] = field(default_factory=dict, repr=False)
+    iterations: int = 1
+    """Solves it took (more than one under lazy obstacle rows)."""
+    n_binaries: int = 0
+    n_rows: int = 0
+    """Size of the (last) model solved."""
 
     @property
     def ok(self) -> bool:
@@ -138,18 +150,43 @@ class Plan:
 def _formulate(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
                horizon: int, config: PlannerConfig, name: str) -> Formulation:
     return build_core(Formulation(vehicle, world, state, previous_velocity, horizon,
-                                  config.n_sides, config.prune, name, config.acceleration_model))
+                                  config.n_sides, config.prune, name, config.acceleration_model,
+                                  config.obstacle_rows))
 
 
 def _solve_formulation(
     f: Formulation, strategy: str, config: PlannerConfig, t_start: float,
     warm: Mapping[str, float] | None = None, time_limit: float | None = None,
 ) -> Plan:
+    """Solve ``f``; under lazy obstacle rows, add the obstacle-steps the solution violates and
+    re-solve until it violates none (its optimum is then the full model's: the rows left out
+    hold at the relaxation's optimum), all within one time limit."""
     build_time = time.perf_counter() - t_start
-    result: SolveResult = solve(f.prob, config.backend, time_limit or config.time_limit,
-                                config.mip_gap, warm)
-    plan = Plan(strategy, result.status, result.objective, result.gap, build_time,
-                result.wall_time, result.backend, result.message)
+    limit = time_limit or config.time_limit
+    solve_time, added, iterations = 0.0, 0.0, 0
+    while True:
+        iterations += 1
+        result: SolveResult = solve(f.prob, config.backend,
+                                    max(limit - solve_time - added, 1e-3), config.mip_gap, warm)
+        solve_time += result.wall_time
+        if not result.has_solution or f.obstacle_rows != "lazy":
+            break
+        t0 = time.perf_counter()
+        missing = f.violations()
+        for key in missing:
+            f.constrain(*key)
+        added += time.perf_counter() - t0
+        if not missing:
+            break
+        if solve_time + added >= limit:
+            result = SolveResult("no_solution", None, None, result.wall_time, result.backend,
+                                 f"time limit reached after {iterations} lazy iterations with "
+                                 f"{len(missing)} obstacle-steps still violated")
+            break
+    plan = Plan(strategy, result.status, result.objective, result.gap, build_time + added,
+                solve_time, result.backend, result.message, iterations=iterations,
+                n_binaries=sum(1 for v in f.prob.variables() if v.cat == pulp.LpInteger),
+                n_rows=len(f.prob.constraints()))
     if result.has_solution:
         vals = f.values()
         plan.states, plan.commands = vals["states"], vals["commands"]
@@ -223,6 +260,36 @@ def time_to_go_objective(f: Formulation, config: PlannerConfig) -> None:
         0.5 / a_fwd)
 
 
+SMOOTHING = 1e-4
+"""Weight of the smoothness tie-break [objective units per m/s of velocity change]."""
+
+
+def smoothing_tie_break(f: Formulation) -> None:
+    """Add ``SMOOTHING * sum_i |v_{i+1} - v_i|_1`` over the LTI steps to the objective.
+
+    Time-optimal plans are far from unique: the lateral velocities of a plan that arrives at
+    the same step can zig-zag freely, and which vertex the solver returns changes with the
+    formulation. The expert's commands are the learners' labels, so among (nearly) equal plans
+    the one that changes velocity least is taken. Maneuver steps are exempt (their velocity
+    change is the maneuver's), so the tie-break never weighs against a maneuver. Its weight,
+    ~1e-3 s over a horizon, is below every time difference the planner resolves.
+    """
+    terms = []
+    for i in range(f.horizon):
+        for a in f.axes:
+            dv = f.v[i + 1][a] - f.v[i][a]
+            if _is_const(dv):
+                continue
+            w = f.var(f"smooth_{i}_{'xyz'[a]}", 0)
+            off = f.sum_d(i)
+            bound = 2 * f.vehicle.v_max
+            f.add_relaxed(dv - w, off, f"smooth_up_i{i}_{'xyz'[a]}", bound)
+            f.add_relaxed(-dv - w, off, f"smooth_lo_i{i}_{'xyz'[a]}", bound)
+            terms.append(w)
+    if terms:
+        f.prob.setObjective(f.prob.objective + SMOOTHING * pulp.lpSum(terms))
+
+
 def receding_horizon_plan(
     vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
     config: PlannerConfig = PlannerConfig(), warm: Mapping[str, float] | None = None,
@@ -249,6 +316,7 @@ def receding_horizon_plan(
             time_to_go_objective(f, config)
         else:
             cost_to_go_objective(f, elapsed_time(f))
+        smoothing_tie_break(f)
     except _Infeasible as err:
         return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
     return _solve_formulation(f, "receding_horizon", config, t0, warm)
@@ -314,6 +382,7 @@ def fixed_horizon_plan(
     except _Infeasible as err:
         return _failed("fixed_horizon", config, t0, f"row {err} cannot hold")
     f.prob += elapsed_time(f)
+    smoothing_tie_break(f)
     plan = _solve_formulation(f, "fixed_horizon", config, t0, time_limit=time_limit)
     if plan.ok:
         plan.arrival_step = horizon
@@ -359,6 +428,7 @@ def shortest_time_plan(
     veh = vehicle
     f.prob += (pulp.lpSum(i * veh.dt * ri for i, ri in r.items())
                + elapsed_time(f) - horizon * veh.dt)
+    smoothing_tie_break(f)
     plan = _solve_formulation(f, "shortest_time", config, t0, time_limit=time_limit)
     if plan.ok:
         plan.arrival_step = next(i for i, ri in r.items() if (ri.varValue or 0) > 0.5)

@@ -109,10 +109,19 @@ def safe_stop(f: Formulation) -> None:
         f.add(stop[1] <= band[1], "safe_street_n")
         f.add(stop[1] >= band[0], "safe_street_s")
     faces = [(a, s) for a in planar for s in (-1.0, 1.0)]
-    for k, lo, hi in f.obstacles_in_reach(extra=stop_reach(veh, f.n_sides)):
+    geo = f.world.geometry
+
+    def rows(k: int, i: int) -> None:
         sel = [f.binary(f"safe_face_k{k}_f{h}") for h in range(len(faces))]
         f.add(pulp.lpSum(sel) == 1, f"safe_one_face_k{k}")
-        beyond_selected_face(f, (f.p[T], stop), faces, sel, lo, hi, f"safe_avoid_k{k}")
+        beyond_selected_face(f, (f.p[T], stop), faces, sel, geo.lo[k], geo.hi[k],
+                             f"safe_avoid_k{k}")
+
+    def segments(i: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        end = f.point(f.p[T])
+        return [(end, np.append(f.point(stop), end[2]))]
+
+    f.obstacle_family("safe", [T], rows, segments, extra=stop_reach(veh, f.n_sides))
 
 
 def _region(f: Formulation) -> tuple[float, float, float, float]:
@@ -150,15 +159,17 @@ def cost_to_go_objective(f: Formulation, elapsed) -> None:
               f"ctg_cell_lo_{'xy'[a]}")
         f.add(f.p[T][a] <= pulp.lpSum(float(c.hi[a]) * wk for (c, _), wk in zip(pairs, w)),
               f"ctg_cell_hi_{'xy'[a]}")
+    # theta >= (n . (p_T - q_j) + c_j) / v_max for every normal n, the node's q_j and c_j
+    # selected by the one-hot w: linear in w, so N rows in all and no big-M
     theta = f.var("ctg_time", 0.0, 1e5)
-    for k, ((cell, j), wk) in enumerate(zip(pairs, w)):
-        q = ctg.nodes[j]
-        const = float(ctg.cost[j]) / veh.v_max
-        for n, (sx, cy) in enumerate(f.normals):
-            sx, cy = float(sx) / veh.v_max, float(cy) / veh.v_max
-            row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)],
-                      const - sx * q[0] - cy * q[1])
-            f.add_relaxed(row, 1 - wk, f"ctg_time_k{k}_n{n}")
+    nodes = np.array([ctg.nodes[j] for _, j in pairs])
+    costs = np.array([float(ctg.cost[j]) for _, j in pairs])
+    for n, normal in enumerate(f.normals):
+        sx, cy = float(normal[0]) / veh.v_max, float(normal[1]) / veh.v_max
+        node = nodes @ np.array([sx, cy])
+        row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)]
+                  + [(float(c / veh.v_max - q), wk) for c, q, wk in zip(costs, node, w)])
+        f.add(row <= 0, f"ctg_time_n{n}")
     first = ctg.first_node(f.x_init)
     lead = (ctg.nodes[first] - x0) if first >= 0 else np.zeros(2)
     norm = float(np.linalg.norm(lead))
