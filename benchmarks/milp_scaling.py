@@ -9,7 +9,9 @@ min_gap=6)``, seeds 0..S-1) are flown by the default expert with horizon T for u
   issue 11),
 * ``reachable``: only the steps at which the vehicle can reach each building,
 * ``lazy``: ``reachable`` plus iterative constraint generation (solve without obstacles, add
-  the violated obstacle-steps, re-solve).
+  the violated obstacle-steps, re-solve),
+* ``lazy+seed``: the expert's own closed-loop solves, lazy and started from the obstacle-steps
+  the previous plan needed (what the default expert does).
 
 Prints median, p95 and max of solve and build time [ms], the model's binaries and rows, the
 lazy iterations, the buildings within reach, and the largest objective difference against
@@ -37,9 +39,9 @@ from ltima_gym.scenarios import random_street
 
 
 def visited_states(n_buildings: int, horizon: int, seeds: int, decisions: int,
-                   config: PlannerConfig) -> list[tuple]:
-    """``(world, state, previous_velocity, buildings within reach)`` along expert flights."""
-    out = []
+                   config: PlannerConfig) -> tuple[list[tuple], list]:
+    """``(world, state, previous_velocity)`` along expert flights, and the flights' plans."""
+    out, plans = [], []
     for seed in range(seeds):
         scenario = random_street(np.random.default_rng(seed), n_obstacles=n_buildings, min_gap=6)
         env = LTIMAEnv(scenario)
@@ -48,10 +50,11 @@ def visited_states(n_buildings: int, horizon: int, seeds: int, decisions: int,
         for _ in range(decisions):
             d = expert.decide(env.state, env.previous_velocity, env.world)
             out.append((env.world, env.state.copy(), env.previous_velocity.copy()))
+            plans.append(d.plan)
             _, _, terminated, truncated, _ = env.step(d.action)
             if terminated or truncated:
                 break
-    return out
+    return out, plans
 
 
 def in_reach(world, state, horizon: int) -> int:
@@ -91,14 +94,15 @@ def main() -> None:
     for T in args.horizons:
         for K in args.buildings:
             base = PlannerConfig(horizon=T, time_limit=args.time_limit)
-            states = visited_states(K, T, args.seeds, args.decisions,
-                                    dataclasses.replace(base, obstacle_rows="lazy"))
+            states, flown = visited_states(K, T, args.seeds, args.decisions,
+                                           dataclasses.replace(base, obstacle_rows="lazy"))
             reach = [in_reach(w, x, T) for w, x, _ in states]
             plans = {}
             for variant in args.variants:
                 cfg = dataclasses.replace(base, obstacle_rows=variant)
                 plans[variant] = [receding_horizon_plan(XCELL, w, x, pv, cfg)
                                   for w, x, pv in states]
+            plans["lazy+seed"] = flown
             ref = plans.get("all")
             for variant, ps in plans.items():
                 solve = [p.solve_time for p in ps]
@@ -135,7 +139,7 @@ def main() -> None:
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(figsize=(6.5, 4.2))
-        styles = {"all": "--", "reachable": ":", "lazy": "-"}
+        styles = {"all": "--", "reachable": ":", "lazy": "-.", "lazy+seed": "-"}
         for (variant, T), pts in sorted(medians.items(), key=lambda kv: (kv[0][1], kv[0][0])):
             ks, ms = zip(*pts)
             ax.plot(ks, ms, styles.get(variant, "-"), marker="o", color=f"C{args.horizons.index(T)}",

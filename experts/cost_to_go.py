@@ -213,7 +213,34 @@ def _cells(ctg: CostToGo, region: tuple[float, float, float, float]) -> tuple[Ce
                 if np.isfinite(total.min()):
                     out.append(Cell(r[0], r[1], (int(np.argmin(total)),), exact=False))
         rects, depth = retry, depth + 1
-    return tuple(out)
+    return tuple(_merge(out))
+
+
+def _merge(cells: list[Cell]) -> list[Cell]:
+    """Join neighbouring cells that keep the same candidates and whose union is a rectangle
+    (same x-span stacked in y, or same y-span side by side in x): each point of the union keeps
+    the nodes it saw, so the cost-to-go is unchanged and the MILP has fewer cell binaries."""
+    cells = list(cells)
+    for axis in (0, 1, 0):  # along x, then y, then x again (y merges can make x merges possible)
+        other = 1 - axis
+        groups: dict[tuple, list[Cell]] = {}
+        for c in cells:
+            groups.setdefault((c.lo[other], c.hi[other], c.candidates, c.exact), []).append(c)
+        merged = []
+        for run in groups.values():
+            run.sort(key=lambda c: c.lo[axis])
+            cur = run[0]
+            for c in run[1:]:
+                if abs(c.lo[axis] - cur.hi[axis]) <= 1e-9:
+                    lo, hi = list(cur.lo), list(cur.hi)
+                    hi[axis] = c.hi[axis]
+                    cur = Cell(tuple(lo), tuple(hi), cur.candidates, cur.exact)
+                else:
+                    merged.append(cur)
+                    cur = c
+            merged.append(cur)
+        cells = merged
+    return cells
 
 
 @functools.lru_cache(maxsize=64)

@@ -55,7 +55,9 @@ Expr = Any  # float | pulp.LpVariable | pulp.LpAffineExpression
 def polygon_normals(n_sides: int) -> np.ndarray:
     """``(N, 2)`` face normals of the paper's polygons: ``(sin 2 pi n / N, cos 2 pi n / N)``."""
     ang = 2.0 * np.pi * np.arange(1, n_sides + 1) / n_sides
-    return np.stack([np.sin(ang), np.cos(ang)], axis=1)
+    normals = np.stack([np.sin(ang), np.cos(ang)], axis=1)
+    normals[np.abs(normals) < 1e-12] = 0.0  # sin(pi) is 1.2e-16: no such coefficient
+    return normals
 
 
 def _bounds(expr: Expr) -> tuple[float, float]:
@@ -89,6 +91,8 @@ def lin(pairs: Sequence[tuple[float, Expr]], const: float = 0.0) -> pulp.LpAffin
             for v, a in e.items():
                 terms[v] = terms.get(v, 0.0) + coef * a
             const += coef * e.constant
+    if any(abs(a) < 1e-12 for a in terms.values()):  # rounding residue, e.g. cos(pi/2)
+        terms = {v: a for v, a in terms.items() if abs(a) >= 1e-12}
     return pulp.LpAffineExpression(terms, constant=const)
 
 
@@ -182,7 +186,6 @@ class Formulation:
     # -- variables ----------------------------------------------------------------------------
     def _build_variables(self) -> None:
         veh, T, x0, world = self.vehicle, self.horizon, self.x_init, self.world
-        reach = self.step_reach
         band = world.geometry.band
         self.p: list[list[Expr]] = [[float(x0[a]) for a in range(3)]]
         self.v: list[list[Expr]] = [[float(x0[3 + a]) for a in range(3)]]
@@ -192,6 +195,7 @@ class Formulation:
                 if a not in self.axes:
                     row_p.append(0.0), row_v.append(0.0)
                     continue
+                reach = self.move_reach if a < 2 else self.step_reach
                 lo, hi = x0[a] - i * reach, x0[a] + i * reach
                 if a == 1:
                     lo, hi = max(lo, band[0]), min(hi, band[1])
@@ -243,6 +247,19 @@ class Formulation:
             pts = np.vstack([m.body_samples(), [[m.dx_h, m.dy_h, m.dz]]])
             reach = max(reach, float(np.hypot(pts[:, 0], pts[:, 1]).max()) * 1.05)
         return reach
+
+    @functools.cached_property
+    def move_reach(self) -> float:
+        """Largest planar distance between ``p_i`` and ``p_{i+1}`` [m]: an LTI step at top speed
+        or a maneuver's end displacement (``|c_m| |v_i|``, shorter than its path's excursion,
+        which only the maneuver's own samples take, within :attr:`step_reach` of ``p_i``)."""
+        veh = self.vehicle
+        speed = max(veh.v_max, self.speed0)
+        reach = max((abs(veh.A(l)[0, 3]) + abs(veh.B(l)[0, 0])) * speed
+                    for l in range(veh.n_modes))
+        for m in veh.maneuvers:
+            reach = max(reach, abs(m.c) * m.v_in * 1.05)
+        return min(reach, self.step_reach)
 
     def slowest_speed(self, i: int) -> float:
         """Lowest planar speed reachable at state ``i`` (braking at the largest acceleration)."""
@@ -380,15 +397,16 @@ class Formulation:
     def row_bound(self, a_row: np.ndarray, b_row: np.ndarray | None, r: int) -> float:
         """Valid bound on ``|x_{i+1}[r] - a_row x_i - b_row u_i|`` for any step of the automaton.
 
-        Position rows: the next position differs from the current one by at most the step
-        reach, so only the velocity and command terms add to it (much tighter than the bounds
-        of the absolute positions, which grow with i). Velocity rows: speeds are <= v_max.
+        Position rows: the next position differs from the current one by at most the move
+        reach (planar) or the step reach (z), so only the velocity and command terms add to it
+        (much tighter than the bounds of the absolute positions, which grow with i). Velocity
+        rows: speeds are <= v_max.
         """
         veh = self.vehicle
         coef = np.array(a_row, dtype=float)
         if r < 3:
             coef[r] -= 1.0  # x_{i+1}[r] - x_i[r] is bounded by the reach
-            total = self.step_reach
+            total = self.move_reach if r < 2 else self.step_reach
         else:
             total = veh.v_max
         total += float(np.abs(coef).sum()) * veh.v_max
@@ -402,13 +420,6 @@ class Formulation:
     def velocity_dot(self, i: int, normal: np.ndarray, which: str = "v") -> Expr:
         vec = self.v[i] if which == "v" else self.u[i]
         return lin([(float(normal[0]), vec[0]), (float(normal[1]), vec[1])])
-
-    def obstacles_in_reach(self, extra: float = 0.0) -> list[tuple[int, np.ndarray, np.ndarray]]:
-        """``(k, lo, hi)`` of the enlarged obstacles within the horizon's reach (plus ``extra``
-        metres, e.g. a stopping distance beyond it)."""
-        reach = self.step_reach * self.horizon + extra
-        geo = self.world.geometry
-        return [(k, geo.lo[k], geo.hi[k]) for k, gap in self._gaps if gap <= reach]
 
     @functools.cached_property
     def _gaps(self) -> list[tuple[int, float]]:
@@ -426,15 +437,18 @@ class Formulation:
 
     def reachable_steps(self, steps: Sequence[int], extra: float = 0.0
                         ) -> list[tuple[int, int]]:
-        """``(k, i)`` for the steps ``i`` at which box k may be met: within ``(i + 1)`` step
-        reaches of ``p_0`` (plus ``extra``; a step's segment and maneuver path stay within one
-        reach of ``p_i``), or within the horizon's reach at every step under ``"all"``."""
-        R = self.step_reach
+        """``(k, i)`` for the steps ``i`` at which box k may be met: ``p_i`` lies within ``i``
+        move reaches of ``p_0`` and the step's segment or maneuver path within one step reach
+        of ``p_i`` (``extra`` added: a step ``i = T`` is the terminal's segment of that
+        length); under ``"all"`` the horizon's whole reach at every step."""
         out = []
         for k, gap in self._gaps:
             for i in steps:
-                reach = (self.horizon if self.obstacle_rows == "all" else min(i + 1, self.horizon))
-                if gap <= reach * R + extra:
+                j = min(i, self.horizon)
+                if self.obstacle_rows == "all" and i < self.horizon:
+                    j = self.horizon - 1
+                reach = j * self.move_reach + (self.step_reach if i < self.horizon else 0.0)
+                if gap <= reach + extra:
                     out.append((k, i))
         return out
 
@@ -449,6 +463,15 @@ class Formulation:
         if self.obstacle_rows != "lazy":
             for k, i in self.reachable_steps(steps, extra):
                 self.constrain(family, k, i)
+
+    def seed(self, keys) -> None:
+        """Add the rows of the ``(family, k, i)`` in ``keys`` that this model has (e.g. the
+        obstacle-steps the previous plan needed); the others are ignored."""
+        wanted = set(keys)
+        for family, (_, _, steps, extra) in self._families.items():
+            for k, i in self.reachable_steps(steps, extra):
+                if (family, k, i) in wanted:
+                    self.constrain(family, k, i)
 
     def constrain(self, family: str, k: int, i: int) -> None:
         """Add the rows of ``family`` for obstacle k at step i (once)."""
@@ -500,6 +523,21 @@ class Formulation:
 
 
 @functools.lru_cache(maxsize=64)
+def _maps(man, planar: bool) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """Maneuver ``man``'s eq. (33) and eq. (37) maps with rounding residue (``sin pi`` is
+    1.2e-16) set to zero, so that no row carries a coefficient the solver drops anyway."""
+    out = []
+    for pair in (man.affine_map(planar), man.path_maps(planar)):
+        arrays = []
+        for a in pair:
+            a = np.array(a, dtype=float)
+            a[np.abs(a) < 1e-12] = 0.0
+            arrays.append(a)
+        out.append(tuple(arrays))
+    return out[0], out[1]
+
+
+@functools.lru_cache(maxsize=64)
 def _narrowest_sweep(man) -> float:
     """Smallest width across the street that maneuver ``man``'s planar path can take, over all
     entry headings (0.5 deg grid): wider than the free band, it cannot fit (Section VI)."""
@@ -535,7 +573,7 @@ def eq13_maneuver_transitions(f: Formulation) -> None:
         if f.hull:
             continue  # the jump is part of eq14's convex-hull rows
         for m in live:
-            C, dvec = veh.maneuvers[m].affine_map(veh.planar)
+            C, dvec = _maps(veh.maneuvers[m], veh.planar)[0]
             x, nxt = f.X(i), f.X(i + 1)
             for r in rows:
                 expr = nxt[r] - pulp.lpSum(float(C[r, c]) * x[c] for c in range(6)
@@ -571,7 +609,7 @@ def eq14_lti_dynamics(f: Formulation) -> None:
                 terms = [float(A[r, 3 + c]) * zl[c] for c in range(3) if A[r, 3 + c]]
                 terms += [float(B[r, c]) * u[c] for c in range(3) if B[r, c]]
                 for m, z in zm.items():
-                    C, dvec = veh.maneuvers[m].affine_map(veh.planar)
+                    C, dvec = _maps(veh.maneuvers[m], veh.planar)[0]
                     terms += [float(C[r, 3 + c]) * z[c] for c in range(3) if C[r, 3 + c]]
                     if dvec[r]:
                         terms.append(float(dvec[r]) * f.d[i][m])
@@ -876,7 +914,7 @@ def eq37_38_maneuver_paths(f: Formulation) -> None:
 def _maneuver_points(f: Formulation, i: int, m: int) -> list[list[Expr]]:
     """Entry, the J samples of eq. (37), and exit of maneuver m started at step i."""
     veh = f.vehicle
-    big, small = veh.maneuvers[m].path_maps(veh.planar)
+    big, small = _maps(veh.maneuvers[m], veh.planar)[1]
     pv = f.p[i] + f.v[i][:2]
     points = [f.p[i]]
     for j in range(big.shape[0]):

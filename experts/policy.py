@@ -13,7 +13,8 @@ from typing import Any, Iterable, Protocol
 
 import numpy as np
 
-from experts.strategies import Plan, PlannerConfig, receding_horizon_plan, shifted_binaries
+from experts.strategies import (Plan, PlannerConfig, receding_horizon_plan, shifted_binaries,
+                                 shifted_rows)
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import Vehicle
@@ -71,11 +72,14 @@ class MILPExpert:
     ) -> ExpertDecision:
         """Plan from any state (so it can label states another policy visited)."""
         cfg = self.config
-        warm = None
-        if cfg.warm_start and self._previous is not None and self._previous.ok:
-            warm = shifted_binaries(self._previous.binaries, cfg.horizon)
+        warm, rows = None, ()
+        if self._previous is not None and self._previous.ok:
+            rows = shifted_rows(self._previous.constrained, cfg.horizon)
+            if cfg.warm_start:
+                warm = shifted_binaries(self._previous.binaries, cfg.horizon)
         try:
-            plan = receding_horizon_plan(self.vehicle, world, state, previous_velocity, cfg, warm)
+            plan = receding_horizon_plan(self.vehicle, world, state, previous_velocity, cfg, warm,
+                                         rows)
         except Exception as err:  # never into the caller's control loop
             plan = Plan("receding_horizon", "error", None, None, 0.0, 0.0, cfg.backend,
                         f"{type(err).__name__}: {err}")

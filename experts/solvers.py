@@ -153,6 +153,12 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     h.setOptionValue("mip_heuristic_run_rins", False)
     h.setOptionValue("mip_heuristic_run_rens", False)
     h.setOptionValue("mip_heuristic_effort", 0.0)
+    # No MIP presolve: HiGHS 1.16's gives wrong answers on these models, a different rule each
+    # time: "infeasible" for a feasible model, and "optimal" at 14.49 or 15.29 where CBC and
+    # HiGHS without presolve find 11.99 and 10.02 (tests/data/highs_presolve_*.mps.gz; the
+    # family of ERGO-Code/HiGHS#2204, #1164, #1710, #2402). Without it, solves take about as
+    # long on these small models (benchmarks/milp_scaling.py, median within 10 %).
+    h.setOptionValue("presolve", "off")
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
     h.passModel(lp)
@@ -162,9 +168,9 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
             idx, val = zip(*pairs)
             h.setSolution(len(idx), np.array(idx, dtype=np.int32), np.array(val, dtype=float))
     h.run()
+    S = highspy.HighsModelStatus
     model_status = h.getModelStatus()
     info = h.getInfo()
-    S = highspy.HighsModelStatus
     has_primal = info.primal_solution_status == 2  # kSolutionStatusFeasible
     if model_status == S.kOptimal:
         status = "optimal"
@@ -175,6 +181,10 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
         status = "feasible" if has_primal else "no_solution"
     else:
         return "error", None, None, f"HiGHS model status {h.modelStatusToString(model_status)}"
+    violation = _violation(h, lp, np.array(integer, dtype=bool))
+    if status in ("optimal", "feasible") and violation > 1e-5:  # never a wrong plan
+        return "error", None, None, (f"HiGHS returned a point that violates the model by "
+                                     f"{violation:.1e}")
     if status in ("optimal", "feasible"):
         values = h.getSolution().col_value
         for j, v in enumerate(variables):
@@ -183,6 +193,22 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
         gap = float(info.mip_gap) if any(integer) and math.isfinite(info.mip_gap) else 0.0
         return status, obj, gap, h.modelStatusToString(model_status)
     return status, None, None, h.modelStatusToString(model_status)
+
+
+def _violation(h, lp, integer: np.ndarray) -> float:
+    """Largest bound, row or integrality violation of HiGHS's solution in the model passed to
+    it (0 when it has no primal solution)."""
+    if h.getInfo().primal_solution_status != 2:
+        return 0.0
+    sol = h.getSolution()
+    x, rows = np.asarray(sol.col_value), np.asarray(sol.row_value)
+    worst = max(float(np.max(lp.col_lower_ - x, initial=0.0)),
+                float(np.max(x - lp.col_upper_, initial=0.0)),
+                float(np.max(lp.row_lower_ - rows, initial=0.0)),
+                float(np.max(rows - lp.row_upper_, initial=0.0)))
+    if integer.any():
+        worst = max(worst, float(np.max(np.abs(x[integer] - np.round(x[integer])))))
+    return worst
 
 
 def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Iterable, Mapping
 
 import numpy as np
 import pulp
@@ -19,7 +19,7 @@ from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
 __all__ = ["PlannerConfig", "Plan", "receding_horizon_plan", "fixed_horizon_plan",
-           "shortest_time_plan", "arrival_rows", "TERMINALS", "ARRIVAL_INSET"]
+           "shortest_time_plan", "arrival_rows", "shifted_rows", "TERMINALS", "ARRIVAL_INSET"]
 
 TERMINALS = ("cost_to_go", "eq39", "time_to_go")
 ARRIVAL_INSET = 1e-4
@@ -127,6 +127,8 @@ class Plan:
     n_binaries: int = 0
     n_rows: int = 0
     """Size of the (last) model solved."""
+    constrained: frozenset = frozenset()
+    """``(family, k, i)``: the obstacle-steps whose rows the model held."""
 
     @property
     def ok(self) -> bool:
@@ -157,10 +159,13 @@ def _formulate(vehicle: Vehicle, world: World, state: np.ndarray, previous_veloc
 def _solve_formulation(
     f: Formulation, strategy: str, config: PlannerConfig, t_start: float,
     warm: Mapping[str, float] | None = None, time_limit: float | None = None,
+    rows: Iterable[tuple[str, int, int]] = (),
 ) -> Plan:
-    """Solve ``f``; under lazy obstacle rows, add the obstacle-steps the solution violates and
-    re-solve until it violates none (its optimum is then the full model's: the rows left out
-    hold at the relaxation's optimum), all within one time limit."""
+    """Solve ``f``; under lazy obstacle rows, start from the obstacle-steps ``rows``, add those
+    the solution violates and re-solve until it violates none (its optimum is then the full
+    model's: the rows left out hold at the relaxation's optimum), all within one time limit."""
+    if f.obstacle_rows == "lazy":
+        f.seed(rows)
     build_time = time.perf_counter() - t_start
     limit = time_limit or config.time_limit
     solve_time, added, iterations = 0.0, 0.0, 0
@@ -186,7 +191,7 @@ def _solve_formulation(
     plan = Plan(strategy, result.status, result.objective, result.gap, build_time + added,
                 solve_time, result.backend, result.message, iterations=iterations,
                 n_binaries=sum(1 for v in f.prob.variables() if v.cat == pulp.LpInteger),
-                n_rows=len(f.prob.constraints()))
+                n_rows=len(f.prob.constraints()), constrained=frozenset(f.constrained))
     if result.has_solution:
         vals = f.values()
         plan.states, plan.commands = vals["states"], vals["commands"]
@@ -280,7 +285,7 @@ def smoothing_tie_break(f: Formulation) -> None:
             dv = f.v[i + 1][a] - f.v[i][a]
             if _is_const(dv):
                 continue
-            w = f.var(f"smooth_{i}_{'xyz'[a]}", 0)
+            w = f.var(f"smooth_{i}_{'xyz'[a]}", 0, 2 * f.vehicle.v_max)
             off = f.sum_d(i)
             bound = 2 * f.vehicle.v_max
             f.add_relaxed(dv - w, off, f"smooth_up_i{i}_{'xyz'[a]}", bound)
@@ -293,16 +298,18 @@ def smoothing_tie_break(f: Formulation) -> None:
 def receding_horizon_plan(
     vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
     config: PlannerConfig = PlannerConfig(), warm: Mapping[str, float] | None = None,
+    rows: Iterable[tuple[str, int, int]] = (),
 ) -> Plan:
     """One receding-horizon iteration: eq. (40) (or the time-to-go terminal) from ``state``.
 
     With ``config.arrival_switch``, once the goal lies within the horizon's reach the iteration
     solves eq. (16) over the horizon instead, and keeps eq. (40) if that finds no plan.
+    ``rows``: obstacle-steps to start lazy constraint generation from (:func:`shifted_rows`).
     """
     t0 = time.perf_counter()
     if config.arrival_switch and _goal_within_reach(vehicle, world, state, config):
         plan = shortest_time_plan(vehicle, world, state, previous_velocity, config.horizon,
-                                  config, time_limit=config.time_limit)
+                                  config, time_limit=config.time_limit, rows=rows)
         if plan.ok:
             return plan
     try:
@@ -319,7 +326,7 @@ def receding_horizon_plan(
         smoothing_tie_break(f)
     except _Infeasible as err:
         return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
-    return _solve_formulation(f, "receding_horizon", config, t0, warm)
+    return _solve_formulation(f, "receding_horizon", config, t0, warm, rows=rows)
 
 
 def _goal_within_reach(vehicle: Vehicle, world: World, state: np.ndarray,
@@ -392,7 +399,7 @@ def fixed_horizon_plan(
 def shortest_time_plan(
     vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
     horizon: int, config: PlannerConfig = PlannerConfig(), epsilon: float | None = None,
-    time_limit: float | None = 600.0,
+    time_limit: float | None = 600.0, rows: Iterable[tuple[str, int, int]] = (),
 ) -> Plan:
     """Eq. (16): the exact shortest arrival time within ``T`` steps.
 
@@ -405,7 +412,7 @@ def shortest_time_plan(
                        "shortest_time")
         radius = _arrival_radius(world, epsilon)
         goal = world.goal
-        reach = f.step_reach
+        reach = f.move_reach if vehicle.planar else f.step_reach
         dist0 = float(np.linalg.norm(np.asarray(goal)[list(f.axes)]
                                      - f.x_init[list(f.axes)]))
         r = {}
@@ -429,10 +436,26 @@ def shortest_time_plan(
     f.prob += (pulp.lpSum(i * veh.dt * ri for i, ri in r.items())
                + elapsed_time(f) - horizon * veh.dt)
     smoothing_tie_break(f)
-    plan = _solve_formulation(f, "shortest_time", config, t0, time_limit=time_limit)
+    plan = _solve_formulation(f, "shortest_time", config, t0, time_limit=time_limit, rows=rows)
     if plan.ok:
         plan.arrival_step = next(i for i, ri in r.items() if (ri.varValue or 0) > 0.5)
     return plan
+
+
+def shifted_rows(constrained: Iterable[tuple[str, int, int]], horizon: int
+                 ) -> set[tuple[str, int, int]]:
+    """The obstacle-steps of the previous plan, one step earlier (the last step keeps those of
+    the step before it, the terminal's stay): where the next lazy solve starts."""
+    out = set()
+    for family, k, i in constrained:
+        if i >= horizon:  # the terminal's segment (safe stop)
+            out.add((family, k, i))
+            continue
+        if i >= 1:
+            out.add((family, k, i - 1))
+        if i == horizon - 1:
+            out.add((family, k, i))
+    return out
 
 
 def shifted_binaries(binaries: Mapping[str, float], horizon: int) -> dict[str, float]:

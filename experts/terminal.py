@@ -24,10 +24,12 @@ that is not itself safe, obstacles that do not cross ``z = 0``, and the climb ch
 
 Cost-to-go (:func:`cost_to_go_objective`)
 ----------------------------------------
-The horizon's end ``p_T`` lies in one cell of :class:`experts.cost_to_go.CostToGo` and aims for
-one of that cell's nodes ``q_j`` (binary ``w_k`` per cell-node pair). The terminal time is
-``(|p_T - q_j| + c_j) / v_max``, the shortest path around the obstacles at top speed (polygonal
-norm). Section VI's velocity-alignment term is left out on purpose: with the safe terminal it
+The horizon's end ``p_T`` lies in one cell of :class:`experts.cost_to_go.CostToGo` (one-hot
+binaries per cell within reach) and aims for one node ``q_j`` that cell sees (one-hot binaries
+per node, a node allowed only if the selected cell has it). The terminal time is
+``theta >= (n . (p_T - q_j) + c_j) / v_max`` for the N polygon normals ``n``: the shortest path
+around the obstacles at top speed (polygonal norm), linear in the node binaries, so N rows in
+all and no big-M. Section VI's velocity-alignment term is left out on purpose: with the safe terminal it
 values a fast final state above a far one, and waiting in order to end fast brings the stall
 back. A tie-break charges
 ``epsilon`` per metre that each planned position lags along the first leg of the current
@@ -128,7 +130,7 @@ def _region(f: Formulation) -> tuple[float, float, float, float]:
     """The decomposition's region: obstacles, goal and the horizon's reach, on a 100 m grid (so
     that the cached cells are reused while the vehicle flies)."""
     geo = f.world.geometry
-    reach = f.step_reach * f.horizon + 1.0
+    reach = f.move_reach * f.horizon + 1.0
     pts = [f.x_init[:2] - reach, f.x_init[:2] + reach, np.asarray(f.world.goal[:2])]
     if geo.n:
         pts += [geo.lo[:, :2].min(axis=0), geo.hi[:, :2].max(axis=0)]
@@ -142,33 +144,43 @@ def cost_to_go_objective(f: Formulation, elapsed) -> None:
     horizon's duration (:func:`experts.strategies.elapsed_time`)."""
     veh, T = f.vehicle, f.horizon
     ctg = cost_to_go(f.world)
-    reach = f.step_reach * T
+    reach = f.move_reach * T
     x0 = f.x_init[:2]
-    pairs = []
-    for cell in ctg.cells(_region(f)):
-        if (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
-                or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach):
-            continue
-        pairs += [(cell, j) for j in cell.candidates]
-    if not pairs:
+    cells = [cell for cell in ctg.cells(_region(f))
+             if not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
+                     or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach)]
+    if not cells:
         raise _Infeasible("ctg_no_free_cell_in_reach")
-    w = [f.binary(f"ctg_pair_k{k}") for k in range(len(pairs))]
-    f.add(pulp.lpSum(w) == 1, "ctg_one_node")
+    # theta's bound: the farthest cell corner from a node it sees, plus that node's cost
+    top = max(float(np.linalg.norm(np.array(corner) - ctg.nodes[j])) + float(ctg.cost[j])
+              for c in cells for j in c.candidates
+              for corner in ((c.lo[0], c.lo[1]), (c.hi[0], c.lo[1]), c.hi, (c.lo[0], c.hi[1])))
+    theta = f.var("ctg_time", 0.0, top / veh.v_max + 1.0)
+    # one cell and one node, each one-hot; the node must be one the cell sees (fewer binaries
+    # than one per cell-node pair: 35 instead of 69 in a 16-building street)
+    node_ids = sorted({j for c in cells for j in c.candidates})
+    wc = [f.binary(f"ctg_cell_k{k}") for k in range(len(cells))]
+    u = {j: f.binary(f"ctg_node_j{j}") for j in node_ids}
+    f.add(pulp.lpSum(wc) == 1, "ctg_one_cell")
+    f.add(pulp.lpSum(u.values()) == 1, "ctg_one_node")
+    for j in node_ids:
+        f.add(u[j] <= pulp.lpSum(w for c, w in zip(cells, wc) if j in c.candidates),
+              f"ctg_node_seen_j{j}")
+    sel_cells, sel_nodes = list(zip(cells, wc)), [(j, u[j]) for j in node_ids]
     for a in (0, 1):
-        f.add(f.p[T][a] >= pulp.lpSum(float(c.lo[a]) * wk for (c, _), wk in zip(pairs, w)),
+        f.add(f.p[T][a] >= pulp.lpSum(float(c.lo[a]) * wk for c, wk in sel_cells),
               f"ctg_cell_lo_{'xy'[a]}")
-        f.add(f.p[T][a] <= pulp.lpSum(float(c.hi[a]) * wk for (c, _), wk in zip(pairs, w)),
+        f.add(f.p[T][a] <= pulp.lpSum(float(c.hi[a]) * wk for c, wk in sel_cells),
               f"ctg_cell_hi_{'xy'[a]}")
     # theta >= (n . (p_T - q_j) + c_j) / v_max for every normal n, the node's q_j and c_j
-    # selected by the one-hot w: linear in w, so N rows in all and no big-M
-    theta = f.var("ctg_time", 0.0, 1e5)
-    nodes = np.array([ctg.nodes[j] for _, j in pairs])
-    costs = np.array([float(ctg.cost[j]) for _, j in pairs])
+    # selected by one-hot binaries: linear in them, so N rows in all and no big-M
+    nodes = np.array([ctg.nodes[j] for j, _ in sel_nodes])
+    costs = np.array([float(ctg.cost[j]) for j, _ in sel_nodes])
     for n, normal in enumerate(f.normals):
         sx, cy = float(normal[0]) / veh.v_max, float(normal[1]) / veh.v_max
         node = nodes @ np.array([sx, cy])
         row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)]
-                  + [(float(c / veh.v_max - q), wk) for c, q, wk in zip(costs, node, w)])
+                  + [(float(c / veh.v_max - q), uj) for c, q, (_, uj) in zip(costs, node, sel_nodes)])
         f.add(row <= 0, f"ctg_time_n{n}")
     first = ctg.first_node(f.x_init)
     lead = (ctg.nodes[first] - x0) if first >= 0 else np.zeros(2)

@@ -234,3 +234,22 @@ def test_3d_plans_replay_exactly():
         _, _, term, _, info = env.step(plan.action(k, planar=False))
         assert info["saturation"] < 1e-4 and not info["collided"]
         np.testing.assert_allclose(env.state, plan.states[k + 1], atol=2e-3)
+
+
+def test_highs_agrees_with_cbc_where_its_presolve_says_infeasible(tmp_path):
+    # a lazy receding-horizon model (32-building street) that HiGHS 1.16 with MIP presolve
+    # declares infeasible; solve() runs HiGHS without presolve (experts/solvers.py)
+    import gzip
+    import shutil
+
+    from pathlib import Path
+
+    path = tmp_path / "model.mps"
+    data = Path(__file__).parent / "data" / "highs_presolve_infeasible.mps.gz"
+    with gzip.open(data) as src, open(path, "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    _, prob = pulp.LpProblem.fromMPS(str(path))
+    highs = solve(prob, "highs", time_limit=30)
+    cbc = solve(prob, "cbc", time_limit=30)
+    assert highs.status == cbc.status == "optimal"
+    assert highs.objective == pytest.approx(cbc.objective, rel=1e-4)
