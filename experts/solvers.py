@@ -72,6 +72,10 @@ def solve(
     return SolveResult(status, obj, gap, time.perf_counter() - t0, backend, msg)
 
 
+_PRESOLVE_RULES_OFF = (1 << 12) | (1 << 13) | (1 << 16)
+"""HiGHS presolve rules switched off (bit = ``PresolveRuleType``): aggregator (12), parallel
+rows and columns (13), enumeration (16)."""
+
 _HIGHS_BANNER_SHOWN = False
 
 
@@ -153,12 +157,14 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     h.setOptionValue("mip_heuristic_run_rins", False)
     h.setOptionValue("mip_heuristic_run_rens", False)
     h.setOptionValue("mip_heuristic_effort", 0.0)
-    # No MIP presolve: HiGHS 1.16's gives wrong answers on these models, a different rule each
-    # time: "infeasible" for a feasible model, and "optimal" at 14.49 or 15.29 where CBC and
-    # HiGHS without presolve find 11.99 and 10.02 (tests/data/highs_presolve_*.mps.gz; the
-    # family of ERGO-Code/HiGHS#2204, #1164, #1710, #2402). Without it, solves take about as
-    # long on these small models (benchmarks/milp_scaling.py, median within 10 %).
-    h.setOptionValue("presolve", "off")
+    # Three of HiGHS 1.16's presolve rules give wrong answers on these models: the parallel
+    # rows and columns rule declared a feasible lazy model infeasible (tests/data) and, with
+    # the aggregator or the enumeration rule, returned "optimal" at 14.49 and 15.29 where CBC
+    # and HiGHS without presolve find 11.99 and 10.02 (the family of ERGO-Code/HiGHS#2204,
+    # #1164, #2402). With those three off: the same objectives as without presolve on 232
+    # states of 4-32-building streets, and faster than with all rules (hard set solve median
+    # 56 vs 74 ms, p95 126 vs 219 ms; without presolve 122 / 270 ms).
+    h.setOptionValue("presolve_rule_off", _PRESOLVE_RULES_OFF)
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
     h.passModel(lp)

@@ -237,8 +237,8 @@ def test_3d_plans_replay_exactly():
 
 
 def test_highs_agrees_with_cbc_where_its_presolve_says_infeasible(tmp_path):
-    # a lazy receding-horizon model (32-building street) that HiGHS 1.16 with MIP presolve
-    # declares infeasible; solve() runs HiGHS without presolve (experts/solvers.py)
+    # a lazy receding-horizon model (32-building street) that HiGHS 1.16 with all presolve
+    # rules declares infeasible; solve() switches the faulty rules off (experts/solvers.py)
     import gzip
     import shutil
 
