@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import shlex
 import sys
 from pathlib import Path
@@ -82,6 +83,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     from training.bc import BCArgs, train_bc
     from training.dagger import DAggerArgs, train_dagger
 
+    if args.algo == "hppo":
+        return _train_hppo(args)
     data = tuple(args.data or ["data/demos"])
     if not 0.0 <= args.beta0 <= 1.0:
         raise ValueError(f"--beta0 is a probability in [0, 1], got {args.beta0}")
@@ -97,6 +100,20 @@ def cmd_train(args: argparse.Namespace) -> int:
             workers=args.workers, ray=args.ray, bc=bc))
     else:  # argparse's choices make this unreachable
         raise ValueError(f"unknown algorithm {args.algo!r}")
+    print(f"wrote {path}")
+    return 0
+
+
+def _train_hppo(args: argparse.Namespace) -> int:
+    from training.hppo import HPPOArgs, train_hppo
+    from training.hyperparams import apply_hyperparams, load_hyperparams
+
+    settings = load_hyperparams("hppo", args.env, args.hyperparams)
+    hp = apply_hyperparams(HPPOArgs(env=args.env, out=args.out, run=args.run), settings,
+                           str(args.hyperparams or "training/hyperparams/hppo.yml"))
+    hp = dataclasses.replace(hp, seed=args.seed, init=args.init or hp.init,
+                             steps=args.steps or hp.steps)
+    path = train_hppo(hp)
     print(f"wrote {path}")
     return 0
 
@@ -142,12 +159,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demos)
 
-    p = sub.add_parser("train", help="train a policy from the expert: bc or dagger")
-    p.add_argument("algo", choices=("bc", "dagger"))
+    p = sub.add_parser("train", help="train a policy: bc or dagger from the expert, hppo "
+                                      "(hybrid-action PPO) from reward")
+    p.add_argument("algo", choices=("bc", "dagger", "hppo"))
     p.add_argument("--data", action="append", default=None,
                    help="dataset folder(s) of expert demonstrations (default data/demos)")
     p.add_argument("--out", default="runs", help="parent of the run folder")
-    p.add_argument("--run", help="dagger: an existing run folder to resume")
+    p.add_argument("--run", help="dagger, hppo: an existing run folder to resume")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=positive(int, "--epochs"), default=60)
     p.add_argument("--features", action="append", choices=("route",),
@@ -163,4 +181,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="dagger: fraction of each round's streets that are hard streets")
     p.add_argument("--workers", type=positive(int, "--workers"), default=2)
     p.add_argument("--ray", metavar="ADDRESS", help="label on a Ray cluster ('local' starts one)")
+    p.add_argument("--env", default="ltima/RandomStreet-v0", help="hppo: the env id")
+    p.add_argument("--steps", type=positive(int, "--steps"), help="hppo: environment steps")
+    p.add_argument("--init", metavar="CHECKPOINT",
+                   help="hppo: start the actor from this behaviour-cloned checkpoint")
+    p.add_argument("--hyperparams", metavar="YAML",
+                   help="hppo: settings per env id (default training/hyperparams/hppo.yml)")
     p.set_defaults(func=cmd_train)

@@ -133,11 +133,17 @@ _WORKER: dict[str, Any] = {}
 
 
 def _policy_for(spec: str) -> Any:
-    from training.policies import make_policy
+    """The policy of ``spec``, loaded once per process and file content (a checkpoint that is
+    rewritten, e.g. a training run's ``last.pt``, is loaded again)."""
+    from training.policies import file_digest, make_policy
 
-    if spec not in _WORKER:
-        _WORKER[spec] = make_policy(spec)
-    return _WORKER[spec]
+    path = Path(spec.split("shield:", 1)[-1])
+    key = (spec, file_digest(path) if path.is_file() else None)
+    if key not in _WORKER:
+        for old in [k for k in _WORKER if k[0] == spec]:
+            del _WORKER[old]
+        _WORKER[key] = make_policy(spec)
+    return _WORKER[key]
 
 
 def _fly_one(spec: str, key: str, max_time: float) -> dict[str, Any]:

@@ -1,0 +1,146 @@
+"""The hybrid-action PPO (training/hppo.py): its distribution against hand computations,
+masking, a short run that trains, checkpoints, resumes and reloads, and bad input."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from training.hppo import HPPOArgs, HybridDistribution, make_vector_env, train_hppo
+from training.hyperparams import apply_hyperparams, load_hyperparams
+from training.policies import HybridPolicyNet, LearnedPolicy, env_spec, load_policy, save_policy
+
+
+def _normal_logpdf(u, mu, sigma):
+    return float(np.sum(-0.5 * ((u - mu) / sigma) ** 2 - np.log(sigma) - 0.5 * np.log(2 * np.pi)))
+
+
+def test_log_prob_and_entropy_equal_a_hand_computation():
+    logits = torch.tensor([[0.5, 1.0, -0.3]])
+    mask = torch.tensor([[True, False, True]])  # the first maneuver is not allowed
+    mean = torch.tensor([[[[0.1, -0.2]], [[0.0, 0.0]], [[0.4, 0.3]]]])  # (1, C=3, K=1, D=2)
+    log_std = torch.tensor([[[[-1.0, -0.5]], [[0.0, 0.0]], [[-0.2, -2.0]]]])
+    dist = HybridDistribution(logits, mask, torch.zeros(1, 3, 1), mean, log_std)
+    p0, p2 = math.exp(0.5), math.exp(-0.3)
+    p0, p2 = p0 / (p0 + p2), p2 / (p0 + p2)
+    u = np.array([0.35, 0.1])
+    expected = math.log(p2) + _normal_logpdf(u, np.array([0.4, 0.3]), np.exp([-0.2, -2.0]))
+    got = dist.log_prob(torch.tensor([2]), torch.tensor(np.array([u]), dtype=torch.float32))
+    assert float(got) == pytest.approx(expected, rel=1e-5)
+    h_gauss = lambda ls: float(np.sum(np.array(ls) + 0.5 * np.log(2 * np.pi * np.e)))
+    expected_h = (-(p0 * math.log(p0) + p2 * math.log(p2))
+                  + p0 * h_gauss([-1.0, -0.5]) + p2 * h_gauss([-0.2, -2.0]))
+    assert float(dist.entropy()) == pytest.approx(expected_h, rel=1e-5)
+
+
+def test_mixture_log_prob_is_the_mixture_density():
+    logits = torch.tensor([[0.0, 0.0]])
+    mix = torch.tensor([[[0.3, -0.4], [0.0, 0.0]]])  # K = 2 components
+    mean = torch.tensor([[[[0.5, 0.0], [-0.5, 0.0]], [[0.0, 0.0], [0.0, 0.0]]]])
+    log_std = torch.full((1, 2, 2, 2), -1.0)
+    dist = HybridDistribution(logits, torch.tensor([[True, True]]), mix, mean, log_std)
+    w = np.exp([0.3, -0.4]) / np.exp([0.3, -0.4]).sum()
+    u = np.array([0.2, 0.1])
+    dens = sum(wk * math.exp(_normal_logpdf(u, np.array(m), np.exp([-1.0, -1.0])))
+               for wk, m in zip(w, ([0.5, 0.0], [-0.5, 0.0])))
+    got = dist.log_prob(torch.tensor([0]), torch.tensor(np.array([u]), dtype=torch.float32))
+    assert float(got) == pytest.approx(math.log(0.5) + math.log(dens), rel=1e-5)
+
+
+def test_masked_choices_have_zero_probability():
+    torch.manual_seed(0)
+    n = 4000
+    mask = torch.ones(n, 3, dtype=torch.bool)
+    mask[:, 1] = False
+    mask[: n // 2, 2] = False
+    logits = torch.tensor([[-2.0, 5.0, 5.0]]).expand(n, 3)  # it wants what is masked
+    dist = HybridDistribution(logits, mask, torch.zeros(n, 3, 1), torch.zeros(n, 3, 1, 2),
+                              torch.zeros(n, 3, 1, 2))
+    c, _ = dist.sample()
+    assert mask[torch.arange(n), c].all()
+    assert (c[n // 2:] == 2).float().mean() > 0.9
+    assert float(dist.log_prob(torch.ones(n, dtype=torch.long), torch.zeros(n, 2)).max()) < -1e6
+
+
+def _short(tmp_path, **kw):
+    args = dict(steps=512, num_envs=8, num_steps=32, minibatches=2, update_epochs=2,
+                eval_every=1, eval_episodes=2, out=str(tmp_path))
+    args.update(kw)
+    return HPPOArgs(**args)
+
+
+def test_a_short_run_trains_checkpoints_resumes_and_reloads_identically(tmp_path):
+    path = train_hppo(_short(tmp_path))
+    run = path.parent
+    assert path.is_file() and (run / "last.pt").is_file()
+    lines = (run / "curve.csv").read_text().splitlines()
+    assert len(lines) == 1 + 2  # header, one validation per update
+    state = torch.load(run / "state.pt", weights_only=False)
+    assert state["update"] == 2 and state["global_step"] == 512
+    # resume: the same run folder continues after update 2
+    train_hppo(_short(tmp_path, steps=1024, run=str(run)))
+    state = torch.load(run / "state.pt", weights_only=False)
+    assert state["update"] == 4 and state["global_step"] == 1024
+    assert len((run / "curve.csv").read_text().splitlines()) == 1 + 4
+    # the saved agent acts as the trained actor does
+    policy = load_policy(run / "last.pt")
+    assert policy.kind == "hppo"
+    net = HybridPolicyNet(policy.spec["obs_size"], 3, 2, (256, 256), components=1)
+    net.load_state_dict(state["actor"])
+    vec = make_vector_env("ltima/RandomStreet-v0", 16)
+    obs, _ = vec.reset(seed=3)
+    x = torch.as_tensor((obs - policy.obs_mean) / policy.obs_std)
+    masks = policy.masks_from(obs)
+    choice, command = net.decide(x, torch.as_tensor(masks))
+    got_c, got_u = policy.predict(obs, masks)
+    np.testing.assert_array_equal(got_c, choice.numpy())
+    np.testing.assert_allclose(got_u, command.numpy() * policy.v_max, rtol=1e-5, atol=1e-5)
+
+
+def test_warm_start_from_a_bc_checkpoint_and_its_refusals(tmp_path):
+    from ltima_gym import LTIMAEnv
+
+    spec = env_spec(LTIMAEnv("random"))
+    net = HybridPolicyNet(spec["obs_size"], 3, 2, (64, 64), components=4)
+    ones = np.ones(spec["obs_size"])
+    bc = save_policy(LearnedPolicy(net, ones * 0, ones, spec, "bc"), tmp_path / "bc.pt")
+    path = train_hppo(_short(tmp_path, steps=256, init=str(bc)))
+    assert load_policy(path).net.components == 4
+    routed = save_policy(LearnedPolicy(net, ones * 0, ones, spec, "bc", features=("route",)),
+                         tmp_path / "route.pt")
+    with pytest.raises(ValueError, match="extra inputs"):
+        train_hppo(_short(tmp_path, init=str(routed)))
+    other = dict(spec, ray_range=30.0)
+    moved = save_policy(LearnedPolicy(net, ones * 0, ones, other, "bc"), tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="ray_range"):
+        train_hppo(_short(tmp_path, init=str(moved)))
+
+
+def test_bad_input_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="unknown env id"):
+        train_hppo(_short(tmp_path, env="ltima/NoSuchEnv-v0"))
+    with pytest.raises(ValueError, match="heldout"):
+        train_hppo(_short(tmp_path, seed=2_000_001))
+    with pytest.raises(ValueError, match="minibatches"):
+        train_hppo(_short(tmp_path, minibatches=3))
+    bad = tmp_path / "hp.yml"
+    bad.write_text("ltima/RandomStreet-v0:\n  learning_rate: 0.1\n")
+    with pytest.raises(ValueError, match="learning_rate is not a setting of HPPOArgs"):
+        apply_hyperparams(HPPOArgs(), load_hyperparams("hppo", "ltima/RandomStreet-v0", bad))
+    shipped = apply_hyperparams(HPPOArgs(), load_hyperparams("hppo", "ltima/RandomStreet-v0"))
+    assert shipped.hidden == (256, 256)
+
+
+@pytest.mark.slow
+def test_hppo_from_scratch_learns_to_arrive(tmp_path):
+    # a uniformly random policy arrives on none of the validation streets (it collides);
+    # 100,000 steps of the hybrid PPO (~20 s) arrive on a quarter or more of them
+    from training.dagger import validate
+
+    assert validate("random", 30)["success"] == 0.0
+    path = train_hppo(HPPOArgs(steps=100_000, eval_every=25, eval_episodes=30,
+                               out=str(tmp_path)))
+    rows = (path.parent / "curve.csv").read_text().splitlines()[1:]
+    best = max(float(r.split(",")[3]) for r in rows)
+    assert best >= 0.25, rows

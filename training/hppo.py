@@ -1,0 +1,408 @@
+"""Hybrid-action PPO: a masked categorical over "fly the mode" and the maneuvers, times a
+Gaussian (mixture) over the velocity command with one head per discrete choice, trained on the
+``Dict`` action directly (the structure of H-PPO, Fan et al. 2019, and P-DQN's per-choice
+parameters). Neither stable-baselines3 nor sb3-contrib has it; this is one file in the manner
+of CleanRL's ``ppo_continuous_action.py`` (clipped surrogate, GAE, advantage normalisation,
+clipped value loss, linear learning-rate decay, gradient clipping).
+
+The actor is a :class:`~training.policies.HybridPolicyNet` (one mixture component from scratch;
+a behaviour-cloned network, four components, for the warm start), so a trained agent loads with
+:func:`~training.policies.load_policy` and acts like the imitation policies: the most likely
+allowed choice and its most likely component's mean. The critic is a separate MLP.
+
+The policy's distribution (:class:`HybridDistribution`): choice ``c`` from the masked softmax,
+component ``k`` from the choice's mixture weights, command ``u ~ N(mu_ck, sigma_ck)`` in units
+of ``v_max`` (clipped to the command box when stepping, the log-probability taken before
+clipping as CleanRL does). ``log p(c, u) = log pi(c) + log sum_k w_ck N(u; mu_ck, sigma_ck)``;
+entropy ``H(c) + sum_c pi(c) H(u | c)``, exact for one component and, for several, with
+``H(u | c)`` replaced by its upper bound ``H(w_c) + sum_k w_ck H(N_ck)``.
+
+Environment: :class:`~ltima_gym.vector.LTIMAVectorEnv` of the env id's kwargs, same-step
+autoreset (``reset_done``), a truncated episode bootstrapped with ``gamma V(s_T)``. Rewards are
+scaled by the running standard deviation of the discounted return (CleanRL's
+``NormalizeReward``); observations by a fixed mean and deviation (from a uniformly random
+rollout from scratch, the BC network's own when warm-started), stored in the checkpoint.
+
+A run folder ``runs/hppo__<seed>__<time>/`` holds TensorBoard logs, ``curve.csv`` (validation
+success and collision rate against environment steps and wall time), ``policy.pt`` (the best
+validation checkpoint), ``last.pt`` and ``state.pt`` (everything needed to resume: re-running
+with ``run=`` continues after the last saved update).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from training.policies import HybridPolicyNet, LearnedPolicy, env_spec, load_policy, save_policy
+from training.suites import check_seeds
+
+__all__ = ["HPPOArgs", "HybridDistribution", "policy_distribution", "train_hppo",
+           "make_vector_env"]
+
+
+@dataclass
+class HPPOArgs:
+    env: str = "ltima/RandomStreet-v0"
+    steps: int = 1_000_000
+    """Environment steps in all."""
+    seed: int = 0
+    """Seeds torch and the env's street generator (a training seed)."""
+    num_envs: int = 32
+    num_steps: int = 64
+    """Steps per env per rollout."""
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    update_epochs: int = 4
+    minibatches: int = 4
+    lr: float = 3e-4
+    anneal_lr: bool = True
+    clip: float = 0.2
+    ent_coef: float = 0.003
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    hidden: tuple[int, ...] = (256, 256)
+    init: str | None = None
+    """A behaviour-cloned checkpoint to start the actor from (RL fine-tuning after BC)."""
+    freeze_actor_updates: int = 5
+    """Warm start: the first updates train only the critic, so that the BC policy is not
+    pushed around by the advantages of a critic that knows nothing yet."""
+    init_log_std: float = -1.0
+    """Warm start: the command's log std [units of v_max] the BC network starts exploring
+    with (its own fitted spread is far narrower)."""
+    eval_every: int = 10
+    """Updates between validations (and checkpoints)."""
+    eval_episodes: int = 60
+    """Validation streets (half random, half hard; never held-out seeds)."""
+    out: str = "runs"
+    run: str | None = None
+    """An existing run folder to resume."""
+    torch_threads: int = 1
+
+
+class HybridDistribution:
+    """The policy's distribution over (choice, command) for a batch (module docstring)."""
+
+    def __init__(self, logits: torch.Tensor, mask: torch.Tensor, mix: torch.Tensor,
+                 mean: torch.Tensor, log_std: torch.Tensor) -> None:
+        self.mask = mask
+        # a large finite logit, not -inf, for what is masked: probability exactly 0 and no NaN
+        # gradients through the entropy's p log p (sb3-contrib's MaskableCategorical does so)
+        self.log_pc = torch.log_softmax(logits.masked_fill(~mask, -1e8), -1)  # (B, C)
+        self.log_w = torch.log_softmax(mix, -1)  # (B, C, K)
+        self.mean, self.log_std = mean, log_std  # (B, C, K, D)
+
+    def sample(self) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = torch.arange(self.log_pc.shape[0])
+        c = torch.distributions.Categorical(logits=self.log_pc).sample()
+        k = torch.distributions.Categorical(logits=self.log_w[idx, c]).sample()
+        mu, ls = self.mean[idx, c, k], self.log_std[idx, c, k]
+        return c, mu + ls.exp() * torch.randn_like(mu)
+
+    def log_prob(self, c: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        idx = torch.arange(c.shape[0])
+        mu, ls = self.mean[idx, c], self.log_std[idx, c]  # (B, K, D)
+        z = (u[:, None, :] - mu) / ls.exp()
+        comp = (-0.5 * z * z - ls - 0.5 * math.log(2 * math.pi)).sum(-1)  # (B, K)
+        return self.log_pc[idx, c] + torch.logsumexp(self.log_w[idx, c] + comp, -1)
+
+    def entropy(self) -> torch.Tensor:
+        pc = self.log_pc.exp()
+        h_choice = -torch.where(self.mask, pc * self.log_pc, torch.zeros_like(pc)).sum(-1)
+        h_gauss = (self.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum(-1)  # (B, C, K)
+        w = self.log_w.exp()
+        h_cmd = (w * h_gauss).sum(-1) - (w * self.log_w).sum(-1)  # (B, C)
+        return h_choice + torch.where(self.mask, pc * h_cmd, torch.zeros_like(pc)).sum(-1)
+
+
+def _mlp(sizes: tuple[int, ...], out: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for a, b in zip(sizes[:-1], sizes[1:]):
+        layers += [nn.Linear(a, b), nn.Tanh()]
+    layers.append(nn.Linear(sizes[-1], out))
+    return nn.Sequential(*layers)
+
+
+def make_vector_env(env_id: str, num_envs: int):
+    """The compiled vector env of a registered ``ltima/`` id (its kwargs and step limit)."""
+    import gymnasium as gym
+
+    import ltima_gym  # noqa: F401 (registers the ids)
+    from ltima_gym.vector import LTIMAVectorEnv
+
+    ids = sorted(k for k in gym.registry if k.startswith("ltima/"))
+    if env_id not in ids:
+        raise ValueError(f"unknown env id {env_id!r}; choose one of {ids}")
+    spec = gym.spec(env_id)
+    return LTIMAVectorEnv(num_envs, max_episode_steps=spec.max_episode_steps, **spec.kwargs)
+
+
+class _ReturnScale:
+    """Running deviation of the discounted return (CleanRL's ``NormalizeReward``)."""
+
+    def __init__(self, n: int, gamma: float) -> None:
+        self.ret, self.gamma = np.zeros(n), gamma
+        self.count, self.mean, self.var = 1e-4, 0.0, 1.0
+
+    def __call__(self, reward: np.ndarray, done: np.ndarray) -> np.ndarray:
+        self.ret = self.ret * self.gamma + reward
+        b_mean, b_var, b = float(self.ret.mean()), float(self.ret.var()), len(self.ret)
+        delta, total = b_mean - self.mean, self.count + b
+        self.mean += delta * b / total
+        self.var = (self.var * self.count + b_var * b + delta ** 2 * self.count * b / total) / total
+        self.count = total
+        self.ret[done] = 0.0
+        return np.clip(reward / math.sqrt(self.var + 1e-8), -10.0, 10.0)
+
+
+def _masks(obs: np.ndarray, mask_slice: slice) -> np.ndarray:
+    return np.concatenate([np.ones((obs.shape[0], 1), bool), obs[:, mask_slice] > 0.5], axis=1)
+
+
+def _validate(path: Path, episodes: int) -> dict[str, float]:
+    from training.dagger import validate
+
+    return validate(path, episodes, workers=1)
+
+
+def train_hppo(args: HPPOArgs) -> Path:
+    """Train (or resume) the hybrid PPO; returns the best validation checkpoint's path."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    from training.bc import _jsonable, run_dir
+
+    check_seeds([args.seed], "train")
+    for name in ("steps", "num_envs", "num_steps", "update_epochs", "minibatches", "eval_every",
+                 "eval_episodes"):
+        value = getattr(args, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    batch = args.num_envs * args.num_steps
+    if batch % args.minibatches:
+        raise ValueError(f"num_envs * num_steps = {batch} must divide into {args.minibatches} "
+                         f"minibatches")
+    torch.set_num_threads(args.torch_threads)
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    vec = make_vector_env(args.env, args.num_envs)
+    spec = env_spec(vec._proto)
+    n_choices, dim, v_max = len(spec["choices"]), spec["velocity_dim"], spec["v_max"]
+    sl = spec["observation_slices"]["maneuvers"]
+    mask_slice = slice(sl[0], sl[1])
+    obs_size = spec["obs_size"]
+
+    # -- the actor (from scratch or from a BC checkpoint), the critic, normalisation --------
+    if args.init:
+        bc = load_policy(args.init)
+        if bc.features:
+            raise ValueError(f"{args.init} takes extra inputs {bc.features}; the hybrid PPO "
+                             f"starts only from a policy that reads the observation alone")
+        diff = [k for k in spec if bc.spec.get(k) != spec[k]]
+        if diff:
+            raise ValueError(f"{args.init} was trained on another env: {diff[0]} is "
+                             f"{bc.spec.get(diff[0])!r} there and {spec[diff[0]]!r} in {args.env}")
+        actor = bc.net.train()
+        with torch.no_grad():  # explore around the BC commands, not at their fitted spread
+            actor.log_std.weight.zero_()
+            actor.log_std.bias.fill_(args.init_log_std)
+        obs_mean, obs_std = bc.obs_mean, bc.obs_std
+    else:
+        actor = HybridPolicyNet(obs_size, n_choices, dim, tuple(args.hidden), components=1)
+        with torch.no_grad():
+            actor.log_std.bias.fill_(-0.5)
+        obs_mean, obs_std = _random_rollout_stats(vec, n_choices, dim, v_max, args.seed)
+    critic = _mlp((obs_size, *args.hidden), 1)
+    params = list(actor.parameters()) + list(critic.parameters())
+    optim = torch.optim.Adam(params, lr=args.lr, eps=1e-5)
+    scale = _ReturnScale(args.num_envs, args.gamma)
+
+    run = Path(args.run) if args.run else run_dir("hppo", args.seed, args.out)
+    run.mkdir(parents=True, exist_ok=True)
+    state_path = run / "state.pt"
+    start_update, global_step, best, wall0 = 0, 0, -1.0, 0.0
+    if state_path.exists():
+        state = torch.load(state_path, map_location="cpu", weights_only=False)
+        if state["args"]["env"] != args.env or state["args"]["seed"] != args.seed:
+            raise ValueError(f"{run} holds a run of {state['args']['env']} seed "
+                             f"{state['args']['seed']}, not {args.env} seed {args.seed}")
+        actor.load_state_dict(state["actor"])
+        critic.load_state_dict(state["critic"])
+        optim.load_state_dict(state["optim"])
+        obs_mean, obs_std = np.asarray(state["obs_mean"]), np.asarray(state["obs_std"])
+        scale.__dict__.update(state["scale"])
+        start_update, global_step = state["update"], state["global_step"]
+        best, wall0 = state["best"], state["wall"]
+        rng = np.random.default_rng([args.seed, start_update])
+        torch.manual_seed(args.seed * 1_000_003 + start_update)
+    (run / "args.json").write_text(json.dumps(_jsonable(dataclasses.asdict(args)), indent=2))
+    mean_t = torch.as_tensor(obs_mean, dtype=torch.float32)
+    std_t = torch.as_tensor(obs_std, dtype=torch.float32)
+    writer = SummaryWriter(str(run))
+    curve = run / "curve.csv"
+    if not curve.exists():
+        curve.write_text("update,global_step,wall_s,val_success,val_collision,val_return\n")
+
+    def snapshot(path: Path) -> Path:
+        meta = {"args": _jsonable(dataclasses.asdict(args)), "global_step": global_step,
+                "algo": "hppo"}
+        return save_policy(LearnedPolicy(actor, obs_mean, obs_std, spec, "hppo", meta), path)
+
+    # -- rollouts and updates ---------------------------------------------------------------
+    T, N = args.num_steps, args.num_envs
+    updates = max(1, math.ceil(args.steps / batch))
+    obs_buf = torch.zeros((T, N, obs_size))
+    mask_buf = torch.zeros((T, N, n_choices), dtype=torch.bool)
+    choice_buf = torch.zeros((T, N), dtype=torch.long)
+    cmd_buf = torch.zeros((T, N, dim))
+    logp_buf, rew_buf, done_buf, val_buf = (torch.zeros((T, N)) for _ in range(4))
+    obs, _ = vec.reset(seed=int(rng.integers(2 ** 31)))
+    done = np.zeros(N, dtype=bool)
+    ep_ret, ep_len = np.zeros(N), np.zeros(N, dtype=int)
+    t_start = time.perf_counter() - wall0
+    for update in range(start_update, updates):
+        if args.anneal_lr:
+            optim.param_groups[0]["lr"] = args.lr * (1.0 - update / updates)
+        finished: list[tuple[float, bool, bool]] = []
+        for t in range(T):
+            x = (torch.as_tensor(obs, dtype=torch.float32) - mean_t) / std_t
+            mask = torch.as_tensor(_masks(obs, mask_slice))
+            with torch.no_grad():
+                dist = policy_distribution(actor, x, mask)
+                c, u = dist.sample()
+                value = critic(x)[:, 0]
+            obs_buf[t], mask_buf[t], choice_buf[t], cmd_buf[t] = x, mask, c, u
+            logp_buf[t], val_buf[t], done_buf[t] = dist.log_prob(c, u), value, torch.as_tensor(done)
+            action = {"maneuver": c.numpy().astype(np.int64),
+                      "velocity": np.clip(u.numpy(), -1.0, 1.0) * v_max}
+            obs, reward, terminated, truncated, info = vec.step(action)
+            global_step += N
+            ep_ret += reward
+            ep_len += 1
+            done = terminated | truncated
+            r = scale(reward, done)
+            cut = truncated & ~terminated
+            if cut.any():  # bootstrap the value of the state the time limit cut off
+                xt = (torch.as_tensor(obs[cut], dtype=torch.float32) - mean_t) / std_t
+                with torch.no_grad():
+                    r[cut] += args.gamma * critic(xt)[:, 0].numpy()
+            rew_buf[t] = torch.as_tensor(r, dtype=torch.float32)
+            for i in np.flatnonzero(done):
+                finished.append((ep_ret[i], bool(info["rewards"]["goal"][i] > 0),
+                                 bool(info["rewards"]["collision"][i] > 0)))
+                ep_ret[i], ep_len[i] = 0.0, 0
+            if done.any():
+                obs = vec.reset_done(done)
+        # GAE
+        with torch.no_grad():
+            x = (torch.as_tensor(obs, dtype=torch.float32) - mean_t) / std_t
+            next_value = critic(x)[:, 0]
+            adv = torch.zeros((T, N))
+            last = torch.zeros(N)
+            next_done = torch.as_tensor(done, dtype=torch.float32)
+            for t in reversed(range(T)):
+                nonterminal = 1.0 - (next_done if t == T - 1 else done_buf[t + 1])
+                nv = next_value if t == T - 1 else val_buf[t + 1]
+                delta = rew_buf[t] + args.gamma * nv * nonterminal - val_buf[t]
+                last = delta + args.gamma * args.gae_lambda * nonterminal * last
+                adv[t] = last
+            returns = adv + val_buf
+        b_obs, b_mask = obs_buf.reshape(-1, obs_size), mask_buf.reshape(-1, n_choices)
+        b_c, b_u = choice_buf.reshape(-1), cmd_buf.reshape(-1, dim)
+        b_logp, b_adv = logp_buf.reshape(-1), adv.reshape(-1)
+        b_ret, b_val = returns.reshape(-1), val_buf.reshape(-1)
+        train_actor = not (args.init and update < args.freeze_actor_updates)
+        size = batch // args.minibatches
+        stats: dict[str, list[float]] = {"pg": [], "v": [], "ent": [], "kl": [], "clipfrac": []}
+        for _ in range(args.update_epochs):
+            perm = torch.as_tensor(rng.permutation(batch))
+            for start in range(0, batch, size):
+                mb = perm[start:start + size]
+                dist = policy_distribution(actor, b_obs[mb], b_mask[mb])
+                logp = dist.log_prob(b_c[mb], b_u[mb])
+                ratio = (logp - b_logp[mb]).exp()
+                a = b_adv[mb]
+                a = (a - a.mean()) / (a.std() + 1e-8)
+                pg = torch.max(-a * ratio, -a * ratio.clamp(1 - args.clip, 1 + args.clip)).mean()
+                ent = dist.entropy().mean()
+                v = critic(b_obs[mb])[:, 0]
+                v_clip = b_val[mb] + (v - b_val[mb]).clamp(-args.clip, args.clip)
+                v_loss = 0.5 * torch.max((v - b_ret[mb]) ** 2, (v_clip - b_ret[mb]) ** 2).mean()
+                loss = args.vf_coef * v_loss
+                if train_actor:
+                    loss = loss + pg - args.ent_coef * ent
+                optim.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(params, args.max_grad_norm)
+                optim.step()
+                with torch.no_grad():
+                    stats["pg"].append(float(pg))
+                    stats["v"].append(float(v_loss))
+                    stats["ent"].append(float(ent))
+                    stats["kl"].append(float(((ratio - 1) - (logp - b_logp[mb])).mean()))
+                    stats["clipfrac"].append(float(((ratio - 1).abs() > args.clip).float().mean()))
+        wall = time.perf_counter() - t_start
+        for k, vals in stats.items():
+            writer.add_scalar(f"losses/{k}", float(np.mean(vals)), global_step)
+        writer.add_scalar("charts/sps", global_step / max(wall, 1e-9), global_step)
+        if finished:
+            rets, arr, col = zip(*finished)
+            writer.add_scalar("charts/episodic_return", float(np.mean(rets)), global_step)
+            writer.add_scalar("charts/arrived", float(np.mean(arr)), global_step)
+            writer.add_scalar("charts/collided", float(np.mean(col)), global_step)
+        if (update + 1) % args.eval_every == 0 or update + 1 == updates:
+            last_path = snapshot(run / "last.pt")
+            val = _validate(last_path, args.eval_episodes)
+            for k, value in val.items():
+                writer.add_scalar(f"validation/{k}", value, global_step)
+            with curve.open("a", newline="") as fh:
+                csv.writer(fh).writerow([update + 1, global_step, f"{wall:.1f}",
+                                         val["success"], val["collision"], val["mean_return"]])
+            if val["success"] > best:
+                best = val["success"]
+                snapshot(run / "policy.pt")
+            torch.save({"actor": actor.state_dict(), "critic": critic.state_dict(),
+                        "optim": optim.state_dict(), "obs_mean": np.asarray(obs_mean).tolist(),
+                        "obs_std": np.asarray(obs_std).tolist(), "scale": dict(scale.__dict__),
+                        "update": update + 1, "global_step": global_step, "best": best,
+                        "wall": wall, "args": dataclasses.asdict(args)},
+                       state_path.with_suffix(".tmp"))
+            state_path.with_suffix(".tmp").replace(state_path)
+    writer.close()
+    return run / "policy.pt"
+
+
+def policy_distribution(actor: HybridPolicyNet, x: torch.Tensor, mask: torch.Tensor
+                        ) -> HybridDistribution:
+    """The actor's distribution at normalised observations ``x`` under action masks ``mask``."""
+    logits, mix, mean, log_std = actor(x)
+    return HybridDistribution(logits, mask, mix, mean, log_std)
+
+
+def _random_rollout_stats(vec, n_choices: int, dim: int, v_max: float, seed: int,
+                          steps: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Observation mean and deviation under uniformly random allowed actions."""
+    rng = np.random.default_rng(seed + 1)
+    sl = vec._proto.observation_slices["maneuvers"]
+    obs, _ = vec.reset(seed=int(rng.integers(2 ** 31)))
+    seen = [obs]
+    for _ in range(steps):
+        masks = _masks(obs, slice(sl.start, sl.stop))
+        choice = np.array([rng.choice(np.flatnonzero(m)) for m in masks], dtype=np.int64)
+        cmd = rng.uniform(-v_max, v_max, (vec.num_envs, dim))
+        obs, _, terminated, truncated, _ = vec.step({"maneuver": choice, "velocity": cmd})
+        done = terminated | truncated
+        if done.any():
+            obs = vec.reset_done(done)
+        seen.append(obs)
+    data = np.concatenate(seen)
+    return data.mean(0).astype(np.float32), (data.std(0) + 1e-3).astype(np.float32)
