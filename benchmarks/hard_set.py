@@ -7,7 +7,12 @@ terminal). With ``--exact``, eq. (16) is solved from each start with ``T`` = the
 expert's arrival steps + 2 (at most ``--max-horizon``) and ``--st-time-limit`` seconds, and the
 receding-horizon arrival is compared with it where it proves optimality.
 
+With ``--generated N``, also flies N streets of the hard generator
+(``ltima_gym.hard_set.hard_street``, seeds from ``--first-seed``, difficulty drawn from each
+seed) with every configuration and counts arrivals, collisions, stalls and fallbacks.
+
     python benchmarks/hard_set.py [--terminals cost_to_go eq39] [--exact] [--cases NAME ...]
+        [--generated 200 [--first-seed 3000000]]
 """
 
 from __future__ import annotations
@@ -41,7 +46,11 @@ def main() -> None:
     parser.add_argument("--max-horizon", type=int, default=25)
     parser.add_argument("--st-time-limit", type=float, default=60.0)
     parser.add_argument("--max-time", type=float, default=120.0, help="flight limit [s]")
+    parser.add_argument("--generated", type=int, default=0, help="also fly N generated streets")
+    parser.add_argument("--first-seed", type=int, default=3_000_000)
     args = parser.parse_args()
+    if args.generated:
+        generated(args)
     cases = hard_scenarios()
     names = args.cases or list(cases)
     solves = {t: [] for t in args.terminals}
@@ -93,6 +102,35 @@ def main() -> None:
         g = np.asarray(gaps)
         print(f"gap over {len(g)} proven cases: median {np.median(g):.1f} s, max {g.max():.1f} s,"
               f" within 1 s: {(g <= 1.0 + 1e-9).sum()}/{len(g)}")
+
+
+def generated(args) -> None:
+    """Fly ``args.generated`` hard generated streets with every configuration."""
+    from ltima_gym.hard_set import hard_street
+
+    seeds = range(args.first_seed, args.first_seed + args.generated)
+    t0 = time.perf_counter()
+    for t in args.terminals:
+        counts = {"arrived": 0, "collided": 0, "stalled": 0, "fallbacks": 0}
+        solves, failed = [], []
+        for seed in seeds:
+            sc = hard_street(np.random.default_rng(seed))
+            traj = fly(LTIMAEnv(sc, max_time=args.max_time), MILPExpert(XCELL, CONFIGS[t]))
+            s = summarize(traj)
+            solves += [st.extra["solve_time"] for st in traj.steps]
+            key = "collided" if s["collided"] else "arrived" if s["arrived"] else "stalled"
+            counts[key] += 1
+            counts["fallbacks"] += s["fallbacks"] > 0
+            if key != "arrived" or s["fallbacks"]:
+                failed.append(f"{seed} ({key}, {s['fallbacks']} fallbacks)")
+        a = 1000 * np.asarray(solves)
+        print(f"{t}: {args.generated} generated hard streets (seeds {seeds.start}.."
+              f"{seeds.stop - 1}): arrived {counts['arrived']}, collided {counts['collided']}, "
+              f"stalled {counts['stalled']}, flights with a fallback {counts['fallbacks']}; "
+              f"solve median {np.median(a):.0f} ms, p95 {np.percentile(a, 95):.0f} ms, max "
+              f"{a.max():.0f} ms over {len(a)} solves ({time.perf_counter() - t0:.0f} s)")
+        if failed:
+            print("  not clean: " + ", ".join(failed))
 
 
 if __name__ == "__main__":

@@ -1,21 +1,6 @@
 # Hybrid PPO (training/hppo.py) per env id; keys are fields of training.hppo.HPPOArgs.
-# `ltima train hppo --env ID` reads the table of ID (else `default`); flags given on the
-# command line (--steps, --seed, --init) win.
-default:
-  num_envs: 32
-  num_steps: 64
-  gamma: 0.99
-  gae_lambda: 0.95
-  update_epochs: 4
-  minibatches: 4
-  lr: 3.0e-4
-  clip: 0.2
-  ent_coef: 0.003
-  vf_coef: 0.5
-  hidden: [256, 256]
-  eval_every: 25
-  eval_episodes: 60
-
+# `ltima train hppo --env ID` reads the table of ID (else `default`, else HPPOArgs' defaults);
+# flags given on the command line (--steps, --seed, --init) win.
 ltima/RandomStreet-v0:
   num_envs: 32
   num_steps: 64
