@@ -43,11 +43,16 @@ import numpy as np
 import pulp
 
 from ltima_gym.vehicle import Vehicle
-from ltima_gym.world import World
+from ltima_gym.world import CONTACT_TOLERANCE, World
 
 __all__ = ["Formulation", "build_core", "polygon_normals", "OBSTACLE_ROWS"]
 
 OBSTACLE_ROWS = ("all", "reachable", "lazy")
+
+CONSTANT_ROW_TOL = CONTACT_TOLERANCE
+"""How far a row on known values alone may be violated [m]: the environment's tolerance for
+touching an obstacle, so that the state a plan ended in is never "infeasible" by the solver's
+own 1e-7 tolerance."""
 
 Expr = Any  # float | pulp.LpVariable | pulp.LpAffineExpression
 
@@ -376,16 +381,16 @@ class Formulation:
         lo, hi = _bounds(expr)
         if bound is not None:
             hi = min(hi, bound)
-        if hi <= 1e-12:
+        # a row on known values only (the current state) holds within the env's touching
+        # tolerance: a plan that ended on a margin's corner leaves the vehicle 1e-7 m inside it
+        if hi <= (CONSTANT_ROW_TOL if _is_const(expr) else 1e-12):
             return  # holds for every value in the bounds
         if _is_const(off):
             off_val = _value(off)
             if off_val >= 1.0 - 1e-9:
                 return
             if _is_const(expr):
-                if _value(expr) > 1e-9:
-                    raise _Infeasible(name)
-                return
+                raise _Infeasible(name)
             self.prob.addConstraint(pulp.LpConstraint(lin([(1.0, expr)]), pulp.LpConstraintLE,
                                                       name, 0.0))
             return

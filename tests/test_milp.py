@@ -253,3 +253,19 @@ def test_highs_agrees_with_cbc_where_its_presolve_says_infeasible(tmp_path):
     cbc = solve(prob, "cbc", time_limit=30)
     assert highs.status == cbc.status == "optimal"
     assert highs.objective == pytest.approx(cbc.objective, rel=1e-4)
+
+
+def test_a_state_on_a_margin_corner_within_the_solvers_tolerance_still_plans():
+    # in this hard street the 5th plan ends on the corner of an enlarged box, leaving the
+    # vehicle 1.1e-7 m inside it (the solver's tolerance); the env allows 1e-6 m of contact, and
+    # the next plan's rows on that known state must not make it "infeasible" (it did: fallback)
+    from experts.policy import MILPExpert
+    from ltima_gym.hard_set import hard_street
+
+    env = LTIMAEnv(hard_street(np.random.default_rng(3000105)), max_time=120)
+    env.reset(seed=0)
+    expert = MILPExpert(env.vehicle)
+    for _ in range(7):
+        decision = expert.decide(env.state, env.previous_velocity, env.world)
+        assert decision.fallback is None, decision.fallback
+        env.step(decision.action)
