@@ -25,8 +25,8 @@ rollout from scratch, the BC network's own when warm-started), stored in the che
 
 A run folder ``runs/hppo__<seed>__<time>/`` holds TensorBoard logs, ``curve.csv`` (validation
 success and collision rate against environment steps and wall time), ``policy.pt`` (the best
-validation checkpoint), ``last.pt`` and ``state.pt`` (everything needed to resume: re-running
-with ``run=`` continues after the last saved update).
+validation checkpoint: highest success minus collision rate), ``last.pt`` and ``state.pt``
+(everything needed to resume: re-running with ``run=`` continues after the last saved update).
 """
 
 from __future__ import annotations
@@ -229,7 +229,7 @@ def train_hppo(args: HPPOArgs) -> Path:
     run = Path(args.run) if args.run else run_dir("hppo", args.seed, args.out)
     run.mkdir(parents=True, exist_ok=True)
     state_path = run / "state.pt"
-    start_update, global_step, best, wall0 = 0, 0, -1.0, 0.0
+    start_update, global_step, best, wall0 = 0, 0, -2.0, 0.0
     if state_path.exists():
         state = torch.load(state_path, map_location="cpu", weights_only=False)
         if state["args"]["env"] != args.env or state["args"]["seed"] != args.seed:
@@ -367,8 +367,8 @@ def train_hppo(args: HPPOArgs) -> Path:
             with curve.open("a", newline="") as fh:
                 csv.writer(fh).writerow([update + 1, global_step, f"{wall:.1f}",
                                          val["success"], val["collision"], val["mean_return"]])
-            if val["success"] > best:
-                best = val["success"]
+            if val["success"] - val["collision"] > best:  # arrive, and do not collide
+                best = val["success"] - val["collision"]
                 snapshot(run / "policy.pt")
             torch.save({"actor": actor.state_dict(), "critic": critic.state_dict(),
                         "optim": optim.state_dict(), "obs_mean": np.asarray(obs_mean).tolist(),
