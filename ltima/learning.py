@@ -85,6 +85,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     if args.algo == "hppo":
         return _train_hppo(args)
+    if args.algo in ("ppo", "sac"):
+        return _train_sb3(args)
     data = tuple(args.data or ["data/demos"])
     if not 0.0 <= args.beta0 <= 1.0:
         raise ValueError(f"--beta0 is a probability in [0, 1], got {args.beta0}")
@@ -114,6 +116,19 @@ def _train_hppo(args: argparse.Namespace) -> int:
     hp = dataclasses.replace(hp, seed=args.seed, init=args.init or hp.init,
                              steps=args.steps or hp.steps)
     path = train_hppo(hp)
+    print(f"wrote {path}")
+    return 0
+
+
+def _train_sb3(args: argparse.Namespace) -> int:
+    from training.hyperparams import load_hyperparams, split_hyperparams
+    from training.sb3_baselines import SB3Args, train_sb3
+
+    settings = load_hyperparams(args.algo, args.env, args.hyperparams)
+    sb3 = split_hyperparams(SB3Args(algo=args.algo, env=args.env, out=args.out, run=args.run),
+                            settings)
+    sb3 = dataclasses.replace(sb3, seed=args.seed, steps=args.steps or sb3.steps)
+    path = train_sb3(sb3)
     print(f"wrote {path}")
     return 0
 
@@ -160,12 +175,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_demos)
 
     p = sub.add_parser("train", help="train a policy: bc or dagger from the expert, hppo "
-                                      "(hybrid-action PPO) from reward")
-    p.add_argument("algo", choices=("bc", "dagger", "hppo"))
+                                      "(hybrid-action PPO), ppo or sac (SB3) from reward")
+    p.add_argument("algo", choices=("bc", "dagger", "hppo", "ppo", "sac"))
     p.add_argument("--data", action="append", default=None,
                    help="dataset folder(s) of expert demonstrations (default data/demos)")
     p.add_argument("--out", default="runs", help="parent of the run folder")
-    p.add_argument("--run", help="dagger, hppo: an existing run folder to resume")
+    p.add_argument("--run", help="dagger, hppo, ppo, sac: an existing run folder to resume")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=positive(int, "--epochs"), default=60)
     p.add_argument("--features", action="append", choices=("route",),
@@ -181,10 +196,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="dagger: fraction of each round's streets that are hard streets")
     p.add_argument("--workers", type=positive(int, "--workers"), default=2)
     p.add_argument("--ray", metavar="ADDRESS", help="label on a Ray cluster ('local' starts one)")
-    p.add_argument("--env", default="ltima/RandomStreet-v0", help="hppo: the env id")
-    p.add_argument("--steps", type=positive(int, "--steps"), help="hppo: environment steps")
+    p.add_argument("--env", default="ltima/RandomStreet-v0", help="hppo, ppo, sac: the env id")
+    p.add_argument("--steps", type=positive(int, "--steps"),
+                   help="hppo, ppo, sac: environment steps")
     p.add_argument("--init", metavar="CHECKPOINT",
                    help="hppo: start the actor from this behaviour-cloned checkpoint")
     p.add_argument("--hyperparams", metavar="YAML",
-                   help="hppo: settings per env id (default training/hyperparams/hppo.yml)")
+                   help="hppo, ppo, sac: settings per env id (default "
+                        "training/hyperparams/ALGO.yml)")
     p.set_defaults(func=cmd_train)

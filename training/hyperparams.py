@@ -11,7 +11,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-__all__ = ["HYPERPARAMS_DIR", "load_hyperparams", "apply_hyperparams"]
+__all__ = ["HYPERPARAMS_DIR", "load_hyperparams", "apply_hyperparams", "split_hyperparams"]
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
@@ -45,3 +45,13 @@ def apply_hyperparams(args: Any, settings: dict[str, Any], source: str = "hyperp
             value = tuple(value)
         clean[key] = value
     return dataclasses.replace(args, **clean)
+
+
+def split_hyperparams(args: Any, settings: dict[str, Any]) -> Any:
+    """For the SB3 baselines: keys that are fields of ``args`` set them, the rest become
+    ``args.params`` (keyword arguments of the SB3 algorithm, which refuses unknown ones)."""
+    names = {f.name for f in dataclasses.fields(args)}
+    own = {k: v for k, v in settings.items() if k in names and k != "params"}
+    params = {**getattr(args, "params", {}), **{k: v for k, v in settings.items()
+                                                 if k not in names}}
+    return apply_hyperparams(args, {**own, "params": params})

@@ -326,7 +326,8 @@ def file_digest(path: str | Path) -> str:
 
 def make_policy(spec: str, vehicle: Vehicle = XCELL, seed: int = 0) -> Any:
     """``"milp"`` (the receding-horizon expert, default config), ``"random"``, or a checkpoint
-    path; ``"shield:PATH"`` wraps a checkpoint in the safety shield."""
+    path (``.pt``, or an SB3 baseline's ``.zip``); ``"shield:PATH"`` wraps a checkpoint in the
+    safety shield."""
     if spec == "milp":
         from experts.policy import MILPExpert
 
@@ -337,4 +338,8 @@ def make_policy(spec: str, vehicle: Vehicle = XCELL, seed: int = 0) -> Any:
         from training.shield import ShieldedPolicy
 
         return ShieldedPolicy(load_policy(spec[len("shield:"):]), vehicle)
+    if spec.endswith(".zip"):  # an SB3 baseline (training/sb3_baselines.py)
+        from training.sb3_baselines import load_sb3_policy
+
+        return load_sb3_policy(spec)
     return load_policy(spec)

@@ -1,0 +1,75 @@
+"""The SB3 baselines (training/sb3_baselines.py): PPO and SAC on the flat Box action run,
+checkpoint, resume and reload; a checkpoint acts as the model it saved; bad input."""
+
+import numpy as np
+import pytest
+
+from training.hyperparams import load_hyperparams, split_hyperparams
+from training.sb3_baselines import SB3Args, _save, load_sb3_policy, train_sb3
+
+SMALL = {"ppo": {"n_steps": 16, "batch_size": 64, "n_epochs": 1},
+         "sac": {"learning_starts": 64, "buffer_size": 2000, "batch_size": 32}}
+
+
+def _args(tmp_path, algo, **kw):
+    base = dict(algo=algo, steps=512, num_envs=8, eval_every=256, eval_episodes=2,
+                out=str(tmp_path), params=SMALL[algo])
+    base.update(kw)
+    return SB3Args(**base)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_few_hundred_steps_run_checkpoint_and_resume(tmp_path, algo):
+    path = train_sb3(_args(tmp_path, algo))
+    run = path.parent
+    assert path.is_file() and (run / "last.zip").is_file()
+    assert len((run / "curve.csv").read_text().splitlines()) == 1 + 2
+    train_sb3(_args(tmp_path, algo, steps=1024, run=str(run)))
+    rows = (run / "curve.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == [256, 512, 768, 1024]
+    policy = load_sb3_policy(run / "last.zip", algo)
+    assert policy.algo == algo
+
+
+def test_a_checkpoint_acts_as_the_model_it_saved(tmp_path):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ltima_gym.wrappers import flat_to_hybrid
+    from training.policies import env_spec
+    from training.sb3_vec import LTIMAVecEnv
+
+    vec = LTIMAVecEnv(8, {"scenario": "random"}, 100)
+    vec.seed(0)
+    norm = VecNormalize(vec)
+    model = PPO("MlpPolicy", norm, seed=0, device="cpu", **SMALL["ppo"])
+    model.learn(256)
+    args = SB3Args(algo="ppo")
+    path = _save(model, norm, tmp_path / "ppo.zip", args, env_spec(vec.vec._proto), 256)
+    policy = load_sb3_policy(path)
+    obs, _ = vec.vec.reset(seed=5)
+    action, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
+    choice, command = flat_to_hybrid(action, 3, 20.0)
+    masks = np.ones((8, 3), bool)  # everything allowed: the decoded action as it is
+    got_c, got_u = policy.predict(obs, masks)
+    np.testing.assert_array_equal(got_c, choice)
+    np.testing.assert_allclose(got_u, command, rtol=1e-5, atol=1e-4)
+    masks[:, 1:] = False  # a maneuver the state forbids is flown as the mode
+    assert (policy.predict(obs, masks)[0] == 0).all()
+
+
+def test_bad_input_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        train_sb3(SB3Args(algo="a2c", out=str(tmp_path)))
+    with pytest.raises(ValueError, match="keyword arguments of SB3's PPO"):
+        train_sb3(_args(tmp_path, "ppo", params={"n_stepz": 16}))
+    with pytest.raises(ValueError, match="heldout"):
+        train_sb3(_args(tmp_path, "ppo", seed=2_000_000))
+    path = train_sb3(_args(tmp_path, "ppo", steps=256))
+    with pytest.raises(ValueError, match="a ppo checkpoint, not sac"):
+        load_sb3_policy(path, "sac")
+    with pytest.raises(ValueError, match="holds a ppo run"):
+        train_sb3(_args(tmp_path, "sac", run=str(path.parent)))
+    shipped = split_hyperparams(SB3Args(algo="ppo"),
+                                load_hyperparams("ppo", "ltima/RandomStreet-v0"))
+    assert shipped.num_envs == 32 and shipped.params["n_steps"] == 64

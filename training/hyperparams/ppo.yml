@@ -1,0 +1,14 @@
+# SB3 PPO on the flat Box action (training/sb3_baselines.py). Keys that are fields of
+# training.sb3_baselines.SB3Args set them; the others are keyword arguments of SB3's PPO.
+ltima/RandomStreet-v0:
+  num_envs: 32
+  eval_every: 51200
+  eval_episodes: 60
+  n_steps: 64
+  batch_size: 512
+  n_epochs: 4
+  learning_rate: 3.0e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.003
