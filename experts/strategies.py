@@ -162,8 +162,9 @@ def _solve_formulation(
     rows: Iterable[tuple[str, int, int]] = (),
 ) -> Plan:
     """Solve ``f``; under lazy obstacle rows, start from the obstacle-steps ``rows``, add those
-    the solution violates and re-solve until it violates none (its optimum is then the full
-    model's: the rows left out hold at the relaxation's optimum), all within one time limit."""
+    the solution violates and re-solve until it violates none (its optimum is then that of the
+    model with every reachable obstacle-step: the rows left out hold at the relaxation's
+    optimum), all within one time limit."""
     if f.obstacle_rows == "lazy":
         f.seed(rows)
     build_time = time.perf_counter() - t_start
@@ -276,8 +277,9 @@ def smoothing_tie_break(f: Formulation) -> None:
     the same step can zig-zag freely, and which vertex the solver returns changes with the
     formulation. The expert's commands are the learners' labels, so among (nearly) equal plans
     the one that changes velocity least is taken. Maneuver steps are exempt (their velocity
-    change is the maneuver's), so the tie-break never weighs against a maneuver. Its weight,
-    ~1e-3 s over a horizon, is below every time difference the planner resolves.
+    change is the maneuver's), so the tie-break never weighs against a maneuver. Its weight is
+    1e-3 s for 10 m/s of velocity change: it can trade only milliseconds of the continuous
+    cost-to-go, never a step of the arrival (whole seconds).
     """
     terms = []
     for i in range(f.horizon):

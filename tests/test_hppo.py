@@ -1,6 +1,7 @@
 """The hybrid-action PPO (training/hppo.py): its distribution against hand computations,
 masking, a short run that trains, checkpoints, resumes and reloads, and bad input."""
 
+import json
 import math
 
 import numpy as np
@@ -144,3 +145,22 @@ def test_hppo_from_scratch_learns_to_arrive(tmp_path):
     rows = (path.parent / "curve.csv").read_text().splitlines()[1:]
     best = max(float(r.split(",")[3]) for r in rows)
     assert best >= 0.25, rows
+
+
+def test_learning_curves_draw_every_agent_and_refuse_other_folders(tmp_path):
+    from training.curves import agent_name, plot_curves, read_curve
+
+    runs = []
+    for i, (init, algo) in enumerate(((None, "hppo"), ("bc.pt", "hppo"), (None, "ppo"))):
+        run = tmp_path / f"run{i}"
+        run.mkdir()
+        (run / "args.json").write_text(json.dumps({"algo": algo, "init": init}))
+        (run / "curve.csv").write_text("global_step,wall_s,val_success,val_collision\n"
+                                       "1000,1.0,0.2,0.1\n2000,2.0,0.4,0.0\n")
+        runs.append(run)
+    assert [agent_name(r) for r in runs] == ["hybrid PPO, from scratch", "hybrid PPO, after BC",
+                                             "SB3 PPO (flat Box)"]
+    out = plot_curves(runs, tmp_path / "curves.png")
+    assert out.stat().st_size > 10_000
+    with pytest.raises(ValueError, match="no curve.csv"):
+        read_curve(tmp_path)
