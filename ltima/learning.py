@@ -20,12 +20,13 @@ def _checkpoints() -> Path:
 
 
 CHECKPOINTS = _checkpoints()
-"""The shipped checkpoints (``bc.pt``, ``dagger.pt``), each with its ``.md`` note."""
+"""The shipped checkpoints (``bc.pt``, ``dagger.pt``, ``hppo.pt``, the SB3 ``ppo.zip``...),
+each with its ``.md`` note."""
 
 
 def shipped_policies() -> list[str]:
     """The checkpoints shipped in ``training/checkpoints`` (and the shielded DAgger policy)."""
-    found = sorted(str(p) for p in CHECKPOINTS.glob("*.pt"))
+    found = sorted(str(p) for p in [*CHECKPOINTS.glob("*.pt"), *CHECKPOINTS.glob("*.zip")])
     shielded = [f"shield:{p}" for p in found if Path(p).stem == "dagger"]
     return found + shielded
 

@@ -283,11 +283,14 @@ def test_shipped_checkpoints_fit_the_env():
     assert {p.rsplit("/", 1)[-1] for p in found} >= {"bc.pt", "dagger.pt"}
     env = LTIMAEnv("paper1")
     obs, _ = env.reset()
+    from pathlib import Path
+
+    from training.policies import make_policy
+
     for path in found:
-        policy = load_policy(path)
-        policy.check_env(env)
+        policy = make_policy(path)  # .pt checkpoints and the SB3 baselines' .zip
         assert env.action_space.contains(policy.act(obs, env))
-        assert (CHECKPOINTS / (path.rsplit("/", 1)[-1][:-3] + ".md")).is_file()
+        assert (CHECKPOINTS / (Path(path).stem + ".md")).is_file()
 
 
 def test_minari_export_reloads_the_expert_episodes(demos, tmp_path, monkeypatch):
