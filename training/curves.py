@@ -61,7 +61,8 @@ def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Pat
         ax.set_ylim(0, 105)
         ax.grid(alpha=0.3)
     axes[0].set_xlabel("environment steps [millions]")
-    axes[1].set_xlabel("wall time [minutes, one core]")
+    axes[1].set_xscale("log")  # SAC takes 20x longer per step than the PPOs
+    axes[1].set_xlabel("wall time [minutes, one core, log scale]")
     axes[0].set_ylabel("validation success [%] (60 streets: 30 random, 30 hard)")
     axes[1].legend(fontsize=8, loc="lower right")
     fig.suptitle("RL on RandomStreet-v0: validation success during training (mean, range over seeds)")
