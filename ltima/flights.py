@@ -8,7 +8,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 __all__ = ["cmd_scenario", "cmd_scenarios", "cmd_shortest_time", "config_from_args"]
 
