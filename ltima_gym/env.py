@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +48,19 @@ class RewardWeights:
             v = getattr(self, f)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"RewardWeights.{f} must be a finite number >= 0, got {v!r}")
+
+
+def check_reset_options(options: Any) -> None:
+    """``reset(options=...)`` takes None or a dict whose only key is ``"scenario"``."""
+    if options is None:
+        return
+    if not isinstance(options, dict):
+        raise ValueError(f"reset options must be a dict (e.g. {{'scenario': 'paper3'}}) or None, "
+                         f"got {type(options).__name__}")
+    unknown = sorted(set(options) - {"scenario"})
+    if unknown:
+        raise ValueError(f"reset has no option {', '.join(map(repr, unknown))}; the only one is "
+                         f"'scenario'")
 
 
 class LTIMAEnv(gym.Env):
@@ -133,8 +148,27 @@ class LTIMAEnv(gym.Env):
             raise ValueError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
         if not (math.isfinite(max_time) and max_time > 0):
             raise ValueError(f"max_time must be > 0 s, got {max_time}")
-        if not (isinstance(n_rays, int) and n_rays >= 0):
+        if not (isinstance(n_rays, int) and not isinstance(n_rays, bool) and n_rays >= 0):
             raise ValueError(f"n_rays must be an integer >= 0, got {n_rays!r}")
+        if isinstance(reward, dict):  # gym.make(..., reward={"time": 1}) and the like
+            allowed = [f.name for f in dataclasses.fields(RewardWeights)]
+            unknown = sorted(set(reward) - set(allowed))
+            if unknown:
+                raise ValueError(f"reward has no component {', '.join(map(repr, unknown))}; "
+                                 f"the components are {allowed}")
+            reward = RewardWeights(**reward)
+        if reward is not None and not isinstance(reward, RewardWeights):
+            raise ValueError(f"reward must be a RewardWeights or a dict of its components, got "
+                             f"{type(reward).__name__}")
+        if random_options is not None:
+            if not isinstance(random_options, dict):
+                raise ValueError(f"random_options must be a dict of random_street's arguments, "
+                                 f"got {type(random_options).__name__}")
+            allowed = [p for p in inspect.signature(random_street).parameters if p != "rng"]
+            unknown = sorted(set(random_options) - set(allowed))
+            if unknown:
+                raise ValueError(f"random_options: random_street has no argument "
+                                 f"{', '.join(map(repr, unknown))}; it takes {allowed}")
         if not (math.isfinite(ray_range) and ray_range > 0):
             raise ValueError(f"ray_range must be > 0 m, got {ray_range}")
         if collision_on not in ("margin", "contact"):
@@ -209,6 +243,7 @@ class LTIMAEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        check_reset_options(options)
         source = self._scenario_source
         if options and "scenario" in options:
             source = self._scenario_factory(options["scenario"])

@@ -19,7 +19,7 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from ltima_gym import kernel
-from ltima_gym.env import LTIMAEnv, RewardWeights
+from ltima_gym.env import LTIMAEnv, RewardWeights, check_reset_options
 from ltima_gym.scenarios import Scenario
 from ltima_gym.vehicle import XCELL, Vehicle
 
@@ -109,6 +109,7 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
 
     def reset(self, *, seed: int | list[int] | None = None,
               options: dict | None = None) -> tuple[np.ndarray, dict]:
+        check_reset_options(options)
         if seed is not None:
             self._np_random, self._np_random_seed = gym.utils.seeding.np_random(
                 seed if isinstance(seed, int) else seed[0])

@@ -272,3 +272,29 @@ def test_planar_goal_off_the_plane_is_refused():
     sc = Scenario("high-goal", World(goal=(50.0, 0.0, 10.0)), np.zeros(6))
     with pytest.raises(ValueError, match="z = 10"):
         LTIMAEnv(sc).reset()
+
+
+def test_bad_construction_and_reset_options_are_clear_errors():
+    import gymnasium as gym
+
+    from ltima_gym.vector import LTIMAVectorEnv
+
+    with pytest.raises(ValueError, match="n_rays must be an integer"):
+        LTIMAEnv("paper1", n_rays=True)
+    with pytest.raises(ValueError, match="random_options must be a dict"):
+        LTIMAEnv("random", random_options=[1])
+    with pytest.raises(ValueError, match="random_street has no argument 'lanes'"):
+        LTIMAEnv("random", random_options={"lanes": 2})
+    with pytest.raises(ValueError, match="reward has no component 'speed'"):
+        LTIMAEnv("paper1", reward={"speed": 1.0})
+    with pytest.raises(ValueError, match="reward must be a RewardWeights"):
+        LTIMAEnv("paper1", reward=[1.0])
+    env = gym.make("ltima/PaperScenario1-v0", reward={"time": 2.0})  # a dict is the weights
+    env.reset(seed=0)
+    _, r, *_ = env.step({"maneuver": 0, "velocity": np.zeros(2, np.float32)})
+    assert r == pytest.approx(-2.0)
+    for bad, match in ((5, "must be a dict"), ({"foo": 1}, "no option 'foo'")):
+        with pytest.raises(ValueError, match=match):
+            LTIMAEnv("paper1").reset(options=bad)
+        with pytest.raises(ValueError, match=match):
+            LTIMAVectorEnv(2, "paper1").reset(options=bad)
