@@ -112,8 +112,10 @@ class LTIMAEnv(gym.Env):
 
     ## Starting State
     The scenario's start state: a preset (``"paper1"`` ... ``"paper6"``), a :class:`Scenario`, a
-    scenario file path, or ``"random"`` for a street drawn from the seeded generator at every
-    reset. ``reset(options={"scenario": ...})`` switches scenario for one episode.
+    scenario file path, or a street drawn from a seeded generator at every reset: ``"random"``
+    (:func:`~ltima_gym.scenarios.random_street`), ``"hard"``
+    (:func:`~ltima_gym.hard_set.hard_street`) or ``"mixed"`` (either, with equal probability).
+    ``reset(options={"scenario": ...})`` switches scenario for one episode.
 
     ## Episode End
     Terminated on arrival (the path passes within ``goal_radius`` of the goal, to the 1e-6 m
@@ -223,14 +225,22 @@ class LTIMAEnv(gym.Env):
         if isinstance(scenario, str) and scenario == "random":
             options = self._random_options
             return lambda rng: random_street(rng, **options)
+        if isinstance(scenario, str) and scenario in ("hard", "mixed"):
+            from ltima_gym.hard_set import hard_street
+
+            if scenario == "hard":
+                return lambda rng: hard_street(rng)
+            options = self._random_options
+            return lambda rng: (hard_street(rng) if rng.random() < 0.5
+                                else random_street(rng, **options))
         if isinstance(scenario, str) and scenario in PAPER_SCENARIOS:
             fixed = paper_scenario(scenario)
             return lambda rng: fixed
         if isinstance(scenario, (str, Path)):
             fixed = load_scenario(scenario)
             return lambda rng: fixed
-        raise ValueError(f"scenario must be a preset name (paper1..paper6), 'random', a "
-                         f"Scenario or a path to a scenario file, got {scenario!r}")
+        raise ValueError(f"scenario must be a preset name (paper1..paper6), 'random', 'hard', "
+                         f"'mixed', a Scenario or a path to a scenario file, got {scenario!r}")
 
     @property
     def world(self):

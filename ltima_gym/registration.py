@@ -17,6 +17,12 @@ _SPECS: list[dict] = [
     # A new procedural street at every reset, drawn from reset(seed=...).
     dict(id="ltima/RandomStreet-v0", kwargs={"scenario": "random"},
          max_episode_steps=100, reward_threshold=60.0),
+    # Streets of the hard generator (slaloms, chicanes, pockets; ltima_gym.hard_set), and an
+    # even mix of the two generators.
+    dict(id="ltima/HardStreet-v0", kwargs={"scenario": "hard"},
+         max_episode_steps=100, reward_threshold=50.0),
+    dict(id="ltima/MixedStreet-v0", kwargs={"scenario": "mixed"},
+         max_episode_steps=100, reward_threshold=55.0),
 ]
 ENV_IDS: tuple[str, ...] = tuple(spec["id"] for spec in _SPECS)
 
