@@ -121,6 +121,9 @@ def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
         if street is not None:
             if not isinstance(street, dict) or not set(street) <= {"width", "center_y"}:
                 raise ValueError(f'"street" must be {{"width": w, "center_y": y}}, got {street!r}')
+            if "width" not in street:
+                raise ValueError('"street" needs its "width" [m] (or "street": null for open '
+                                 'space)')
             street = Street(width=_number(street["width"], '"street.width"'),
                             center_y=_number(street.get("center_y", 0.0), '"street.center_y"'))
         obstacles = data.get("obstacles", [])
@@ -138,7 +141,9 @@ def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
         state = np.array(_numbers(start["position"], '"start.position"')
                          + _numbers(start["velocity"], '"start.velocity"'))
         return Scenario(str(data["name"]), world, state, str(data.get("description", "")))
-    except (ValueError, TypeError, KeyError) as err:
+    except KeyError as err:
+        raise ValueError(f"{source}: the required key {err} is missing") from None
+    except (ValueError, TypeError) as err:
         raise ValueError(f"{source}: {err}") from None
 
 

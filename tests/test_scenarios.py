@@ -132,3 +132,21 @@ def test_hard_streets_always_leave_a_way_through_and_tighten_with_difficulty():
     assert 2.0 - 1e-9 <= narrowest[1.0] <= 3.0 and narrowest[0.0] >= 6.0 - 1e-9
     with pytest.raises(ValueError, match="difficulty"):
         hard_street(np.random.default_rng(0), 1.5)
+
+
+def test_a_scenario_file_missing_a_key_names_the_key_and_the_file(tmp_path):
+    import json
+
+    from ltima_gym.scenarios import load_scenario
+
+    base = {"name": "t", "goal": [50, 0, 0], "street": {"width": 40}, "obstacles": [],
+            "start": {"position": [0, 0, 0], "velocity": [5, 0, 0]}}
+    for change, match in ((lambda d: d["street"].pop("width"), 'needs its "width"'),
+                          (lambda d: d["start"].pop("velocity"), '"start" must be')):
+        data = json.loads(json.dumps(base))
+        change(data)
+        path = tmp_path / "bad.json"
+        path.write_text(json.dumps(data))
+        with pytest.raises(ValueError, match=match) as info:
+            load_scenario(path)
+        assert str(path) in str(info.value)
