@@ -610,9 +610,7 @@ def eq34_entry_speed(f: Formulation) -> None:
         code = f.sector_code(f"e_{i}")
         for z in code:
             f.add(z <= f.sum_d(i), f"eq34c_sector_off_i{i}_{z.name}")
-        # Hamming distance to sector n's code as (coefficient, bit) pairs and a constant
-        distance = [([(-1.0 if c else 1.0, z) for z, c in zip(code, f.sector_codes[n])],
-                     float(sum(f.sector_codes[n]))) for n in range(f.n_sides)]
+        distance = [hamming(code, f.sector_codes[n]) for n in range(f.n_sides)]
         dots = [f.velocity_dot(i, normal) for normal in f.normals]
         for m in live:
             man = veh.maneuvers[m]
@@ -621,9 +619,8 @@ def eq34_entry_speed(f: Formulation) -> None:
             off_m = 1 - f.d[i][m]
             for n, dot in enumerate(dots):
                 f.add_relaxed(lin([(1.0, dot)], -top), off_m, f"eq34a_entry_max_i{i}_m{m}_n{n}")
-                pairs, const = distance[n]
                 f.add_relaxed(lin([(-1.0, dot)], bottom),
-                              lin(pairs + [(-1.0, f.d[i][m])], const + 1.0),
+                              lin([(1.0, distance[n]), (-1.0, f.d[i][m])], 1.0),
                               f"eq34b_entry_min_i{i}_m{m}_n{n}")
 
 

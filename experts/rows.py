@@ -68,9 +68,10 @@ def lin(pairs: Sequence[tuple[float, Expr]], const: float = 0.0) -> pulp.LpAffin
     return pulp.LpAffineExpression(terms, constant=const)
 
 
-def hamming(bits: Sequence[Expr], code: Sequence[int]) -> Expr:
-    """Hamming distance of binaries ``bits`` to ``code``: 0 when they spell it, >= 1 otherwise."""
-    return pulp.lpSum((1 - z) if c else z for z, c in zip(bits, code))
+def hamming(bits: Sequence[Expr], code: Sequence[int]) -> pulp.LpAffineExpression:
+    """Hamming distance of binaries ``bits`` to ``code``: 0 when they spell it, >= 1 otherwise
+    (``sum_k (1 - z_k)`` over the code's ones plus ``sum_k z_k`` over its zeros)."""
+    return lin([(-1.0 if c else 1.0, z) for z, c in zip(bits, code)], float(sum(code)))
 
 
 def _is_const(expr: Expr) -> bool:

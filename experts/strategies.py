@@ -282,14 +282,14 @@ def smoothing_tie_break(f: Formulation) -> None:
     cost-to-go, never a step of the arrival (whole seconds).
     """
     terms = []
+    bound = 2 * f.vehicle.v_max  # |v_{i+1} - v_i|
     for i in range(f.horizon):
+        off = f.sum_d(i)
         for a in f.axes:
             dv = f.v[i + 1][a] - f.v[i][a]
             if _is_const(dv):
                 continue
-            w = f.var(f"smooth_{i}_{'xyz'[a]}", 0, 2 * f.vehicle.v_max)
-            off = f.sum_d(i)
-            bound = 2 * f.vehicle.v_max
+            w = f.var(f"smooth_{i}_{'xyz'[a]}", 0, bound)
             f.add_relaxed(dv - w, off, f"smooth_up_i{i}_{'xyz'[a]}", bound)
             f.add_relaxed(-dv - w, off, f"smooth_lo_i{i}_{'xyz'[a]}", bound)
             terms.append(w)

@@ -29,9 +29,9 @@ binaries per cell within reach) and aims for one node ``q_j`` that cell sees (on
 per node, a node allowed only if the selected cell has it). The terminal time is
 ``theta >= (n . (p_T - q_j) + c_j) / v_max`` for the N polygon normals ``n``: the shortest path
 around the obstacles at top speed (polygonal norm), linear in the node binaries, so N rows in
-all and no big-M. Section VI's velocity-alignment term is left out on purpose: with the safe terminal it
-values a fast final state above a far one, and waiting in order to end fast brings the stall
-back. A tie-break charges
+all and no big-M. Section VI's velocity-alignment term is left out on purpose: with the safe
+terminal it values a fast final state above a far one, and waiting in order to end fast brings
+the stall back. A tie-break charges
 ``epsilon`` per metre that each planned position lags along the first leg of the current
 shortest path, so "wait, then go" never ties with "go now".
 """
@@ -166,21 +166,19 @@ def cost_to_go_objective(f: Formulation, elapsed) -> None:
     for j in node_ids:
         f.add(u[j] <= pulp.lpSum(w for c, w in zip(cells, wc) if j in c.candidates),
               f"ctg_node_seen_j{j}")
-    sel_cells, sel_nodes = list(zip(cells, wc)), [(j, u[j]) for j in node_ids]
     for a in (0, 1):
-        f.add(f.p[T][a] >= pulp.lpSum(float(c.lo[a]) * wk for c, wk in sel_cells),
+        f.add(f.p[T][a] >= pulp.lpSum(float(c.lo[a]) * w for c, w in zip(cells, wc)),
               f"ctg_cell_lo_{'xy'[a]}")
-        f.add(f.p[T][a] <= pulp.lpSum(float(c.hi[a]) * wk for c, wk in sel_cells),
+        f.add(f.p[T][a] <= pulp.lpSum(float(c.hi[a]) * w for c, w in zip(cells, wc)),
               f"ctg_cell_hi_{'xy'[a]}")
     # theta >= (n . (p_T - q_j) + c_j) / v_max for every normal n, the node's q_j and c_j
     # selected by one-hot binaries: linear in them, so N rows in all and no big-M
-    nodes = np.array([ctg.nodes[j] for j, _ in sel_nodes])
-    costs = np.array([float(ctg.cost[j]) for j, _ in sel_nodes])
+    nodes, costs = ctg.nodes[node_ids], ctg.cost[node_ids]
     for n, normal in enumerate(f.normals):
         sx, cy = float(normal[0]) / veh.v_max, float(normal[1]) / veh.v_max
         node = nodes @ np.array([sx, cy])
         row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)]
-                  + [(float(c / veh.v_max - q), uj) for c, q, (_, uj) in zip(costs, node, sel_nodes)])
+                  + [(float(c / veh.v_max - q), u[j]) for c, q, j in zip(costs, node, node_ids)])
         f.add(row <= 0, f"ctg_time_n{n}")
     first = ctg.first_node(f.x_init)
     lead = (ctg.nodes[first] - x0) if first >= 0 else np.zeros(2)
