@@ -142,9 +142,10 @@ def test_hppo_from_scratch_learns_to_arrive(tmp_path):
     assert validate("random", 30)["success"] == 0.0
     path = train_hppo(HPPOArgs(steps=100_000, eval_every=25, eval_episodes=30,
                                out=str(tmp_path)))
-    rows = (path.parent / "curve.csv").read_text().splitlines()[1:]
-    best = max(float(r.split(",")[3]) for r in rows)
-    assert best >= 0.25, rows
+    from training.curves import read_curve
+
+    success = read_curve(path.parent)["val_success"]
+    assert success.max() >= 0.25, success
 
 
 def test_learning_curves_draw_every_agent_and_refuse_other_folders(tmp_path):
@@ -164,3 +165,15 @@ def test_learning_curves_draw_every_agent_and_refuse_other_folders(tmp_path):
     assert out.stat().st_size > 10_000
     with pytest.raises(ValueError, match="no curve.csv"):
         read_curve(tmp_path)
+
+
+def test_the_validation_log_keeps_the_best_across_a_resume(tmp_path):
+    from training.curves import ValidationLog, read_curve
+
+    log = ValidationLog(tmp_path)
+    assert log.record(100, 1.0, {"success": 0.5, "collision": 0.2, "mean_return": 1.0})
+    assert not log.record(200, 2.0, {"success": 0.6, "collision": 0.4, "mean_return": 2.0})
+    again = ValidationLog(tmp_path)  # a resumed run reads the best back
+    assert not again.record(300, 3.0, {"success": 0.3, "collision": 0.0, "mean_return": 0.0})
+    assert again.record(400, 4.0, {"success": 0.4, "collision": 0.0, "mean_return": 0.0})
+    assert list(read_curve(tmp_path)["global_step"]) == [100, 200, 300, 400]

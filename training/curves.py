@@ -12,11 +12,40 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_curve", "agent_name", "plot_curves"]
+__all__ = ["ValidationLog", "read_curve", "agent_name", "plot_curves"]
+
+CURVE_HEADER = "global_step,wall_s,val_success,val_collision,val_return"
+
+
+class ValidationLog:
+    """A run's ``curve.csv``, one row per validation, and which validation is the best so far
+    (highest success minus collision rate: arrive, and do not collide), read back from the
+    file when a run resumes."""
+
+    def __init__(self, run: Path) -> None:
+        self.path = Path(run) / "curve.csv"
+        if not self.path.exists():
+            self.path.write_text(CURVE_HEADER + "\n")
+        rows = list(csv.DictReader(self.path.open()))
+        self.best = max((float(r["val_success"]) - float(r["val_collision"]) for r in rows),
+                        default=-math.inf)
+
+    def record(self, global_step: int, wall_s: float, val: dict[str, float]) -> bool:
+        """Append one validation (``success``, ``collision``, ``mean_return``); True if it is
+        the best so far (the caller keeps that checkpoint)."""
+        with self.path.open("a", newline="") as fh:
+            csv.writer(fh).writerow([global_step, f"{wall_s:.1f}", val["success"],
+                                     val["collision"], val["mean_return"]])
+        score = val["success"] - val["collision"]
+        if score > self.best:
+            self.best = score
+            return True
+        return False
 
 
 def read_curve(run: Path) -> dict[str, np.ndarray]:

@@ -31,7 +31,6 @@ validation checkpoint: highest success minus collision rate), ``last.pt`` and ``
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import math
@@ -44,6 +43,8 @@ import torch
 from torch import nn
 
 from training.policies import HybridPolicyNet, LearnedPolicy, env_spec, load_policy, save_policy
+from training.curves import ValidationLog
+from training.hyperparams import require_positive
 from training.suites import check_seeds
 
 __all__ = ["HPPOArgs", "HybridDistribution", "policy_distribution", "train_hppo",
@@ -181,11 +182,8 @@ def train_hppo(args: HPPOArgs) -> Path:
     from training.bc import _jsonable, run_dir
 
     check_seeds([args.seed], "train")
-    for name in ("steps", "num_envs", "num_steps", "update_epochs", "minibatches", "eval_every",
-                 "eval_episodes"):
-        value = getattr(args, name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    require_positive(args, ("steps", "num_envs", "num_steps", "update_epochs", "minibatches",
+                            "eval_every", "eval_episodes"))
     batch = args.num_envs * args.num_steps
     if batch % args.minibatches:
         raise ValueError(f"num_envs * num_steps = {batch} must divide into {args.minibatches} "
@@ -228,7 +226,7 @@ def train_hppo(args: HPPOArgs) -> Path:
     run = Path(args.run) if args.run else run_dir("hppo", args.seed, args.out)
     run.mkdir(parents=True, exist_ok=True)
     state_path = run / "state.pt"
-    start_update, global_step, best, wall0 = 0, 0, -2.0, 0.0
+    start_update, global_step, wall0 = 0, 0, 0.0
     if state_path.exists():
         state = torch.load(state_path, map_location="cpu", weights_only=False)
         if state["args"]["env"] != args.env or state["args"]["seed"] != args.seed:
@@ -240,16 +238,14 @@ def train_hppo(args: HPPOArgs) -> Path:
         obs_mean, obs_std = np.asarray(state["obs_mean"]), np.asarray(state["obs_std"])
         scale.__dict__.update(state["scale"])
         start_update, global_step = state["update"], state["global_step"]
-        best, wall0 = state["best"], state["wall"]
+        wall0 = state["wall"]
         rng = np.random.default_rng([args.seed, start_update])
         torch.manual_seed(args.seed * 1_000_003 + start_update)
     (run / "args.json").write_text(json.dumps(_jsonable(dataclasses.asdict(args)), indent=2))
     mean_t = torch.as_tensor(obs_mean, dtype=torch.float32)
     std_t = torch.as_tensor(obs_std, dtype=torch.float32)
     writer = SummaryWriter(str(run))
-    curve = run / "curve.csv"
-    if not curve.exists():
-        curve.write_text("update,global_step,wall_s,val_success,val_collision,val_return\n")
+    log = ValidationLog(run)
 
     def snapshot(path: Path) -> Path:
         meta = {"args": _jsonable(dataclasses.asdict(args)), "global_step": global_step,
@@ -363,17 +359,12 @@ def train_hppo(args: HPPOArgs) -> Path:
             val = _validate(last_path, args.eval_episodes)
             for k, value in val.items():
                 writer.add_scalar(f"validation/{k}", value, global_step)
-            with curve.open("a", newline="") as fh:
-                csv.writer(fh).writerow([update + 1, global_step, f"{wall:.1f}",
-                                         val["success"], val["collision"], val["mean_return"]])
-            if val["success"] - val["collision"] > best:  # arrive, and do not collide
-                best = val["success"] - val["collision"]
+            if log.record(global_step, wall, val):
                 snapshot(run / "policy.pt")
             torch.save({"actor": actor.state_dict(), "critic": critic.state_dict(),
                         "optim": optim.state_dict(), "obs_mean": np.asarray(obs_mean).tolist(),
                         "obs_std": np.asarray(obs_std).tolist(), "scale": dict(scale.__dict__),
-                        "update": update + 1, "global_step": global_step, "best": best,
-                        "wall": wall, "args": dataclasses.asdict(args)},
+                        "update": update + 1, "global_step": global_step, "wall": wall, "args": dataclasses.asdict(args)},
                        state_path.with_suffix(".tmp"))
             state_path.with_suffix(".tmp").replace(state_path)
     writer.close()

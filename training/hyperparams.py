@@ -11,7 +11,8 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-__all__ = ["HYPERPARAMS_DIR", "load_hyperparams", "apply_hyperparams", "split_hyperparams"]
+__all__ = ["HYPERPARAMS_DIR", "load_hyperparams", "apply_hyperparams", "split_hyperparams",
+           "require_positive"]
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
@@ -55,3 +56,11 @@ def split_hyperparams(args: Any, settings: dict[str, Any]) -> Any:
     params = {**getattr(args, "params", {}), **{k: v for k, v in settings.items()
                                                  if k not in names}}
     return apply_hyperparams(args, {**own, "params": params})
+
+
+def require_positive(args: Any, names: tuple[str, ...]) -> None:
+    """Refuse any of the fields ``names`` of ``args`` that is not an integer >= 1."""
+    for name in names:
+        value = getattr(args, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")

@@ -18,7 +18,6 @@ checkpoint with the same interface as every other policy.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import time
@@ -30,6 +29,8 @@ import numpy as np
 
 from ltima_gym.wrappers import flat_to_hybrid
 from training.policies import env_spec
+from training.curves import ValidationLog
+from training.hyperparams import require_positive
 from training.suites import check_seeds
 
 __all__ = ["ALGOS", "SB3Args", "SB3Policy", "train_sb3", "load_sb3_policy", "SIDECAR_FORMAT"]
@@ -157,10 +158,7 @@ def train_sb3(args: SB3Args) -> Path:
 
     cls = _classes(args.algo)
     check_seeds([args.seed], "train")
-    for name in ("steps", "num_envs", "eval_every", "eval_episodes"):
-        value = getattr(args, name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    require_positive(args, ("steps", "num_envs", "eval_every", "eval_episodes"))
     probe = make_vector_env(args.env, 1)  # checks the id
     spec = env_spec(probe._proto)
     import gymnasium as gym
@@ -191,10 +189,8 @@ def train_sb3(args: SB3Args) -> Path:
             raise ValueError(f"{args.algo}: {err} (params are keyword arguments of SB3's "
                              f"{cls.__name__})") from None
         done_steps = 0
-        (run / "curve.csv").write_text(
-            "global_step,wall_s,val_success,val_collision,val_return\n")
     (run / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
-    best = [-2.0]
+    log = ValidationLog(run)
     t0 = time.perf_counter()
 
     class Validate(BaseCallback):
@@ -208,14 +204,9 @@ def train_sb3(args: SB3Args) -> Path:
                 self.next += args.eval_every
                 path = _save(self.model, norm, last, args, spec, steps)
                 val = validate(path, args.eval_episodes)
-                with (run / "curve.csv").open("a", newline="") as fh:
-                    csv.writer(fh).writerow([steps, f"{time.perf_counter() - t0:.1f}",
-                                             val["success"], val["collision"],
-                                             val["mean_return"]])
                 for k, v in val.items():
                     self.logger.record(f"validation/{k}", v)
-                if val["success"] - val["collision"] > best[0]:
-                    best[0] = val["success"] - val["collision"]
+                if log.record(steps, time.perf_counter() - t0, val):
                     _save(self.model, norm, run / "policy.zip", args, spec, steps)
             return True
 
