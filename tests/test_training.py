@@ -390,3 +390,19 @@ def test_label_widening_is_graded_by_the_room_a_state_leaves():
     assert _widening(world, at(-4.4), 1.5) == 0.5          # 0.6 m beyond the 5 m margin
     assert _widening(world, at(-4.9), 1.5) == 0.0          # 0.1 m: no widening, the true margin
     assert _widening(world, at(0.0), 0.0) == 0.0
+
+
+def test_evaluation_reloads_a_checkpoint_that_was_rewritten(tmp_path):
+    import os
+
+    from training.evaluate import _policy_for
+    from training.policies import HybridPolicyNet, LearnedPolicy, save_policy
+
+    spec = _spec()
+    ones = np.ones(spec["obs_size"])
+    path = tmp_path / "last.pt"
+    for hidden in ((8,), (16,)):  # a training run rewriting its last checkpoint
+        net = HybridPolicyNet(spec["obs_size"], 3, 2, hidden, components=1)
+        save_policy(LearnedPolicy(net, ones * 0, ones, spec, "hppo"), path)
+        os.utime(path, ns=(hidden[0], hidden[0]))  # a new version, even within one clock tick
+        assert _policy_for(str(path)).net.trunk[0].out_features == hidden[0]

@@ -133,12 +133,14 @@ _WORKER: dict[str, Any] = {}
 
 
 def _policy_for(spec: str) -> Any:
-    """The policy of ``spec``, loaded once per process and file content (a checkpoint that is
-    rewritten, e.g. a training run's ``last.pt``, is loaded again)."""
-    from training.policies import file_digest, make_policy
+    """The policy of ``spec``, loaded once per process and checkpoint version (a checkpoint
+    that is rewritten, e.g. a training run's ``last.pt``, is loaded again; the file's
+    modification time and size tell, without reading it at every episode)."""
+    from training.policies import make_policy
 
     path = Path(spec.split("shield:", 1)[-1])
-    key = (spec, file_digest(path) if path.is_file() else None)
+    stat = path.stat() if path.is_file() else None
+    key = (spec, None if stat is None else (stat.st_mtime_ns, stat.st_size))
     if key not in _WORKER:
         for old in [k for k in _WORKER if k[0] == spec]:
             del _WORKER[old]
