@@ -125,6 +125,9 @@ def _train_sb3(args: argparse.Namespace) -> int:
     from training.hyperparams import load_hyperparams, split_hyperparams
     from training.sb3_baselines import SB3Args, train_sb3
 
+    if args.init:
+        raise ValueError(f"--init starts only the hybrid PPO (hppo) from a BC checkpoint, not "
+                         f"{args.algo}")
     settings = load_hyperparams(args.algo, args.env, args.hyperparams)
     sb3 = split_hyperparams(SB3Args(algo=args.algo, env=args.env, out=args.out, run=args.run),
                             settings)

@@ -73,3 +73,10 @@ def test_bad_input_is_a_clear_error(tmp_path):
     shipped = split_hyperparams(SB3Args(algo="ppo"),
                                 load_hyperparams("ppo", "ltima/RandomStreet-v0"))
     assert shipped.num_envs == 32 and shipped.params["n_steps"] == 64
+
+
+def test_cli_refuses_a_bc_start_for_the_sb3_baselines(capsys):
+    from ltima.cli import main
+
+    assert main(["train", "ppo", "--init", "training/checkpoints/bc-plain.pt"]) == 2
+    assert "--init starts only the hybrid PPO" in capsys.readouterr().err
