@@ -229,7 +229,7 @@ class LTIMAEnv(gym.Env):
             from ltima_gym.hard_set import hard_street
 
             if scenario == "hard":
-                return lambda rng: hard_street(rng)
+                return hard_street
             options = self._random_options
             return lambda rng: (hard_street(rng) if rng.random() < 0.5
                                 else random_street(rng, **options))

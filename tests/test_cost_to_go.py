@@ -79,7 +79,6 @@ def test_braking_bands_bound_the_stopping_distance_and_drop_a_band_per_step():
     kappas = [k for _, k in bands]
     assert kappas == sorted(kappas)
     # the env's zero command from each band's fastest speed stops within kappa * |v|
-    world = World(goal=(-500.0, 0.0, 0.0))
     for top, kappa in bands:
         speed = min(top / math.cos(math.pi / 16), XCELL.v_max)
         state = np.array([0.0, 0.0, 0.0, speed, 0.0, 0.0])

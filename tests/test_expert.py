@@ -9,7 +9,7 @@ import pytest
 import experts.solvers as solvers
 from experts.paper import PAPER_CONFIG, PAPER_OUTCOMES, run_scenario
 from experts.policy import MILPExpert, fly
-from experts.strategies import PlannerConfig, shortest_time_plan
+from experts.strategies import shortest_time_plan
 from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World, paper_scenario
 
 
