@@ -42,7 +42,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from training.policies import HybridPolicyNet, LearnedPolicy, env_spec, load_policy, save_policy
+from training.policies import (HybridPolicyNet, LearnedPolicy, env_spec, load_policy,
+                               observation_masks, save_policy)
 from training.curves import ValidationLog
 from training.hyperparams import require_positive
 from training.suites import check_seeds
@@ -165,10 +166,6 @@ class _ReturnScale:
         return np.clip(reward / math.sqrt(self.var + 1e-8), -10.0, 10.0)
 
 
-def _masks(obs: np.ndarray, mask_slice: slice) -> np.ndarray:
-    return np.concatenate([np.ones((obs.shape[0], 1), bool), obs[:, mask_slice] > 0.5], axis=1)
-
-
 def _validate(path: Path, episodes: int) -> dict[str, float]:
     from training.dagger import validate
 
@@ -194,8 +191,6 @@ def train_hppo(args: HPPOArgs) -> Path:
     vec = make_vector_env(args.env, args.num_envs)
     spec = env_spec(vec._proto)
     n_choices, dim, v_max = len(spec["choices"]), spec["velocity_dim"], spec["v_max"]
-    sl = spec["observation_slices"]["maneuvers"]
-    mask_slice = slice(sl[0], sl[1])
     obs_size = spec["obs_size"]
 
     # -- the actor (from scratch or from a BC checkpoint), the critic, normalisation --------
@@ -217,7 +212,7 @@ def train_hppo(args: HPPOArgs) -> Path:
         actor = HybridPolicyNet(obs_size, n_choices, dim, tuple(args.hidden), components=1)
         with torch.no_grad():
             actor.log_std.bias.fill_(-0.5)
-        obs_mean, obs_std = _random_rollout_stats(vec, n_choices, dim, v_max, args.seed)
+        obs_mean, obs_std = _random_rollout_stats(vec, spec, args.seed)
     critic = _mlp((obs_size, *args.hidden), 1)
     params = list(actor.parameters()) + list(critic.parameters())
     optim = torch.optim.Adam(params, lr=args.lr, eps=1e-5)
@@ -270,7 +265,7 @@ def train_hppo(args: HPPOArgs) -> Path:
         finished: list[tuple[float, bool, bool]] = []
         for t in range(T):
             x = (torch.as_tensor(obs, dtype=torch.float32) - mean_t) / std_t
-            mask = torch.as_tensor(_masks(obs, mask_slice))
+            mask = torch.as_tensor(observation_masks(obs, spec))
             with torch.no_grad():
                 dist = policy_distribution(actor, x, mask)
                 c, u = dist.sample()
@@ -378,15 +373,15 @@ def policy_distribution(actor: HybridPolicyNet, x: torch.Tensor, mask: torch.Ten
     return HybridDistribution(logits, mask, mix, mean, log_std)
 
 
-def _random_rollout_stats(vec, n_choices: int, dim: int, v_max: float, seed: int,
-                          steps: int = 64) -> tuple[np.ndarray, np.ndarray]:
+def _random_rollout_stats(vec, spec: dict, seed: int, steps: int = 64
+                          ) -> tuple[np.ndarray, np.ndarray]:
     """Observation mean and deviation under uniformly random allowed actions."""
     rng = np.random.default_rng(seed + 1)
-    sl = vec._proto.observation_slices["maneuvers"]
+    dim, v_max = spec["velocity_dim"], spec["v_max"]
     obs, _ = vec.reset(seed=int(rng.integers(2 ** 31)))
     seen = [obs]
     for _ in range(steps):
-        masks = _masks(obs, slice(sl.start, sl.stop))
+        masks = observation_masks(obs, spec)
         choice = np.array([rng.choice(np.flatnonzero(m)) for m in masks], dtype=np.int64)
         cmd = rng.uniform(-v_max, v_max, (vec.num_envs, dim))
         obs, _, terminated, truncated, _ = vec.step({"maneuver": choice, "velocity": cmd})

@@ -31,6 +31,7 @@ from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import XCELL, Vehicle
 
 __all__ = ["HybridPolicyNet", "LearnedPolicy", "RandomPolicy", "load_policy", "save_policy",
+           "observation_masks",
            "make_policy", "env_spec", "CHECKPOINT_FORMAT", "POLICY_NAMES"]
 
 CHECKPOINT_FORMAT = "ltima-policy/1"
@@ -51,6 +52,14 @@ def env_spec(env: LTIMAEnv) -> dict[str, Any]:
         "modes": [m.name for m in env.vehicle.modes],
         "dt": float(env.vehicle.dt),
     }
+
+
+def observation_masks(obs: np.ndarray, spec: dict[str, Any]) -> np.ndarray:
+    """The action masks ``(B, P + 1)`` that observations ``(B, obs_size)`` of the env of
+    ``spec`` carry: "fly the mode" always allowed, a maneuver where its entry flag is set."""
+    obs = np.atleast_2d(obs)
+    a, b = spec["observation_slices"]["maneuvers"]
+    return np.concatenate([np.ones((obs.shape[0], 1), bool), obs[:, a:b] > 0.5], axis=1)
 
 
 class HybridPolicyNet(nn.Module):
@@ -121,8 +130,6 @@ class LearnedPolicy:
         self.obs_std = np.asarray(obs_std, dtype=np.float32)
         self.spec, self.kind, self.meta, self.path = spec, kind, dict(meta or {}), path
         self.v_max = float(spec["v_max"])
-        sl = spec["observation_slices"]["maneuvers"]
-        self._mask_slice = slice(sl[0], sl[1])
         self._checked: int | None = None
         self._weights: tuple | None = None
         self.features = tuple(features)
@@ -152,9 +159,7 @@ class LearnedPolicy:
 
     def masks_from(self, obs: np.ndarray) -> np.ndarray:
         """The action mask an observation carries (0 = fly the mode, always allowed)."""
-        obs = np.atleast_2d(obs)
-        return np.concatenate([np.ones((obs.shape[0], 1), bool),
-                               obs[:, self._mask_slice] > 0.5], axis=1)
+        return observation_masks(obs, self.spec)
 
     def predict(self, observations: np.ndarray, masks: np.ndarray | None = None,
                 extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

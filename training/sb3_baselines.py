@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ltima_gym.wrappers import flat_to_hybrid
-from training.policies import env_spec
+from training.policies import env_spec, observation_masks
 from training.curves import ValidationLog
 from training.hyperparams import require_positive
 from training.suites import check_seeds
@@ -76,8 +76,6 @@ class SB3Policy:
         self.clip = float(sidecar["clip_obs"])
         self.n_choices = len(self.spec["choices"])
         self.v_max = float(self.spec["v_max"])
-        sl = self.spec["observation_slices"]["maneuvers"]
-        self._mask_slice = slice(sl[0], sl[1])
 
     def reset(self) -> None:
         pass
@@ -91,8 +89,7 @@ class SB3Policy:
             raise ValueError(f"observations must have {self.spec['obs_size']} entries, got "
                              f"{obs.shape[1]}")
         if masks is None:
-            masks = np.concatenate([np.ones((len(obs), 1), bool),
-                                    obs[:, self._mask_slice] > 0.5], axis=1)
+            masks = observation_masks(obs, self.spec)
         x = np.clip((obs - self.obs_mean) / self.obs_std, -self.clip, self.clip)
         action, _ = self.model.predict(x, deterministic=True)
         choice, command = flat_to_hybrid(action, self.n_choices, self.v_max)
