@@ -43,7 +43,7 @@ import torch
 from torch import nn
 
 from training.policies import (HybridPolicyNet, LearnedPolicy, env_spec, load_policy,
-                               observation_masks, save_policy)
+                               observation_masks, require_same_env, save_policy)
 from training.curves import ValidationLog
 from training.hyperparams import require_positive
 from training.suites import check_seeds
@@ -199,10 +199,7 @@ def train_hppo(args: HPPOArgs) -> Path:
         if bc.features:
             raise ValueError(f"{args.init} takes extra inputs {bc.features}; the hybrid PPO "
                              f"starts only from a policy that reads the observation alone")
-        diff = [k for k in spec if bc.spec.get(k) != spec[k]]
-        if diff:
-            raise ValueError(f"{args.init} was trained on another env: {diff[0]} is "
-                             f"{bc.spec.get(diff[0])!r} there and {spec[diff[0]]!r} in {args.env}")
+        require_same_env(bc.spec, spec, args.init, f"in {args.env}")
         actor = bc.net.train()
         with torch.no_grad():  # explore around the BC commands, not at their fitted spread
             actor.log_std.weight.zero_()

@@ -31,7 +31,7 @@ from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import XCELL, Vehicle
 
 __all__ = ["HybridPolicyNet", "LearnedPolicy", "RandomPolicy", "load_policy", "save_policy",
-           "observation_masks",
+           "observation_masks", "require_same_env",
            "make_policy", "env_spec", "CHECKPOINT_FORMAT", "POLICY_NAMES"]
 
 CHECKPOINT_FORMAT = "ltima-policy/1"
@@ -52,6 +52,16 @@ def env_spec(env: LTIMAEnv) -> dict[str, Any]:
         "modes": [m.name for m in env.vehicle.modes],
         "dt": float(env.vehicle.dt),
     }
+
+
+def require_same_env(trained: dict[str, Any], here: dict[str, Any], who: str,
+                     where: str = "here") -> None:
+    """Refuse an env (spec ``here``) whose observation or action means something else than in
+    the env ``who`` was trained on (spec ``trained``), naming the first difference."""
+    for k in trained:
+        if here.get(k) != trained[k]:
+            raise ValueError(f"{who} was trained on another env: {k} is {trained[k]!r} there "
+                             f"and {here.get(k)!r} {where}")
 
 
 def observation_masks(obs: np.ndarray, spec: dict[str, Any]) -> np.ndarray:
@@ -149,12 +159,7 @@ class LearnedPolicy:
         env = env.unwrapped if hasattr(env, "unwrapped") else env
         if self._checked == id(env):
             return
-        theirs = env_spec(env)
-        diff = [k for k in self.spec if theirs.get(k) != self.spec[k]]
-        if diff:
-            k = diff[0]
-            raise ValueError(f"policy {self.path or self.kind} was trained on another env: {k} is "
-                             f"{self.spec[k]!r} there and {theirs.get(k)!r} here")
+        require_same_env(self.spec, env_spec(env), f"policy {self.path or self.kind}")
         self._checked = id(env)
 
     def masks_from(self, obs: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ltima_gym.wrappers import flat_to_hybrid
-from training.policies import env_spec, observation_masks
+from training.policies import env_spec, observation_masks, require_same_env
 from training.curves import ValidationLog
 from training.hyperparams import require_positive
 from training.suites import check_seeds
@@ -76,6 +76,7 @@ class SB3Policy:
         self.clip = float(sidecar["clip_obs"])
         self.n_choices = len(self.spec["choices"])
         self.v_max = float(self.spec["v_max"])
+        self._checked: int | None = None
 
     def reset(self) -> None:
         pass
@@ -99,11 +100,9 @@ class SB3Policy:
     def act(self, observation: np.ndarray, env: Any = None) -> dict[str, Any]:
         if env is not None:
             env = env.unwrapped if hasattr(env, "unwrapped") else env
-            theirs = env_spec(env)
-            diff = [k for k in self.spec if theirs.get(k) != self.spec[k]]
-            if diff:
-                raise ValueError(f"policy {self.path} was trained on another env: {diff[0]} is "
-                                 f"{self.spec[diff[0]]!r} there and {theirs.get(diff[0])!r} here")
+            if self._checked != id(env):  # once per env, not at every step
+                require_same_env(self.spec, env_spec(env), f"policy {self.path}")
+                self._checked = id(env)
             masks = env.action_masks()[None]
         else:
             masks = None
