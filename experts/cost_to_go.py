@@ -23,10 +23,16 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ltima_gym.world import World
 
-__all__ = ["CostToGo", "Cell", "cost_to_go"]
+__all__ = ["CostToGo", "Cell", "cost_to_go", "require_plannable", "MAX_OBSTACLES"]
+
+MAX_OBSTACLES = 1000
+"""Most obstacles (crossing ``z = 0``) the cost-to-go takes: its visibility graph has up to
+``4 K`` nodes and ``8 K^2`` edges, each checked against every box, once per world (1,000
+buildings on an open grid: 12 s and 1 GB on 2 cores; 2,000: 85 s)."""
 
 _MAX_SPLITS = 6
 """Depth to which a cell that sees no node is halved before it keeps an optimistic candidate."""
@@ -49,7 +55,8 @@ class CostToGo:
     def __init__(self, world: World) -> None:
         self.world = world
         geo = world.geometry
-        spans = (geo.lo[:, 2] < 0.0) & (geo.hi[:, 2] > 0.0) if geo.n else np.zeros(0, bool)
+        spans = _planar(world)
+        require_plannable(world)
         self.box_lo = geo.lo[spans, :2].copy()
         self.box_hi = geo.hi[spans, :2].copy()
         self._lo_in, self._hi_in = geo.lo_in[spans], geo.hi_in[spans]
@@ -155,31 +162,62 @@ class CostToGo:
     def visible_from_cells(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """``(C, n)``: is node j visible from every point of cell c (separating-axis test of the
         convex hull of the cell and the node against every enlarged box)?"""
-        lo, hi = np.asarray(lo, float).reshape(-1, 2), np.asarray(hi, float).reshape(-1, 2)
-        C, n = len(lo), len(self.nodes)
-        corners = np.stack([lo, np.stack([hi[:, 0], lo[:, 1]], 1), hi,
-                            np.stack([lo[:, 0], hi[:, 1]], 1)], axis=1)  # (C, 4, 2)
-        q = self.nodes
-        d = q[None, :, None, :] - corners[:, None, :, :]  # (C, n, 4, 2) node minus corner
-        normals = np.stack([-d[..., 1], d[..., 0]], axis=-1)
-        norm = np.linalg.norm(normals, axis=-1, keepdims=True)
-        normals = np.where(norm > 1e-12, normals / np.maximum(norm, 1e-12), 0.0)
-        axes = np.concatenate([normals, np.broadcast_to(np.eye(2), (C, n, 2, 2))], axis=2)
-        # a node on a cell corner gives a zero axis, which must not count as separating
-        valid = np.concatenate([norm[..., 0] > 1e-12, np.ones((C, n, 2), bool)], axis=2)
-        poly = np.concatenate([np.broadcast_to(corners[:, None], (C, n, 4, 2)),
-                               np.broadcast_to(q[None, :, None, :], (C, n, 1, 2))], axis=2)
-        proj = np.einsum("cnap,cnkp->cnak", axes, poly)  # (C, n, 6, 5)
-        pmin, pmax = proj.min(-1), proj.max(-1)
-        visible = np.ones((C, n), dtype=bool)
-        blo, bhi = self._lo_in[:, :2], self._hi_in[:, :2]
-        for k in range(len(blo)):
-            bc = np.array([[blo[k, 0], blo[k, 1]], [bhi[k, 0], blo[k, 1]],
-                           [bhi[k, 0], bhi[k, 1]], [blo[k, 0], bhi[k, 1]]])
-            bproj = np.einsum("cnap,kp->cnak", axes, bc)
-            sep = (pmax <= bproj.min(-1) + 1e-9) | (bproj.max(-1) <= pmin + 1e-9)
-            visible &= (sep & valid).any(axis=-1)
-        return visible
+        lo = np.ascontiguousarray(lo, dtype=float).reshape(-1, 2)
+        hi = np.ascontiguousarray(hi, dtype=float).reshape(-1, 2)
+        out = np.empty((len(lo), len(self.nodes)), dtype=bool)
+        _hulls_clear(lo, hi, np.ascontiguousarray(self.nodes),
+                     np.ascontiguousarray(self._lo_in[:, :2]),
+                     np.ascontiguousarray(self._hi_in[:, :2]), out)
+        return out
+
+
+@njit(cache=True, nogil=True)
+def _hulls_clear(lo: np.ndarray, hi: np.ndarray, nodes: np.ndarray, blo: np.ndarray,
+                 bhi: np.ndarray, out: np.ndarray) -> None:
+    """``out[c, j]``: the convex hull of cell ``c`` and node ``j`` meets no box (touching
+    allowed, 1e-9 m). Separating axes: x, y and the normals of the four corner-to-node segments
+    (a node on a cell corner gives no axis); a pair stops at the first box that blocks it."""
+    cx = np.empty(4)
+    cy = np.empty(4)
+    ax = np.empty(4)
+    ay = np.empty(4)
+    for c in range(lo.shape[0]):
+        cx[0], cy[0], cx[1], cy[1] = lo[c, 0], lo[c, 1], hi[c, 0], lo[c, 1]
+        cx[2], cy[2], cx[3], cy[3] = hi[c, 0], hi[c, 1], lo[c, 0], hi[c, 1]
+        for j in range(nodes.shape[0]):
+            qx, qy = nodes[j, 0], nodes[j, 1]
+            x0, x1 = min(lo[c, 0], qx), max(hi[c, 0], qx)
+            y0, y1 = min(lo[c, 1], qy), max(hi[c, 1], qy)
+            n_axes = 0
+            for a in range(4):
+                nx, ny = cy[a] - qy, qx - cx[a]
+                norm = math.sqrt(nx * nx + ny * ny)
+                if norm > 1e-12:
+                    ax[n_axes], ay[n_axes] = nx / norm, ny / norm
+                    n_axes += 1
+            clear = True
+            for k in range(blo.shape[0]):
+                if (x1 <= blo[k, 0] + 1e-9 or bhi[k, 0] <= x0 + 1e-9
+                        or y1 <= blo[k, 1] + 1e-9 or bhi[k, 1] <= y0 + 1e-9):
+                    continue
+                separated = False
+                for a in range(n_axes):
+                    pmin = pmax = ax[a] * qx + ay[a] * qy
+                    for i in range(4):
+                        v = ax[a] * cx[i] + ay[a] * cy[i]
+                        pmin, pmax = min(pmin, v), max(pmax, v)
+                    bmin = bmax = ax[a] * blo[k, 0] + ay[a] * blo[k, 1]
+                    for v in (ax[a] * bhi[k, 0] + ay[a] * blo[k, 1],
+                              ax[a] * bhi[k, 0] + ay[a] * bhi[k, 1],
+                              ax[a] * blo[k, 0] + ay[a] * bhi[k, 1]):
+                        bmin, bmax = min(bmin, v), max(bmax, v)
+                    if pmax <= bmin + 1e-9 or bmax <= pmin + 1e-9:
+                        separated = True
+                        break
+                if not separated:
+                    clear = False
+                    break
+            out[c, j] = clear
 
 
 @functools.lru_cache(maxsize=64)
@@ -241,6 +279,21 @@ def _merge(cells: list[Cell]) -> list[Cell]:
             merged.append(cur)
         cells = merged
     return cells
+
+
+def _planar(world: World) -> np.ndarray:
+    """Which enlarged obstacles cross the plane ``z = 0``."""
+    geo = world.geometry
+    return (geo.lo[:, 2] < 0.0) & (geo.hi[:, 2] > 0.0) if geo.n else np.zeros(0, bool)
+
+
+def require_plannable(world: World) -> None:
+    """Raise ``ValueError`` if ``world`` has more obstacles than the cost-to-go takes."""
+    count = int(_planar(world).sum())
+    if count > MAX_OBSTACLES:
+        raise ValueError(f"the MILP expert plans among at most {MAX_OBSTACLES} obstacles "
+                         f"crossing z = 0 (experts.cost_to_go.MAX_OBSTACLES); this world has "
+                         f"{count}")
 
 
 @functools.lru_cache(maxsize=64)

@@ -13,6 +13,7 @@ from typing import Any, Iterable, Protocol
 
 import numpy as np
 
+from experts.cost_to_go import require_plannable
 from experts.strategies import (Plan, PlannerConfig, receding_horizon_plan, shifted_binaries,
                                  shifted_rows)
 from ltima_gym.env import LTIMAEnv
@@ -70,7 +71,11 @@ class MILPExpert:
     def decide(
         self, state: np.ndarray, previous_velocity: np.ndarray, world: World
     ) -> ExpertDecision:
-        """Plan from any state (so it can label states another policy visited)."""
+        """Plan from any state (so it can label states another policy visited).
+
+        Raises ``ValueError`` for a world the expert cannot plan in (too many obstacles); every
+        other failure becomes a fallback decision."""
+        require_plannable(world)
         cfg = self.config
         warm, rows = None, ()
         if self._previous is not None and self._previous.ok:

@@ -127,15 +127,13 @@ def safe_stop(f: Formulation) -> None:
 
 
 def _region(f: Formulation) -> tuple[float, float, float, float]:
-    """The decomposition's region: obstacles, goal and the horizon's reach, on a 100 m grid (so
-    that the cached cells are reused while the vehicle flies)."""
-    geo = f.world.geometry
+    """The decomposition's region: the horizon's reach, widened to a 100 m grid (so that the
+    cached cells are reused while the vehicle flies). Only cells in reach enter the MILP, so the
+    rest of the world is never decomposed (a street of 1000 buildings costs what its reach
+    costs)."""
     reach = f.move_reach * f.horizon + 1.0
-    pts = [f.x_init[:2] - reach, f.x_init[:2] + reach, np.asarray(f.world.goal[:2])]
-    if geo.n:
-        pts += [geo.lo[:, :2].min(axis=0), geo.hi[:, :2].max(axis=0)]
-    lo = np.floor(np.min(pts, axis=0) / 100.0 - 1.0) * 100.0
-    hi = np.ceil(np.max(pts, axis=0) / 100.0 + 1.0) * 100.0
+    lo = np.floor((f.x_init[:2] - reach) / 100.0) * 100.0
+    hi = np.ceil((f.x_init[:2] + reach) / 100.0) * 100.0
     return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
 

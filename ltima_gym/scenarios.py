@@ -10,12 +10,17 @@ Scenario file format (``"format": "ltima-scenario/1"``), every length in metres:
       "goal": [-100, 0, 0],
       "goal_radius": 5.0,           # optional, default 5
       "safety_margin": 5.0,         # optional, default 5
-      "street": {"width": 40, "center_y": 0},   # optional; null or absent for open space
+      "street": {"width": 40, "center_y": 0,    # optional; null or absent for open space;
+                 "length": 600, "wall_thickness": 10},  # optional: the drawn wall boxes
       "obstacles": [{"min": [-45, -5, -100], "max": [-35, 5, 100]}]
     }
 
-Unknown keys, missing keys, wrong types, a start or goal inside an (enlarged) obstacle are errors
-that name the offending entry.
+Bounds: every coordinate (start, goal, box corners, the walls' outer edges) within
+``MAX_COORDINATE`` = 100 km of the origin on each axis; start speed components within
+``MAX_SPEED`` = 1000 m/s; goal radius in (0, 1000] m, safety margin in [0, 1000] m; at most
+``MAX_OBSTACLES`` = 100,000 obstacles (the MILP expert plans among at most 1,000).
+Unknown keys, missing keys, wrong types, values out of bounds, a start or goal inside an
+(enlarged) obstacle are errors that name the offending entry.
 """
 
 from __future__ import annotations
@@ -27,10 +32,15 @@ from typing import Any
 
 import numpy as np
 
-from ltima_gym.world import Box, Street, World
+from ltima_gym.world import MAX_OBSTACLES, Box, Street, World
+
+MAX_SPEED = 1e3
+"""Bound on each start velocity component [m/s] (the vehicle's own limits are checked by the
+environment)."""
 
 __all__ = [
     "Scenario",
+    "MAX_SPEED",
     "PAPER_SCENARIOS",
     "paper_scenario",
     "random_street",
@@ -60,6 +70,9 @@ class Scenario:
         if state.shape != (6,) or not np.all(np.isfinite(state)):
             raise ValueError(f"scenario {self.name!r}: start state must be 6 finite numbers "
                              f"[x, y, z, vx, vy, vz], got {self.start_state!r}")
+        if np.abs(state[3:]).max() > MAX_SPEED:
+            raise ValueError(f"scenario {self.name!r}: start velocity components must be within "
+                             f"{MAX_SPEED:g} m/s, got {state[3:].tolist()}")
         state.setflags(write=False)
         object.__setattr__(self, "start_state", state)
         if self.world.point_collides(state[:3]):
@@ -77,8 +90,9 @@ class Scenario:
             "goal": list(w.goal),
             "goal_radius": w.goal_radius,
             "safety_margin": w.safety_margin,
-            "street": None if w.street is None else {"width": w.street.width,
-                                                     "center_y": w.street.center_y},
+            "street": None if w.street is None else {
+                "width": w.street.width, "center_y": w.street.center_y,
+                "length": w.street.length, "wall_thickness": w.street.wall_thickness},
             "obstacles": [b.to_dict() for b in w.obstacles],
         }
 
@@ -119,16 +133,19 @@ def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
     try:
         street = data.get("street")
         if street is not None:
-            if not isinstance(street, dict) or not set(street) <= {"width", "center_y"}:
-                raise ValueError(f'"street" must be {{"width": w, "center_y": y}}, got {street!r}')
+            keys = {"width", "center_y", "length", "wall_thickness"}
+            if not isinstance(street, dict) or not set(street) <= keys:
+                raise ValueError(f'"street" must be {{"width": w, "center_y": y}} (optionally '
+                                 f'"length", "wall_thickness"), got {street!r}')
             if "width" not in street:
                 raise ValueError('"street" needs its "width" [m] (or "street": null for open '
                                  'space)')
-            street = Street(width=_number(street["width"], '"street.width"'),
-                            center_y=_number(street.get("center_y", 0.0), '"street.center_y"'))
+            street = Street(**{k: _number(v, f'"street.{k}"') for k, v in street.items()})
         obstacles = data.get("obstacles", [])
         if not isinstance(obstacles, list):
             raise ValueError(f'"obstacles" must be a list of boxes, got {obstacles!r}')
+        if len(obstacles) > MAX_OBSTACLES:
+            raise ValueError(f'"obstacles" holds {len(obstacles)} boxes; at most {MAX_OBSTACLES}')
         for i, b in enumerate(obstacles):
             if isinstance(b, dict):
                 for k in ("min", "max"):

@@ -24,17 +24,27 @@ __all__ = [
     "Street",
     "World",
     "CONTACT_TOLERANCE",
+    "MAX_COORDINATE",
+    "MAX_RADIUS",
+    "MAX_OBSTACLES",
     "GeometryCache",
     "inverse_directions",
 ]
 
 CONTACT_TOLERANCE = 1e-6
 """Depth [m] by which a path may enter an enlarged obstacle and still count as touching it."""
+MAX_COORDINATE = 1e5
+"""Bound on every coordinate [m] (box corners, goal, street edges and walls): 100 km either way."""
+MAX_RADIUS = 1e3
+"""Bound on the goal radius and the safety margin [m]."""
+MAX_OBSTACLES = 100_000
+"""Most obstacles a world holds (the environment's step is linear in them; the MILP expert's
+cost-to-go takes fewer, :data:`experts.cost_to_go.MAX_OBSTACLES`)."""
 
 
 def _vec3(value: Any, what: str) -> tuple[float, float, float]:
     if type(value) is tuple and len(value) == 3 and all(type(v) is float for v in value):
-        if all(map(math.isfinite, value)):  # the generator's fast path
+        if all(-MAX_COORDINATE <= v <= MAX_COORDINATE for v in value):  # the generator's path
             return value
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
@@ -42,6 +52,9 @@ def _vec3(value: Any, what: str) -> tuple[float, float, float]:
         raise ValueError(f"{what} must be 3 numbers [x, y, z], got {value!r}") from None
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{what} must be 3 finite numbers [x, y, z], got {value!r}")
+    if np.abs(arr).max() > MAX_COORDINATE:
+        raise ValueError(f"{what} must lie within {MAX_COORDINATE:g} m of the origin on every "
+                         f"axis, got {arr.tolist()}")
     return float(arr[0]), float(arr[1]), float(arr[2])
 
 
@@ -94,6 +107,11 @@ class Street:
         if self.width <= 0 or self.length <= 0 or self.wall_thickness <= 0:
             raise ValueError("Street width, length and wall_thickness must be > 0 m, got "
                              f"{self.width}, {self.length}, {self.wall_thickness}")
+        outer = abs(self.center_y) + 0.5 * self.width + self.wall_thickness
+        if outer > MAX_COORDINATE or 0.5 * self.length > MAX_COORDINATE:
+            raise ValueError(f"the street's walls must lie within {MAX_COORDINATE:g} m of the "
+                             f"origin (|center_y| + width / 2 + wall_thickness and length / 2), "
+                             f"got {outer:g} m and {0.5 * self.length:g} m")
 
     @property
     def y_min(self) -> float:
@@ -126,13 +144,20 @@ class World:
     def __post_init__(self) -> None:
         object.__setattr__(self, "goal", _vec3(self.goal, "World.goal"))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if len(self.obstacles) > MAX_OBSTACLES:
+            raise ValueError(f"a world holds at most {MAX_OBSTACLES} obstacles, got "
+                             f"{len(self.obstacles)}")
         for b in self.obstacles:
             if not isinstance(b, Box):
                 raise ValueError(f"World.obstacles must hold Box objects, got {b!r}")
-        if not (math.isfinite(self.goal_radius) and self.goal_radius > 0):
-            raise ValueError(f"goal_radius must be > 0 m, got {self.goal_radius}")
-        if not (math.isfinite(self.safety_margin) and self.safety_margin >= 0):
-            raise ValueError(f"safety_margin must be >= 0 m, got {self.safety_margin}")
+        for name, low in (("goal_radius", 0.0), ("safety_margin", 0.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"{name} must be a number [m], got {v!r}")
+            if not (math.isfinite(v) and (v > low if name == "goal_radius" else v >= low)
+                    and v <= MAX_RADIUS):
+                raise ValueError(f"{name} must be {'>' if name == 'goal_radius' else '>='} 0 m "
+                                 f"and <= {MAX_RADIUS:g} m, got {v}")
         if self.street is not None and self.street.width < 2 * self.safety_margin:
             raise ValueError(f"a street of width {self.street.width} m leaves no room between "
                              f"two safety margins of {self.safety_margin} m")
