@@ -75,14 +75,23 @@ class ScenarioResult:
 
 
 def run_scenario(scenario: str | Scenario, config: PlannerConfig = PlannerConfig(),
-                 vehicle: Vehicle = XCELL, max_time: float = 60.0) -> ScenarioResult:
-    """Fly one scenario in closed loop with the receding-horizon expert."""
+                 vehicle: Vehicle = XCELL, max_time: float = 60.0,
+                 seed: int | None = None) -> ScenarioResult:
+    """Fly one scenario (anything :class:`LTIMAEnv` takes) in closed loop with the
+    receding-horizon expert; ``seed`` draws the street of ``"random"``, ``"hard"``, ``"mixed"``."""
     env = LTIMAEnv(scenario=scenario, vehicle=vehicle, max_time=max_time)
-    trajectory = fly(env, MILPExpert(vehicle, config))
+    trajectory = fly(env, MILPExpert(vehicle, config), seed=seed,
+                     max_steps=int(math.ceil(max_time / vehicle.dt)) + 1)
     name = trajectory.scenario
     summary = summarize(trajectory)
-    if name in PAPER_OUTCOMES:
+    paper_formulation = (config.terminal, config.safe_terminal) == (PAPER_CONFIG.terminal,
+                                                                    PAPER_CONFIG.safe_terminal)
+    if name in PAPER_OUTCOMES and paper_formulation:
         reproduced, detail = paper_outcome(name, trajectory)
+    elif name in PAPER_OUTCOMES:  # the paper's decisions belong to the paper's formulation
+        reproduced = None
+        detail = (f"{'arrived' if trajectory.arrived else 'did not arrive'}; the paper's "
+                  f"decisions are judged under --terminal eq39 --no-safe-terminal")
     else:
         reproduced, detail = None, ("arrived" if trajectory.arrived else "did not arrive")
     return ScenarioResult(name, trajectory, summary, reproduced, detail)

@@ -227,7 +227,9 @@ def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads):
         warnings.simplefilter("ignore", DeprecationWarning)
         solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit, gapRel=mip_gap,
                                    warmStart=bool(warm_start), threads=threads)
+    t0 = time.perf_counter()
     prob.solve(solver)
+    elapsed = time.perf_counter() - t0
     sol = prob.sol_status
     if sol == pulp.LpSolutionOptimal:
         status = "optimal"
@@ -239,6 +241,12 @@ def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads):
         status = "no_solution"
     else:
         return "error", None, None, f"CBC status {pulp.LpStatus[prob.status]}, solution {sol}"
+    if status == "infeasible" and time_limit is not None and elapsed >= time_limit:
+        # CBC cut short by its time limit can say "Integer infeasible" of a feasible model
+        # (its preprocessing's cut generators stopped early): that is no proof
+        return ("no_solution", None, None,
+                f"CBC stopped at its {time_limit:g} s time limit (it said 'infeasible', which a "
+                f"time-limited CBC also says of feasible models)")
     if status in ("optimal", "feasible"):
         return status, float(pulp.value(prob.objective)), None, pulp.LpStatus[prob.status]
     return status, None, None, pulp.LpStatus[prob.status]

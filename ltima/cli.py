@@ -1,6 +1,7 @@
 """The ``ltima`` command line.
 
-    ltima scenario NAME|FILE [--plot out.png] [--json out.json] [planner options]
+    ltima scenario NAME|FILE [--seed S] [--max-time T] [--plot out.png] [--json out.json]
+                   [planner options]
     ltima scenarios [--out DIR] [--no-shortest-time] [planner options]
     ltima shortest-time NAME [--horizon 14] [planner options]
     ltima evaluate [--policy milp|random|PATH|shield:PATH ...] [--suite paper|heldout|all]
@@ -49,8 +50,13 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--no-safe-terminal", action="store_true",
                        help="drop the safe-stop condition on every plan's last state")
 
-    p = sub.add_parser("scenario", help="fly one paper scenario (paper1..paper6) or a file")
-    p.add_argument("name")
+    p = sub.add_parser("scenario", help="fly one scenario: a preset or a scenario file")
+    p.add_argument("name", help="paper1..paper6, random, hard or mixed (a street drawn with "
+                   "--seed), or a scenario file (./NAME for a file named like a preset)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the street drawn for random, hard and mixed (default 0)")
+    p.add_argument("--max-time", type=positive(float, "--max-time"), default=60.0,
+                   help="flight time after which the flight is cut off [s] (default 60)")
     p.add_argument("--plot", help="write the paper-style figure here (PNG, PDF, SVG)")
     p.add_argument("--json", help="write the trajectory file here")
     planner_args(p)
@@ -60,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="folder for the table, figures, trajectories")
     p.add_argument("--no-shortest-time", action="store_true",
                    help="skip the exact shortest time (eq. 16) of scenarios 1 and 2")
+    p.add_argument("--max-time", type=positive(float, "--max-time"), default=60.0,
+                   help="flight time after which a flight is cut off [s] (default 60)")
     p.add_argument("--st-horizon", type=int, default=14)
     p.add_argument("--st-time-limit", type=positive(float, "--st-time-limit"), default=600.0,
                    help="eq. (16) time limit [s] (> 0)")

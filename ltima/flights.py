@@ -6,11 +6,50 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cmd_scenario", "cmd_scenarios", "cmd_shortest_time", "config_from_args"]
+__all__ = ["cmd_scenario", "cmd_scenarios", "cmd_shortest_time", "config_from_args",
+           "output_file", "output_folder"]
+
+_FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def output_file(path: str, option: str, suffixes: tuple[str, ...] | None = None) -> Path:
+    """Check, before any flight, that ``path`` can be written (its folder is made): a
+    ``ValueError`` naming ``option`` otherwise."""
+    out = Path(path)
+    if suffixes is not None and out.suffix.lower() not in suffixes:
+        raise ValueError(f"{option} {path}: the file must end in one of {list(suffixes)}")
+    if out.is_dir():
+        raise ValueError(f"{option} {path} is a folder; name a file")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        existed = out.exists()
+        with open(out, "a"):
+            pass
+        if not existed:
+            out.unlink()
+    except OSError as err:
+        raise ValueError(f"{option} {path}: cannot write there ({err.strerror})") from None
+    return out
+
+
+def output_folder(path: str, option: str) -> Path:
+    """Make the folder ``path`` (a ``ValueError`` naming ``option`` if it is a file or cannot be
+    written)."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{option} {path} is a file; name a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"{option} {path}: cannot make the folder ({err.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise ValueError(f"{option} {path}: the folder is not writable")
+    return out
 
 
 def config_from_args(args: argparse.Namespace):
@@ -39,21 +78,23 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     from experts.paper import run_scenario
     from ltima_gym.rendering import save_figure
 
-    scenario = args.name
-    if Path(scenario).suffix == ".json" or Path(scenario).exists():
-        from ltima_gym.scenarios import load_scenario
-
-        scenario = load_scenario(scenario)
-    result = run_scenario(scenario, config_from_args(args))
+    # outputs are checked before the flight, not after it
+    json_out = output_file(args.json, "--json", (".json",)) if args.json else None
+    plot_out = output_file(args.plot, "--plot", _FIGURE_SUFFIXES) if args.plot else None
+    # a preset name ("paper1", "random", ...) always means the preset, as in the environment;
+    # a file of that name is flown as ./NAME
+    result = run_scenario(args.name, config_from_args(args), max_time=args.max_time,
+                          seed=args.seed)
     print(_summary_line(result))
-    if args.json:
-        result.trajectory.save(args.json)
-    if args.plot:
-        save_figure(result.trajectory, args.plot, f"{result.name}: {result.summary['decisions']}")
+    if json_out:
+        result.trajectory.save(json_out)
+    if plot_out:
+        save_figure(result.trajectory, plot_out, f"{result.name}: {result.summary['decisions']}")
     traj = result.trajectory
     if traj.collided or not traj.arrived:
         flown = sum(step.duration for step in traj.steps)
-        why = "collided" if traj.collided else f"did not arrive within {flown:g} s"
+        why = ("collided" if traj.collided else
+               f"did not arrive within {flown:g} s (--max-time {args.max_time:g})")
         print(f"ltima: the flight {why}", file=sys.stderr)
         return 1
     return 0
@@ -64,8 +105,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     from ltima_gym.rendering import save_figure, save_grid
     from ltima_gym.scenarios import PAPER_SCENARIOS
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args.out, "--out")
     config = config_from_args(args)
     # the paper's decisions are judged under the paper's formulation (eq. 39-40, no terminal
     # safety); the expert as configured (default: cost-to-go, safe terminal) flies beside it
@@ -74,11 +114,11 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     rows, default_rows = [], []
     results, defaults = {}, {}
     for name in PAPER_SCENARIOS:
-        result = run_scenario(name, paper_config)
+        result = run_scenario(name, paper_config, max_time=args.max_time)
         results[name] = result
         print(_summary_line(result), flush=True)
         if config != paper_config:
-            alt = run_scenario(name, config).summary
+            alt = run_scenario(name, config, max_time=args.max_time).summary
             print(f"  {config.terminal} terminal: {alt['decisions']} | arrived {alt['arrived']} "
                   f"at {_fmt(alt['arrival_time'])} s | solve median "
                   f"{1000 * alt['solve_median']:.0f} ms", flush=True)

@@ -146,13 +146,20 @@ def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
             raise ValueError(f'"obstacles" must be a list of boxes, got {obstacles!r}')
         if len(obstacles) > MAX_OBSTACLES:
             raise ValueError(f'"obstacles" holds {len(obstacles)} boxes; at most {MAX_OBSTACLES}')
+        boxes = []
         for i, b in enumerate(obstacles):
             if isinstance(b, dict):
                 for k in ("min", "max"):
                     if k in b:
                         _numbers(b[k], f'"obstacles[{i}].{k}"')
-        world = World(goal=_numbers(data["goal"], '"goal"'),
-                      obstacles=tuple(Box.from_dict(b) for b in obstacles), street=street,
+            try:
+                boxes.append(Box.from_dict(b))
+            except ValueError as err:
+                raise ValueError(f'"obstacles[{i}]": {err}') from None
+        for key in ("name", "description"):
+            if key in data and not isinstance(data[key], str):
+                raise ValueError(f'"{key}" must be a string, got {data[key]!r}')
+        world = World(goal=_numbers(data["goal"], '"goal"'), obstacles=tuple(boxes), street=street,
                       goal_radius=_number(data.get("goal_radius", 5.0), '"goal_radius"'),
                       safety_margin=_number(data.get("safety_margin", 5.0), '"safety_margin"'))
         state = np.array(_numbers(start["position"], '"start.position"')

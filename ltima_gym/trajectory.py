@@ -1,17 +1,28 @@
-"""The record of one flight and its JSON export.
+"""The record of one flight and its JSON file (``"format": "ltima-trajectory/1"``).
 
-Trajectory file keys (later tools depend on them)::
+Trajectory file keys (later tools depend on them; :meth:`Trajectory.load` reads them back)::
 
+    format          "ltima-trajectory/1"
     scenario        name of the scenario flown
-    world           {"walls": [box], "obstacles": [box], "goal": [x, y, z], "goal_radius": m,
-                     "safety_margin": m}, a box being {"min": [x, y, z], "max": [x, y, z]}
+    world           {"goal": [x, y, z], "goal_radius": m, "safety_margin": m,
+                     "street": null or {"width", "center_y", "length", "wall_thickness"} [m],
+                     "obstacles": [box], "walls": [box] (the street's walls as drawn)},
+                    a box being {"min": [x, y, z], "max": [x, y, z]}
     steps           [{"t": s at the start of the step, "state": [6 floats] at its start,
                       "mode": mode name at its start, "maneuver": null or name,
-                      "command": null or [vx, vy, vz] applied, "duration": s, ...extra}]
-    final_state     [6 floats]
+                      "command": null or [vx, vy, vz] applied, "duration": s,
+                      "next_state": [6 floats] at its end,
+                      "path": null, or for a maneuver its entry, the J samples of eq. (37)
+                              and its exit, [[x, y, z], ...],
+                      ...extra (e.g. the expert's "solve_time", "solve_status", "fallback")}]
+    final_state     [6 floats], or null before the first step
     arrived, collided        booleans
     arrival_time    s, or null
-    min_clearance   smallest distance from the flown path to an obstacle or wall (not enlarged), m
+    min_clearance   smallest distance from the flown path to an obstacle or wall (not enlarged),
+                    m, or null in an empty world
+
+Numbers that are not finite (in ``extra``) are written as the strings "inf", "-inf" and "nan"
+(JSON has no such numbers) and read back as floats.
 """
 
 from __future__ import annotations
@@ -24,9 +35,49 @@ from typing import Any
 
 import numpy as np
 
-from ltima_gym.world import World
+from ltima_gym.world import Box, Street, World
 
-__all__ = ["StepRecord", "Trajectory"]
+__all__ = ["StepRecord", "Trajectory", "FORMAT"]
+
+FORMAT = "ltima-trajectory/1"
+_NON_FINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+_STEP_KEYS = {"t", "state", "mode", "maneuver", "command", "duration", "next_state", "path"}
+
+
+def _encode(value: Any) -> Any:
+    """``value`` with non-finite floats as strings and numpy scalars and arrays as JSON types."""
+    if isinstance(value, dict):
+        return {str(k): _encode(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_encode(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    return value
+
+
+def _decode(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _decode(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_decode(v) for v in value]
+    if isinstance(value, str) and value in _NON_FINITE:
+        return _NON_FINITE[value]
+    return value
+
+
+def _array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be numbers, got {value!r}") from None
+    if arr.ndim != len(shape) or any(n >= 0 and n != m for n, m in zip(shape, arr.shape)):
+        raise ValueError(f"{what} must have shape {shape} (-1: any), got {arr.shape}")
+    return arr
 
 
 @dataclass
@@ -53,15 +104,40 @@ class StepRecord:
 
     def to_dict(self) -> dict[str, Any]:
         out = {
-            "t": self.t,
+            "t": float(self.t),
             "state": [float(v) for v in self.state],
             "mode": self.mode,
             "maneuver": self.maneuver,
             "command": None if self.command is None else [float(v) for v in self.command],
-            "duration": self.duration,
+            "duration": float(self.duration),
+            "next_state": [float(v) for v in self.next_state],
+            "path": None if self.maneuver_path is None
+            else [[float(v) for v in p] for p in self.maneuver_path],
         }
-        out.update(self.extra)
+        clash = _STEP_KEYS & set(self.extra)
+        if clash:
+            raise ValueError(f"StepRecord.extra may not use the step keys {sorted(clash)}")
+        out.update(_encode(self.extra))
         return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], what: str = "step") -> StepRecord:
+        missing = _STEP_KEYS - set(data)
+        if missing:
+            raise ValueError(f"{what}: missing keys {sorted(missing)}")
+        return cls(
+            t=float(data["t"]),
+            state=_array(data["state"], (6,), f"{what}.state"),
+            mode=str(data["mode"]),
+            maneuver=data["maneuver"],
+            command=None if data["command"] is None
+            else _array(data["command"], (-1,), f"{what}.command"),
+            duration=float(data["duration"]),
+            next_state=_array(data["next_state"], (6,), f"{what}.next_state"),
+            maneuver_path=None if data["path"] is None
+            else _array(data["path"], (-1, 3), f"{what}.path"),
+            extra=_decode({k: v for k, v in data.items() if k not in _STEP_KEYS}),
+        )
 
 
 @dataclass
@@ -93,9 +169,17 @@ class Trajectory:
 
     def to_dict(self) -> dict[str, Any]:
         clearance = self.min_clearance()
+        w = self.world
+        street = None if w.street is None else {
+            "width": w.street.width, "center_y": w.street.center_y,
+            "length": w.street.length, "wall_thickness": w.street.wall_thickness}
         return {
+            "format": FORMAT,
             "scenario": self.scenario,
-            "world": self.world.to_dict(),
+            "world": {"goal": list(w.goal), "goal_radius": w.goal_radius,
+                      "safety_margin": w.safety_margin, "street": street,
+                      "obstacles": [b.to_dict() for b in w.obstacles],
+                      "walls": [b.to_dict() for b in w.walls]},
             "steps": [s.to_dict() for s in self.steps],
             "final_state": None if self.final_state is None
             else [float(v) for v in self.final_state],
@@ -106,4 +190,47 @@ class Trajectory:
         }
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+        """Write the file format above (valid JSON: no NaN or Infinity)."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n")
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "trajectory") -> Trajectory:
+        """The trajectory of a :meth:`to_dict` (file format above); errors name ``source``."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{source}: a trajectory must be a JSON object")
+        if data.get("format") != FORMAT:
+            raise ValueError(f"{source}: format must be {FORMAT!r}, got {data.get('format')!r}")
+        try:
+            w = data["world"]
+            street = None if w["street"] is None else Street(**w["street"])
+            world = World(goal=tuple(w["goal"]),
+                          obstacles=tuple(Box.from_dict(b) for b in w["obstacles"]),
+                          street=street, goal_radius=w["goal_radius"],
+                          safety_margin=w["safety_margin"])
+            steps = [StepRecord.from_dict(s, f"{source}: steps[{i}]")
+                     for i, s in enumerate(data["steps"])]
+            final = data["final_state"]
+            return cls(scenario=str(data["scenario"]), world=world, steps=steps,
+                       final_state=None if final is None
+                       else _array(final, (6,), f"{source}: final_state"),
+                       arrived=bool(data["arrived"]), collided=bool(data["collided"]),
+                       arrival_time=None if data["arrival_time"] is None
+                       else float(data["arrival_time"]))
+        except KeyError as err:
+            raise ValueError(f"{source}: missing key {err}") from None
+        except (TypeError, ValueError) as err:
+            if str(err).startswith(source):
+                raise
+            raise ValueError(f"{source}: {err}") from None
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a trajectory file written by :meth:`save`."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except OSError as err:
+            raise ValueError(f"cannot read trajectory file {str(path)!r} ({err.strerror})") from None
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}: not valid JSON ({err})") from None
+        return cls.from_dict(data, str(path))

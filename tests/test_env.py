@@ -218,12 +218,14 @@ def test_trajectory_export_keys(tmp_path):
     env.step(act(0, 12.0, 0.0))
     env.trajectory.save(tmp_path / "t.json")
     data = json.loads((tmp_path / "t.json").read_text())
-    assert set(data) == {"scenario", "world", "steps", "final_state", "arrived", "collided",
-                         "arrival_time", "min_clearance"}
-    assert set(data["world"]) == {"walls", "obstacles", "goal", "goal_radius", "safety_margin"}
+    assert set(data) == {"format", "scenario", "world", "steps", "final_state", "arrived",
+                         "collided", "arrival_time", "min_clearance"}
+    assert set(data["world"]) == {"walls", "obstacles", "goal", "goal_radius", "safety_margin",
+                                  "street"}
     assert len(data["world"]["walls"]) == 2 and set(data["world"]["walls"][0]) == {"min", "max"}
     step = data["steps"][0]
-    assert set(step) == {"t", "state", "mode", "maneuver", "command", "duration"}
+    assert set(step) == {"t", "state", "mode", "maneuver", "command", "duration", "next_state",
+                         "path"}
     assert step["t"] == 0.0 and len(step["state"]) == 6 and len(step["command"]) == 3
     assert data["min_clearance"] == pytest.approx(env.trajectory.min_clearance())
 

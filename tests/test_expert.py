@@ -108,10 +108,13 @@ def test_cli_scenario_writes_figure_and_trajectory(tmp_path, capsys):
     from ltima.cli import main
 
     rc = main(["scenario", "paper6", "--json", str(tmp_path / "t.json"),
-               "--plot", str(tmp_path / "f.png")])
+               "--plot", str(tmp_path / "f.png"), "--terminal", "eq39", "--no-safe-terminal"])
     assert rc == 0
     out = capsys.readouterr().out
-    assert "paper6" in out and "reproduced" in out
+    assert "paper6" in out and "paper: reproduced" in out
+    # the default expert is not judged by the paper's decisions, and says so
+    assert main(["scenario", "paper6"]) == 0
+    assert "judged under --terminal eq39 --no-safe-terminal" in capsys.readouterr().out
     data = json.loads((tmp_path / "t.json").read_text())
     assert data["arrived"] and {"solve_time", "solve_status"} <= set(data["steps"][0])
     assert (tmp_path / "f.png").stat().st_size > 10_000

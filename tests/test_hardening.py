@@ -1,0 +1,308 @@
+"""Bad input is a clear error, failures are reported, files round-trip (the hardening issue)."""
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from experts.cost_to_go import MAX_OBSTACLES, cost_to_go
+from experts.paper import PAPER_CONFIG, run_scenario
+from experts.policy import MILPExpert
+from ltima_gym import XCELL, Box, LTIMAEnv, Street, World, paper_scenario
+from ltima_gym.hard_set import hard_street
+from ltima_gym.scenarios import load_scenario, random_street, save_scenario, scenario_from_dict
+from ltima_gym.trajectory import Trajectory
+from ltima_gym.vector import LTIMAVectorEnv
+from ltima_gym.world import MAX_COORDINATE
+
+
+def _strict_json(text: str):
+    def refuse(name):
+        raise AssertionError(f"{name} is not JSON")
+    return json.loads(text, parse_constant=refuse)
+
+
+# -- round trips ----------------------------------------------------------------------------
+def test_a_trajectory_file_loads_back_exactly_with_its_maneuver_paths(tmp_path):
+    traj = run_scenario("paper3", PAPER_CONFIG).trajectory  # a split-S among its steps
+    traj.steps[0].extra["gap"] = math.inf
+    traj.save(tmp_path / "t.json")
+    data = _strict_json((tmp_path / "t.json").read_text())
+    assert data["format"] == "ltima-trajectory/1" and data["steps"][0]["gap"] == "inf"
+    assert data["world"]["street"] == {"width": 40.0, "center_y": 0.0, "length": 600.0,
+                                       "wall_thickness": 10.0}
+    back = Trajectory.load(tmp_path / "t.json")
+    assert back.world == traj.world and back.arrival_time == traj.arrival_time
+    assert back.steps[0].extra["gap"] == math.inf
+    maneuvers = [i for i, s in enumerate(traj.steps) if s.maneuver is not None]
+    assert maneuvers, "paper3 flies a split-S"
+    for i in maneuvers:  # an independent checker gets the samples between entry and exit
+        np.testing.assert_array_equal(back.steps[i].maneuver_path, traj.steps[i].maneuver_path)
+        assert len(back.steps[i].path) > 2
+    np.testing.assert_array_equal(back.path(), traj.path())
+    assert back.min_clearance() == traj.min_clearance()
+    assert back.to_dict() == _strict_json(json.dumps(traj.to_dict(), allow_nan=False))
+
+
+@pytest.mark.parametrize("patch, match", [
+    ({"format": None}, "format must be 'ltima-trajectory/1'"),
+    ({"steps": [{"t": 0}]}, r"steps\[0\]: missing keys"),
+    ({"world": {"goal": [0, 0, 0]}}, "missing key"),
+    ({"final_state": [1, 2]}, "final_state"),
+])
+def test_a_bad_trajectory_file_names_the_problem(tmp_path, patch, match):
+    env = LTIMAEnv("paper1")
+    env.reset(seed=0)
+    env.step({"maneuver": 0, "velocity": [12.0, 0.0]})
+    data = env.trajectory.to_dict()
+    data.update(patch)
+    (tmp_path / "t.json").write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=match):
+        Trajectory.load(tmp_path / "t.json")
+
+
+def test_scenario_files_keep_the_street_length_and_wall_thickness(tmp_path):
+    sc = hard_street(np.random.default_rng(1))
+    world = World(goal=sc.world.goal, obstacles=sc.world.obstacles,
+                  street=Street(width=sc.world.street.width, center_y=3.0, length=900.0,
+                                wall_thickness=4.0))
+    sc = type(sc)(sc.name, world, sc.start_state)
+    save_scenario(sc, tmp_path / "s.json")
+    assert load_scenario(tmp_path / "s.json").world.street == world.street
+
+
+# -- bounds ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("patch, match", [
+    ({"goal_radius": 1e308}, "goal_radius must be > 0 m and <= 1000 m"),
+    ({"safety_margin": 2000}, "safety_margin"),
+    ({"goal": [-1e308, 0, 0]}, "within 100000 m"),
+    ({"start": {"position": [0, 0, 0], "velocity": [1e308, 0, 0]}}, "1000 m/s"),
+    ({"street": {"width": 40, "center_y": 99990}}, "walls must lie within"),
+    ({"obstacles": [{"min": [0, 0, -1e6], "max": [1, 1, 1]}]}, "within 100000 m"),
+    ({"obstacles": [{"min": [0, 0, 0], "max": [0, 1, 1]}] * 100_001}, "at most 100000"),
+])
+def test_lengths_and_counts_are_bounded(patch, match):
+    data = paper_scenario("paper1").to_dict()
+    data.update(patch)
+    with pytest.raises(ValueError, match=match):
+        scenario_from_dict(data)
+
+
+def test_the_expert_refuses_more_obstacles_than_its_cost_to_go_takes():
+    boxes = tuple(Box((200.0 + 3 * i, 10.0, -100.0), (201.0 + 3 * i, 11.0, 100.0))
+                  for i in range(MAX_OBSTACLES + 1))
+    world = World(goal=(-100.0, 0.0, 0.0), obstacles=boxes)
+    with pytest.raises(ValueError, match="at most 1000 obstacles"):
+        MILPExpert(XCELL).decide(np.array([0.0, 0, 0, 10, 0, 0]), np.zeros(3), world)
+
+
+def _reference_visible(ctg, lo, hi):
+    """The separating-axis test written with numpy over every (cell, node, box) at once."""
+    C, n = len(lo), len(ctg.nodes)
+    corners = np.stack([lo, np.stack([hi[:, 0], lo[:, 1]], 1), hi,
+                        np.stack([lo[:, 0], hi[:, 1]], 1)], axis=1)
+    d = ctg.nodes[None, :, None, :] - corners[:, None, :, :]
+    normals = np.stack([-d[..., 1], d[..., 0]], axis=-1)
+    norm = np.linalg.norm(normals, axis=-1, keepdims=True)
+    normals = np.where(norm > 1e-12, normals / np.maximum(norm, 1e-12), 0.0)
+    axes = np.concatenate([normals, np.broadcast_to(np.eye(2), (C, n, 2, 2))], axis=2)
+    valid = np.concatenate([norm[..., 0] > 1e-12, np.ones((C, n, 2), bool)], axis=2)
+    poly = np.concatenate([np.broadcast_to(corners[:, None], (C, n, 4, 2)),
+                           np.broadcast_to(ctg.nodes[None, :, None, :], (C, n, 1, 2))], axis=2)
+    proj = np.einsum("cnap,cnkp->cnak", axes, poly)
+    pmin, pmax = proj.min(-1), proj.max(-1)
+    visible = np.ones((C, n), dtype=bool)
+    for blo, bhi in zip(ctg._lo_in[:, :2], ctg._hi_in[:, :2]):
+        bc = np.array([blo, [bhi[0], blo[1]], bhi, [blo[0], bhi[1]]])
+        bproj = np.einsum("cnap,kp->cnak", axes, bc)
+        sep = (pmax <= bproj.min(-1) + 1e-9) | (bproj.max(-1) <= pmin + 1e-9)
+        visible &= (sep & valid).any(axis=-1)
+    return visible
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_cell_visibility_equals_the_separating_axis_reference(seed):
+    rng = np.random.default_rng(seed)
+    world = (hard_street(rng) if seed % 2 else random_street(rng, n_obstacles=16)).world
+    ctg = cost_to_go(world)
+    lo = rng.uniform(-150, 150, (60, 2))
+    hi = lo + rng.uniform(0.1, 30, (60, 2))
+    k = min(5, len(ctg.nodes) - 1)
+    lo[:k] = hi[:k] = ctg.nodes[1:k + 1]  # cells with a corner on a node
+    hi[:k] += 1.0
+    got = ctg.visible_from_cells(lo, hi)
+    want = _reference_visible(ctg, lo, hi)
+    assert 0.05 < want.mean() < 0.95  # both answers occur
+    np.testing.assert_array_equal(got, want)
+
+
+# -- the command line -----------------------------------------------------------------------
+def _fly(argv, capsys):
+    from ltima.cli import main
+
+    try:
+        rc = main(argv)
+    except SystemExit as stop:  # argparse's own errors
+        rc = stop.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_a_preset_name_means_the_preset_even_beside_a_file_of_that_name(tmp_path, monkeypatch,
+                                                                       capsys):
+    monkeypatch.chdir(tmp_path)
+    other = paper_scenario("paper6").to_dict() | {"name": "my-file"}
+    (tmp_path / "paper1").write_text(json.dumps(other))
+    rc, out, _ = _fly(["scenario", "paper1", "--max-time", "3"], capsys)
+    assert out.startswith("paper1:")
+    rc, out, _ = _fly(["scenario", "./paper1", "--max-time", "3"], capsys)
+    assert out.startswith("my-file:")
+
+
+def test_generated_streets_are_seeded_from_the_command_line(tmp_path, capsys):
+    paths = []
+    for seed in (3, 3, 4):
+        path = tmp_path / f"r{len(paths)}.json"
+        _fly(["scenario", "hard", "--seed", str(seed), "--max-time", "4", "--json", str(path)],
+             capsys)
+        paths.append(_strict_json(path.read_text())["world"])
+    assert paths[0] == paths[1] != paths[2]
+
+
+def test_outputs_are_checked_before_the_flight(tmp_path, capsys):
+    rc, out, err = _fly(["scenario", "paper1", "--plot", "/proc/no/x.png"], capsys)
+    assert rc == 2 and out == "" and "--plot /proc/no/x.png: cannot write there" in err
+    rc, out, err = _fly(["scenario", "paper1", "--plot", str(tmp_path / "x.txt")], capsys)
+    assert rc == 2 and out == "" and ".png" in err
+    (tmp_path / "d.json").mkdir()
+    rc, out, err = _fly(["scenario", "paper1", "--json", str(tmp_path / "d.json")], capsys)
+    assert rc == 2 and out == "" and "is a folder" in err
+    (tmp_path / "file").write_text("")
+    rc, out, err = _fly(["scenarios", "--out", str(tmp_path / "file")], capsys)
+    assert rc == 2 and out == "" and "is a file" in err
+    # a missing folder for the trajectory is made, as a user expects
+    rc, out, err = _fly(["scenario", "paper6", "--json", str(tmp_path / "new" / "t.json")],
+                        capsys)
+    assert rc == 0 and (tmp_path / "new" / "t.json").is_file()
+
+
+def test_a_flight_cut_off_by_max_time_says_so_and_fails(capsys):
+    rc, out, err = _fly(["scenario", "paper1", "--max-time", "5"], capsys)
+    assert rc == 1 and "did not arrive within 5 s (--max-time 5)" in err
+    rc, out, err = _fly(["scenario", "paper1", "--max-time", "0"], capsys)
+    assert rc == 2 and "--max-time must be > 0" in err
+
+
+# -- fuzzing --------------------------------------------------------------------------------
+_VALID = [paper_scenario("paper3").to_dict(), hard_street(np.random.default_rng(2)).to_dict()]
+_json = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**12, 10**12)
+    | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=4)
+    | st.sampled_from([0, 1, 5, 40, -100, 1e308, -1e-9]),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner,
+                                                               max_size=3),
+    max_leaves=8)
+
+
+def _paths(node, prefix=()):
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _paths(v, prefix + (i,))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(base=st.sampled_from(range(len(_VALID))), pick=st.integers(0, 10**6),
+       op=st.sampled_from(["replace", "delete", "add"]), value=_json, key=st.text(max_size=6))
+def test_every_mutated_scenario_file_loads_or_names_the_key(base, pick, op, value, key):
+    data = copy.deepcopy(_VALID[base])
+    paths = [p for p in _paths(data) if p]
+    path = paths[pick % len(paths)]
+    parent = data
+    for k in path[:-1]:
+        parent = parent[k]
+    if op == "replace":
+        parent[path[-1]] = value
+    elif op == "delete":
+        del parent[path[-1]]
+    elif isinstance(parent, dict):
+        parent[key] = value
+        path = path[:-1] + (key,)
+    else:
+        parent.append(value)
+    try:
+        scenario_from_dict(data, source="fuzz.json")
+    except ValueError as err:
+        msg = str(err).lower()
+        top = str(path[0]).lower()
+        assert msg.startswith("fuzz.json: ")
+        named = (top in msg or repr(path[0]).lower() in msg or "lies inside" in msg
+                 or "leaves no room" in msg)
+        assert named, f"{path}: {err}"
+
+
+_action_values = st.one_of(
+    st.integers(-3, 5), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=3),
+    st.booleans(), st.none(),
+    st.lists(st.one_of(st.floats(-30, 30), st.text(max_size=2), st.booleans()), max_size=4),
+    st.dictionaries(st.sampled_from(["maneuver", "velocity", "x"]), st.integers(0, 2),
+                    max_size=3))
+
+
+@settings(max_examples=200, deadline=None)
+@given(maneuver=_action_values, velocity=_action_values, extra=st.booleans())
+def test_env_actions_step_or_raise_a_value_error_without_corrupting_the_state(maneuver,
+                                                                              velocity, extra):
+    env = LTIMAEnv("paper1")
+    env.reset(seed=0)
+    before = env.state.copy()
+    action = {"maneuver": maneuver, "velocity": velocity} | ({"foo": 1} if extra else {})
+    try:
+        env.step(action)
+    except ValueError as err:
+        assert "action" in str(err) or "maneuver" in str(err) or "velocity" in str(err)
+        np.testing.assert_array_equal(env.state, before)
+        assert env.trajectory.steps == []
+
+
+@settings(max_examples=150, deadline=None)
+@given(maneuver=st.one_of(_action_values, st.just(np.array([1.9, 0.0])),
+                          st.just(np.array(["a", "b"]))),
+       velocity=st.one_of(_action_values, st.just(np.zeros((2, 2))), st.just(np.zeros((3, 2)))))
+def test_vector_env_actions_step_or_raise_a_value_error(maneuver, velocity):
+    env = LTIMAVectorEnv(2, scenario="paper1")
+    env.reset(seed=0)
+    before = env.state.copy() if hasattr(env, "state") else None
+    try:
+        env.step({"maneuver": maneuver, "velocity": velocity})
+    except ValueError as err:
+        assert any(w in str(err) for w in ("action", "maneuver", "velocity"))
+        if before is not None:
+            np.testing.assert_array_equal(env.state, before)
+
+
+def test_a_coordinate_at_the_bound_is_accepted_and_one_beyond_is_not():
+    World(goal=(MAX_COORDINATE, 0.0, 0.0))
+    with pytest.raises(ValueError, match="within 100000 m"):
+        World(goal=(MAX_COORDINATE * 1.0001, 0.0, 0.0))
+
+
+def test_a_time_limited_cbc_never_calls_a_feasible_state_infeasible():
+    from experts.strategies import PlannerConfig, receding_horizon_plan
+    from ltima_gym.hard_set import hard_scenarios
+
+    sc = hard_scenarios()["slalom-4"]
+    x = np.array(sc.start_state)
+    highs = receding_horizon_plan(XCELL, sc.world, x, x[3:], PlannerConfig(horizon=10, time_limit=30.0))
+    assert highs.status == "optimal"  # the state is feasible
+    # CBC 2.10.3 cut off after 10 ms by its time limit answered "Integer infeasible" here
+    cbc = receding_horizon_plan(XCELL, sc.world, x, x[3:],
+                                PlannerConfig(horizon=10, backend="cbc", time_limit=0.01))
+    assert cbc.status != "infeasible", cbc.message
