@@ -3,8 +3,12 @@ solve times, per terminal cost, side by side in one run; and the gap to eq. (16)
 
 Each case is flown in closed loop with every configuration named in ``--terminals``
 (``cost_to_go`` = the default expert, ``eq39`` = the paper's formulation without the safe
-terminal). With ``--exact``, eq. (16) is solved from each start with ``T`` = the default
-expert's arrival steps + 2 (at most ``--max-horizon``) and ``--st-time-limit`` seconds, and the
+terminal). With ``--exact``, eq. (16) is solved from each start with ``T`` = the first
+configuration's arrival time in steps, plus one (every step lasts >= 1 s, so that horizon holds
+every plan as fast and an optimum is the global shortest time; the extra step lets eq. 16, which
+counts arrival at the plan's points only, arrive after a flight whose path crossed the goal disc
+between two points; cases needing more than ``--max-horizon`` steps are left out), started from that flight's maneuver sequence as an
+incumbent (``--no-incumbent``: without, for comparison), ``--st-time-limit`` seconds each; the
 receding-horizon arrival is compared with it where it proves optimality.
 
 With ``--generated N``, also flies N streets of the hard generator
@@ -43,6 +47,8 @@ def main() -> None:
                         choices=list(CONFIGS))
     parser.add_argument("--cases", nargs="+", default=None)
     parser.add_argument("--exact", action="store_true", help="also solve eq. (16)")
+    parser.add_argument("--no-incumbent", action="store_true",
+                        help="eq. (16) without the receding-horizon flight as incumbent")
     parser.add_argument("--max-horizon", type=int, default=25)
     parser.add_argument("--st-time-limit", type=float, default=60.0)
     parser.add_argument("--max-time", type=float, default=120.0, help="flight limit [s]")
@@ -55,6 +61,8 @@ def main() -> None:
     names = args.cases or list(cases)
     solves = {t: [] for t in args.terminals}
     arrivals: dict[str, dict[str, float | None]] = {t: {} for t in args.terminals}
+    sequences: dict[str, list[int | None]] = {}
+    names_of = [m.name for m in XCELL.maneuvers]
     print(f"{'case':20s} " + " | ".join(f"{t:>38s}" for t in args.terminals))
     for name in names:
         cells = []
@@ -64,6 +72,9 @@ def main() -> None:
             s = summarize(traj)
             solves[t] += [st.extra["solve_time"] for st in traj.steps]
             arrivals[t][name] = s["arrival_time"] if s["arrived"] else None
+            if t == args.terminals[0]:
+                sequences[name] = [None if st.maneuver is None else names_of.index(st.maneuver)
+                                   for st in traj.steps]
             state = ("COLLIDED" if s["collided"] else
                      f"{s['arrival_time']:5.1f} s" if s["arrived"] else "STALLED ")
             cells.append(f"{state} fb {s['fallbacks']:2d} solve {1000 * s['solve_median']:4.0f}/"
@@ -77,27 +88,36 @@ def main() -> None:
     if not args.exact:
         return
     ref = args.terminals[0]
-    print(f"\neq. (16) from each start (T = {ref} arrival steps + 2, at most "
-          f"{args.max_horizon}; {args.st_time_limit:g} s limit), gap of {ref}'s arrival:")
-    gaps = []
+    source = "no incumbent" if args.no_incumbent else f"{ref}'s flight as incumbent"
+    print(f"\neq. (16) from each start (T = {ref} arrival time in steps + 1, at most "
+          f"{args.max_horizon}; {source}; {args.st_time_limit:g} s limit), gap of {ref}'s "
+          f"arrival:")
+    gaps, proven, tried = [], 0, 0
     for name in names:
         rh = arrivals[ref][name]
         sc = cases[name]
-        horizon = args.max_horizon if rh is None else min(int(math.ceil(rh)) + 2,
-                                                          args.max_horizon)
+        if rh is None or math.ceil(rh - 1e-9) + 1 > args.max_horizon:
+            print(f"{name:20s} left out: {ref} {'did not arrive' if rh is None else f'{rh:.0f} s'}"
+                  f" (more than {args.max_horizon} steps)")
+            continue
+        tried += 1
+        horizon = int(math.ceil(rh - 1e-9)) + 1
         x = np.array(sc.start_state)
         t0 = time.perf_counter()
         plan = shortest_time_plan(XCELL, sc.world, x, x[3:], horizon, CONFIGS[ref],
-                                  time_limit=args.st_time_limit)
+                                  time_limit=args.st_time_limit,
+                                  incumbent=None if args.no_incumbent else sequences[name])
         wall = time.perf_counter() - t0
         exact = plan.arrival_time if plan.ok else None
-        gap = None if (exact is None or rh is None) else rh - exact
-        if plan.status == "optimal" and gap is not None:
+        gap = None if exact is None else rh - exact
+        if plan.status == "optimal":
+            proven += 1
             gaps.append(gap)
+        mip_gap = "" if plan.gap is None or plan.status == "optimal" else f" mip gap {plan.gap:.0%}"
         print(f"{name:20s} T={horizon:2d} {plan.status:11s} exact "
-              f"{'-' if exact is None else f'{exact:5.1f}'} s  rh "
-              f"{'-' if rh is None else f'{rh:5.1f}'} s  gap "
-              f"{'-' if gap is None else f'{gap:+.1f}'} s  ({wall:.1f} s)", flush=True)
+              f"{'-' if exact is None else f'{exact:5.1f}'} s  rh {rh:5.1f} s  gap "
+              f"{'-' if gap is None else f'{gap:+.1f}'} s{mip_gap}  ({wall:.1f} s)", flush=True)
+    print(f"proven optimal: {proven}/{tried} within {args.st_time_limit:g} s")
     if gaps:
         g = np.asarray(gaps)
         print(f"gap over {len(g)} proven cases: median {np.median(g):.1f} s, max {g.max():.1f} s,"

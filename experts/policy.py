@@ -129,6 +129,7 @@ def fly(env: LTIMAEnv, expert: MILPExpert, seed: int | None = None,
             "solve_time": plan.solve_time,
             "build_time": plan.build_time,
             "solve_status": plan.status,
+            "solve_message": plan.message,
             "fallback": decision.fallback,
         })
         if terminated or truncated:

@@ -6,13 +6,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Iterable, Mapping
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import pulp
 
 from experts.cost_to_go import cost_to_go
-from experts.milp import OBSTACLE_ROWS, Formulation, _Infeasible, _is_const, build_core, lin
+from experts.milp import (OBSTACLE_ROWS, Formulation, _Infeasible, _is_const, _value, build_core,
+                          lin)
 from experts.solvers import BACKENDS, SolveResult, solve
 from experts.terminal import cost_to_go_objective, safe_stop
 from ltima_gym.vehicle import Vehicle
@@ -129,6 +130,8 @@ class Plan:
     """Size of the (last) model solved."""
     constrained: frozenset = frozenset()
     """``(family, k, i)``: the obstacle-steps whose rows the model held."""
+    incumbent_time: float | None = None
+    """Eq. (16) with an incumbent: the arrival time of the incumbent's maneuver sequence."""
 
     @property
     def ok(self) -> bool:
@@ -402,11 +405,18 @@ def shortest_time_plan(
     vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
     horizon: int, config: PlannerConfig = PlannerConfig(), epsilon: float | None = None,
     time_limit: float | None = 600.0, rows: Iterable[tuple[str, int, int]] = (),
+    incumbent: Sequence[int | None] | None = None,
 ) -> Plan:
     """Eq. (16): the exact shortest arrival time within ``T`` steps.
 
     ``r_i`` selects the arrival step; ``J = sum_i r_i i dt + sum_im d_im (dT_m - dt)``. Steps
     that cannot reach the goal (distance beyond ``i`` step reaches) get ``r_i = 0`` up front.
+
+    ``incumbent``: a maneuver sequence known to arrive (per step a maneuver index or None for an
+    LTI step, e.g. a receding-horizon flight's; LTI steps after it). The model with those
+    choices fixed is solved first (a small MILP: faces and modes are left); its solution starts
+    the full solve, and its obstacle-steps seed the lazy rows. ``plan.incumbent_time`` is its
+    arrival time; the full solve never returns worse.
     """
     t0 = time.perf_counter()
     try:
@@ -438,10 +448,61 @@ def shortest_time_plan(
     f.prob += (pulp.lpSum(i * veh.dt * ri for i, ri in r.items())
                + elapsed_time(f) - horizon * veh.dt)
     smoothing_tie_break(f)
-    plan = _solve_formulation(f, "shortest_time", config, t0, time_limit=time_limit, rows=rows)
+    limit = time_limit or config.time_limit
+
+    def arrival_step() -> int:
+        return next(i for i, ri in r.items() if (ri.varValue or 0) > 0.5)
+
+    start = None
+    if incumbent is not None:
+        start = _incumbent_plan(f, incumbent, config, limit, rows)
+        if start is not None and start.ok:
+            start.arrival_step = arrival_step()
+            rows = set(rows) | set(start.constrained)
+    spent = 0.0 if start is None else start.solve_time + start.build_time
+    warm = start.binaries if start is not None and start.ok else None
+    plan = _solve_formulation(f, "shortest_time", config, t0, warm=warm,
+                              time_limit=max(limit - spent, 1e-3), rows=rows)
     if plan.ok:
-        plan.arrival_step = next(i for i, ri in r.items() if (ri.varValue or 0) > 0.5)
+        plan.arrival_step = arrival_step()
+    if start is not None and start.ok:
+        plan.incumbent_time = start.arrival_time
+        plan.solve_time += start.solve_time
+        if not plan.ok or plan.objective > start.objective + 1e-9:  # never worse than it
+            start.status = "feasible"
+            start.message = (f"the full solve gave {plan.status} ({plan.message}); the "
+                             f"incumbent's plan")
+            start.incumbent_time = start.arrival_time
+            start.solve_time = plan.solve_time
+            return start
     return plan
+
+
+def _incumbent_plan(f: Formulation, sequence: Sequence[int | None], config: PlannerConfig,
+                    limit: float, rows: Iterable[tuple[str, int, int]]) -> Plan | None:
+    """Solve ``f`` with its maneuver choices fixed to ``sequence`` (LTI after it) through the
+    binaries' bounds, which are restored after. None if the sequence does not fit the model."""
+    veh, T = f.vehicle, f.horizon
+    if len(sequence) > T:
+        return None
+    fixed = []
+    for i in range(T):
+        want = sequence[i] if i < len(sequence) else None
+        for m in range(veh.n_maneuvers):
+            d, value = f.d[i][m], 1.0 if want == m else 0.0
+            if _is_const(d):
+                if abs(_value(d) - value) > 1e-9:
+                    return None  # the sequence asks for a maneuver the model rules out
+                continue
+            fixed.append((d, d.lowBound, d.upBound))
+            d.lowBound = d.upBound = value
+    t0 = time.perf_counter()
+    try:
+        return _solve_formulation(f, "shortest_time", config, t0, time_limit=0.5 * limit,
+                                  rows=rows)
+    finally:
+        for d, low, up in fixed:
+            d.lowBound, d.upBound = low, up
 
 
 def shifted_rows(constrained: Iterable[tuple[str, int, int]], horizon: int

@@ -3,7 +3,7 @@
     ltima scenario NAME|FILE [--seed S] [--max-time T] [--plot out.png] [--json out.json]
                    [planner options]
     ltima scenarios [--out DIR] [--no-shortest-time] [planner options]
-    ltima shortest-time NAME [--horizon 14] [planner options]
+    ltima shortest-time NAME|FILE [--horizon T] [--no-incumbent] [planner options]
     ltima evaluate [--policy milp|random|PATH|shield:PATH ...] [--suite paper|heldout|all]
                    [--episodes N] [--workers K] [--out DIR]
     ltima demos --episodes N [--suite train] [--workers K] [--out DIR]
@@ -41,9 +41,13 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    def planner_args(p: argparse.ArgumentParser, horizon: int = 5, limit: float = 1.0) -> None:
+    def planner_args(p: argparse.ArgumentParser, horizon: int | None = 5,
+                     limit: float = 1.0) -> None:
         p.add_argument("--solver", choices=("highs", "cbc"), default="highs")
-        p.add_argument("--horizon", type=int, default=horizon, help="decision steps T")
+        p.add_argument("--horizon", type=positive(int, "--horizon"), default=horizon,
+                       help="decision steps T" + ("" if horizon else " (default: the receding-"
+                                                  "horizon flight's arrival time in steps, "
+                                                  "which holds every faster plan)"))
         p.add_argument("--time-limit", type=float, default=limit, help="per solve [s]")
         p.add_argument("--terminal", choices=TERMINALS, default="cost_to_go",
                        help="terminal cost of the receding-horizon plan (default cost_to_go)")
@@ -75,8 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=flights.cmd_scenarios)
 
     p = sub.add_parser("shortest-time", help="exact shortest arrival time, eq. (16)")
-    p.add_argument("name")
-    planner_args(p, horizon=14, limit=600.0)
+    p.add_argument("name", help="a preset (paper1..paper6, random, hard, mixed with --seed) or "
+                   "a scenario file")
+    p.add_argument("--seed", type=int, default=0, help="seed of a generated street (default 0)")
+    p.add_argument("--no-incumbent", action="store_true",
+                   help="do not start from the receding-horizon flight")
+    planner_args(p, horizon=None, limit=600.0)
     p.set_defaults(func=flights.cmd_shortest_time)
 
     learning.add_commands(sub)

@@ -187,8 +187,46 @@ def _plan_decisions(plan) -> str:
 
 
 def cmd_shortest_time(args: argparse.Namespace) -> int:
-    plan = _shortest_time(args.name, args.horizon, config_from_args(args), args.time_limit)
-    print(json.dumps({"scenario": args.name, "status": plan.status,
+    import numpy as np
+
+    from experts.paper import run_scenario
+    from experts.strategies import shortest_time_plan
+    from ltima_gym.env import LTIMAEnv
+    from ltima_gym.vehicle import XCELL
+
+    env = LTIMAEnv(scenario=args.name)  # presets, generated streets (--seed) or a file
+    env.reset(seed=args.seed)
+    sc = env.scenario
+    # the receding-horizon flight flies the default expert's horizon; --horizon is eq. (16)'s
+    config = config_from_args(argparse.Namespace(**{**vars(args), "horizon": 5}))
+    rh_time, sequence = None, None
+    if not args.no_incumbent:  # the receding-horizon flight: an incumbent and a horizon
+        flight = run_scenario(sc, dataclasses.replace(config, horizon=5, time_limit=1.0)
+                              ).trajectory
+        if flight.arrived and not flight.collided:
+            rh_time = flight.arrival_time
+            names = [m.name for m in XCELL.maneuvers]
+            sequence = [None if s.maneuver is None else names.index(s.maneuver)
+                        for s in flight.steps]
+    horizon = args.horizon
+    if horizon is None:
+        if rh_time is None:
+            raise ValueError("--horizon is needed when there is no receding-horizon flight "
+                             "that arrives (--no-incumbent, or it did not arrive)")
+        # every step lasts >= dt, so a plan arriving by rh_time has at most ceil(rh_time / dt)
+        # steps; one more lets eq. (16), which counts arrival at the plan's points only, arrive
+        # a step after a flight whose path crossed the goal disc between two points
+        horizon = int(math.ceil(rh_time / XCELL.dt - 1e-9)) + 1
+    x = np.array(sc.start_state)
+    plan = shortest_time_plan(XCELL, sc.world, x, x[3:], horizon, config,
+                              time_limit=args.time_limit, incumbent=sequence)
+    print(json.dumps({"scenario": sc.name, "horizon": horizon, "status": plan.status,
                       "arrival_time": plan.arrival_time, "decisions": _plan_decisions(plan),
-                      "solve_time": plan.solve_time, "gap": plan.gap}))
+                      "gap": plan.gap, "solve_time": plan.solve_time,
+                      "receding_horizon_arrival": rh_time,
+                      "incumbent_arrival": plan.incumbent_time,
+                      # a faster plan has fewer than arrival / dt steps: within the horizon
+                      "global": plan.status == "optimal"
+                      and plan.arrival_time <= (horizon + 1) * XCELL.dt + 1e-9,
+                      "message": plan.message}))
     return 0 if plan.ok else 1

@@ -393,15 +393,18 @@ class LTIMAEnv(gym.Env):
             names = ", ".join(f"{i + 1} = {m.name}" for i, m in enumerate(self.vehicle.maneuvers))
             raise ValueError(f"action['maneuver'] must be an integer in [0, {n}] (0 = none, "
                              f"{names}), got {maneuver!r}")
-        try:
-            comps = velocity.tolist() if isinstance(velocity, np.ndarray) else list(velocity)
-            if len(comps) != self._dim:
-                raise TypeError
-            vx, vy = float(comps[0]), float(comps[1])
-            vz = float(comps[2]) if self._dim == 3 else 0.0
-        except (TypeError, ValueError):
-            raise ValueError(f"action['velocity'] must be {self._dim} numbers, got shape "
-                             f"{np.shape(velocity)}") from None
+        # numbers only: a string "15" is not [1, 5], True is not 1 m/s, a set has no order
+        if isinstance(velocity, np.ndarray):
+            comps = velocity.tolist() if velocity.dtype.kind in "iuf" else None
+        else:
+            comps = list(velocity) if isinstance(velocity, (list, tuple)) else None
+        if (comps is None or len(comps) != self._dim or not all(
+                isinstance(c, (int, float, np.integer, np.floating))
+                and not isinstance(c, (bool, np.bool_)) for c in comps)):
+            raise ValueError(f"action['velocity'] must be a list, tuple or array of "
+                             f"{self._dim} numbers [m/s], got {velocity!r}")
+        vx, vy = float(comps[0]), float(comps[1])
+        vz = float(comps[2]) if self._dim == 3 else 0.0
         bound = self.vehicle.v_max * (1 + 1e-6)
         if not (abs(vx) <= bound and abs(vy) <= bound and abs(vz) <= bound):  # False for NaN
             raise ValueError(f"action['velocity'] must be finite and within "

@@ -175,8 +175,9 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario file (format above)."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"no scenario file {str(path)!r}; presets are {list(PAPER_SCENARIOS)} "
-                         f"(and 'random' for the environment)")
+        raise ValueError(f"no scenario file {str(path)!r}; the presets are "
+                         f"{', '.join(PAPER_SCENARIOS)} and the generated 'random', 'hard', "
+                         f"'mixed'")
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as err:

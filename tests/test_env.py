@@ -190,7 +190,11 @@ def test_progress_shaping_telescopes():
     ({"maneuver": 0, "velocity": np.array([np.nan, 0.0])}, "finite"),
     ({"maneuver": 0, "velocity": np.array([25.0, 0.0])}, "within"),
     ({"maneuver": 3, "velocity": np.zeros(2)}, r"\[0, 2\]"),
-    ({"maneuver": 0, "velocity": np.zeros(3)}, "shape"),
+    ({"maneuver": 0, "velocity": np.zeros(3)}, "2 numbers"),
+    ({"maneuver": 0, "velocity": "15"}, "2 numbers"),
+    ({"maneuver": 0, "velocity": ["15", "0"]}, "2 numbers"),
+    ({"maneuver": 0, "velocity": [True, False]}, "2 numbers"),
+    ({"maneuver": 0, "velocity": {1.0, 2.0}}, "2 numbers"),
     ({"velocity": np.zeros(2)}, "must be a dict"),
     ([0, 1.0, 2.0], "must be a dict"),
 ])

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -116,7 +117,8 @@ def test_cli_scenario_writes_figure_and_trajectory(tmp_path, capsys):
     assert main(["scenario", "paper6"]) == 0
     assert "judged under --terminal eq39 --no-safe-terminal" in capsys.readouterr().out
     data = json.loads((tmp_path / "t.json").read_text())
-    assert data["arrived"] and {"solve_time", "solve_status"} <= set(data["steps"][0])
+    assert data["arrived"]
+    assert {"solve_time", "solve_status", "solve_message"} <= set(data["steps"][0])
     assert (tmp_path / "f.png").stat().st_size > 10_000
 
 
@@ -125,7 +127,9 @@ def test_cli_bad_input_is_a_clear_error(capsys):
 
     assert main(["scenario", "paper9"]) == 2
     assert "paper1" in capsys.readouterr().err
-    assert main(["scenario", "paper1", "--horizon", "0"]) == 2
+    with pytest.raises(SystemExit) as stop:  # argparse's own check: usage line, exit 2
+        main(["scenario", "paper1", "--horizon", "0"])
+    assert stop.value.code == 2 and "--horizon must be >= 1" in capsys.readouterr().err
 
 
 def test_shifted_binaries_move_one_step_earlier():
@@ -175,3 +179,39 @@ def test_cli_scenario_exit_code_reports_a_failed_flight(tmp_path, capsys):
     assert "did not arrive" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["scenarios", "--st-time-limit", "0"])
+
+
+def test_eq16_from_a_scenario_file_starts_from_the_receding_horizon_flight(tmp_path, capsys):
+    from ltima.cli import main
+    from ltima_gym.hard_set import hard_scenarios
+    from ltima_gym.scenarios import save_scenario
+
+    save_scenario(hard_scenarios()["reversal-9ms-30m"], tmp_path / "rev.json")
+    assert main(["shortest-time", str(tmp_path / "rev.json"), "--time-limit", "120"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    rh = data["receding_horizon_arrival"]
+    assert data["status"] == "optimal" and data["global"]
+    assert data["horizon"] == math.ceil(rh) + 1
+    # the incumbent is the flight's own maneuver sequence: eq. (16) never does worse than it
+    assert data["arrival_time"] <= data["incumbent_arrival"] + 1e-9
+
+
+def test_an_incumbent_speeds_eq16_up_but_never_changes_its_optimum():
+    sc = paper_scenario("paper2")
+    x = np.array(sc.start_state)
+    flight = run_scenario("paper2").trajectory
+    names = [m.name for m in XCELL.maneuvers]
+    sequence = [None if s.maneuver is None else names.index(s.maneuver) for s in flight.steps]
+    plain = shortest_time_plan(XCELL, sc.world, x, x[3:], 12, time_limit=120)
+    started = shortest_time_plan(XCELL, sc.world, x, x[3:], 12, time_limit=120,
+                                 incumbent=sequence)
+    assert plain.status == started.status == "optimal"
+    assert started.objective == pytest.approx(plain.objective, abs=1e-6)
+    assert started.incumbent_time >= started.arrival_time
+    # a sequence longer than the horizon, or asking for a maneuver the start rules out, is
+    # not used (the plan is the plain one)
+    for bad in ([None] * 13, [0] + [None] * 8):
+        ignored = shortest_time_plan(XCELL, sc.world, x, x[3:], 12, time_limit=120,
+                                     incumbent=bad)
+        assert ignored.incumbent_time is None
+        assert ignored.objective == pytest.approx(plain.objective, abs=1e-6)

@@ -264,12 +264,21 @@ def test_env_actions_step_or_raise_a_value_error_without_corrupting_the_state(ma
     env.reset(seed=0)
     before = env.state.copy()
     action = {"maneuver": maneuver, "velocity": velocity} | ({"foo": 1} if extra else {})
+    def numbers(v):
+        return (isinstance(v, list) and len(v) == 2
+                and all(isinstance(c, float) and math.isfinite(c) for c in v))
+
+    valid = (not extra and type(maneuver) is int and 0 <= maneuver <= 2
+             and numbers(velocity) and max(map(abs, velocity)) <= XCELL.v_max)
     try:
         env.step(action)
     except ValueError as err:
         assert "action" in str(err) or "maneuver" in str(err) or "velocity" in str(err)
         np.testing.assert_array_equal(env.state, before)
         assert env.trajectory.steps == []
+        assert not valid, err
+    else:
+        assert valid, f"accepted {action!r}"
 
 
 @settings(max_examples=150, deadline=None)
