@@ -16,7 +16,8 @@ from ltima_gym.scenarios import Scenario
 from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import XCELL, Vehicle
 
-__all__ = ["PAPER_OUTCOMES", "PAPER_CONFIG", "paper_outcome", "run_scenario", "ScenarioResult"]
+__all__ = ["PAPER_OUTCOMES", "PAPER_CONFIG", "paper_outcome", "run_scenario", "ScenarioResult",
+           "Placement", "placement_sweep", "WIDER"]
 
 PAPER_CONFIG = PlannerConfig(terminal="eq39", safe_terminal=False)
 """The paper's own formulation (eq. 39-40, nothing beyond the horizon), under which its
@@ -95,3 +96,61 @@ def run_scenario(scenario: str | Scenario, config: PlannerConfig = PlannerConfig
     else:
         reproduced, detail = None, ("arrived" if trajectory.arrived else "did not arrive")
     return ScenarioResult(name, trajectory, summary, reproduced, detail)
+
+
+# -- scenarios 3 and 4: where must the building stand? -----------------------------------------
+WIDER = 1.0
+"""A U-turn is "wider" than scenario 2's when it strays this much farther from the centre
+line [m]."""
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Scenarios 3 and 4 flown with the building's south-west corner at ``(x, y)``."""
+
+    x: float
+    y: float
+    valid: bool
+    """False when the enlarged building covers the start or the goal."""
+    scenario3: bool = False
+    """The paper's scenario-3 decision: heading change, then the split-S, clear of it."""
+    scenario4: bool = False
+    """The paper's scenario-4 decision: a U-turn in hover, clear of it, wider than scenario 2's."""
+    lateral4: float | None = None
+    """Largest ``|y|`` of scenario 4's flight [m] (None for an invalid placement)."""
+    detail3: str = ""
+
+
+def placement_sweep(corners: list[tuple[float, float]], size: tuple[float, float] = (10.0, 6.0),
+                    config: PlannerConfig = PAPER_CONFIG) -> tuple[float, list[Placement]]:
+    """Fly scenarios 3 and 4 (12 and 6 m/s) with a ``size`` building at each corner; returns
+    scenario 2's largest ``|y|`` (what "wider" is measured against) and one
+    :class:`Placement` per corner."""
+    from ltima_gym.scenarios import OBSTACLE_HEIGHT, paper_scenario
+    from ltima_gym.world import Box, World
+
+    def lateral(traj: Trajectory) -> float:
+        return max(abs(float(s.state[1])) for s in traj.steps)
+
+    lateral2 = lateral(run_scenario("paper2", config).trajectory)
+    out = []
+    for x, y in corners:
+        box = Box((x, y, -OBSTACLE_HEIGHT), (x + size[0], y + size[1], OBSTACLE_HEIGHT))
+        flights = {}
+        try:
+            for name in ("paper3", "paper4"):
+                base = paper_scenario(name)
+                w = base.world
+                world = World(goal=w.goal, obstacles=(box,), street=w.street,
+                              goal_radius=w.goal_radius, safety_margin=w.safety_margin)
+                flights[name] = Scenario(name, world, base.start_state, base.description)
+        except ValueError:  # the start or the goal inside the enlarged building
+            out.append(Placement(x, y, False))
+            continue
+        three = run_scenario(flights["paper3"], config)
+        four = run_scenario(flights["paper4"], config)
+        ok4, _ = paper_outcome("paper4", four.trajectory)
+        wide = lateral(four.trajectory)
+        out.append(Placement(x, y, True, bool(three.reproduced),
+                             bool(ok4 and wide >= lateral2 + WIDER), wide, three.detail))
+    return lateral2, out

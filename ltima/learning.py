@@ -86,7 +86,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     if args.algo == "hppo":
         return _train_hppo(args)
-    if args.algo in ("ppo", "sac"):
+    if args.algo in ("ppo", "sac", "maskppo"):
         return _train_sb3(args)
     data = tuple(args.data or ["data/demos"])
     if not 0.0 <= args.beta0 <= 1.0:
@@ -179,12 +179,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_demos)
 
     p = sub.add_parser("train", help="train a policy: bc or dagger from the expert, hppo "
-                                      "(hybrid-action PPO), ppo or sac (SB3) from reward")
-    p.add_argument("algo", choices=("bc", "dagger", "hppo", "ppo", "sac"))
+                                      "(hybrid-action PPO), ppo or sac (SB3), maskppo "
+                                      "(sb3-contrib's MaskablePPO) from reward")
+    p.add_argument("algo", choices=("bc", "dagger", "hppo", "ppo", "sac", "maskppo"))
     p.add_argument("--data", action="append", default=None,
                    help="dataset folder(s) of expert demonstrations (default data/demos)")
     p.add_argument("--out", default="runs", help="parent of the run folder")
-    p.add_argument("--run", help="dagger, hppo, ppo, sac: an existing run folder to resume")
+    p.add_argument("--run", help="dagger and the RL algorithms: an existing run folder to "
+                   "resume")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=positive(int, "--epochs"), default=60)
     p.add_argument("--features", action="append", choices=("route",),
@@ -200,12 +202,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="dagger: fraction of each round's streets that are hard streets")
     p.add_argument("--workers", type=positive(int, "--workers"), default=2)
     p.add_argument("--ray", metavar="ADDRESS", help="label on a Ray cluster ('local' starts one)")
-    p.add_argument("--env", default="ltima/RandomStreet-v0", help="hppo, ppo, sac: the env id")
+    p.add_argument("--env", default="ltima/RandomStreet-v0", help="RL algorithms: the env id")
     p.add_argument("--steps", type=positive(int, "--steps"),
-                   help="hppo, ppo, sac: environment steps")
+                   help="RL algorithms: environment steps")
     p.add_argument("--init", metavar="CHECKPOINT",
                    help="hppo: start the actor from this behaviour-cloned checkpoint")
     p.add_argument("--hyperparams", metavar="YAML",
-                   help="hppo, ppo, sac: settings per env id (default "
+                   help="RL algorithms: settings per env id (default "
                         "training/hyperparams/ALGO.yml)")
     p.set_defaults(func=cmd_train)

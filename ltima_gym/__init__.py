@@ -20,14 +20,14 @@ from ltima_gym.trajectory import StepRecord, Trajectory
 from ltima_gym.vehicle import XCELL, LTIStep, Vehicle
 from ltima_gym.world import Box, Street, World
 from ltima_gym.vector import LTIMAVectorEnv
-from ltima_gym.wrappers import FlatBoxAction
+from ltima_gym.wrappers import DiscreteAction, FlatBoxAction
 
 __all__ = [
     "LTIMAEnv", "RewardWeights", "Maneuver", "SPLIT_S", "HAMMERHEAD", "LTIMode", "HOVER",
     "CRUISE", "ClimbDynamics", "ENV_IDS", "register_envs", "PAPER_SCENARIOS", "Scenario",
     "load_scenario", "paper_scenario", "random_street", "save_scenario", "StepRecord",
     "Trajectory", "Vehicle", "LTIStep", "XCELL", "Box", "Street", "World", "FlatBoxAction",
-    "LTIMAVectorEnv",
+    "DiscreteAction", "LTIMAVectorEnv",
 ]
 __version__ = "0.1.0"
 

@@ -8,7 +8,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["FlatBoxAction", "flat_to_hybrid"]
+__all__ = ["FlatBoxAction", "flat_to_hybrid", "DiscreteAction", "command_table",
+           "discrete_to_hybrid", "COMMAND_SPEEDS", "COMMAND_HEADINGS"]
+
+COMMAND_SPEEDS = (5.0, 10.0, 15.0, 20.0)
+"""Speeds [m/s] of :class:`DiscreteAction`'s velocity commands (and hover, 0)."""
+COMMAND_HEADINGS = 16
+"""Headings of :class:`DiscreteAction`'s velocity commands, evenly spaced from east."""
 
 
 def flat_to_hybrid(actions: np.ndarray, n_choices: int, v_max: float
@@ -51,3 +57,66 @@ class FlatBoxAction(gym.ActionWrapper):
         flat[int(action["maneuver"])] = 1.0
         flat[self._n_choices:] = np.asarray(action["velocity"], dtype=float) / self._v_max
         return flat
+
+
+def command_table(dim: int = 2, speeds: tuple[float, ...] = COMMAND_SPEEDS,
+                  headings: int = COMMAND_HEADINGS) -> np.ndarray:
+    """``(1 + len(speeds) * headings, dim)`` planar velocity commands [m/s]: zero (hover),
+    then every speed at every heading (``2 pi k / headings`` from +x)."""
+    angles = 2.0 * np.pi * np.arange(headings) / headings
+    rows = [np.zeros(dim)]
+    for speed in speeds:
+        for a in angles:
+            row = np.zeros(dim)
+            row[:2] = speed * np.cos(a), speed * np.sin(a)
+            rows.append(row)
+    return np.array(rows)
+
+
+def discrete_to_hybrid(actions: np.ndarray, table: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """:class:`DiscreteAction`'s map on a batch ``(B,)``: index ``k < K = len(table)`` flies
+    the mode with command ``table[k]``; ``K + m`` starts maneuver ``m`` (maneuver index
+    ``m + 1``, zero command)."""
+    a = np.asarray(actions).astype(np.int64).reshape(-1)
+    n = len(table)
+    maneuver = np.where(a >= n, a - n + 1, 0)
+    velocity = np.where((a < n)[:, None], table[np.minimum(a, n - 1)], 0.0)
+    return maneuver, velocity
+
+
+class DiscreteAction(gym.ActionWrapper):
+    """Map the hybrid ``Dict`` action to one ``Discrete(K + P)`` for sb3-contrib's MaskablePPO.
+
+    The first ``K`` actions fly the mode with a fixed velocity command (:func:`command_table`:
+    hover and 4 speeds x 16 headings by default); action ``K + m`` starts maneuver ``m``.
+    :meth:`action_masks` allows every command and the maneuvers the env allows now.
+    """
+
+    def __init__(self, env: gym.Env, table: np.ndarray | None = None) -> None:
+        super().__init__(env)
+        space = env.action_space
+        if not (isinstance(space, spaces.Dict) and set(space.spaces) == {"maneuver", "velocity"}):
+            raise ValueError(f"DiscreteAction wraps the LTI-MA Dict action space, got {space}")
+        dim = int(space["velocity"].shape[0])
+        self.table = command_table(dim) if table is None else np.asarray(table, dtype=float)
+        if self.table.ndim != 2 or self.table.shape[1] != dim:
+            raise ValueError(f"table must be (K, {dim}) velocity commands, got "
+                             f"{self.table.shape}")
+        self._n_maneuvers = int(space["maneuver"].n) - 1
+        self.action_space = spaces.Discrete(len(self.table) + self._n_maneuvers)
+
+    def action(self, action: Any) -> dict[str, Any]:
+        if isinstance(action, np.ndarray) and action.shape == ():
+            action = action.item()
+        if (isinstance(action, bool) or not isinstance(action, (int, np.integer))
+                or not 0 <= action < self.action_space.n):
+            raise ValueError(f"action must be an integer in [0, {self.action_space.n - 1}], "
+                             f"got {action!r}")
+        maneuver, velocity = discrete_to_hybrid(np.array([action]), self.table)
+        return {"maneuver": int(maneuver[0]), "velocity": velocity[0].astype(np.float32)}
+
+    def action_masks(self) -> np.ndarray:
+        """``(K + P,)``: every command, and the maneuvers the wrapped env allows now."""
+        inner = self.env.unwrapped.action_masks()
+        return np.concatenate([np.ones(len(self.table), bool), inner[1:]])

@@ -215,3 +215,18 @@ def test_an_incumbent_speeds_eq16_up_but_never_changes_its_optimum():
                                      incumbent=bad)
         assert ignored.incumbent_time is None
         assert ignored.objective == pytest.approx(plain.objective, abs=1e-6)
+
+
+def test_the_scenario_3_and_4_placement_sweep_is_reproducible():
+    from experts.paper import placement_sweep
+
+    corners = [(0.0, -12.0), (-40.0, -3.0), (0.0, -3.0)]
+    first = placement_sweep(corners)
+    assert placement_sweep(corners) == first
+    lateral2, (lane, middle, on_start) = first
+    # the project's building, in the split-S's exit lane: scenario 3's heading change
+    assert lane.valid and lane.scenario3 and not lane.scenario4
+    # a building in the middle of the way back: scenario 4's wider U-turn, no heading change
+    assert middle.valid and middle.scenario4 and not middle.scenario3
+    assert middle.lateral4 >= lateral2 + 1.0
+    assert not on_start.valid  # its margin covers the start

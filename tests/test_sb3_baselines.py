@@ -1,5 +1,6 @@
-"""The SB3 baselines (training/sb3_baselines.py): PPO and SAC on the flat Box action run,
-checkpoint, resume and reload; a checkpoint acts as the model it saved; bad input."""
+"""The SB3 baselines (training/sb3_baselines.py): PPO and SAC on the flat Box action and
+MaskablePPO on the discrete action run, checkpoint, resume and reload; a checkpoint acts as the
+model it saved; masked maneuvers are never chosen; bad input."""
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ from training.hyperparams import load_hyperparams, split_hyperparams
 from training.sb3_baselines import SB3Args, _save, load_sb3_policy, train_sb3
 
 SMALL = {"ppo": {"n_steps": 16, "batch_size": 64, "n_epochs": 1},
+         "maskppo": {"n_steps": 16, "batch_size": 64, "n_epochs": 1},
          "sac": {"learning_starts": 64, "buffer_size": 2000, "batch_size": 32}}
 
 
@@ -18,7 +20,7 @@ def _args(tmp_path, algo, **kw):
     return SB3Args(**base)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "maskppo"])
 def test_a_few_hundred_steps_run_checkpoint_and_resume(tmp_path, algo):
     path = train_sb3(_args(tmp_path, algo))
     run = path.parent
@@ -80,3 +82,69 @@ def test_cli_refuses_a_bc_start_for_the_sb3_baselines(capsys):
 
     assert main(["train", "ppo", "--init", "training/checkpoints/bc-plain.pt"]) == 2
     assert "--init starts only the hybrid PPO" in capsys.readouterr().err
+
+
+def test_maskable_ppo_acts_as_saved_and_never_picks_a_masked_maneuver(tmp_path):
+    import torch
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ltima_gym.wrappers import discrete_to_hybrid
+    from training.policies import env_spec
+    from training.sb3_vec import LTIMAVecEnv
+
+    vec = LTIMAVecEnv(8, {"scenario": "random"}, 100, action="discrete")
+    vec.seed(0)
+    norm = VecNormalize(vec)
+    model = MaskablePPO("MlpPolicy", norm, seed=0, device="cpu", **SMALL["maskppo"])
+    model.learn(256)
+    path = _save(model, norm, tmp_path / "m.zip", SB3Args(algo="maskppo"),
+                 env_spec(vec.vec._proto), 256)
+    policy = load_sb3_policy(path, "maskppo")
+    obs, _ = vec.vec.reset(seed=5)
+    n = len(vec.table)
+    everything = np.ones((8, n + 2), bool)
+    action, _ = model.predict(norm.normalize_obs(obs), deterministic=True,
+                              action_masks=everything)
+    choice, command = discrete_to_hybrid(action, vec.table)
+    got_c, got_u = policy.predict(obs, np.ones((8, 3), bool))
+    np.testing.assert_array_equal(got_c, choice)
+    np.testing.assert_allclose(got_u, command, atol=1e-6)
+    # make the maneuvers overwhelmingly preferred: chosen when allowed, never when masked
+    with torch.no_grad():
+        policy.model.policy.action_net.bias[n:] += 100.0
+    assert (policy.predict(obs, np.ones((8, 3), bool))[0] > 0).all()
+    assert (policy.predict(obs, np.eye(3, dtype=bool)[[0] * 8])[0] == 0).all()
+
+
+def test_the_discrete_action_maps_commands_and_maneuvers_and_masks_them():
+    from ltima_gym import DiscreteAction, LTIMAEnv
+    from ltima_gym.wrappers import command_table
+    from training.sb3_vec import LTIMAVecEnv
+
+    table = command_table()
+    assert table.shape == (65, 2) and not table[0].any()
+    np.testing.assert_allclose(table[1], [5.0, 0.0])
+    np.testing.assert_allclose(table[1 + 4], [0.0, 5.0], atol=1e-12)  # 4 of 16 headings: north
+    env = DiscreteAction(LTIMAEnv("paper1"))
+    env.reset(seed=0)
+    assert env.action_space.n == 67
+    last = env.action(64)
+    assert last["maneuver"] == 0
+    np.testing.assert_allclose(last["velocity"], table[64], atol=1e-5)
+    assert env.action(65)["maneuver"] == 1 and env.action(66)["maneuver"] == 2
+    mask = env.action_masks()
+    assert mask[:65].all() and list(mask[65:]) == list(env.unwrapped.action_masks()[1:])
+    with pytest.raises(ValueError, match=r"integer in \[0, 66\]"):
+        env.action(67)
+    vec = LTIMAVecEnv(2, {"scenario": "paper1"}, action="discrete")
+    vec.reset()
+    masks = vec.env_method("action_masks")
+    np.testing.assert_array_equal(masks[0], mask)
+    assert vec.has_attr("action_masks")
+    assert not LTIMAVecEnv(2, {"scenario": "paper1"}).has_attr("action_masks")
+    # the vector env flies what the single env flies
+    obs_v, r_v, _, _ = vec.step(np.array([20, 20]))
+    obs_s, r_s, *_ = env.step(20)
+    np.testing.assert_allclose(obs_v[0], obs_s, atol=1e-5)
+    assert r_v[0] == np.float32(r_s)

@@ -1,11 +1,15 @@
-"""Off-the-shelf baselines: stable-baselines3's PPO and SAC on the flat Box action.
+"""Off-the-shelf baselines: stable-baselines3's PPO and SAC on the flat Box action, and
+sb3-contrib's MaskablePPO on a discrete action.
 
-Neither accepts the hybrid ``Dict`` action, so they act on
+None accepts the hybrid ``Dict`` action. PPO and SAC act on
 :class:`~ltima_gym.wrappers.FlatBoxAction`'s ``Box(-1, 1, (P + 1 + D,))``: preferences over
 "fly the mode" and the maneuvers (the argmax is the choice; a maneuver the state does not allow
-is rejected by the env, which then flies the mode) and the command in units of ``v_max``. They
-step the compiled vector env through :class:`~training.sb3_vec.LTIMAVecEnv`, with SB3's
-``VecNormalize`` (observations and returns, as the RL Zoo does for continuous control).
+is rejected by the env, which then flies the mode) and the command in units of ``v_max``.
+MaskablePPO (``maskppo``) acts on :class:`~ltima_gym.wrappers.DiscreteAction`'s
+``Discrete(K + P)``: K fixed velocity commands (hover and 4 speeds x 16 headings) and the
+maneuvers, the ones the state does not allow masked out. All step the compiled vector env
+through :class:`~training.sb3_vec.LTIMAVecEnv`, with SB3's ``VecNormalize`` (observations and
+returns, as the RL Zoo does for continuous control).
 
 A run folder ``runs/<algo>__<seed>__<time>/`` holds TensorBoard logs, ``curve.csv``
 (validation success and collision rate against environment steps and wall time),
@@ -27,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ltima_gym.wrappers import flat_to_hybrid
+from ltima_gym.wrappers import discrete_to_hybrid, flat_to_hybrid
 from training.policies import env_spec, observation_masks, require_same_env
 from training.curves import ValidationLog
 from training.hyperparams import require_positive
@@ -35,7 +39,7 @@ from training.suites import check_seeds
 
 __all__ = ["ALGOS", "SB3Args", "SB3Policy", "train_sb3", "load_sb3_policy", "SIDECAR_FORMAT"]
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "maskppo")
 SIDECAR_FORMAT = "ltima-sb3/1"
 
 
@@ -57,10 +61,14 @@ class SB3Args:
 
 
 def _classes(algo: str):
-    from stable_baselines3 import PPO, SAC
-
     if algo not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; choose one of {ALGOS}")
+    if algo == "maskppo":
+        from sb3_contrib import MaskablePPO
+
+        return MaskablePPO
+    from stable_baselines3 import PPO, SAC
+
     return {"ppo": PPO, "sac": SAC}[algo]
 
 
@@ -76,6 +84,8 @@ class SB3Policy:
         self.clip = float(sidecar["clip_obs"])
         self.n_choices = len(self.spec["choices"])
         self.v_max = float(self.spec["v_max"])
+        self.table = (np.asarray(sidecar["commands"], dtype=float) if self.algo == "maskppo"
+                      else None)
         self._checked: int | None = None
 
     def reset(self) -> None:
@@ -92,6 +102,13 @@ class SB3Policy:
         if masks is None:
             masks = observation_masks(obs, self.spec)
         x = np.clip((obs - self.obs_mean) / self.obs_std, -self.clip, self.clip)
+        if self.table is not None:  # MaskablePPO: the commands, and the allowed maneuvers
+            masks = np.atleast_2d(masks)
+            allowed = np.concatenate([np.ones((len(x), len(self.table)), bool), masks[:, 1:]],
+                                     axis=1)
+            action, _ = self.model.predict(x, deterministic=True, action_masks=allowed)
+            choice, command = discrete_to_hybrid(action, self.table)
+            return choice, command.astype(np.float32)
         action, _ = self.model.predict(x, deterministic=True)
         choice, command = flat_to_hybrid(action, self.n_choices, self.v_max)
         choice = np.where(np.atleast_2d(masks)[np.arange(len(choice)), choice], choice, 0)
@@ -137,6 +154,7 @@ def _save(model: Any, norm: Any, path: Path, args: SB3Args, spec: dict[str, Any]
         "format": SIDECAR_FORMAT, "algo": args.algo, "env_spec": spec,
         "obs_mean": norm.obs_rms.mean.tolist(), "obs_var": norm.obs_rms.var.tolist(),
         "clip_obs": float(norm.clip_obs), "global_step": int(steps),
+        "commands": None if norm.venv.table is None else norm.venv.table.tolist(),
         "args": dataclasses.asdict(args)}, indent=1))
     return path
 
@@ -161,7 +179,8 @@ def train_sb3(args: SB3Args) -> Path:
 
     gspec = gym.spec(args.env)
     torch.set_num_threads(args.torch_threads)
-    vec = LTIMAVecEnv(args.num_envs, dict(gspec.kwargs), gspec.max_episode_steps)
+    vec = LTIMAVecEnv(args.num_envs, dict(gspec.kwargs), gspec.max_episode_steps,
+                      action="discrete" if args.algo == "maskppo" else "box")
     vec.seed(args.seed)
     run = Path(args.run) if args.run else run_dir(args.algo, args.seed, args.out)
     run.mkdir(parents=True, exist_ok=True)

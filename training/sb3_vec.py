@@ -1,7 +1,9 @@
 """An SB3 ``VecEnv`` over the compiled :class:`~ltima_gym.vector.LTIMAVectorEnv`.
 
 ``LTIMAVecEnv(n_envs, env_kwargs)`` steps every env in one compiled loop, with the flat Box
-action of :class:`~ltima_gym.wrappers.FlatBoxAction` (what SB3's PPO and SAC act on), SB3's
+action of :class:`~ltima_gym.wrappers.FlatBoxAction` (what SB3's PPO and SAC act on) or, with
+``action="discrete"``, :class:`~ltima_gym.wrappers.DiscreteAction`'s (sb3-contrib's
+MaskablePPO, which reads ``env_method("action_masks")``), SB3's
 same-step autoreset, and ``info["terminal_observation"]``, ``info["is_success"]`` and
 ``info["episode"]`` on the step an episode ends, as SB3 and the RL Zoo read them. ``DummyVecEnv`` of ``FlatBoxAction(LTIMAEnv)``
 is the same MDP, stepped one Python env at a time.
@@ -16,7 +18,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from ltima_gym.vector import LTIMAVectorEnv
-from ltima_gym.wrappers import flat_to_hybrid
+from ltima_gym.wrappers import command_table, discrete_to_hybrid, flat_to_hybrid
 
 __all__ = ["LTIMAVecEnv"]
 
@@ -25,15 +27,22 @@ class LTIMAVecEnv(VecEnv):
     """``n_envs`` LTI-MA envs for SB3, stepped by the compiled vector kernel."""
 
     def __init__(self, n_envs: int, env_kwargs: dict[str, Any] | None = None,
-                 max_episode_steps: int | None = 100) -> None:
+                 max_episode_steps: int | None = 100, action: str = "box") -> None:
+        if action not in ("box", "discrete"):
+            raise ValueError(f'action must be "box" or "discrete", got {action!r}')
         self.vec = LTIMAVectorEnv(n_envs, max_episode_steps=max_episode_steps,
                                   **(env_kwargs or {}))
         single = self.vec.single_action_space
         self._n_choices = int(single["maneuver"].n)
         self._v_max = float(single["velocity"].high[0])
         dim = int(single["velocity"].shape[0])
-        box = spaces.Box(-1.0, 1.0, (self._n_choices + dim,), np.float32)
-        super().__init__(n_envs, self.vec.single_observation_space, box)
+        self.action = action
+        self.table = command_table(dim) if action == "discrete" else None
+        space = (spaces.Box(-1.0, 1.0, (self._n_choices + dim,), np.float32) if action == "box"
+                 else spaces.Discrete(len(self.table) + self._n_choices - 1))
+        super().__init__(n_envs, self.vec.single_observation_space, space)
+        self._mask_slice = self.vec._proto._mask_slice
+        self._obs: np.ndarray | None = None
         self._actions: np.ndarray | None = None
         self._seed: int | None = None
         self._returns = np.zeros(n_envs)
@@ -44,13 +53,25 @@ class LTIMAVecEnv(VecEnv):
         self._seed = None
         self._returns[:] = 0.0
         self._lengths[:] = 0
+        self._obs = obs
         return obs
+
+    def action_masks(self) -> np.ndarray:
+        """``(n_envs, K + P)`` under ``action="discrete"``: every command, and the maneuvers
+        each env's current observation allows."""
+        if self.table is None:
+            raise AttributeError("action masks belong to the discrete action")
+        flags = self._obs[:, self._mask_slice] > 0.5
+        return np.concatenate([np.ones((self.num_envs, len(self.table)), bool), flags], axis=1)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
 
     def step_wait(self):
-        man, vel = flat_to_hybrid(self._actions, self._n_choices, self._v_max)
+        if self.table is None:
+            man, vel = flat_to_hybrid(self._actions, self._n_choices, self._v_max)
+        else:
+            man, vel = discrete_to_hybrid(self._actions, self.table)
         obs, reward, terminated, truncated, info = self.vec.step(
             {"maneuver": man.astype(np.int64), "velocity": vel})
         done = terminated | truncated
@@ -69,6 +90,7 @@ class LTIMAVecEnv(VecEnv):
                                         "l": int(self._lengths[i])}}
             self._returns[done] = 0.0
             self._lengths[done] = 0
+        self._obs = obs
         return obs, reward.astype(np.float32), done, infos
 
     def close(self) -> None:
@@ -85,7 +107,16 @@ class LTIMAVecEnv(VecEnv):
         setattr(self.vec, attr_name, value)
 
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
-        raise NotImplementedError("LTIMAVecEnv has no per-env methods; use .vec")
+        if method_name == "action_masks" and self.table is not None:
+            masks = self.action_masks()
+            return [masks[i] for i in self._indices(indices)]
+        raise NotImplementedError(f"LTIMAVecEnv has no per-env method {method_name!r} (only "
+                                  f"action_masks, under the discrete action); use .vec")
+
+    def has_attr(self, attr_name: str) -> bool:
+        if attr_name == "action_masks":
+            return self.table is not None
+        return hasattr(self.vec, attr_name)
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False] * len(self._indices(indices))
