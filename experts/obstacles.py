@@ -39,15 +39,14 @@ class ObstacleRows:
     def _gaps(self) -> list[tuple[int, float]]:
         """``(k, distance from p_0 to enlarged box k)`` for the boxes the vehicle can meet."""
         geo = self.world.geometry
+        if not geo.n:
+            return []
         p0 = self.x_init[:3]
-        out = []
-        for k in range(geo.n):
-            lo, hi = geo.lo[k], geo.hi[k]
-            if self.vehicle.planar and not (lo[2] < 0.0 < hi[2]):
-                continue
-            gap = np.maximum(np.maximum(lo - p0, p0 - hi), 0.0)[list(self.axes)]
-            out.append((k, math.sqrt(float(gap @ gap))))
-        return out
+        gap = np.maximum(np.maximum(geo.lo - p0, p0 - geo.hi), 0.0)[:, list(self.axes)]
+        dist = np.sqrt((gap * gap).sum(axis=1))
+        keep = ((geo.lo[:, 2] < 0.0) & (geo.hi[:, 2] > 0.0) if self.vehicle.planar
+                else np.ones(geo.n, bool))
+        return [(int(k), float(dist[k])) for k in np.flatnonzero(keep)]
 
     def reachable_steps(self, steps: Sequence[int], extra: float = 0.0
                         ) -> list[tuple[int, int]]:

@@ -16,7 +16,7 @@ import argparse
 import sys
 from typing import Sequence
 
-__all__ = ["main", "build_parser", "positive"]
+__all__ = ["main", "build_parser", "positive", "seed"]
 
 
 def positive(kind: type, what: str):
@@ -31,6 +31,17 @@ def positive(kind: type, what: str):
                 f"{what} must be {'>= 1' if kind is int else '> 0'}, got {text!r}")
         return value
     return parse
+
+
+def seed(text: str) -> int:
+    """An argparse type: a seed, an integer >= 0 (what numpy and gymnasium accept)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be an integer, got {text!r}")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"--seed must be >= 0, got {text!r}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scenario", help="fly one scenario: a preset or a scenario file")
     p.add_argument("name", help="paper1..paper6, random, hard or mixed (a street drawn with "
                    "--seed), or a scenario file (./NAME for a file named like a preset)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=seed, default=0,
                    help="seed of the street drawn for random, hard and mixed (default 0)")
     p.add_argument("--max-time", type=positive(float, "--max-time"), default=60.0,
                    help="flight time after which the flight is cut off [s] (default 60)")
@@ -81,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("shortest-time", help="exact shortest arrival time, eq. (16)")
     p.add_argument("name", help="a preset (paper1..paper6, random, hard, mixed with --seed) or "
                    "a scenario file")
-    p.add_argument("--seed", type=int, default=0, help="seed of a generated street (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of a generated street (default 0)")
     p.add_argument("--no-incumbent", action="store_true",
                    help="do not start from the receding-horizon flight")
     planner_args(p, horizon=None, limit=600.0)

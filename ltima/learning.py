@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from ltima.cli import positive
+from ltima.cli import positive, seed
 
 __all__ = ["add_commands", "cmd_evaluate", "shipped_policies"]
 
@@ -187,7 +187,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="runs", help="parent of the run folder")
     p.add_argument("--run", help="dagger and the RL algorithms: an existing run folder to "
                    "resume")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--epochs", type=positive(int, "--epochs"), default=60)
     p.add_argument("--features", action="append", choices=("route",),
                    help="extra inputs: route = the cost-to-go's next waypoints (repeatable)")

@@ -315,3 +315,10 @@ def test_a_time_limited_cbc_never_calls_a_feasible_state_infeasible():
     cbc = receding_horizon_plan(XCELL, sc.world, x, x[3:],
                                 PlannerConfig(horizon=10, backend="cbc", time_limit=0.01))
     assert cbc.status != "infeasible", cbc.message
+
+
+def test_a_negative_seed_is_refused_by_the_parser(capsys):
+    for argv in (["scenario", "hard", "--seed", "-1"], ["shortest-time", "hard", "--seed", "-3"],
+                 ["train", "ppo", "--seed", "x"]):
+        rc, out, err = _fly(argv, capsys)
+        assert rc == 2 and out == "" and "--seed must be" in err and "Traceback" not in err

@@ -1,8 +1,8 @@
 """Learning curves of RL runs: validation success against environment steps and wall time.
 
-Every run folder (``runs/hppo__*``, ``runs/ppo__*``, ``runs/sac__*``) writes ``curve.csv``;
-runs of one agent (the ``args.json`` algorithm and start) are drawn as their seeds' mean with
-the range shaded, the expert's level as a line.
+Every run folder (``runs/hppo__*``, ``runs/ppo__*``, ``runs/sac__*``, ``runs/maskppo__*``)
+writes ``curve.csv``; runs of one agent (the ``args.json`` algorithm and start) are drawn as
+their seeds' mean with the range shaded, the expert's level as a line.
 
     python -m training.curves RUN [RUN ...] --out docs/learning_curves.png
 """
@@ -63,7 +63,8 @@ def agent_name(run: Path) -> str:
     algo = args.get("algo", "hppo")
     if algo == "hppo":
         return "hybrid PPO, after BC" if args.get("init") else "hybrid PPO, from scratch"
-    return {"ppo": "SB3 PPO (flat Box)", "sac": "SB3 SAC (flat Box)"}.get(algo, algo)
+    return {"ppo": "SB3 PPO (flat Box)", "sac": "SB3 SAC (flat Box)",
+            "maskppo": "MaskablePPO (discrete)"}.get(algo, algo)
 
 
 def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Path:
