@@ -115,7 +115,9 @@ def _train_hppo(args: argparse.Namespace) -> int:
     hp = apply_hyperparams(HPPOArgs(env=args.env, out=args.out, run=args.run), settings,
                            str(args.hyperparams or "training/hyperparams/hppo.yml"))
     hp = dataclasses.replace(hp, seed=args.seed, init=args.init or hp.init,
-                             steps=args.steps or hp.steps)
+                             steps=args.steps or hp.steps,
+                             cost_limit=hp.cost_limit if args.cost_limit is None
+                             else args.cost_limit)
     path = train_hppo(hp)
     print(f"wrote {path}")
     return 0
@@ -128,6 +130,9 @@ def _train_sb3(args: argparse.Namespace) -> int:
     if args.init:
         raise ValueError(f"--init starts only the hybrid PPO (hppo) from a BC checkpoint, not "
                          f"{args.algo}")
+    if args.cost_limit is not None:
+        raise ValueError(f"--cost-limit (PPO-Lagrangian) is a variant of the hybrid PPO (hppo), "
+                         f"not of {args.algo}")
     settings = load_hyperparams(args.algo, args.env, args.hyperparams)
     sb3 = split_hyperparams(SB3Args(algo=args.algo, env=args.env, out=args.out, run=args.run),
                             settings)
@@ -207,6 +212,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="RL algorithms: environment steps")
     p.add_argument("--init", metavar="CHECKPOINT",
                    help="hppo: start the actor from this behaviour-cloned checkpoint")
+    p.add_argument("--cost-limit", type=float, metavar="D",
+                   help="hppo: PPO-Lagrangian, at most D episodic cost (steps entering a "
+                        "safety margin) on average")
     p.add_argument("--hyperparams", metavar="YAML",
                    help="RL algorithms: settings per env id (default "
                         "training/hyperparams/ALGO.yml)")

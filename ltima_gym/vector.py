@@ -177,9 +177,11 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         truncated = ~terminated & (self.t >= proto.max_time - 1e-9)
         if self.max_episode_steps is not None:
             truncated |= ~terminated & (self._steps >= self.max_episode_steps)
+        cost = out[:, _MARGIN] > 0  # info["cost"] of the single env: entered a safety margin
         # -- autoreset (NEXT_STEP): envs that ended last step restart now --
         if self._autoreset.any():
             r = self._autoreset
+            cost = cost & ~r
             for i in np.flatnonzero(r):
                 self._load(i, None)
             reward = np.where(r, 0.0, reward)
@@ -187,7 +189,7 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
             truncated = truncated & ~r
             executed = executed & ~r
         self._autoreset = terminated | truncated
-        info = {"t": self.t.copy(), "maneuver_executed": executed,
+        info = {"t": self.t.copy(), "maneuver_executed": executed, "cost": cost.astype(float),
                 "rewards": {"time": -duration, "goal": arrived.astype(float),
                             "collision": collided.astype(float), "progress": progress}}
         return self._obs.copy(), reward, terminated, truncated, info

@@ -177,3 +177,32 @@ def test_the_validation_log_keeps_the_best_across_a_resume(tmp_path):
     assert not again.record(300, 3.0, {"success": 0.3, "collision": 0.0, "mean_return": 0.0})
     assert again.record(400, 4.0, {"success": 0.4, "collision": 0.0, "mean_return": 0.0})
     assert list(read_curve(tmp_path)["global_step"]) == [100, 200, 300, 400]
+
+
+def test_ppo_lagrangian_raises_its_multiplier_while_over_the_cost_limit(tmp_path):
+    # a random-ish early policy enters margins (collides) in many episodes: with a limit of 0
+    # the multiplier can only grow, and it is kept with the run for a resume
+    run_args = _short(tmp_path, steps=1024, cost_limit=0.0, lagrangian_lr=0.5)
+    path = train_hppo(run_args)
+    state = torch.load(path.parent / "state.pt", weights_only=False)
+    assert state["penalty"] > 0.0 and "cost_critic" in state
+    # a limit no policy exceeds lets the multiplier fall back to (and stay at) zero
+    loose = train_hppo(_short(tmp_path, steps=512, cost_limit=1e6, lagrangian_init=2.0))
+    assert torch.load(loose.parent / "state.pt", weights_only=False)["penalty"] == 0.0
+    with pytest.raises(ValueError, match="cost_limit must be >= 0"):
+        train_hppo(_short(tmp_path, cost_limit=-1.0))
+
+
+def test_the_vector_env_reports_the_margin_cost_the_ppo_lagrangian_reads():
+    vec = make_vector_env("ltima/PaperScenario6-v0", 2)  # a 10 m street: margins everywhere
+    vec.reset(seed=0)
+    _, _, terminated, _, info = vec.step({"maneuver": np.zeros(2, np.int64),
+                                          "velocity": np.array([[0.0, 20.0], [20.0, 0.0]])})
+    assert info["cost"].tolist() == [1.0, 0.0] and terminated.tolist() == [True, False]
+
+
+def test_two_runs_started_in_the_same_second_get_their_own_folders(tmp_path):
+    from training.bc import run_dir
+
+    first, second = run_dir("hppo", 0, tmp_path), run_dir("hppo", 0, tmp_path)
+    assert first != second and first.is_dir() and second.is_dir()

@@ -49,10 +49,18 @@ class BCArgs:
 
 
 def run_dir(kind: str, seed: int, parent: str | Path = "runs") -> Path:
-    """``runs/<kind>__<seed>__<YYYYmmdd-HHMMSS>``, created."""
-    path = Path(parent) / f"{kind}__{seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    """``runs/<kind>__<seed>__<YYYYmmdd-HHMMSS>``, created; a new run started in the same
+    second gets ``-2``, ``-3``... (it must never resume another run's state)."""
+    stem = Path(parent) / f"{kind}__{seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    Path(parent).mkdir(parents=True, exist_ok=True)
+    path, n = stem, 1
+    while True:
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            n += 1
+            path = stem.with_name(f"{stem.name}-{n}")
 
 
 def _split(data: Dataset, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:

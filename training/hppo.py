@@ -23,6 +23,14 @@ scaled by the running standard deviation of the discounted return (CleanRL's
 ``NormalizeReward``); observations by a fixed mean and deviation (from a uniformly random
 rollout from scratch, the BC network's own when warm-started), stored in the checkpoint.
 
+Safety-constrained variant (``cost_limit``): PPO-Lagrangian (Ray, Achiam and Amodei 2019, as
+OmniSafe's ``PPOLag``) on ``info["cost"]`` (entering a safety margin). A second critic learns
+the cost's value, GAE gives cost advantages, and the surrogate is PPO's on
+``(A_r - lambda A_c) / (1 + lambda)`` (each advantage standardised per minibatch). Before each
+update the multiplier steps ``lambda <- max(0, lambda + lagrangian_lr (J_c - cost_limit))``,
+``J_c`` the mean episodic cost of the episodes the rollout finished: it grows while the policy
+costs more than the limit and shrinks back to 0 when it costs less.
+
 A run folder ``runs/hppo__<seed>__<time>/`` holds TensorBoard logs, ``curve.csv`` (validation
 success and collision rate against environment steps and wall time), ``policy.pt`` (the best
 validation checkpoint: highest success minus collision rate), ``last.pt`` and ``state.pt``
@@ -81,6 +89,13 @@ class HPPOArgs:
     init_log_std: float = -1.0
     """Warm start: the command's log std [units of v_max] the BC network starts exploring
     with (its own fitted spread is far narrower)."""
+    cost_limit: float | None = None
+    """PPO-Lagrangian: the episodic cost ``info["cost"]`` the policy may spend (None: plain
+    PPO). Cost counts steps that enter a safety margin, so with the default collision rule
+    (entering a margin ends the episode) it bounds the collision rate."""
+    lagrangian_lr: float = 0.05
+    """Step size of the multiplier's update."""
+    lagrangian_init: float = 0.0
     eval_every: int = 10
     """Updates between validations (and checkpoints)."""
     eval_episodes: int = 60
@@ -211,7 +226,16 @@ def train_hppo(args: HPPOArgs) -> Path:
             actor.log_std.bias.fill_(-0.5)
         obs_mean, obs_std = _random_rollout_stats(vec, spec, args.seed)
     critic = _mlp((obs_size, *args.hidden), 1)
+    lagrangian = args.cost_limit is not None
+    if lagrangian and not (math.isfinite(args.cost_limit) and args.cost_limit >= 0
+                           and args.lagrangian_lr > 0 and args.lagrangian_init >= 0):
+        raise ValueError(f"cost_limit must be >= 0, lagrangian_lr > 0 and lagrangian_init >= 0, "
+                         f"got {args.cost_limit}, {args.lagrangian_lr}, {args.lagrangian_init}")
+    cost_critic = _mlp((obs_size, *args.hidden), 1)
+    penalty = float(args.lagrangian_init)
     params = list(actor.parameters()) + list(critic.parameters())
+    if lagrangian:
+        params += list(cost_critic.parameters())
     optim = torch.optim.Adam(params, lr=args.lr, eps=1e-5)
     scale = _ReturnScale(args.num_envs, args.gamma)
 
@@ -226,6 +250,9 @@ def train_hppo(args: HPPOArgs) -> Path:
                              f"{state['args']['seed']}, not {args.env} seed {args.seed}")
         actor.load_state_dict(state["actor"])
         critic.load_state_dict(state["critic"])
+        if lagrangian and "cost_critic" in state:
+            cost_critic.load_state_dict(state["cost_critic"])
+            penalty = float(state["penalty"])
         optim.load_state_dict(state["optim"])
         obs_mean, obs_std = np.asarray(state["obs_mean"]), np.asarray(state["obs_std"])
         scale.__dict__.update(state["scale"])
@@ -252,14 +279,15 @@ def train_hppo(args: HPPOArgs) -> Path:
     choice_buf = torch.zeros((T, N), dtype=torch.long)
     cmd_buf = torch.zeros((T, N, dim))
     logp_buf, rew_buf, done_buf, val_buf = (torch.zeros((T, N)) for _ in range(4))
+    cost_buf, cval_buf = torch.zeros((T, N)), torch.zeros((T, N))
     obs, _ = vec.reset(seed=int(rng.integers(2 ** 31)))
     done = np.zeros(N, dtype=bool)
-    ep_ret, ep_len = np.zeros(N), np.zeros(N, dtype=int)
+    ep_ret, ep_len, ep_cost = np.zeros(N), np.zeros(N, dtype=int), np.zeros(N)
     t_start = time.perf_counter() - wall0
     for update in range(start_update, updates):
         if args.anneal_lr:
             optim.param_groups[0]["lr"] = args.lr * (1.0 - update / updates)
-        finished: list[tuple[float, bool, bool]] = []
+        finished: list[tuple[float, bool, bool, float]] = []
         for t in range(T):
             x = (torch.as_tensor(obs, dtype=torch.float32) - mean_t) / std_t
             mask = torch.as_tensor(observation_masks(obs, spec))
@@ -267,6 +295,8 @@ def train_hppo(args: HPPOArgs) -> Path:
                 dist = policy_distribution(actor, x, mask)
                 c, u = dist.sample()
                 value = critic(x)[:, 0]
+                if lagrangian:
+                    cval_buf[t] = cost_critic(x)[:, 0]
             obs_buf[t], mask_buf[t], choice_buf[t], cmd_buf[t] = x, mask, c, u
             logp_buf[t], val_buf[t], done_buf[t] = dist.log_prob(c, u), value, torch.as_tensor(done)
             action = {"maneuver": c.numpy().astype(np.int64),
@@ -275,38 +305,45 @@ def train_hppo(args: HPPOArgs) -> Path:
             global_step += N
             ep_ret += reward
             ep_len += 1
+            ep_cost += info["cost"]
             done = terminated | truncated
             r = scale(reward, done)
+            cost = np.asarray(info["cost"], dtype=float).copy()
             cut = truncated & ~terminated
             if cut.any():  # bootstrap the value of the state the time limit cut off
                 xt = (torch.as_tensor(obs[cut], dtype=torch.float32) - mean_t) / std_t
                 with torch.no_grad():
                     r[cut] += args.gamma * critic(xt)[:, 0].numpy()
+                    if lagrangian:
+                        cost[cut] += args.gamma * cost_critic(xt)[:, 0].numpy()
             rew_buf[t] = torch.as_tensor(r, dtype=torch.float32)
+            cost_buf[t] = torch.as_tensor(cost, dtype=torch.float32)
             for i in np.flatnonzero(done):
                 finished.append((ep_ret[i], bool(info["rewards"]["goal"][i] > 0),
-                                 bool(info["rewards"]["collision"][i] > 0)))
-                ep_ret[i], ep_len[i] = 0.0, 0
+                                 bool(info["rewards"]["collision"][i] > 0), ep_cost[i]))
+                ep_ret[i], ep_len[i], ep_cost[i] = 0.0, 0, 0.0
             if done.any():
                 obs = vec.reset_done(done)
-        # GAE
+        # GAE (of the reward, and under cost_limit of the cost)
         with torch.no_grad():
             x = (torch.as_tensor(obs, dtype=torch.float32) - mean_t) / std_t
-            next_value = critic(x)[:, 0]
-            adv = torch.zeros((T, N))
-            last = torch.zeros(N)
             next_done = torch.as_tensor(done, dtype=torch.float32)
-            for t in reversed(range(T)):
-                nonterminal = 1.0 - (next_done if t == T - 1 else done_buf[t + 1])
-                nv = next_value if t == T - 1 else val_buf[t + 1]
-                delta = rew_buf[t] + args.gamma * nv * nonterminal - val_buf[t]
-                last = delta + args.gamma * args.gae_lambda * nonterminal * last
-                adv[t] = last
+            adv = _gae(rew_buf, val_buf, done_buf, critic(x)[:, 0], next_done, args)
             returns = adv + val_buf
+            if lagrangian:
+                c_adv = _gae(cost_buf, cval_buf, done_buf, cost_critic(x)[:, 0], next_done, args)
+                c_returns = c_adv + cval_buf
+        if lagrangian and finished:  # the multiplier's step on this rollout's episodic cost
+            j_cost = float(np.mean([f[3] for f in finished]))
+            penalty = max(0.0, penalty + args.lagrangian_lr * (j_cost - args.cost_limit))
+            writer.add_scalar("lagrangian/episodic_cost", j_cost, global_step)
+            writer.add_scalar("lagrangian/penalty", penalty, global_step)
         b_obs, b_mask = obs_buf.reshape(-1, obs_size), mask_buf.reshape(-1, n_choices)
         b_c, b_u = choice_buf.reshape(-1), cmd_buf.reshape(-1, dim)
         b_logp, b_adv = logp_buf.reshape(-1), adv.reshape(-1)
         b_ret, b_val = returns.reshape(-1), val_buf.reshape(-1)
+        if lagrangian:
+            b_cadv, b_cret, b_cval = c_adv.reshape(-1), c_returns.reshape(-1), cval_buf.reshape(-1)
         train_actor = not (args.init and update < args.freeze_actor_updates)
         size = batch // args.minibatches
         stats: dict[str, list[float]] = {"pg": [], "v": [], "ent": [], "kl": [], "clipfrac": []}
@@ -319,12 +356,17 @@ def train_hppo(args: HPPOArgs) -> Path:
                 ratio = (logp - b_logp[mb]).exp()
                 a = b_adv[mb]
                 a = (a - a.mean()) / (a.std() + 1e-8)
+                if lagrangian:
+                    ac = b_cadv[mb]
+                    a = (a - penalty * (ac - ac.mean()) / (ac.std() + 1e-8)) / (1.0 + penalty)
                 pg = torch.max(-a * ratio, -a * ratio.clamp(1 - args.clip, 1 + args.clip)).mean()
                 ent = dist.entropy().mean()
-                v = critic(b_obs[mb])[:, 0]
-                v_clip = b_val[mb] + (v - b_val[mb]).clamp(-args.clip, args.clip)
-                v_loss = 0.5 * torch.max((v - b_ret[mb]) ** 2, (v_clip - b_ret[mb]) ** 2).mean()
+                v_loss = _value_loss(critic(b_obs[mb])[:, 0], b_val[mb], b_ret[mb], args.clip)
                 loss = args.vf_coef * v_loss
+                if lagrangian:
+                    c_loss = _value_loss(cost_critic(b_obs[mb])[:, 0], b_cval[mb], b_cret[mb],
+                                         args.clip)
+                    loss = loss + args.vf_coef * c_loss
                 if train_actor:
                     loss = loss + pg - args.ent_coef * ent
                 optim.zero_grad()
@@ -342,7 +384,7 @@ def train_hppo(args: HPPOArgs) -> Path:
             writer.add_scalar(f"losses/{k}", float(np.mean(vals)), global_step)
         writer.add_scalar("charts/sps", global_step / max(wall, 1e-9), global_step)
         if finished:
-            rets, arr, col = zip(*finished)
+            rets, arr, col, _ = zip(*finished)
             writer.add_scalar("charts/episodic_return", float(np.mean(rets)), global_step)
             writer.add_scalar("charts/arrived", float(np.mean(arr)), global_step)
             writer.add_scalar("charts/collided", float(np.mean(col)), global_step)
@@ -354,13 +396,37 @@ def train_hppo(args: HPPOArgs) -> Path:
             if log.record(global_step, wall, val):
                 snapshot(run / "policy.pt")
             torch.save({"actor": actor.state_dict(), "critic": critic.state_dict(),
+                        "cost_critic": cost_critic.state_dict(), "penalty": penalty,
                         "optim": optim.state_dict(), "obs_mean": np.asarray(obs_mean).tolist(),
                         "obs_std": np.asarray(obs_std).tolist(), "scale": dict(scale.__dict__),
-                        "update": update + 1, "global_step": global_step, "wall": wall, "args": dataclasses.asdict(args)},
-                       state_path.with_suffix(".tmp"))
+                        "update": update + 1, "global_step": global_step, "wall": wall,
+                        "args": dataclasses.asdict(args)}, state_path.with_suffix(".tmp"))
             state_path.with_suffix(".tmp").replace(state_path)
     writer.close()
     return run / "policy.pt"
+
+
+def _gae(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor,
+         next_value: torch.Tensor, next_done: torch.Tensor, args: HPPOArgs) -> torch.Tensor:
+    """Generalised advantage estimates ``(T, N)`` of a rollout (``dones[t]``: the episode
+    ended before step t)."""
+    T = rewards.shape[0]
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(next_value)
+    for t in reversed(range(T)):
+        nonterminal = 1.0 - (next_done if t == T - 1 else dones[t + 1])
+        nv = next_value if t == T - 1 else values[t + 1]
+        delta = rewards[t] + args.gamma * nv * nonterminal - values[t]
+        last = delta + args.gamma * args.gae_lambda * nonterminal * last
+        adv[t] = last
+    return adv
+
+
+def _value_loss(v: torch.Tensor, old: torch.Tensor, target: torch.Tensor, clip: float
+                ) -> torch.Tensor:
+    """PPO's clipped value loss."""
+    v_clip = old + (v - old).clamp(-clip, clip)
+    return 0.5 * torch.max((v - target) ** 2, (v_clip - target) ** 2).mean()
 
 
 def policy_distribution(actor: HybridPolicyNet, x: torch.Tensor, mask: torch.Tensor
