@@ -148,3 +148,10 @@ def test_the_discrete_action_maps_commands_and_maneuvers_and_masks_them():
     obs_s, r_s, *_ = env.step(20)
     np.testing.assert_allclose(obs_v[0], obs_s, atol=1e-5)
     assert r_v[0] == np.float32(r_s)
+
+
+def test_cli_refuses_a_cost_limit_for_the_sb3_baselines(capsys):
+    from ltima.cli import main
+
+    assert main(["train", "maskppo", "--cost-limit", "0.02"]) == 2
+    assert "--cost-limit (PPO-Lagrangian) is a variant of the hybrid PPO" in capsys.readouterr().err

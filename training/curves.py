@@ -62,6 +62,8 @@ def agent_name(run: Path) -> str:
     args = json.loads((Path(run) / "args.json").read_text())
     algo = args.get("algo", "hppo")
     if algo == "hppo":
+        if args.get("cost_limit") is not None:
+            return "hybrid PPO-Lagrangian, from scratch"
         return "hybrid PPO, after BC" if args.get("init") else "hybrid PPO, from scratch"
     return {"ppo": "SB3 PPO (flat Box)", "sac": "SB3 SAC (flat Box)",
             "maskppo": "MaskablePPO (discrete)"}.get(algo, algo)
