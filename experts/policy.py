@@ -7,6 +7,7 @@ read the observation. ``reset()`` starts a new episode.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Protocol
@@ -21,7 +22,15 @@ from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
-__all__ = ["Policy", "MILPExpert", "ExpertDecision", "fly", "summarize", "decision_sequence"]
+__all__ = ["Policy", "MILPExpert", "ExpertDecision", "fly", "summarize", "decision_sequence",
+           "SEEDED_SHARE"]
+
+SEEDED_SHARE = 0.5
+"""Share of the time limit the lazy solve seeded with the previous plan's obstacle-steps gets;
+if it finds no plan in it, the rest goes to the model with every reachable obstacle-step's rows
+(``obstacle_rows="reachable"``, the same optimum in one solve). The seeded lazy model is usually
+the faster, not always: on two hard-street states it took 0.75 s and 0.9-1.25 s, the reachable
+model 0.26 s and 0.35 s."""
 
 
 class Policy(Protocol):
@@ -83,8 +92,7 @@ class MILPExpert:
             if cfg.warm_start:
                 warm = shifted_binaries(self._previous.binaries, cfg.horizon)
         try:
-            plan = receding_horizon_plan(self.vehicle, world, state, previous_velocity, cfg, warm,
-                                         rows)
+            plan = self._plan(state, previous_velocity, world, warm, rows)
         except Exception as err:  # never into the caller's control loop
             plan = Plan("receding_horizon", "error", None, None, 0.0, 0.0, cfg.backend,
                         f"{type(err).__name__}: {err}")
@@ -95,6 +103,31 @@ class MILPExpert:
             decision = self._fallback(state, previous_velocity, plan)
         self.last = decision
         return decision
+
+    def _plan(self, state: np.ndarray, previous_velocity: np.ndarray, world: World,
+              warm: dict[str, float] | None, rows: set) -> Plan:
+        """The seeded lazy solve within :data:`SEEDED_SHARE` of the time limit, then, if it ran
+        out of time without a plan, the reachable model within the rest (an infeasible seeded
+        model proves the full one infeasible: its rows are a subset)."""
+        cfg = self.config
+        if not rows:
+            return receding_horizon_plan(self.vehicle, world, state, previous_velocity, cfg,
+                                         warm)
+        seeded_cfg = dataclasses.replace(cfg, time_limit=cfg.time_limit * SEEDED_SHARE)
+        plan = receding_horizon_plan(self.vehicle, world, state, previous_velocity, seeded_cfg,
+                                     warm, rows)
+        spent = plan.build_time + plan.solve_time
+        if plan.ok or plan.status not in ("no_solution", "error") or spent >= cfg.time_limit:
+            return plan
+        full_cfg = dataclasses.replace(cfg, time_limit=cfg.time_limit - spent,
+                                       obstacle_rows="reachable")
+        full = receding_horizon_plan(self.vehicle, world, state, previous_velocity, full_cfg,
+                                     warm)
+        full.build_time += plan.build_time
+        full.solve_time += plan.solve_time
+        full.message = (f"seeded solve: {plan.status} ({plan.message}); reachable model: "
+                        f"{full.message}")
+        return full
 
     def _fallback(self, state: np.ndarray, previous_velocity: np.ndarray,
                   plan: Plan) -> ExpertDecision:

@@ -230,3 +230,39 @@ def test_the_scenario_3_and_4_placement_sweep_is_reproducible():
     assert middle.valid and middle.scenario4 and not middle.scenario3
     assert middle.lateral4 >= lateral2 + 1.0
     assert not on_start.valid  # its margin covers the start
+
+
+def test_a_seeded_solve_out_of_time_is_retried_on_the_reachable_model_in_the_same_limit(
+        monkeypatch):
+    import experts.policy as policy_module
+    from experts.policy import SEEDED_SHARE
+    from experts.strategies import receding_horizon_plan
+    from ltima_gym.hard_set import hard_scenarios
+
+    calls = []
+
+    def spy(vehicle, world, state, previous_velocity, config, warm=None, rows=()):
+        calls.append((config.time_limit, bool(rows), config.obstacle_rows))
+        plan = receding_horizon_plan(vehicle, world, state, previous_velocity, config, warm, rows)
+        if rows and sum(seeded for _, seeded, _ in calls) == 1:  # the first seeded one fails
+            plan.status, plan.states, plan.solve_time = "no_solution", None, 0.3
+        return plan
+
+    monkeypatch.setattr(policy_module, "receding_horizon_plan", spy)
+    env = LTIMAEnv(hard_scenarios()["slalom-3"])
+    env.reset(seed=0)
+    expert = MILPExpert(XCELL)
+    limit = expert.config.time_limit
+    for _ in range(10):
+        decision = expert.decide(env.state, env.previous_velocity, env.world)
+        if any(seeded for _, seeded, _ in calls):
+            break
+        env.step(decision.action)
+    assert calls[0] == (limit, False, "lazy")  # no previous plan: one lazy solve, whole limit
+    k = next(i for i, (_, seeded, _) in enumerate(calls) if seeded)
+    assert calls[k] == (limit * SEEDED_SHARE, True, "lazy")
+    retry_limit, retry_seeded, retry_rows = calls[k + 1]
+    assert (retry_seeded, retry_rows) == (False, "reachable")
+    assert retry_limit <= limit - 0.3 + 1e-9  # within what the seeded solve left
+    assert decision.fallback is None and decision.plan.ok
+    assert decision.plan.message.startswith("seeded solve: no_solution")
