@@ -475,6 +475,11 @@ def shortest_time_plan(
             start.incumbent_time = start.arrival_time
             start.solve_time = plan.solve_time
             return start
+    elif start is not None:  # the fixed sequence gave no plan: say so, count its time
+        plan.solve_time += start.solve_time
+        plan.build_time += start.build_time
+        plan.message = (f"{plan.message} (the incumbent's fixed-sequence solve: {start.status}, "
+                        f"{start.message})")
     return plan
 
 

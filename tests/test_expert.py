@@ -266,3 +266,13 @@ def test_a_seeded_solve_out_of_time_is_retried_on_the_reachable_model_in_the_sam
     assert retry_limit <= limit - 0.3 + 1e-9  # within what the seeded solve left
     assert decision.fallback is None and decision.plan.ok
     assert decision.plan.message.startswith("seeded solve: no_solution")
+
+
+def test_an_incumbent_solve_that_finds_no_plan_is_reported_and_its_time_counted():
+    sc = paper_scenario("paper1")
+    x = np.array(sc.start_state)
+    # 12 m/s east, goal 100 m west: no plan of 9 steps arrives, the fixed LTI sequence neither
+    plan = shortest_time_plan(XCELL, sc.world, x, x[3:], 9, time_limit=60,
+                              incumbent=[None] * 9)
+    assert plan.status == "infeasible" and plan.incumbent_time is None
+    assert "the incumbent's fixed-sequence solve: infeasible" in plan.message
