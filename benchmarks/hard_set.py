@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from experts.paper import PAPER_CONFIG
-from experts.policy import MILPExpert, fly, summarize
+from experts.policy import MILPExpert, fly, maneuver_sequence, summarize
 from experts.strategies import PlannerConfig, shortest_time_plan
 from ltima_gym import XCELL, LTIMAEnv
 from ltima_gym.hard_set import hard_scenarios
@@ -62,7 +62,6 @@ def main() -> None:
     solves = {t: [] for t in args.terminals}
     arrivals: dict[str, dict[str, float | None]] = {t: {} for t in args.terminals}
     sequences: dict[str, list[int | None]] = {}
-    names_of = [m.name for m in XCELL.maneuvers]
     print(f"{'case':20s} " + " | ".join(f"{t:>38s}" for t in args.terminals))
     for name in names:
         cells = []
@@ -73,8 +72,7 @@ def main() -> None:
             solves[t] += [st.extra["solve_time"] for st in traj.steps]
             arrivals[t][name] = s["arrival_time"] if s["arrived"] else None
             if t == args.terminals[0]:
-                sequences[name] = [None if st.maneuver is None else names_of.index(st.maneuver)
-                                   for st in traj.steps]
+                sequences[name] = maneuver_sequence(traj, XCELL)
             state = ("COLLIDED" if s["collided"] else
                      f"{s['arrival_time']:5.1f} s" if s["arrived"] else "STALLED ")
             cells.append(f"{state} fb {s['fallbacks']:2d} solve {1000 * s['solve_median']:4.0f}/"

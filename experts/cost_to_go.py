@@ -27,7 +27,8 @@ from numba import njit
 
 from ltima_gym.world import World
 
-__all__ = ["CostToGo", "Cell", "cost_to_go", "require_plannable", "MAX_OBSTACLES"]
+__all__ = ["CostToGo", "Cell", "cost_to_go", "require_plannable", "planar_obstacles",
+           "MAX_OBSTACLES"]
 
 MAX_OBSTACLES = 1000
 """Most obstacles (crossing ``z = 0``) the cost-to-go takes: its visibility graph has up to
@@ -55,8 +56,7 @@ class CostToGo:
     def __init__(self, world: World) -> None:
         self.world = world
         geo = world.geometry
-        spans = _planar(world)
-        require_plannable(world)
+        spans = require_plannable(world)
         self.box_lo = geo.lo[spans, :2].copy()
         self.box_hi = geo.hi[spans, :2].copy()
         self._lo_in, self._hi_in = geo.lo_in[spans], geo.hi_in[spans]
@@ -281,19 +281,22 @@ def _merge(cells: list[Cell]) -> list[Cell]:
     return cells
 
 
-def _planar(world: World) -> np.ndarray:
-    """Which enlarged obstacles cross the plane ``z = 0``."""
+def planar_obstacles(world: World) -> np.ndarray:
+    """Which (enlarged) obstacles cross the plane ``z = 0``: the planar vehicle's world."""
     geo = world.geometry
     return (geo.lo[:, 2] < 0.0) & (geo.hi[:, 2] > 0.0) if geo.n else np.zeros(0, bool)
 
 
-def require_plannable(world: World) -> None:
-    """Raise ``ValueError`` if ``world`` has more obstacles than the cost-to-go takes."""
-    count = int(_planar(world).sum())
+def require_plannable(world: World) -> np.ndarray:
+    """Raise ``ValueError`` if ``world`` has more obstacles than the cost-to-go takes; else
+    return :func:`planar_obstacles`."""
+    planar = planar_obstacles(world)
+    count = int(planar.sum())
     if count > MAX_OBSTACLES:
         raise ValueError(f"the MILP expert plans among at most {MAX_OBSTACLES} obstacles "
                          f"crossing z = 0 (experts.cost_to_go.MAX_OBSTACLES); this world has "
                          f"{count}")
+    return planar
 
 
 @functools.lru_cache(maxsize=64)

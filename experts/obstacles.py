@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Callable, Sequence
 import numpy as np
 import pulp
 
+from experts.cost_to_go import planar_obstacles
 from experts.rows import Expr, _is_const, _maps, _value, lin
 
 if TYPE_CHECKING:
@@ -44,8 +45,7 @@ class ObstacleRows:
         p0 = self.x_init[:3]
         gap = np.maximum(np.maximum(geo.lo - p0, p0 - geo.hi), 0.0)[:, list(self.axes)]
         dist = np.sqrt((gap * gap).sum(axis=1))
-        keep = ((geo.lo[:, 2] < 0.0) & (geo.hi[:, 2] > 0.0) if self.vehicle.planar
-                else np.ones(geo.n, bool))
+        keep = planar_obstacles(self.world) if self.vehicle.planar else np.ones(geo.n, bool)
         return [(int(k), float(dist[k])) for k in np.flatnonzero(keep)]
 
     def reachable_steps(self, steps: Sequence[int], extra: float = 0.0

@@ -23,7 +23,7 @@ from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
 __all__ = ["Policy", "MILPExpert", "ExpertDecision", "fly", "summarize", "decision_sequence",
-           "SEEDED_SHARE"]
+           "maneuver_sequence", "SEEDED_SHARE"]
 
 SEEDED_SHARE = 0.5
 """Share of the time limit the lazy solve seeded with the previous plan's obstacle-steps gets;
@@ -168,6 +168,13 @@ def fly(env: LTIMAEnv, expert: MILPExpert, seed: int | None = None,
         if terminated or truncated:
             break
     return env.trajectory
+
+
+def maneuver_sequence(trajectory: Trajectory, vehicle: Vehicle) -> list[int | None]:
+    """Per flown step the maneuver index in ``vehicle.maneuvers``, or None for an LTI step (what
+    :func:`experts.strategies.shortest_time_plan` takes as an incumbent)."""
+    names = [m.name for m in vehicle.maneuvers]
+    return [None if s.maneuver is None else names.index(s.maneuver) for s in trajectory.steps]
 
 
 def decision_sequence(labels: Iterable[str]) -> str:

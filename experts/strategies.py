@@ -453,34 +453,34 @@ def shortest_time_plan(
     def arrival_step() -> int:
         return next(i for i, ri in r.items() if (ri.varValue or 0) > 0.5)
 
-    start = None
-    if incumbent is not None:
-        start = _incumbent_plan(f, incumbent, config, limit, rows)
-        if start is not None and start.ok:
-            start.arrival_step = arrival_step()
-            rows = set(rows) | set(start.constrained)
+    built = time.perf_counter() - t0  # the model; the incumbent's solve is not building
+    start = None if incumbent is None else _incumbent_plan(f, incumbent, config, limit, rows)
+    if start is not None and start.ok:
+        start.arrival_step = arrival_step()
+        rows = set(rows) | set(start.constrained)
     spent = 0.0 if start is None else start.solve_time + start.build_time
     warm = start.binaries if start is not None and start.ok else None
-    plan = _solve_formulation(f, "shortest_time", config, t0, warm=warm,
+    plan = _solve_formulation(f, "shortest_time", config, time.perf_counter() - built, warm=warm,
                               time_limit=max(limit - spent, 1e-3), rows=rows)
     if plan.ok:
         plan.arrival_step = arrival_step()
-    if start is not None and start.ok:
-        plan.incumbent_time = start.arrival_time
-        plan.solve_time += start.solve_time
-        if not plan.ok or plan.objective > start.objective + 1e-9:  # never worse than it
-            start.status = "feasible"
-            start.message = (f"the full solve gave {plan.status} ({plan.message}); the "
-                             f"incumbent's plan")
-            start.incumbent_time = start.arrival_time
-            start.solve_time = plan.solve_time
-            return start
-    elif start is not None:  # the fixed sequence gave no plan: say so, count its time
-        plan.solve_time += start.solve_time
-        plan.build_time += start.build_time
+    if start is None:
+        return plan
+    plan.build_time += start.build_time
+    plan.solve_time += start.solve_time
+    if not start.ok:  # the fixed sequence gave no plan: say so
         plan.message = (f"{plan.message} (the incumbent's fixed-sequence solve: {start.status}, "
                         f"{start.message})")
-    return plan
+        return plan
+    plan.incumbent_time = start.arrival_time
+    if plan.ok and plan.objective <= start.objective + 1e-9:
+        return plan
+    # never worse than the incumbent
+    start.status = "feasible"
+    start.message = f"the full solve gave {plan.status} ({plan.message}); the incumbent's plan"
+    start.incumbent_time = start.arrival_time
+    start.build_time, start.solve_time = plan.build_time, plan.solve_time
+    return start
 
 
 def _incumbent_plan(f: Formulation, sequence: Sequence[int | None], config: PlannerConfig,

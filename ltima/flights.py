@@ -92,9 +92,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         save_figure(result.trajectory, plot_out, f"{result.name}: {result.summary['decisions']}")
     traj = result.trajectory
     if traj.collided or not traj.arrived:
-        flown = sum(step.duration for step in traj.steps)
         why = ("collided" if traj.collided else
-               f"did not arrive within {flown:g} s (--max-time {args.max_time:g})")
+               f"did not arrive within {traj.duration:g} s (--max-time {args.max_time:g})")
         print(f"ltima: the flight {why}", file=sys.stderr)
         return 1
     return 0
@@ -190,6 +189,7 @@ def cmd_shortest_time(args: argparse.Namespace) -> int:
     import numpy as np
 
     from experts.paper import run_scenario
+    from experts.policy import maneuver_sequence
     from experts.strategies import shortest_time_plan
     from ltima_gym.env import LTIMAEnv
     from ltima_gym.vehicle import XCELL
@@ -201,13 +201,10 @@ def cmd_shortest_time(args: argparse.Namespace) -> int:
     config = config_from_args(argparse.Namespace(**{**vars(args), "horizon": 5}))
     rh_time, sequence = None, None
     if not args.no_incumbent:  # the receding-horizon flight: an incumbent and a horizon
-        flight = run_scenario(sc, dataclasses.replace(config, horizon=5, time_limit=1.0)
-                              ).trajectory
+        flight = run_scenario(sc, dataclasses.replace(config, time_limit=1.0)).trajectory
         if flight.arrived and not flight.collided:
             rh_time = flight.arrival_time
-            names = [m.name for m in XCELL.maneuvers]
-            sequence = [None if s.maneuver is None else names.index(s.maneuver)
-                        for s in flight.steps]
+            sequence = maneuver_sequence(flight, XCELL)
     horizon = args.horizon
     if horizon is None:
         if rh_time is None:

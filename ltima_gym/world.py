@@ -150,14 +150,14 @@ class World:
         for b in self.obstacles:
             if not isinstance(b, Box):
                 raise ValueError(f"World.obstacles must hold Box objects, got {b!r}")
-        for name, low in (("goal_radius", 0.0), ("safety_margin", 0.0)):
+        for name, zero_allowed in (("goal_radius", False), ("safety_margin", True)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ValueError(f"{name} must be a number [m], got {v!r}")
-            if not (math.isfinite(v) and (v > low if name == "goal_radius" else v >= low)
-                    and v <= MAX_RADIUS):
-                raise ValueError(f"{name} must be {'>' if name == 'goal_radius' else '>='} 0 m "
-                                 f"and <= {MAX_RADIUS:g} m, got {v}")
+            above_zero = v >= 0 if zero_allowed else v > 0
+            if not (math.isfinite(v) and above_zero and v <= MAX_RADIUS):
+                raise ValueError(f"{name} must be {'>=' if zero_allowed else '>'} 0 m and <= "
+                                 f"{MAX_RADIUS:g} m, got {v}")
         if self.street is not None and self.street.width < 2 * self.safety_margin:
             raise ValueError(f"a street of width {self.street.width} m leaves no room between "
                              f"two safety margins of {self.safety_margin} m")

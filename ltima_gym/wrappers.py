@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 __all__ = ["FlatBoxAction", "flat_to_hybrid", "DiscreteAction", "command_table",
-           "discrete_to_hybrid", "COMMAND_SPEEDS", "COMMAND_HEADINGS"]
+           "discrete_to_hybrid", "discrete_masks", "COMMAND_SPEEDS", "COMMAND_HEADINGS"]
 
 COMMAND_SPEEDS = (5.0, 10.0, 15.0, 20.0)
 """Speeds [m/s] of :class:`DiscreteAction`'s velocity commands (and hover, 0)."""
@@ -85,6 +85,13 @@ def discrete_to_hybrid(actions: np.ndarray, table: np.ndarray
     return maneuver, velocity
 
 
+def discrete_masks(masks: np.ndarray, n_commands: int) -> np.ndarray:
+    """:class:`DiscreteAction`'s masks ``(B, K + P)`` from the hybrid action's ``(B, P + 1)``:
+    every one of the ``K`` commands allowed (they fly the mode), then the maneuvers' flags."""
+    masks = np.atleast_2d(np.asarray(masks, dtype=bool))
+    return np.concatenate([np.ones((len(masks), n_commands), bool), masks[:, 1:]], axis=1)
+
+
 class DiscreteAction(gym.ActionWrapper):
     """Map the hybrid ``Dict`` action to one ``Discrete(K + P)`` for sb3-contrib's MaskablePPO.
 
@@ -118,5 +125,4 @@ class DiscreteAction(gym.ActionWrapper):
 
     def action_masks(self) -> np.ndarray:
         """``(K + P,)``: every command, and the maneuvers the wrapped env allows now."""
-        inner = self.env.unwrapped.action_masks()
-        return np.concatenate([np.ones(len(self.table), bool), inner[1:]])
+        return discrete_masks(self.env.unwrapped.action_masks(), len(self.table))[0]

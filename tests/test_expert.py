@@ -9,7 +9,7 @@ import pytest
 
 import experts.solvers as solvers
 from experts.paper import PAPER_CONFIG, PAPER_OUTCOMES, run_scenario
-from experts.policy import MILPExpert, fly
+from experts.policy import MILPExpert, fly, maneuver_sequence
 from experts.strategies import shortest_time_plan
 from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World, paper_scenario
 
@@ -200,8 +200,7 @@ def test_an_incumbent_speeds_eq16_up_but_never_changes_its_optimum():
     sc = paper_scenario("paper2")
     x = np.array(sc.start_state)
     flight = run_scenario("paper2").trajectory
-    names = [m.name for m in XCELL.maneuvers]
-    sequence = [None if s.maneuver is None else names.index(s.maneuver) for s in flight.steps]
+    sequence = maneuver_sequence(flight, XCELL)
     plain = shortest_time_plan(XCELL, sc.world, x, x[3:], 12, time_limit=120)
     started = shortest_time_plan(XCELL, sc.world, x, x[3:], 12, time_limit=120,
                                  incumbent=sequence)

@@ -2,7 +2,8 @@
 
 ``training/hyperparams/<algo>.yml`` maps env ids to the arguments of that algorithm's dataclass
 (e.g. :class:`training.hppo.HPPOArgs`); a key ``default`` applies to every env id the file does
-not name, and an env id neither names keeps the dataclass's defaults. A key that is not an argument of the algorithm is an error naming the allowed ones.
+not name, and an env id neither names keeps the dataclass's defaults. A key that is not an
+argument of the algorithm is an error naming the allowed ones.
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ltima_gym.wrappers import discrete_to_hybrid, flat_to_hybrid
+from ltima_gym.wrappers import discrete_masks, discrete_to_hybrid, flat_to_hybrid
 from training.policies import env_spec, observation_masks, require_same_env
 from training.curves import ValidationLog
 from training.hyperparams import require_positive
@@ -103,10 +103,8 @@ class SB3Policy:
             masks = observation_masks(obs, self.spec)
         x = np.clip((obs - self.obs_mean) / self.obs_std, -self.clip, self.clip)
         if self.table is not None:  # MaskablePPO: the commands, and the allowed maneuvers
-            masks = np.atleast_2d(masks)
-            allowed = np.concatenate([np.ones((len(x), len(self.table)), bool), masks[:, 1:]],
-                                     axis=1)
-            action, _ = self.model.predict(x, deterministic=True, action_masks=allowed)
+            action, _ = self.model.predict(x, deterministic=True,
+                                           action_masks=discrete_masks(masks, len(self.table)))
             choice, command = discrete_to_hybrid(action, self.table)
             return choice, command.astype(np.float32)
         action, _ = self.model.predict(x, deterministic=True)

@@ -18,7 +18,8 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from ltima_gym.vector import LTIMAVectorEnv
-from ltima_gym.wrappers import command_table, discrete_to_hybrid, flat_to_hybrid
+from ltima_gym.wrappers import command_table, discrete_masks, discrete_to_hybrid, flat_to_hybrid
+from training.policies import env_spec, observation_masks
 
 __all__ = ["LTIMAVecEnv"]
 
@@ -41,7 +42,7 @@ class LTIMAVecEnv(VecEnv):
         space = (spaces.Box(-1.0, 1.0, (self._n_choices + dim,), np.float32) if action == "box"
                  else spaces.Discrete(len(self.table) + self._n_choices - 1))
         super().__init__(n_envs, self.vec.single_observation_space, space)
-        self._mask_slice = self.vec._proto._mask_slice
+        self._spec = env_spec(self.vec._proto)
         self._obs: np.ndarray | None = None
         self._actions: np.ndarray | None = None
         self._seed: int | None = None
@@ -61,8 +62,7 @@ class LTIMAVecEnv(VecEnv):
         each env's current observation allows."""
         if self.table is None:
             raise AttributeError("action masks belong to the discrete action")
-        flags = self._obs[:, self._mask_slice] > 0.5
-        return np.concatenate([np.ones((self.num_envs, len(self.table)), bool), flags], axis=1)
+        return discrete_masks(observation_masks(self._obs, self._spec), len(self.table))
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
