@@ -83,9 +83,10 @@ def main() -> None:
             t0 = time.perf_counter()
             extra = None
             if policy.features:
-                from training.features import route_features
+                from training.features import feature_inputs
 
-                extra = np.concatenate([route_features(s[5], s[1][None, :2]) for s in states])
+                extra = np.concatenate([feature_inputs(s[5], s[1][None, :2], policy.features)
+                                        for s in states])
             policy.predict(obs_all, masks_all, extra)
             batch = time.perf_counter() - t0
         ms = np.array(ms)

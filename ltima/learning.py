@@ -92,7 +92,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     if not 0.0 <= args.beta0 <= 1.0:
         raise ValueError(f"--beta0 is a probability in [0, 1], got {args.beta0}")
     bc = BCArgs(data=data, out=args.out, seed=args.seed, epochs=args.epochs,
-                features=tuple(args.features or ()), learner_weight=args.learner_weight)
+                features=tuple(args.features or ()), learner_weight=args.learner_weight,
+                maneuver_weight=args.maneuver_weight)
     if args.algo == "bc":
         path = train_bc(bc)
     elif args.algo == "dagger":
@@ -194,8 +195,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    "resume")
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--epochs", type=positive(int, "--epochs"), default=60)
-    p.add_argument("--features", action="append", choices=("route",),
-                   help="extra inputs: route = the cost-to-go's next waypoints (repeatable)")
+    p.add_argument("--features", action="append", choices=("route", "local"),
+                   help="extra inputs (repeatable): route = the cost-to-go's next waypoints, "
+                   "local = the nearest enlarged obstacles and walls")
+    p.add_argument("--maneuver-weight", type=float, default=1.0,
+                   help="bc, dagger: weight of rows whose label is a maneuver")
     p.add_argument("--learner-weight", type=float, default=1.0,
                    help="dagger: weight of rows from the learner's own states")
     p.add_argument("--rounds", type=positive(int, "--rounds"), default=4, help="dagger rounds")

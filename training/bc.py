@@ -37,12 +37,19 @@ class BCArgs:
     weight_decay: float = 1e-5
     hidden: tuple[int, ...] = (256, 256)
     components: int = 4
-    maneuver_weight: float = 10.0
-    """Weight of a row whose label is a maneuver (they are ~1 % of the labels)."""
+    maneuver_weight: float = 1.0
+    """Weight of a row whose label is a maneuver. The choice's cross-entropy is zero wherever
+    no maneuver is allowed, so this weighs only the contested states, where the expert starts a
+    maneuver about half the time: 10 (the earlier default) tipped nearly all of them into
+    maneuvers (2 % agreement there)."""
     features: tuple[str, ...] = ()
-    """Extra inputs: ``("route",)`` adds the cost-to-go route (:mod:`training.features`)."""
+    """Extra inputs (:mod:`training.features`): ``route`` (the cost-to-go's next waypoints),
+    ``local`` (the nearest enlarged obstacles and walls)."""
     learner_weight: float = 1.0
     """Weight of a row from a state the learner visited (DAgger rounds) against the expert's."""
+    mirror: bool = False
+    """Also train on every uncontested row mirrored in ``y = 0`` (an exact symmetry of the
+    automaton and the rules: :func:`training.features.mirror_inputs`), doubling the data."""
     val_fraction: float = 0.1
     """Fraction of episodes held out to pick the best epoch."""
     threads: int = 1
@@ -76,23 +83,38 @@ def _split(data: Dataset, fraction: float, seed: int) -> tuple[np.ndarray, np.nd
 def fit(data: Dataset, args: BCArgs, spec: dict[str, Any], kind: str = "bc",
         writer: Any = None, init: LearnedPolicy | None = None) -> tuple[LearnedPolicy, dict]:
     """Train on ``data``'s good labels; returns the best-validation policy and its history."""
+    for name in ("maneuver_weight", "learner_weight"):
+        v = getattr(args, name)
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     train_idx, val_idx = _split(data, args.val_fraction, args.seed)
     if len(train_idx) == 0:
         raise ValueError("the dataset holds no good labels to train on")
     obs = inputs(data, tuple(args.features))
+    masks, choices, commands = data.masks, data.choices, data.velocities
+    from_learner = np.array([e["source"] != "expert" for e in data.episodes])[data.episode]
+    if args.mirror:  # add the y-mirrored twin of every uncontested training row
+        from training.features import mirror_inputs
+
+        twin = train_idx[masks[train_idx].sum(axis=1) == 1]
+        obs = np.concatenate([obs, mirror_inputs(obs[twin], spec, tuple(args.features))])
+        masks = np.concatenate([masks, masks[twin]])
+        choices = np.concatenate([choices, choices[twin]])
+        commands = np.concatenate([commands, commands[twin] * np.array([1.0, -1.0])])
+        from_learner = np.concatenate([from_learner, from_learner[twin]])
+        train_idx = np.concatenate([train_idx, len(data) + np.arange(len(twin))])
     mean = obs[train_idx].mean(0)
     std = np.maximum(obs[train_idx].std(0), 1e-3)
     if init is not None:
         mean, std = init.obs_mean, init.obs_std
     v_max = float(spec["v_max"])
-    x = torch.from_numpy((obs - mean) / std)
-    m = torch.from_numpy(data.masks)
-    c = torch.from_numpy(data.choices)
-    u = torch.from_numpy(np.clip(data.velocities / v_max, -1.0, 1.0))
+    x = torch.from_numpy(((obs - mean) / std).astype(np.float32))
+    m = torch.from_numpy(masks)
+    c = torch.from_numpy(choices)
+    u = torch.from_numpy(np.clip(commands / v_max, -1.0, 1.0).astype(np.float32))
     w = torch.where(c > 0, args.maneuver_weight, 1.0)
-    from_learner = np.array([e["source"] != "expert" for e in data.episodes])[data.episode]
     w = w * torch.from_numpy(np.where(from_learner, args.learner_weight, 1.0)).float()
     n_choices, dim = data.masks.shape[1], data.velocities.shape[1]
     net = HybridPolicyNet(obs.shape[1], n_choices, dim, tuple(args.hidden), args.components)
@@ -145,19 +167,20 @@ def fit(data: Dataset, args: BCArgs, spec: dict[str, Any], kind: str = "bc",
 
 def inputs(data: Dataset, features: tuple[str, ...]) -> np.ndarray:
     """The network's inputs for every row: the observation, then the requested features."""
-    from training.features import FEATURES, route_features
+    from training.features import check_features, feature_inputs
     from training.suites import SuiteCase
 
-    unknown = [f for f in features if f not in FEATURES]
-    if unknown:
-        raise ValueError(f"unknown features {unknown}; choose from {FEATURES}")
+    features = check_features(features)
     if not features:
         return data.obs
-    extra = np.empty((len(data), 5), dtype=np.float32)
+    parts = []
     for e, ep in enumerate(data.episodes):
         rows = np.flatnonzero(data.episode == e)
         world = SuiteCase(ep["case"]).scenario().world
-        extra[rows] = route_features(world, data.states[rows, :2])
+        parts.append((rows, feature_inputs(world, data.states[rows, :2], features)))
+    extra = np.empty((len(data), parts[0][1].shape[1]), dtype=np.float32)
+    for rows, values in parts:
+        extra[rows] = values
     return np.concatenate([data.obs, extra], axis=1)
 
 

@@ -249,14 +249,15 @@ def agreement(policy: Any, expert: Sequence[EpisodeResult]) -> dict[str, Any] | 
         return None  # no expert states in this policy's observation
     extra = None
     if getattr(policy, "features", ()):
-        from training.features import route_features
+        from training.features import feature_inputs
 
         parts = []
         for r in expert:  # the position is the goal minus the observation's goal vector
             world = SuiteCase(r.case).scenario().world
             goal = slice(*spec["observation_slices"]["goal"])
             o = np.array(r.observations)
-            parts.append(route_features(world, np.asarray(world.goal)[:2] - o[:, goal][:, :2]))
+            parts.append(feature_inputs(world, np.asarray(world.goal)[:2] - o[:, goal][:, :2],
+                                        policy.features))
         extra = np.concatenate(parts)
     choice, _ = policy.predict(obs, masks, extra)
     hit = choice == target

@@ -143,7 +143,7 @@ class LearnedPolicy:
         self._checked: int | None = None
         self._weights: tuple | None = None
         self.features = tuple(features)
-        """Extra inputs besides the observation (``("route",)``: :mod:`training.features`)."""
+        """Extra inputs besides the observation (``route``, ``local``: :mod:`training.features`)."""
 
     def reset(self) -> None:
         pass
@@ -202,9 +202,10 @@ class LearnedPolicy:
             if env is None:
                 raise ValueError(f"this policy computes {self.features} features from the env: "
                                  f"pass it to act()")
-            from training.features import route_features
+            from training.features import feature_inputs
 
-            obs = np.concatenate([obs, route_features(env.world, env.state[None, :2])[0]])
+            obs = np.concatenate([obs, feature_inputs(env.world, env.state[None, :2],
+                                                      self.features)[0]])
         return (obs - self.obs_mean) / self.obs_std, mask
 
     def proposals(self, observation: np.ndarray, env: LTIMAEnv, limit: int = 8
