@@ -25,9 +25,11 @@ each with its ``.md`` note."""
 
 
 def shipped_policies() -> list[str]:
-    """The checkpoints shipped in ``training/checkpoints`` (and the shielded DAgger policy)."""
+    """The checkpoints shipped in ``training/checkpoints`` (and the DAgger policy behind the
+    shield and behind the filter)."""
     found = sorted(str(p) for p in [*CHECKPOINTS.glob("*.pt"), *CHECKPOINTS.glob("*.zip")])
-    shielded = [f"shield:{p}" for p in found if Path(p).stem == "dagger"]
+    shielded = [f"{w}{p}" for w in ("shield:", "filter:") for p in found
+                if Path(p).stem == "dagger"]
     return found + shielded
 
 
@@ -93,7 +95,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise ValueError(f"--beta0 is a probability in [0, 1], got {args.beta0}")
     bc = BCArgs(data=data, out=args.out, seed=args.seed, epochs=args.epochs,
                 features=tuple(args.features or ()), learner_weight=args.learner_weight,
-                maneuver_weight=args.maneuver_weight)
+                maneuver_weight=args.maneuver_weight, mirror=args.mirror,
+                hidden=tuple(args.hidden or BCArgs.hidden))
     if args.algo == "bc":
         path = train_bc(bc)
     elif args.algo == "dagger":
@@ -148,7 +151,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("evaluate", help="score policies against the MILP expert on a suite")
     p.add_argument("--policy", action="append",
-                   help="milp, random, a checkpoint path or shield:PATH; repeat for several "
+                   help="milp, random, a checkpoint path, shield:PATH or filter:PATH; repeat "
+                        "for several "
                         "(default: the shipped checkpoints). The expert and random are always "
                         "flown: they anchor the score")
     p.add_argument("--suite", choices=SUITES, default="paper")
@@ -198,6 +202,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--features", action="append", choices=("route", "local"),
                    help="extra inputs (repeatable): route = the cost-to-go's next waypoints, "
                    "local = the nearest enlarged obstacles and walls")
+    p.add_argument("--hidden", type=positive(int, "--hidden"), nargs="+", metavar="UNITS",
+                   help="bc, dagger: the MLP trunk's layer widths (default 256 256)")
+    p.add_argument("--mirror", action="store_true",
+                   help="bc, dagger: also train on every row mirrored in y = 0")
     p.add_argument("--maneuver-weight", type=float, default=1.0,
                    help="bc, dagger: weight of rows whose label is a maneuver")
     p.add_argument("--learner-weight", type=float, default=1.0,

@@ -227,6 +227,55 @@ def test_shielded_random_policy_never_collides():
     assert not env.trajectory.collided and shield.fallbacks > 0
 
 
+class _Reckless:
+    """Always full speed at +x, into whatever lies ahead."""
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation, env):
+        return {"maneuver": 0, "velocity": np.array([20.0, 0.0], np.float32)}
+
+
+class _NoExpert:
+    def reset(self) -> None:
+        pass
+
+    def decide(self, *args):
+        raise AssertionError("the filter called the expert")
+
+
+def test_filter_never_collides_and_never_calls_the_expert():
+    from training.shield import command_candidates
+
+    c = command_candidates(np.array([12.0, 5.0]), XCELL.v_max)
+    np.testing.assert_allclose(c[0], [9.0, 3.75])  # the learner's command, 3/4 of it first
+    assert np.all(np.linalg.norm(c, axis=1) <= XCELL.v_max + 1e-9)
+    assert (np.linalg.norm(c, axis=1) == 0).any()  # hover (braking) is always among them
+    from ltima_gym import Box
+
+    wall = Box((100.0, -50.0, -100.0), (110.0, 50.0, 100.0))
+    scenario = Scenario("wall", World(goal=(200.0, 0.0, 0.0), obstacles=(wall,)),
+                        (0.0, 0.0, 0.0, 10.0, 0.0, 0.0))
+    env = LTIMAEnv(scenario, max_time=40.0)
+    shield = ShieldedPolicy(_Reckless(), XCELL, expert=_NoExpert(), candidates=True)
+    obs, _ = env.reset()
+    done, steps = False, 0
+    while not done:
+        obs, _, term, trunc, info = env.step(shield.act(obs, env))
+        done, steps = term or trunc, steps + 1
+        assert info["cost"] == 0
+    assert not env.trajectory.collided
+    assert 0 < shield.fallbacks < steps and shield.expert_steps == 0
+    # the same learner unfiltered hits a building
+    env.reset()
+    done = False
+    while not done:
+        _, _, term, trunc, _ = env.step(_Reckless().act(None, env))
+        done = term or trunc
+    assert env.trajectory.collided
+
+
 # -- evaluation -----------------------------------------------------------------------------------
 def test_evaluate_scores_the_expert_100_and_random_0(tmp_path):
     from training.evaluate import evaluate
@@ -279,7 +328,7 @@ def test_ray_round_trip_matches_local_processes(tmp_path):
 def test_shipped_checkpoints_fit_the_env():
     from ltima.learning import CHECKPOINTS, shipped_policies
 
-    found = [p for p in shipped_policies() if not p.startswith("shield:")]
+    found = [p for p in shipped_policies() if not p.startswith(("shield:", "filter:"))]
     assert {p.rsplit("/", 1)[-1] for p in found} >= {"bc.pt", "dagger.pt"}
     env = LTIMAEnv("paper1")
     obs, _ = env.reset()

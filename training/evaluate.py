@@ -62,6 +62,8 @@ class EpisodeResult:
     observations: list[list[float]] = field(default_factory=list)
     masks: list[list[bool]] = field(default_factory=list)
     """Kept for the expert only: its states, to measure the learners' agreement on them."""
+    expert_steps: int = 0
+    """Steps a shielded policy handed to the MILP expert."""
 
     @property
     def success(self) -> bool:
@@ -79,7 +81,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
     obs, _ = env.reset(seed=0)
     policy.reset()
     latencies, choices, observations, masks = [], [], [], []
-    total, cost_steps, fallbacks = 0.0, 0, 0
+    total, cost_steps, fallbacks, expert_steps = 0.0, 0, 0, 0
     t_start = time.perf_counter()
     terminated = truncated = False
     with torch.inference_mode():
@@ -91,6 +93,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
             action = policy.act(obs, env)
             latencies.append(time.perf_counter() - t0)
             fallbacks += bool(getattr(policy, "fell_back", False))
+            expert_steps += bool(getattr(policy, "by_expert", False))
             choices.append(int(action["maneuver"]))
             obs, reward, terminated, truncated, info = env.step(action)
             total += reward
@@ -102,7 +105,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
         arrival_time=traj.arrival_time, episode_return=float(total), steps=len(traj.steps),
         cost_steps=cost_steps, fallbacks=fallbacks, latencies=latencies, choices=choices,
         path=np.round(traj.path()[:, :2], 3).tolist(), wall_time=time.perf_counter() - t_start,
-        observations=observations, masks=masks)
+        observations=observations, masks=masks, expert_steps=expert_steps)
 
 
 # -- the cache ---------------------------------------------------------------------------------
@@ -136,9 +139,9 @@ def _policy_for(spec: str) -> Any:
     """The policy of ``spec``, loaded once per process and checkpoint version (a checkpoint
     that is rewritten, e.g. a training run's ``last.pt``, is loaded again; the file's
     modification time and size tell, without reading it at every episode)."""
-    from training.policies import make_policy
+    from training.policies import make_policy, split_wrapper
 
-    path = Path(spec.split("shield:", 1)[-1])
+    path = Path(split_wrapper(spec)[1])
     stat = path.stat() if path.is_file() else None
     key = (spec, None if stat is None else (stat.st_mtime_ns, stat.st_size))
     if key not in _WORKER:
@@ -166,7 +169,8 @@ def _fly_one(spec: str, key: str, max_time: float) -> dict[str, Any]:
 def fly_suite(spec: str, cases: Sequence[SuiteCase], workers: int = 1, progress: bool = True,
               max_time: float = MAX_TIME, use_cache: bool = True,
               ray_address: str | None = None) -> list[EpisodeResult]:
-    """Fly policy ``spec`` (``milp``, ``random``, a checkpoint path, ``shield:PATH``) over
+    """Fly policy ``spec`` (``milp``, ``random``, a checkpoint path, ``shield:PATH``,
+    ``filter:PATH``) over
     ``cases`` in ``workers`` processes (or on Ray); the expert's and random flights are cached."""
     from tqdm import tqdm
 
@@ -305,6 +309,7 @@ def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
                        for q, p in (("p50", 50), ("p95", 95), ("p99", 99))},
         "decisions": int(len(lat)),
         "fallback_rate": sum(r.fallbacks for r in results) / max(len(lat), 1),
+        "expert_rate": sum(r.expert_steps for r in results) / max(len(lat), 1),
         "wall_time_s": float(sum(r.wall_time for r in results)),
     }
 

@@ -32,11 +32,20 @@ from ltima_gym.vehicle import XCELL, Vehicle
 
 __all__ = ["HybridPolicyNet", "LearnedPolicy", "RandomPolicy", "load_policy", "save_policy",
            "observation_masks", "require_same_env",
-           "make_policy", "env_spec", "CHECKPOINT_FORMAT", "POLICY_NAMES"]
+           "make_policy", "env_spec", "CHECKPOINT_FORMAT", "POLICY_NAMES", "WRAPPERS",
+           "split_wrapper"]
 
 CHECKPOINT_FORMAT = "ltima-policy/1"
 POLICY_NAMES = ("milp", "random")
 """Built-in policy names of ``make_policy``; anything else is a checkpoint path."""
+WRAPPERS = ("shield:", "filter:")
+"""Prefixes of ``make_policy`` that wrap a checkpoint in the safety shield."""
+
+
+def split_wrapper(spec: str) -> tuple[str, str]:
+    """``("shield:", "PATH")`` for ``"shield:PATH"``; ``("", spec)`` for an unwrapped one."""
+    prefix = next((w for w in WRAPPERS if spec.startswith(w)), "")
+    return prefix, spec[len(prefix):]
 
 
 def env_spec(env: LTIMAEnv) -> dict[str, Any]:
@@ -338,17 +347,20 @@ def file_digest(path: str | Path) -> str:
 def make_policy(spec: str, vehicle: Vehicle = XCELL, seed: int = 0) -> Any:
     """``"milp"`` (the receding-horizon expert, default config), ``"random"``, or a checkpoint
     path (``.pt``, or an SB3 baseline's ``.zip``); ``"shield:PATH"`` wraps a checkpoint in the
-    safety shield."""
+    safety shield with the expert as its fallback, ``"filter:PATH"`` with fixed commands
+    checked first (:mod:`training.shield`)."""
     if spec == "milp":
         from experts.policy import MILPExpert
 
         return MILPExpert(vehicle)
     if spec == "random":
         return RandomPolicy(seed)
-    if spec.startswith("shield:"):
+    prefix, inner = split_wrapper(spec)
+    if prefix:
         from training.shield import ShieldedPolicy
 
-        return ShieldedPolicy(load_policy(spec[len("shield:"):]), vehicle)
+        return ShieldedPolicy(make_policy(inner, vehicle, seed), vehicle,
+                              candidates=prefix == "filter:")
     if spec.endswith(".zip"):  # an SB3 baseline (training/sb3_baselines.py)
         from training.sb3_baselines import load_sb3_policy
 

@@ -22,8 +22,10 @@ def policy_label(name: str) -> str:
     """``milp``, ``random``, or a checkpoint's file name with its folder (``bc/policy.pt``)."""
     if name in ("milp", "random"):
         return name
-    prefix = "shield:" if name.startswith("shield:") else ""
-    p = Path(name[len(prefix):])
+    from training.policies import split_wrapper
+
+    prefix, inner = split_wrapper(name)
+    p = Path(inner)
     return prefix + (f"{p.parent.name}/{p.name}" if p.parent.name else p.name)
 
 
@@ -40,7 +42,7 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
     rows = ["| policy | success % | collision % | timeout % | cost rate % | mean arrival [s] | "
             "regret vs expert median / p95 % | regret vs eq. 16 median (n) % | "
             "agreement all / contested / maneuvers % | score | latency p50 / p95 / p99 [ms] | "
-            "fallbacks % |",
+            "fallbacks / to expert % |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in evaluation["policies"].items():
         ag = m.get("agreement") or {}
@@ -57,7 +59,7 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
             f"{_pct(ag.get('maneuver_recall', math.nan))} | "
             f"{s['value']:.1f} [{s['ci95'][0]:.1f}, {s['ci95'][1]:.1f}] | "
             f"{lat['p50']:.3f} / {lat['p95']:.3f} / {lat['p99']:.3f} | "
-            f"{_pct(m['fallback_rate'])} |")
+            f"{_pct(m['fallback_rate'])} / {_pct(m.get('expert_rate', m['fallback_rate']))} |")
     return "\n".join(rows)
 
 

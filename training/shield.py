@@ -5,7 +5,15 @@ with a zero velocity command until the vehicle stops, stays out of every enlarge
 wall (or arrives on the way). A proposal that passes leaves the vehicle in a state from which it
 can stay safe indefinitely. The learner's proposals are tried most likely first (its choice and
 mixture components, up to ``alternatives``); when none passes, the MILP expert decides from the
-current state, and the step is counted (``fell_back``, ``fallbacks``).
+current state, and the step is counted (``fell_back``, ``fallbacks``, ``expert_steps``).
+
+With ``candidates=True`` (``filter:PATH`` in :func:`training.policies.make_policy`) a second,
+cheap tier comes before the expert: fixed velocity commands (:func:`command_candidates`: the
+learner's command scaled and turned, then :func:`ltima_gym.wrappers.command_table`), nearest
+the learner's command first, each checked the same way. Once a checked step has been flown,
+braking (the zero command, in the table) passes the check at the next step, so this tier always
+finds a safe step and the expert is only called where the start state itself fails the check;
+the price is progress: a filtered flight can hover where the expert would have threaded through.
 """
 
 from __future__ import annotations
@@ -19,7 +27,11 @@ from ltima_gym import kernel
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import Vehicle
 
-__all__ = ["ShieldedPolicy", "proposal_is_safe"]
+__all__ = ["ShieldedPolicy", "proposal_is_safe", "command_candidates"]
+
+_NO_RAYS = np.empty((0, 3))
+_SCALES = (0.75, 0.5, 0.25)
+_TURNS = np.deg2rad((15.0, -15.0, 30.0, -30.0, 60.0, -60.0))
 
 
 def proposal_is_safe(env: LTIMAEnv, action: dict[str, Any]) -> bool:
@@ -29,28 +41,55 @@ def proposal_is_safe(env: LTIMAEnv, action: dict[str, Any]) -> bool:
     boxes, world = env.world.packed
     path = np.empty((max([m.n_samples for m in env.vehicle.maneuvers], default=0) + 2, 3))
     obs = np.empty(env.observation_space.shape[0], dtype=np.float32)
-    return kernel.step_then_brake(*env.vehicle.packed, boxes, world, env._ray_inv, env.ray_range,
+    # no rays: the check needs the path's collisions, not the observation along it
+    return kernel.step_then_brake(*env.vehicle.packed, boxes, world, _NO_RAYS, env.ray_range,
                                   env.state, env.previous_velocity, maneuver, cx, cy, cz, path,
                                   obs) > 0
+
+
+def command_candidates(command: np.ndarray, v_max: float) -> np.ndarray:
+    """``(M, D)`` velocity commands to try when the learner's own fail, nearest ``command``
+    first: it scaled by 3/4, 1/2, 1/4, it turned by +-15, +-30, +-60 degrees, then the fixed
+    table (hover and 5-20 m/s at 16 headings), all inside the ``v_max`` disc."""
+    from ltima_gym.wrappers import command_table
+
+    command = np.asarray(command, dtype=float)
+    c, s = np.cos(_TURNS), np.sin(_TURNS)
+    turned = np.zeros((len(_TURNS), len(command)))
+    turned[:, 0] = c * command[0] - s * command[1]
+    turned[:, 1] = s * command[0] + c * command[1]
+    near = np.concatenate([np.outer(_SCALES, command), turned])
+    table = command_table(len(command))
+    table = table[np.argsort(np.linalg.norm(table - command, axis=1), kind="stable")]
+    out = np.concatenate([near, table])
+    speed = np.linalg.norm(out[:, :2], axis=1, keepdims=True)
+    return out * np.minimum(1.0, v_max / np.maximum(speed, 1e-12))
 
 
 class ShieldedPolicy:
     """``learner`` behind a safety filter, with the MILP expert as the fallback."""
 
     def __init__(self, learner: Any, vehicle: Vehicle, expert: MILPExpert | None = None,
-                 alternatives: int = 8) -> None:
+                 alternatives: int = 8, candidates: bool = False) -> None:
         self.learner = learner
         self.alternatives = alternatives
+        self.candidates = candidates
+        self.vehicle = vehicle
         self.expert = expert or MILPExpert(vehicle)
         self.fell_back = False
+        """Whether the last step was not one of the learner's own proposals."""
+        self.by_expert = False
+        """Whether the last step was the expert's."""
         self.fallbacks = 0
+        """Steps not the learner's own since the policy was made."""
+        self.expert_steps = 0
         """Steps handed to the expert since the policy was made."""
         self.env_kwargs = getattr(learner, "env_kwargs", {})
 
     def reset(self) -> None:
         self.learner.reset()
         self.expert.reset()
-        self.fell_back = False
+        self.fell_back = self.by_expert = False
 
     def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]:
         env = env.unwrapped if hasattr(env, "unwrapped") else env
@@ -58,12 +97,20 @@ class ShieldedPolicy:
             proposals = self.learner.proposals(observation, env, self.alternatives)
         else:
             proposals = [self.learner.act(observation, env)]
+        self.by_expert = False
         for proposal in proposals:
             if proposal_is_safe(env, proposal):
                 self.fell_back = False
                 return proposal
         self.fell_back = True
         self.fallbacks += 1
+        if self.candidates and proposals:
+            for command in command_candidates(proposals[0]["velocity"], self.vehicle.v_max):
+                action = {"maneuver": 0, "velocity": command.astype(np.float32)}
+                if proposal_is_safe(env, action):
+                    return action
+        self.by_expert = True
+        self.expert_steps += 1
         return self.expert.decide(env.state, env.previous_velocity, env.world).action
 
     @property
