@@ -84,6 +84,9 @@ def test_a_short_run_trains_checkpoints_resumes_and_reloads_identically(tmp_path
     state = torch.load(run / "state.pt", weights_only=False)
     assert state["update"] == 4 and state["global_step"] == 1024
     assert len((run / "curve.csv").read_text().splitlines()) == 1 + 4
+    snaps = sorted((run / "snapshots").glob("step-*.pt"))  # every validated checkpoint kept
+    assert [p.name for p in snaps] == [f"step-{n:010d}.pt" for n in (256, 512, 768, 1024)]
+    assert snaps[-1].read_bytes() == (run / "last.pt").read_bytes()
     # the saved agent acts as the trained actor does
     policy = load_policy(run / "last.pt")
     assert policy.kind == "hppo"
@@ -146,6 +149,32 @@ def test_hppo_from_scratch_learns_to_arrive(tmp_path):
 
     success = read_curve(path.parent)["val_success"]
     assert success.max() >= 0.25, success
+
+
+def test_heldout_curves_fly_every_snapshot_once(tmp_path, monkeypatch):
+    import training.curves as curves
+    import training.evaluate as evaluate
+    import training.suites as suites
+
+    run = train_hppo(_short(tmp_path, steps=256)).parent
+    cases = suites.suite("heldout")[7:9]  # two generated streets
+    monkeypatch.setattr(suites, "suite", lambda name: cases)
+    monkeypatch.setenv("LTIMA_CACHE", str(tmp_path / "cache"))
+    flown = []
+    real = evaluate.fly_suite
+    monkeypatch.setattr(evaluate, "fly_suite",
+                        lambda spec, *a, **k: flown.append(spec) or real(spec, *a, **k))
+    curve = curves.heldout_curve(run)
+    assert curve["global_step"].tolist() == [256.0]
+    ours = real(str(run / "last.pt"), cases, 1, progress=False)
+    assert curve["success"][0] == np.mean([r.success for r in ours])
+    assert sum(s != "milp" for s in flown) == 1
+    again = curves.heldout_curve(run)  # read back, nothing flown
+    assert sum(s != "milp" for s in flown) == 1 and again["success"][0] == curve["success"][0]
+    out = curves.plot_heldout_curves([run], tmp_path / "h.png")
+    assert out.stat().st_size > 10_000
+    with pytest.raises(ValueError, match="no snapshots"):
+        curves.heldout_curve(tmp_path)
 
 
 def test_learning_curves_draw_every_agent_and_refuse_other_folders(tmp_path):

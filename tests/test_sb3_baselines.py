@@ -31,6 +31,9 @@ def test_a_few_hundred_steps_run_checkpoint_and_resume(tmp_path, algo):
     assert [int(r.split(",")[0]) for r in rows] == [256, 512, 768, 1024]
     policy = load_sb3_policy(run / "last.zip", algo)
     assert policy.algo == algo
+    snaps = sorted(p.name for p in (run / "snapshots").iterdir())  # each with its sidecar
+    assert snaps == [f"step-{n:010d}{ext}" for n in (256, 512, 768, 1024) for ext in (".json", ".zip")]
+    assert load_sb3_policy(run / "snapshots" / "step-0000001024.zip", algo).algo == algo
 
 
 def test_a_checkpoint_acts_as_the_model_it_saved(tmp_path):

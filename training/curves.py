@@ -1,10 +1,17 @@
-"""Learning curves of RL runs: validation success against environment steps and wall time.
+"""Learning curves of RL runs: success against environment steps and wall time.
 
 Every run folder (``runs/hppo__*``, ``runs/ppo__*``, ``runs/sac__*``, ``runs/maskppo__*``)
-writes ``curve.csv``; runs of one agent (the ``args.json`` algorithm and start) are drawn as
-their seeds' mean with the range shaded, the expert's level as a line.
+writes ``curve.csv`` (validation streets, which pick the best checkpoint) and keeps every
+validated checkpoint in ``snapshots/``. Runs of one agent (the ``args.json`` algorithm and
+start) are drawn as their seeds' mean with the range shaded, the expert's level as a line.
 
     python -m training.curves RUN [RUN ...] --out docs/learning_curves.png
+    python -m training.curves RUN [RUN ...] --heldout --out docs/heldout_curves.png
+
+``--heldout`` flies every snapshot over the held-out suite (``ltima evaluate``'s cases and
+scoring: success, and median arrival regret against the expert) and draws those; a run's
+results are kept in ``heldout.csv`` so a re-run flies only new snapshots. The held-out suite
+only reports here: no checkpoint is chosen by it.
 """
 
 from __future__ import annotations
@@ -13,13 +20,18 @@ import argparse
 import csv
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ValidationLog", "read_curve", "agent_name", "plot_curves"]
+__all__ = ["ValidationLog", "read_curve", "agent_name", "plot_curves", "heldout_curve",
+           "plot_heldout_curves", "SNAPSHOTS"]
 
 CURVE_HEADER = "global_step,wall_s,val_success,val_collision,val_return"
+HELDOUT_HEADER = "global_step,wall_s,success,collision,regret_median,regret_n"
+SNAPSHOTS = "snapshots"
+"""A run's folder of validated checkpoints, ``step-<global step>.pt`` (or ``.zip`` + ``.json``)."""
 
 
 class ValidationLog:
@@ -35,9 +47,20 @@ class ValidationLog:
         self.best = max((float(r["val_success"]) - float(r["val_collision"]) for r in rows),
                         default=-math.inf)
 
-    def record(self, global_step: int, wall_s: float, val: dict[str, float]) -> bool:
-        """Append one validation (``success``, ``collision``, ``mean_return``); True if it is
-        the best so far (the caller keeps that checkpoint)."""
+    def record(self, global_step: int, wall_s: float, val: dict[str, float],
+               checkpoint: Path | None = None) -> bool:
+        """Append one validation (``success``, ``collision``, ``mean_return``) of
+        ``checkpoint`` (kept in ``snapshots/`` with its sidecar ``.json``, if any); True if it
+        is the best so far (the caller keeps that checkpoint)."""
+        if checkpoint is not None:
+            import shutil
+
+            checkpoint = Path(checkpoint)
+            folder = self.path.parent / SNAPSHOTS
+            folder.mkdir(exist_ok=True)
+            for src in (checkpoint, checkpoint.with_suffix(".json")):
+                if src.is_file() and (src == checkpoint or checkpoint.suffix == ".zip"):
+                    shutil.copyfile(src, folder / f"step-{global_step:010d}{src.suffix}")
         with self.path.open("a", newline="") as fh:
             csv.writer(fh).writerow([global_step, f"{wall_s:.1f}", val["success"],
                                      val["collision"], val["mean_return"]])
@@ -106,13 +129,101 @@ def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Pat
     return out
 
 
+def heldout_curve(run: Path, workers: int = 1) -> dict[str, np.ndarray]:
+    """Held-out success, collision rate and median arrival regret against the expert of every
+    snapshot of ``run``, with its environment steps and wall time (from ``curve.csv``); flown
+    once per snapshot, then read from ``heldout.csv``."""
+    from training.evaluate import _regret, fly_suite
+    from training.suites import suite
+
+    run = Path(run)
+    snaps = sorted(p for p in (run / SNAPSHOTS).glob("step-*") if p.suffix in (".pt", ".zip"))
+    if not snaps:
+        raise ValueError(f"{run} has no {SNAPSHOTS}/ (a run from before snapshots were kept)")
+    wall = dict(zip(*(read_curve(run)[k] for k in ("global_step", "wall_s"))))
+    path = run / "heldout.csv"
+    done = {int(float(r["global_step"])): r for r in csv.DictReader(path.open())} \
+        if path.is_file() else {}
+    if not path.is_file():
+        path.write_text(HELDOUT_HEADER + "\n")
+    cases = suite("heldout")
+    expert = {r.case: r.arrival_time for r in fly_suite("milp", cases, workers, progress=False)
+              if r.success}
+    for snap in snaps:
+        step = int(snap.stem.split("-")[1])
+        if step in done:
+            continue
+        results = fly_suite(str(snap), cases, workers, progress=False)
+        times = {r.case: r.arrival_time for r in results if r.success}
+        regret = _regret(times, expert)
+        row = [step, f"{wall.get(step, math.nan):.1f}", np.mean([r.success for r in results]),
+               np.mean([r.collided for r in results]), regret["median"], regret["n"]]
+        with path.open("a", newline="") as fh:
+            csv.writer(fh).writerow(row)
+        done[step] = dict(zip(HELDOUT_HEADER.split(","), map(str, row)))
+    rows = [done[k] for k in sorted(done)]
+    keys = ("global_step", "wall_s", "success", "collision", "regret_median")
+    return {k: np.array([float(r[k]) for r in rows]) for k in keys}
+
+
+def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1) -> Path:
+    """Held-out success and median regret against steps and wall time, every agent."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups: dict[str, list[dict[str, np.ndarray]]] = {}
+    for run in runs:
+        groups.setdefault(agent_name(run), []).append(heldout_curve(run, workers))
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex="col")
+    for c, (name, curves) in enumerate(sorted(groups.items())):
+        for col, x_key, scale in ((0, "global_step", 1e6), (1, "wall_s", 60.0)):
+            n = min(len(cv[x_key]) for cv in curves)
+            x = np.mean([cv[x_key][:n] for cv in curves], axis=0) / scale
+            for row, y_key in ((0, "success"), (1, "regret_median")):
+                y = 100 * np.array([cv[y_key][:n] for cv in curves])
+                ax = axes[row, col]
+                with warnings.catch_warnings():  # no regret where no seed arrived yet
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    mid, lo, hi = np.nanmean(y, 0), np.nanmin(y, 0), np.nanmax(y, 0)
+                ax.plot(x, mid, color=f"C{c}", label=f"{name} ({len(curves)} seeds)")
+                ax.fill_between(x, lo, hi, color=f"C{c}", alpha=0.2)
+    for col in (0, 1):
+        axes[0, col].axhline(100.0, color="k", ls="--", lw=0.8, label="MILP expert")
+        axes[1, col].axhline(0.0, color="k", ls="--", lw=0.8, label="MILP expert")
+        axes[0, col].set_ylim(0, 105)
+        axes[1, col].set_ylim(-5, 100)
+        for row in (0, 1):
+            axes[row, col].grid(alpha=0.3)
+    axes[1, 0].set_xlabel("environment steps [millions]")
+    axes[1, 1].set_xscale("log")
+    axes[1, 1].set_xlabel("wall time [minutes, one core, log scale]")
+    axes[0, 0].set_ylabel("held-out success [%] (257 cases)")
+    axes[1, 0].set_ylabel("median arrival regret vs expert [%]")
+    axes[0, 1].legend(fontsize=8, loc="lower right")
+    fig.suptitle("RL on RandomStreet-v0: held-out suite during training (mean, range over seeds)")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, default=Path("out/learning_curves.png"))
+    parser.add_argument("--heldout", action="store_true",
+                        help="fly every snapshot over the held-out suite and draw that")
+    parser.add_argument("--workers", type=int, default=1)
     args = parser.parse_args()
-    print(plot_curves(args.runs, args.out))
+    if args.heldout:
+        print(plot_heldout_curves(args.runs, args.out, args.workers))
+    else:
+        print(plot_curves(args.runs, args.out))
 
 
 if __name__ == "__main__":

@@ -393,7 +393,7 @@ def train_hppo(args: HPPOArgs) -> Path:
             val = _validate(last_path, args.eval_episodes)
             for k, value in val.items():
                 writer.add_scalar(f"validation/{k}", value, global_step)
-            if log.record(global_step, wall, val):
+            if log.record(global_step, wall, val, last_path):
                 snapshot(run / "policy.pt")
             torch.save({"actor": actor.state_dict(), "critic": critic.state_dict(),
                         "cost_critic": cost_critic.state_dict(), "penalty": penalty,

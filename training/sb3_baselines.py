@@ -219,7 +219,7 @@ def train_sb3(args: SB3Args) -> Path:
                 val = validate(path, args.eval_episodes)
                 for k, v in val.items():
                     self.logger.record(f"validation/{k}", v)
-                if log.record(steps, time.perf_counter() - t0, val):
+                if log.record(steps, time.perf_counter() - t0, val, path):
                     _save(self.model, norm, run / "policy.zip", args, spec, steps)
             return True
 
