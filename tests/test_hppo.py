@@ -140,7 +140,7 @@ def test_bad_input_is_a_clear_error(tmp_path):
 def test_hppo_from_scratch_learns_to_arrive(tmp_path):
     # a uniformly random policy arrives on none of the validation streets (it collides);
     # 100,000 steps of the hybrid PPO (~20 s) arrive on a quarter or more of them
-    from training.dagger import validate
+    from training.evaluate import validate
 
     assert validate("random", 30)["success"] == 0.0
     path = train_hppo(HPPOArgs(steps=100_000, eval_every=25, eval_episodes=30,

@@ -20,15 +20,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
-
 from training.bc import BCArgs, _jsonable, fit, run_dir
 from training.dataset import load_dataset, read_manifest
 from training.demos import generate, train_cases
+from training.evaluate import validate
 from training.policies import load_policy, save_policy
-from training.suites import SEED_RANGES, SuiteCase, check_seeds
 
-__all__ = ["DAggerArgs", "train_dagger", "beta_schedule", "validate"]
+__all__ = ["DAggerArgs", "train_dagger", "beta_schedule"]
 
 
 @dataclass
@@ -55,23 +53,6 @@ class DAggerArgs:
 def beta_schedule(round_: int, rounds: int, beta0: float) -> float:
     """Probability of flying the expert's label in DAgger round ``round_`` (1-based)."""
     return max(0.0, beta0 * (1.0 - round_ / rounds))
-
-
-def validate(policy_path: str | Path, episodes: int, workers: int = 1,
-             hard_fraction: float = 0.5) -> dict[str, Any]:
-    """Success and collision rate of a checkpoint on the first validation streets (random and
-    hard ones, never held-out seeds)."""
-    from training.evaluate import fly_suite
-
-    start = SEED_RANGES["validation"].start
-    n_hard = int(round(hard_fraction * episodes))
-    seeds = check_seeds(range(start, start + episodes), "validation")
-    cases = ([SuiteCase(f"street:{s}") for s in seeds[: episodes - n_hard]]
-             + [SuiteCase(f"hard:{s}") for s in seeds[:n_hard]])
-    results = fly_suite(str(policy_path), cases, workers, progress=False)
-    return {"success": float(np.mean([r.success for r in results])),
-            "collision": float(np.mean([r.collided for r in results])),
-            "mean_return": float(np.mean([r.episode_return for r in results]))}
 
 
 def train_dagger(args: DAggerArgs) -> Path:

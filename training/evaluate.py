@@ -33,7 +33,7 @@ from training.parallel import run_tasks
 from training.suites import MAX_TIME, SUITE_VERSION, SuiteCase, suite
 
 __all__ = ["EpisodeResult", "run_episode", "fly_suite", "score", "evaluate", "EXACT_FILE",
-           "source_digest", "bootstrap_interval"]
+           "source_digest", "bootstrap_interval", "validate"]
 
 EXACT_FILE = Path(__file__).parent / "suites" / "exact.json"
 _CACHED = ("milp", "random")
@@ -336,3 +336,21 @@ def evaluate(policies: Sequence[str], suite_name: str = "heldout", episodes: int
     return {"suite": suite_name, "version": SUITE_VERSION, "cases": [c.key for c in cases],
             "exact_cases": sorted(k for k in exact if k in {c.key for c in cases}),
             "policies": metrics, "results": results}
+
+
+def validate(policy: str | Path, episodes: int, workers: int = 1,
+             hard_fraction: float = 0.5) -> dict[str, float]:
+    """Success and collision rate and mean return of policy ``policy`` (a spec or checkpoint
+    path) on the first validation streets, random and hard (never held-out seeds): what
+    training uses to pick checkpoints."""
+    from training.suites import SEED_RANGES, check_seeds
+
+    start = SEED_RANGES["validation"].start
+    n_hard = int(round(hard_fraction * episodes))
+    seeds = check_seeds(range(start, start + episodes), "validation")
+    cases = ([SuiteCase(f"street:{s}") for s in seeds[: episodes - n_hard]]
+             + [SuiteCase(f"hard:{s}") for s in seeds[:n_hard]])
+    results = fly_suite(str(policy), cases, workers, progress=False)
+    return {"success": float(np.mean([r.success for r in results])),
+            "collision": float(np.mean([r.collided for r in results])),
+            "mean_return": float(np.mean([r.episode_return for r in results]))}

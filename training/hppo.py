@@ -182,7 +182,7 @@ class _ReturnScale:
 
 
 def _validate(path: Path, episodes: int) -> dict[str, float]:
-    from training.dagger import validate
+    from training.evaluate import validate
 
     return validate(path, episodes, workers=1)
 

@@ -164,7 +164,7 @@ def train_sb3(args: SB3Args) -> Path:
     from stable_baselines3.common.vec_env import VecNormalize
 
     from training.bc import run_dir
-    from training.dagger import validate
+    from training.evaluate import validate
     from training.hppo import make_vector_env
     from training.sb3_vec import LTIMAVecEnv
 
