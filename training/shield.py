@@ -3,9 +3,10 @@
 The check (:func:`ltima_gym.kernel.step_then_brake`): the proposed step, followed by braking
 with a zero velocity command until the vehicle stops, stays out of every enlarged obstacle and
 wall (or arrives on the way). A proposal that passes leaves the vehicle in a state from which it
-can stay safe indefinitely. The learner's proposals are tried most likely first (its choice and
-mixture components, up to ``alternatives``); when none passes, the MILP expert decides from the
-current state, and the step is counted (``fell_back``, ``fallbacks``, ``expert_steps``).
+can stay safe indefinitely. The learner's own action is checked first (its fast path), then its
+proposals, most likely first (its choices and mixture components, up to ``alternatives``); when
+none passes, the MILP expert decides from the current state, and the step is counted
+(``fell_back``, ``fallbacks``, ``expert_steps``).
 
 With ``candidates=True`` (``filter:PATH`` in :func:`training.policies.make_policy`) a second,
 cheap tier comes before the expert: fixed velocity commands (:func:`command_candidates`: the
@@ -21,15 +22,45 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from experts.policy import MILPExpert
 from ltima_gym import kernel
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import Vehicle
 
-__all__ = ["ShieldedPolicy", "proposal_is_safe", "command_candidates"]
+__all__ = ["ShieldedPolicy", "proposal_is_safe", "command_candidates", "first_safe_command"]
 
 _NO_RAYS = np.empty((0, 3))
+
+
+@njit(cache=True, nogil=True)
+def _first_safe(modes: np.ndarray, params: np.ndarray, mtab: np.ndarray, maff: np.ndarray,
+                mpath: np.ndarray, boxes: np.ndarray, world: np.ndarray, ray_inv: np.ndarray,
+                ray_range: float, state: np.ndarray, prev_v: np.ndarray, commands: np.ndarray,
+                path: np.ndarray, obs: np.ndarray) -> int:
+    """Index of the first of ``commands`` ``(M, 3)`` (velocity steps, no maneuver) that passes
+    :func:`ltima_gym.kernel.step_then_brake`; -1 if none does."""
+    for i in range(commands.shape[0]):
+        if kernel.step_then_brake(modes, params, mtab, maff, mpath, boxes, world, ray_inv,
+                                  ray_range, state, prev_v, 0, commands[i, 0], commands[i, 1],
+                                  commands[i, 2], path, obs) > 0:
+            return i
+    return -1
+
+
+def first_safe_command(env: LTIMAEnv, commands: np.ndarray) -> int:
+    """Index of the first velocity command of ``commands`` ``(M, D)`` whose step, then braking,
+    stays safe from the env's current state (:func:`proposal_is_safe` for each, in one compiled
+    loop); -1 if none."""
+    env = env.unwrapped if hasattr(env, "unwrapped") else env
+    cmd = np.zeros((len(commands), 3))
+    cmd[:, :np.shape(commands)[1]] = commands
+    boxes, world = env.world.packed
+    path = np.empty((max([m.n_samples for m in env.vehicle.maneuvers], default=0) + 2, 3))
+    obs = np.empty(env.observation_space.shape[0], dtype=np.float32)
+    return int(_first_safe(*env.vehicle.packed, boxes, world, _NO_RAYS, env.ray_range,
+                           env.state, env.previous_velocity, cmd, path, obs))
 _SCALES = (0.75, 0.5, 0.25)
 _TURNS = np.deg2rad((15.0, -15.0, 30.0, -30.0, 60.0, -60.0))
 
@@ -93,22 +124,27 @@ class ShieldedPolicy:
 
     def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]:
         env = env.unwrapped if hasattr(env, "unwrapped") else env
-        if hasattr(self.learner, "proposals"):
-            proposals = self.learner.proposals(observation, env, self.alternatives)
-        else:
-            proposals = [self.learner.act(observation, env)]
         self.by_expert = False
-        for proposal in proposals:
+        first = self.learner.act(observation, env)  # the learner's own choice (its fast path)
+        if proposal_is_safe(env, first):
+            self.fell_back = False
+            return first
+        proposals = [first]
+        if hasattr(self.learner, "proposals"):  # its other choices and mixture components
+            proposals = self.learner.proposals(observation, env, self.alternatives)
+        for proposal in proposals:  # (the first may repeat: its check is ~10 us)
             if proposal_is_safe(env, proposal):
                 self.fell_back = False
                 return proposal
         self.fell_back = True
         self.fallbacks += 1
         if self.candidates and proposals:
-            for command in command_candidates(proposals[0]["velocity"], self.vehicle.v_max):
-                action = {"maneuver": 0, "velocity": command.astype(np.float32)}
-                if proposal_is_safe(env, action):
-                    return action
+            # checked as flown: the action's float32 command
+            commands = command_candidates(proposals[0]["velocity"], self.vehicle.v_max
+                                          ).astype(np.float32)
+            i = first_safe_command(env, commands.astype(float))
+            if i >= 0:
+                return {"maneuver": 0, "velocity": commands[i]}
         self.by_expert = True
         self.expert_steps += 1
         return self.expert.decide(env.state, env.previous_velocity, env.world).action
