@@ -8,6 +8,11 @@ build and HiGHS solve, from a fresh expert so no warm start helps it) and each p
 at batch size 1 (torch, one thread), timed with ``perf_counter``; also the policy's ``predict``
 on all states in one batch (route features, where the policy takes them, computed inside the
 timing). Prints medians, p95, p99 and the ratio of medians.
+
+``--wrapped shield:PATH`` or ``filter:PATH`` (repeatable) also flies those cases with the
+policy behind the shield (:mod:`training.shield`) and times every ``act`` in flight (the
+checks, the fixed commands and any call to the expert included): its decisions depend on the
+state it is really in, so it is timed on its own flights, not on the expert's states.
 """
 
 from __future__ import annotations
@@ -55,9 +60,12 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--cases", type=int, default=20)
     p.add_argument("--policy", action="append")
+    p.add_argument("--wrapped", action="append", default=[], metavar="SPEC",
+                   help="shield:PATH or filter:PATH, timed on its own flights")
     args = p.parse_args()
     torch.set_num_threads(1)
-    paths = args.policy or [s for s in shipped_policies() if not s.startswith("shield:")]
+    paths = args.policy or [s for s in shipped_policies()
+                            if not s.startswith(("shield:", "filter:"))]
     states = _states(args.cases)
     print(f"{len(states)} states from the first {args.cases} held-out cases")
     expert_ms = []
@@ -93,6 +101,21 @@ def main() -> None:
         name = f"{Path(path).name} act (batch 1)"
         print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
         print(f"{'':28s} batch of {len(obs_all)}: {1e6 * batch / len(obs_all):.2f} us per decision")
+    for spec in args.wrapped:
+        from training.evaluate import run_episode
+        from training.policies import make_policy
+
+        policy = make_policy(spec)
+        ms, fallbacks, expert = [], 0, 0
+        for case in suite("heldout", args.cases):
+            r = run_episode(policy, case, spec)
+            ms += [1e3 * x for x in r.latencies]
+            fallbacks, expert = fallbacks + r.fallbacks, expert + r.expert_steps
+        ms = np.array(ms)
+        name = f"{spec.split(':')[0]}:{Path(spec).name} act"
+        print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
+        print(f"{'':28s} {len(ms)} decisions in flight, {100 * fallbacks / len(ms):.1f} % not "
+              f"the learner's own, {100 * expert / len(ms):.1f} % the expert's")
 
 
 if __name__ == "__main__":

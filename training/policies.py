@@ -138,6 +138,12 @@ class HybridPolicyNet(nn.Module):
         return choice, mean[idx, choice, comp]
 
 
+def _log_softmax(z: np.ndarray) -> np.ndarray:
+    """Log-softmax over the last axis; -inf entries (masked) stay -inf."""
+    top = z.max(axis=-1, keepdims=True)
+    return z - top - np.log(np.exp(z - top).sum(axis=-1, keepdims=True))
+
+
 class LearnedPolicy:
     """A trained :class:`HybridPolicyNet` acting on raw observations (normalised inside)."""
 
@@ -220,32 +226,39 @@ class LearnedPolicy:
     def proposals(self, observation: np.ndarray, env: LTIMAEnv, limit: int = 8
                   ) -> list[dict[str, Any]]:
         """Up to ``limit`` actions, most likely first: every allowed choice with each of its
-        mixture components' mean command, ranked by their joint probability."""
+        mixture components' mean command, ranked by their joint probability (numpy)."""
         x, mask = self._input(observation, env)
-        with torch.no_grad():
-            logits, mix, mean, _ = self.net(torch.from_numpy(x[None]))
-        logp = torch.log_softmax(logits.masked_fill(~torch.from_numpy(mask[None]), -torch.inf),
-                                 -1)[0]
-        score = logp[:, None] + torch.log_softmax(mix[0], -1)  # (C, K) joint log-probability
+        h = self._trunk(x)
+        _, choice_w, mix_w, mean_w = self._weights
+        logits = np.where(mask, h @ choice_w[0] + choice_w[1], -np.inf)
+        n, k, d = self.net.n_choices, self.net.components, self.net.dim
+        mix = (h @ mix_w[0] + mix_w[1]).reshape(n, k)
+        score = (_log_softmax(logits)[:, None] + _log_softmax(mix)).ravel()  # (C K,) joint
+        mean = np.tanh(h @ mean_w[0] + mean_w[1]).reshape(n, k, d)
         out = []
-        for flat in torch.argsort(score.flatten(), descending=True)[:limit].tolist():
-            c, k = divmod(flat, score.shape[1])
-            if not torch.isfinite(score[c, k]):
+        for flat in np.argsort(-score, kind="stable")[:limit]:
+            if not np.isfinite(score[flat]):
                 break
-            out.append({"maneuver": c, "velocity": mean[0, c, k].numpy() * self.v_max})
+            c, j = divmod(int(flat), k)
+            out.append({"maneuver": c, "velocity": (mean[c, j] * self.v_max).astype(np.float32)})
         return out
 
-    def _numpy_decide(self, x: np.ndarray, mask: np.ndarray) -> tuple[int, np.ndarray]:
-        """:meth:`HybridPolicyNet.decide` for one input in numpy (no torch call overhead)."""
+    def _trunk(self, x: np.ndarray) -> np.ndarray:
+        """The trunk's features of one normalised input, in numpy (no torch call overhead)."""
         if self._weights is None:
             lin = [m for m in self.net.trunk if isinstance(m, nn.Linear)]
             grab = lambda m: (m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
             self._weights = ([grab(m) for m in lin], grab(self.net.choice),
                              grab(self.net.mixture), grab(self.net.mean))
-        trunk, choice_w, mix_w, mean_w = self._weights
         h = x
-        for w, b in trunk:
+        for w, b in self._weights[0]:
             h = np.maximum(h @ w + b, 0.0)
+        return h
+
+    def _numpy_decide(self, x: np.ndarray, mask: np.ndarray) -> tuple[int, np.ndarray]:
+        """:meth:`HybridPolicyNet.decide` for one input in numpy: only the heads it needs."""
+        h = self._trunk(x)
+        _, choice_w, mix_w, mean_w = self._weights
         logits = np.where(mask, h @ choice_w[0] + choice_w[1], -np.inf)
         c = int(np.argmax(logits))
         n, k, d = self.net.n_choices, self.net.components, self.net.dim

@@ -19,6 +19,7 @@ the price is progress: a filtered flight can hover where the expert would have t
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -78,19 +79,24 @@ def proposal_is_safe(env: LTIMAEnv, action: dict[str, Any]) -> bool:
                                   obs) > 0
 
 
+@functools.cache
+def _table(dim: int) -> np.ndarray:
+    from ltima_gym.wrappers import command_table
+
+    return command_table(dim)
+
+
 def command_candidates(command: np.ndarray, v_max: float) -> np.ndarray:
     """``(M, D)`` velocity commands to try when the learner's own fail, nearest ``command``
     first: it scaled by 3/4, 1/2, 1/4, it turned by +-15, +-30, +-60 degrees, then the fixed
     table (hover and 5-20 m/s at 16 headings), all inside the ``v_max`` disc."""
-    from ltima_gym.wrappers import command_table
-
     command = np.asarray(command, dtype=float)
     c, s = np.cos(_TURNS), np.sin(_TURNS)
     turned = np.zeros((len(_TURNS), len(command)))
     turned[:, 0] = c * command[0] - s * command[1]
     turned[:, 1] = s * command[0] + c * command[1]
     near = np.concatenate([np.outer(_SCALES, command), turned])
-    table = command_table(len(command))
+    table = _table(len(command))
     table = table[np.argsort(np.linalg.norm(table - command, axis=1), kind="stable")]
     out = np.concatenate([near, table])
     speed = np.linalg.norm(out[:, :2], axis=1, keepdims=True)
