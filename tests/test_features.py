@@ -77,10 +77,15 @@ def test_mirror_inputs_equal_the_inputs_in_the_mirrored_world():
             break
 
 
-def test_fit_with_mirror_adds_a_twin_of_every_uncontested_row(tmp_path):
-    root = tmp_path / "demos"
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    root = tmp_path_factory.mktemp("demos")
     generate(root, train_cases(2), workers=1, progress=False)
-    data = load_dataset(root)
+    return root
+
+
+def test_fit_with_mirror_adds_a_twin_of_every_uncontested_row(demos):
+    data = load_dataset(demos)
     spec = data.manifest["env_spec"]
     plain, _ = fit(data, BCArgs(epochs=1, val_fraction=0.0, hidden=(16,)), spec)
     both, _ = fit(data, BCArgs(epochs=1, val_fraction=0.0, hidden=(16,), mirror=True), spec)
@@ -95,3 +100,17 @@ def test_fit_with_mirror_adds_a_twin_of_every_uncontested_row(tmp_path):
     assert both.obs_mean[y] == pytest.approx(expected, abs=1e-4)
     with pytest.raises(ValueError, match="maneuver_weight"):
         fit(data, BCArgs(epochs=1, maneuver_weight=0.0), spec)
+
+
+def test_train_bc_cli_takes_the_trunk_mirror_and_features(demos, tmp_path, capsys):
+    from ltima.cli import main
+    from training.policies import load_policy
+
+    assert main(["train", "bc", "--data", str(demos), "--out", str(tmp_path), "--epochs", "2",
+                 "--hidden", "16", "8", "--mirror", "--features", "route", "--features",
+                 "local"]) == 0
+    path = capsys.readouterr().out.split("wrote ")[-1].strip()
+    policy = load_policy(path)
+    args = policy.meta["args"]
+    assert args["hidden"] == [16, 8] and args["mirror"] and policy.features == FEATS
+    assert policy.net.trunk[0].in_features == policy.spec["obs_size"] + feature_size(FEATS)
