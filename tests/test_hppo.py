@@ -175,6 +175,8 @@ def test_heldout_curves_fly_every_snapshot_once(tmp_path, monkeypatch):
     assert out.stat().st_size > 10_000
     with pytest.raises(ValueError, match="no snapshots"):
         curves.heldout_curve(tmp_path)
+    with pytest.raises(ValueError, match="every must be"):
+        curves.heldout_curve(run, every=0)
 
 
 def test_learning_curves_draw_every_agent_and_refuse_other_folders(tmp_path):

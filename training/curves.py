@@ -129,10 +129,10 @@ def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Pat
     return out
 
 
-def heldout_curve(run: Path, workers: int = 1) -> dict[str, np.ndarray]:
+def heldout_curve(run: Path, workers: int = 1, every: int = 1) -> dict[str, np.ndarray]:
     """Held-out success, collision rate and median arrival regret against the expert of every
-    snapshot of ``run``, with its environment steps and wall time (from ``curve.csv``); flown
-    once per snapshot, then read from ``heldout.csv``."""
+    ``every``-th snapshot of ``run`` (and the last), with its environment steps and wall time
+    (from ``curve.csv``); flown once per snapshot, then read from ``heldout.csv``."""
     from training.evaluate import _regret, fly_suite
     from training.suites import suite
 
@@ -140,6 +140,9 @@ def heldout_curve(run: Path, workers: int = 1) -> dict[str, np.ndarray]:
     snaps = sorted(p for p in (run / SNAPSHOTS).glob("step-*") if p.suffix in (".pt", ".zip"))
     if not snaps:
         raise ValueError(f"{run} has no {SNAPSHOTS}/ (a run from before snapshots were kept)")
+    if every < 1:
+        raise ValueError(f"every must be >= 1, got {every}")
+    snaps = snaps[::-1][::every][::-1]  # the last one always
     wall = dict(zip(*(read_curve(run)[k] for k in ("global_step", "wall_s"))))
     path = run / "heldout.csv"
     done = {int(float(r["global_step"])): r for r in csv.DictReader(path.open())} \
@@ -161,12 +164,13 @@ def heldout_curve(run: Path, workers: int = 1) -> dict[str, np.ndarray]:
         with path.open("a", newline="") as fh:
             csv.writer(fh).writerow(row)
         done[step] = dict(zip(HELDOUT_HEADER.split(","), map(str, row)))
-    rows = [done[k] for k in sorted(done)]
+    wanted = {int(p.stem.split("-")[1]) for p in snaps}
+    rows = [done[k] for k in sorted(done) if k in wanted]
     keys = ("global_step", "wall_s", "success", "collision", "regret_median")
     return {k: np.array([float(r[k]) for r in rows]) for k in keys}
 
 
-def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1) -> Path:
+def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1, every: int = 1) -> Path:
     """Held-out success and median regret against steps and wall time, every agent."""
     import matplotlib
 
@@ -175,7 +179,7 @@ def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1) -> Path:
 
     groups: dict[str, list[dict[str, np.ndarray]]] = {}
     for run in runs:
-        groups.setdefault(agent_name(run), []).append(heldout_curve(run, workers))
+        groups.setdefault(agent_name(run), []).append(heldout_curve(run, workers, every))
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex="col")
     for c, (name, curves) in enumerate(sorted(groups.items())):
         for col, x_key, scale in ((0, "global_step", 1e6), (1, "wall_s", 60.0)):
@@ -219,9 +223,11 @@ def main() -> None:
     parser.add_argument("--heldout", action="store_true",
                         help="fly every snapshot over the held-out suite and draw that")
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--every", type=int, default=1,
+                        help="--heldout: fly every EVERY-th snapshot (and the last)")
     args = parser.parse_args()
     if args.heldout:
-        print(plot_heldout_curves(args.runs, args.out, args.workers))
+        print(plot_heldout_curves(args.runs, args.out, args.workers, args.every))
     else:
         print(plot_curves(args.runs, args.out))
 
