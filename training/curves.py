@@ -22,6 +22,7 @@ import json
 import math
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -108,9 +109,8 @@ def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Pat
         for ax, x_key, scale in ((axes[0], "global_step", 1e6), (axes[1], "wall_s", 60.0)):
             n = min(len(cv[x_key]) for cv in curves)
             x = np.mean([cv[x_key][:n] for cv in curves], axis=0) / scale
-            y = np.array([cv["val_success"][:n] for cv in curves])
-            ax.plot(x, 100 * y.mean(0), color=f"C{c}", label=f"{name} ({len(curves)} seeds)")
-            ax.fill_between(x, 100 * y.min(0), 100 * y.max(0), color=f"C{c}", alpha=0.2)
+            y = 100 * np.array([cv["val_success"][:n] for cv in curves])
+            _band(ax, x, y, f"C{c}", f"{name} ({len(curves)} seeds)")
     for ax in axes:
         ax.axhline(100 * expert_success, color="k", ls="--", lw=0.8, label="MILP expert")
         ax.set_ylim(0, 105)
@@ -121,12 +121,28 @@ def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Pat
     axes[0].set_ylabel("validation success [%] (60 streets: 30 random, 30 hard)")
     axes[1].legend(fontsize=8, loc="lower right")
     fig.suptitle("RL on RandomStreet-v0: validation success during training (mean, range over seeds)")
+    return _save(fig, out)
+
+
+def _save(fig: Any, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _band(ax: Any, x: np.ndarray, y: np.ndarray, color: str, label: str) -> None:
+    """Seeds' mean of ``y`` ``(seeds, n)`` as a line, their range shaded (NaN: seeds without
+    a value there, e.g. no regret before any arrival)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mid, lo, hi = np.nanmean(y, 0), np.nanmin(y, 0), np.nanmax(y, 0)
+    ax.plot(x, mid, color=color, label=label)
+    ax.fill_between(x, lo, hi, color=color, alpha=0.2)
 
 
 def heldout_curve(run: Path, workers: int = 1, every: int = 1) -> dict[str, np.ndarray]:
@@ -187,12 +203,7 @@ def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1, every: in
             x = np.mean([cv[x_key][:n] for cv in curves], axis=0) / scale
             for row, y_key in ((0, "success"), (1, "regret_median")):
                 y = 100 * np.array([cv[y_key][:n] for cv in curves])
-                ax = axes[row, col]
-                with warnings.catch_warnings():  # no regret where no seed arrived yet
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    mid, lo, hi = np.nanmean(y, 0), np.nanmin(y, 0), np.nanmax(y, 0)
-                ax.plot(x, mid, color=f"C{c}", label=f"{name} ({len(curves)} seeds)")
-                ax.fill_between(x, lo, hi, color=f"C{c}", alpha=0.2)
+                _band(axes[row, col], x, y, f"C{c}", f"{name} ({len(curves)} seeds)")
     for col in (0, 1):
         axes[0, col].axhline(100.0, color="k", ls="--", lw=0.8, label="MILP expert")
         axes[1, col].axhline(0.0, color="k", ls="--", lw=0.8, label="MILP expert")
@@ -207,12 +218,7 @@ def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1, every: in
     axes[1, 0].set_ylabel("median arrival regret vs expert [%]")
     axes[0, 1].legend(fontsize=8, loc="lower right")
     fig.suptitle("RL on RandomStreet-v0: held-out suite during training (mean, range over seeds)")
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def main() -> None:
