@@ -191,6 +191,20 @@ def test_dagger_labels_the_learners_own_states(tmp_path, demos):
                     learner=str(ckpt), beta=0.0, progress=False)["written"] == 0
 
 
+def test_dagger_refuses_to_resume_a_run_with_another_recipe(tmp_path, demos):
+    from training.dagger import DAggerArgs, train_dagger
+
+    run = tmp_path / "run"
+    run.mkdir()
+    made = DAggerArgs(demos=(str(demos),), run=str(run), episodes_per_round=5)
+    (run / "args.json").write_text(json.dumps(dataclasses.asdict(made), default=list))
+    with pytest.raises(ValueError, match="episodes_per_round = 5, not 6"):
+        train_dagger(dataclasses.replace(made, episodes_per_round=6))
+    with pytest.raises(ValueError, match="bc.mirror = False, not True"):
+        train_dagger(dataclasses.replace(made, bc=BCArgs(mirror=True)))
+    assert not (run / "round-1").exists()
+
+
 def test_dagger_beta_falls_linearly_to_zero():
     from training.dagger import beta_schedule
 

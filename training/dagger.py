@@ -55,13 +55,35 @@ def beta_schedule(round_: int, rounds: int, beta0: float) -> float:
     return max(0.0, beta0 * (1.0 - round_ / rounds))
 
 
+_RESUMABLE = ("run", "out", "workers", "ray", "rounds")
+"""DAgger arguments a resumed run may change (more rounds follow the new beta schedule)."""
+
+
+def _require_same_run(old: dict[str, Any], new: dict[str, Any], run: Path) -> None:
+    """Refuse to resume ``run`` with other arguments than it was made with (other than
+    :data:`_RESUMABLE`): a round's streets and labels depend on them, and a resumed round would
+    silently gain episodes of another recipe."""
+    # the nested BC arguments are compared field by field ("bc.mirror")
+    flat = lambda d: {f"{k}.{j}" if isinstance(v, dict) else k: w for k, v in d.items()
+                      for j, w in (v.items() if isinstance(v, dict) else [(None, v)])}
+    old, new = flat(old), flat(new)
+    for key in sorted(set(old) | set(new)):
+        if key not in _RESUMABLE and old.get(key) != new.get(key):
+            raise ValueError(f"{run} was made with {key} = {old.get(key)!r}, not "
+                             f"{new.get(key)!r}; resume it with the same arguments (only "
+                             f"{', '.join(_RESUMABLE)} may change) or start a new run")
+
+
 def train_dagger(args: DAggerArgs) -> Path:
     """Run (or resume) DAgger; returns the best round's checkpoint path."""
     from torch.utils.tensorboard import SummaryWriter
 
     run = Path(args.run) if args.run else run_dir("dagger", args.seed, args.out)
     run.mkdir(parents=True, exist_ok=True)
-    (run / "args.json").write_text(json.dumps(_jsonable(dataclasses.asdict(args)), indent=1))
+    new = _jsonable(dataclasses.asdict(args))
+    if (run / "args.json").is_file():
+        _require_same_run(json.loads((run / "args.json").read_text()), new, run)
+    (run / "args.json").write_text(json.dumps(new, indent=1))
     vpath = run / "validation.json"
     scores: dict[str, Any] = json.loads(vpath.read_text()) if vpath.is_file() else {}
     roots: list[str] = [str(p) for p in args.demos]
