@@ -58,10 +58,16 @@ def first_safe_command(env: LTIMAEnv, commands: np.ndarray) -> int:
     cmd = np.zeros((len(commands), 3))
     cmd[:, :np.shape(commands)[1]] = commands
     boxes, world = env.world.packed
-    path = np.empty((max([m.n_samples for m in env.vehicle.maneuvers], default=0) + 2, 3))
-    obs = np.empty(env.observation_space.shape[0], dtype=np.float32)
     return int(_first_safe(*env.vehicle.packed, boxes, world, _NO_RAYS, env.ray_range,
-                           env.state, env.previous_velocity, cmd, path, obs))
+                           env.state, env.previous_velocity, cmd, *_buffers(env)))
+
+
+def _buffers(env: LTIMAEnv) -> tuple[np.ndarray, np.ndarray]:
+    """Scratch arrays of the kernel's step: a maneuver's path samples, an observation."""
+    path = np.empty((max([m.n_samples for m in env.vehicle.maneuvers], default=0) + 2, 3))
+    return path, np.empty(env.observation_space.shape[0], dtype=np.float32)
+
+
 _SCALES = (0.75, 0.5, 0.25)
 _TURNS = np.deg2rad((15.0, -15.0, 30.0, -30.0, 60.0, -60.0))
 
@@ -71,12 +77,10 @@ def proposal_is_safe(env: LTIMAEnv, action: dict[str, Any]) -> bool:
     env = env.unwrapped if hasattr(env, "unwrapped") else env
     maneuver, (cx, cy, cz) = env._parse_action(action)
     boxes, world = env.world.packed
-    path = np.empty((max([m.n_samples for m in env.vehicle.maneuvers], default=0) + 2, 3))
-    obs = np.empty(env.observation_space.shape[0], dtype=np.float32)
     # no rays: the check needs the path's collisions, not the observation along it
     return kernel.step_then_brake(*env.vehicle.packed, boxes, world, _NO_RAYS, env.ray_range,
-                                  env.state, env.previous_velocity, maneuver, cx, cy, cz, path,
-                                  obs) > 0
+                                  env.state, env.previous_velocity, maneuver, cx, cy, cz,
+                                  *_buffers(env)) > 0
 
 
 @functools.cache
