@@ -36,6 +36,14 @@ def test_a_few_hundred_steps_run_checkpoint_and_resume(tmp_path, algo):
     assert load_sb3_policy(run / "snapshots" / "step-0000001024.zip", algo).algo == algo
 
 
+def test_a_budget_inside_a_rollout_is_validated_once(tmp_path):
+    # 8 envs x 16 steps = 128 per rollout: 300 steps end inside the third one, which PPO
+    # finishes (384 steps); the last validation comes once, at the first step past 300
+    run = train_sb3(_args(tmp_path, "ppo", steps=300)).parent
+    rows = (run / "curve.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == [256, 304]
+
+
 def test_a_checkpoint_acts_as_the_model_it_saved(tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize

@@ -116,12 +116,22 @@ def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Pat
         ax.set_ylim(0, 105)
         ax.grid(alpha=0.3)
     axes[0].set_xlabel("environment steps [millions]")
-    axes[1].set_xscale("log")  # SAC takes 20x longer per step than the PPOs
+    _log_minutes(axes[1])  # SAC takes 20x longer per step than the PPOs
     axes[1].set_xlabel("wall time [minutes, one core, log scale]")
     axes[0].set_ylabel("validation success [%] (60 streets: 30 random, 30 hard)")
     axes[1].legend(fontsize=8, loc="lower right")
     fig.suptitle("RL on RandomStreet-v0: validation success during training (mean, range over seeds)")
     return _save(fig, out)
+
+
+def _log_minutes(ax: Any) -> None:
+    """A log axis of minutes labelled in plain numbers (0.5, 1, 2, 5, ...)."""
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(FixedLocator([0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100]))
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def _save(fig: Any, out: Path) -> Path:
@@ -158,6 +168,11 @@ def heldout_curve(run: Path, workers: int = 1, every: int = 1) -> dict[str, np.n
         raise ValueError(f"{run} has no {SNAPSHOTS}/ (a run from before snapshots were kept)")
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
+    budget = json.loads((run / "args.json").read_text()).get("steps")
+    if budget:  # SB3 runs before a fix validated at every step past the budget: the first only
+        last = next((i for i, p in enumerate(snaps) if int(p.stem.split("-")[1]) >= budget),
+                    len(snaps) - 1)
+        snaps = snaps[:last + 1]
     snaps = snaps[::-1][::every][::-1]  # the last one always
     wall = dict(zip(*(read_curve(run)[k] for k in ("global_step", "wall_s"))))
     path = run / "heldout.csv"
@@ -212,7 +227,7 @@ def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1, every: in
         for row in (0, 1):
             axes[row, col].grid(alpha=0.3)
     axes[1, 0].set_xlabel("environment steps [millions]")
-    axes[1, 1].set_xscale("log")
+    _log_minutes(axes[1, 1])
     axes[1, 1].set_xlabel("wall time [minutes, one core, log scale]")
     axes[0, 0].set_ylabel("held-out success [%] (257 cases)")
     axes[1, 0].set_ylabel("median arrival regret vs expert [%]")

@@ -210,11 +210,14 @@ def train_sb3(args: SB3Args) -> Path:
         def __init__(self) -> None:
             super().__init__()
             self.next = done_steps + args.eval_every
+            self.finished = False
 
         def _on_step(self) -> bool:
             steps = done_steps + self.num_timesteps - self._start
-            if steps >= self.next or steps >= args.steps:
+            # the last validation once: SB3 may step past the budget to finish its rollout
+            if not self.finished and (steps >= self.next or steps >= args.steps):
                 self.next += args.eval_every
+                self.finished = steps >= args.steps
                 path = _save(self.model, norm, last, args, spec, steps)
                 val = validate(path, args.eval_episodes)
                 for k, v in val.items():
