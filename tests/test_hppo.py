@@ -156,7 +156,7 @@ def test_heldout_curves_fly_every_snapshot_once(tmp_path, monkeypatch):
     import training.evaluate as evaluate
     import training.suites as suites
 
-    run = train_hppo(_short(tmp_path, steps=256)).parent
+    run = train_hppo(_short(tmp_path, steps=512)).parent  # snapshots at 256 and 512 steps
     cases = suites.suite("heldout")[7:9]  # two generated streets
     monkeypatch.setattr(suites, "suite", lambda name: cases)
     monkeypatch.setenv("LTIMA_CACHE", str(tmp_path / "cache"))
@@ -164,19 +164,21 @@ def test_heldout_curves_fly_every_snapshot_once(tmp_path, monkeypatch):
     real = evaluate.fly_suite
     monkeypatch.setattr(evaluate, "fly_suite",
                         lambda spec, *a, **k: flown.append(spec) or real(spec, *a, **k))
-    curve = curves.heldout_curve(run)
-    assert curve["global_step"].tolist() == [256.0]
+    last = curves.heldout_curve(run, points=1)  # at most about one: the last
+    assert last["global_step"].tolist() == [512.0]
     ours = real(str(run / "last.pt"), cases, 1, progress=False)
-    assert curve["success"][0] == np.mean([r.success for r in ours])
-    assert sum(s != "milp" for s in flown) == 1
+    assert last["success"][0] == np.mean([r.success for r in ours])
+    both = curves.heldout_curve(run)  # every snapshot: only the first is flown now
+    assert both["global_step"].tolist() == [256.0, 512.0]
+    assert sum(s != "milp" for s in flown) == 2
     again = curves.heldout_curve(run)  # read back, nothing flown
-    assert sum(s != "milp" for s in flown) == 1 and again["success"][0] == curve["success"][0]
+    assert sum(s != "milp" for s in flown) == 2 and again["success"][1] == last["success"][0]
     out = curves.plot_heldout_curves([run], tmp_path / "h.png")
     assert out.stat().st_size > 10_000
     with pytest.raises(ValueError, match="no snapshots"):
         curves.heldout_curve(tmp_path)
-    with pytest.raises(ValueError, match="every must be"):
-        curves.heldout_curve(run, every=0)
+    with pytest.raises(ValueError, match="points must be"):
+        curves.heldout_curve(run, points=0)
 
 
 def test_learning_curves_draw_every_agent_and_refuse_other_folders(tmp_path):

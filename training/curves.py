@@ -6,7 +6,7 @@ validated checkpoint in ``snapshots/``. Runs of one agent (the ``args.json`` alg
 start) are drawn as their seeds' mean with the range shaded, the expert's level as a line.
 
     python -m training.curves RUN [RUN ...] --out docs/learning_curves.png
-    python -m training.curves RUN [RUN ...] --heldout --out docs/heldout_curves.png
+    python -m training.curves RUN [RUN ...] --heldout --points 10 --out docs/heldout_curves.png
 
 ``--heldout`` flies every snapshot over the held-out suite (``ltima evaluate``'s cases and
 scoring: success, and median arrival regret against the expert) and draws those; a run's
@@ -155,10 +155,12 @@ def _band(ax: Any, x: np.ndarray, y: np.ndarray, color: str, label: str) -> None
     ax.fill_between(x, lo, hi, color=color, alpha=0.2)
 
 
-def heldout_curve(run: Path, workers: int = 1, every: int = 1) -> dict[str, np.ndarray]:
-    """Held-out success, collision rate and median arrival regret against the expert of every
-    ``every``-th snapshot of ``run`` (and the last), with its environment steps and wall time
-    (from ``curve.csv``); flown once per snapshot, then read from ``heldout.csv``."""
+def heldout_curve(run: Path, workers: int = 1, points: int | None = None
+                  ) -> dict[str, np.ndarray]:
+    """Held-out success, collision rate and median arrival regret against the expert of the
+    snapshots of ``run`` (every one, or every k-th counted back from the last so that at most
+    about ``points`` are flown), with their environment steps and wall time (from
+    ``curve.csv``); flown once per snapshot, then read from ``heldout.csv``."""
     from training.evaluate import _regret, fly_suite
     from training.suites import suite
 
@@ -166,13 +168,14 @@ def heldout_curve(run: Path, workers: int = 1, every: int = 1) -> dict[str, np.n
     snaps = sorted(p for p in (run / SNAPSHOTS).glob("step-*") if p.suffix in (".pt", ".zip"))
     if not snaps:
         raise ValueError(f"{run} has no {SNAPSHOTS}/ (a run from before snapshots were kept)")
-    if every < 1:
-        raise ValueError(f"every must be >= 1, got {every}")
+    if points is not None and points < 1:
+        raise ValueError(f"points must be >= 1, got {points}")
     budget = json.loads((run / "args.json").read_text()).get("steps")
     if budget:  # SB3 runs before a fix validated at every step past the budget: the first only
         last = next((i for i, p in enumerate(snaps) if int(p.stem.split("-")[1]) >= budget),
                     len(snaps) - 1)
         snaps = snaps[:last + 1]
+    every = 1 if points is None else max(1, math.ceil(len(snaps) / points))
     snaps = snaps[::-1][::every][::-1]  # the last one always
     wall = dict(zip(*(read_curve(run)[k] for k in ("global_step", "wall_s"))))
     path = run / "heldout.csv"
@@ -201,7 +204,8 @@ def heldout_curve(run: Path, workers: int = 1, every: int = 1) -> dict[str, np.n
     return {k: np.array([float(r[k]) for r in rows]) for k in keys}
 
 
-def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1, every: int = 1) -> Path:
+def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1,
+                        points: int | None = None) -> Path:
     """Held-out success and median regret against steps and wall time, every agent."""
     import matplotlib
 
@@ -210,7 +214,7 @@ def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1, every: in
 
     groups: dict[str, list[dict[str, np.ndarray]]] = {}
     for run in runs:
-        groups.setdefault(agent_name(run), []).append(heldout_curve(run, workers, every))
+        groups.setdefault(agent_name(run), []).append(heldout_curve(run, workers, points))
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex="col")
     for c, (name, curves) in enumerate(sorted(groups.items())):
         for col, x_key, scale in ((0, "global_step", 1e6), (1, "wall_s", 60.0)):
@@ -244,11 +248,11 @@ def main() -> None:
     parser.add_argument("--heldout", action="store_true",
                         help="fly every snapshot over the held-out suite and draw that")
     parser.add_argument("--workers", type=int, default=1)
-    parser.add_argument("--every", type=int, default=1,
-                        help="--heldout: fly every EVERY-th snapshot (and the last)")
+    parser.add_argument("--points", type=int, default=None,
+                        help="--heldout: fly about this many snapshots per run (default all)")
     args = parser.parse_args()
     if args.heldout:
-        print(plot_heldout_curves(args.runs, args.out, args.workers, args.every))
+        print(plot_heldout_curves(args.runs, args.out, args.workers, args.points))
     else:
         print(plot_curves(args.runs, args.out))
 
