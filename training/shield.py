@@ -126,6 +126,10 @@ class ShieldedPolicy:
         self.expert_steps = 0
         """Steps handed to the expert since the policy was made."""
         self.env_kwargs = getattr(learner, "env_kwargs", {})
+        if candidates:  # compile the candidates' loop now, not inside the first decision
+            env = LTIMAEnv("paper1")
+            env.reset()
+            first_safe_command(env, np.zeros((1, 2)))
 
     def reset(self) -> None:
         self.learner.reset()
