@@ -281,6 +281,11 @@ def test_filter_never_collides_and_never_calls_the_expert():
         assert info["cost"] == 0
     assert not env.trajectory.collided
     assert 0 < shield.fallbacks < steps and shield.expert_steps == 0
+    from training.policies import make_policy
+
+    for bad in ("filter:shield:training/checkpoints/dagger.pt", "shield:milp", "filter:random"):
+        with pytest.raises(ValueError, match="wraps a learned policy's checkpoint"):
+            make_policy(bad)
     # the same learner unfiltered hits a building
     env.reset()
     done = False

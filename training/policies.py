@@ -372,6 +372,9 @@ def make_policy(spec: str, vehicle: Vehicle = XCELL, seed: int = 0) -> Any:
     if prefix:
         from training.shield import ShieldedPolicy
 
+        if split_wrapper(inner)[0] or inner in POLICY_NAMES:
+            raise ValueError(f"{spec!r}: {prefix} wraps a learned policy's checkpoint path "
+                             f"(e.g. {prefix}training/checkpoints/dagger.pt), not {inner!r}")
         return ShieldedPolicy(make_policy(inner, vehicle, seed), vehicle,
                               candidates=prefix == "filter:")
     if spec.endswith(".zip"):  # an SB3 baseline (training/sb3_baselines.py)
