@@ -31,7 +31,7 @@ from experts.policy import MILPExpert  # noqa: E402
 from ltima.learning import shipped_policies  # noqa: E402
 from ltima_gym.env import LTIMAEnv  # noqa: E402
 from ltima_gym.vehicle import XCELL  # noqa: E402
-from training.policies import load_policy  # noqa: E402
+from training.policies import load_policy, split_wrapper  # noqa: E402
 from training.suites import suite  # noqa: E402
 
 
@@ -64,8 +64,7 @@ def main() -> None:
                    help="shield:PATH or filter:PATH, timed on its own flights")
     args = p.parse_args()
     torch.set_num_threads(1)
-    paths = args.policy or [s for s in shipped_policies()
-                            if not s.startswith(("shield:", "filter:"))]
+    paths = args.policy or [s for s in shipped_policies() if not split_wrapper(s)[0]]
     states = _states(args.cases)
     print(f"{len(states)} states from the first {args.cases} held-out cases")
     expert_ms = []
@@ -112,7 +111,8 @@ def main() -> None:
             ms += [1e3 * x for x in r.latencies]
             fallbacks, expert = fallbacks + r.fallbacks, expert + r.expert_steps
         ms = np.array(ms)
-        name = f"{spec.split(':')[0]}:{Path(spec).name} act"
+        prefix, inner = split_wrapper(spec)
+        name = f"{prefix}{Path(inner).name} act"
         print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
         print(f"{'':28s} {len(ms)} decisions in flight, {100 * fallbacks / len(ms):.1f} % not "
               f"the learner's own, {100 * expert / len(ms):.1f} % the expert's")

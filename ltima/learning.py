@@ -27,9 +27,10 @@ each with its ``.md`` note."""
 def shipped_policies() -> list[str]:
     """The checkpoints shipped in ``training/checkpoints`` (and the DAgger policy behind the
     shield and behind the filter)."""
+    from training.policies import WRAPPERS
+
     found = sorted(str(p) for p in [*CHECKPOINTS.glob("*.pt"), *CHECKPOINTS.glob("*.zip")])
-    shielded = [f"{w}{p}" for w in ("shield:", "filter:") for p in found
-                if Path(p).stem == "dagger"]
+    shielded = [f"{w}{p}" for w in WRAPPERS for p in found if Path(p).stem == "dagger"]
     return found + shielded
 
 

@@ -167,20 +167,17 @@ def fit(data: Dataset, args: BCArgs, spec: dict[str, Any], kind: str = "bc",
 
 def inputs(data: Dataset, features: tuple[str, ...]) -> np.ndarray:
     """The network's inputs for every row: the observation, then the requested features."""
-    from training.features import check_features, feature_inputs
+    from training.features import feature_inputs, feature_size
     from training.suites import SuiteCase
 
-    features = check_features(features)
-    if not features:
+    size = feature_size(features)  # (and refuses unknown names)
+    if not size:
         return data.obs
-    parts = []
+    extra = np.empty((len(data), size), dtype=np.float32)
     for e, ep in enumerate(data.episodes):
         rows = np.flatnonzero(data.episode == e)
         world = SuiteCase(ep["case"]).scenario().world
-        parts.append((rows, feature_inputs(world, data.states[rows, :2], features)))
-    extra = np.empty((len(data), parts[0][1].shape[1]), dtype=np.float32)
-    for rows, values in parts:
-        extra[rows] = values
+        extra[rows] = feature_inputs(world, data.states[rows, :2], features)
     return np.concatenate([data.obs, extra], axis=1)
 
 

@@ -59,9 +59,11 @@ class ValidationLog:
             checkpoint = Path(checkpoint)
             folder = self.path.parent / SNAPSHOTS
             folder.mkdir(exist_ok=True)
-            for src in (checkpoint, checkpoint.with_suffix(".json")):
-                if src.is_file() and (src == checkpoint or checkpoint.suffix == ".zip"):
-                    shutil.copyfile(src, folder / f"step-{global_step:010d}{src.suffix}")
+            sources = [checkpoint]
+            if checkpoint.suffix == ".zip":  # an SB3 model: its sidecar goes with it
+                sources.append(checkpoint.with_suffix(".json"))
+            for src in sources:
+                shutil.copyfile(src, folder / f"step-{global_step:010d}{src.suffix}")
         with self.path.open("a", newline="") as fh:
             csv.writer(fh).writerow([global_step, f"{wall_s:.1f}", val["success"],
                                      val["collision"], val["mean_return"]])
@@ -170,26 +172,24 @@ def heldout_curve(run: Path, workers: int = 1, points: int | None = None
         raise ValueError(f"{run} has no {SNAPSHOTS}/ (a run from before snapshots were kept)")
     if points is not None and points < 1:
         raise ValueError(f"points must be >= 1, got {points}")
+    step_of = lambda snap: int(snap.stem.split("-")[1])
     budget = json.loads((run / "args.json").read_text()).get("steps")
     if budget:  # SB3 runs before a fix validated at every step past the budget: the first only
-        last = next((i for i, p in enumerate(snaps) if int(p.stem.split("-")[1]) >= budget),
-                    len(snaps) - 1)
+        last = next((i for i, p in enumerate(snaps) if step_of(p) >= budget), len(snaps) - 1)
         snaps = snaps[:last + 1]
     every = 1 if points is None else max(1, math.ceil(len(snaps) / points))
     snaps = snaps[::-1][::every][::-1]  # the last one always
     wall = dict(zip(*(read_curve(run)[k] for k in ("global_step", "wall_s"))))
     path = run / "heldout.csv"
-    done = {int(float(r["global_step"])): r for r in csv.DictReader(path.open())} \
-        if path.is_file() else {}
     if not path.is_file():
         path.write_text(HELDOUT_HEADER + "\n")
+    done = {int(float(r["global_step"])): r for r in csv.DictReader(path.open())}
+    todo = [p for p in snaps if step_of(p) not in done]
     cases = suite("heldout")
     expert = {r.case: r.arrival_time for r in fly_suite("milp", cases, workers, progress=False)
-              if r.success}
-    for snap in snaps:
-        step = int(snap.stem.split("-")[1])
-        if step in done:
-            continue
+              if r.success} if todo else {}
+    for snap in todo:
+        step = step_of(snap)
         results = fly_suite(str(snap), cases, workers, progress=False)
         times = {r.case: r.arrival_time for r in results if r.success}
         regret = _regret(times, expert)
@@ -198,7 +198,7 @@ def heldout_curve(run: Path, workers: int = 1, points: int | None = None
         with path.open("a", newline="") as fh:
             csv.writer(fh).writerow(row)
         done[step] = dict(zip(HELDOUT_HEADER.split(","), map(str, row)))
-    wanted = {int(p.stem.split("-")[1]) for p in snaps}
+    wanted = {step_of(p) for p in snaps}
     rows = [done[k] for k in sorted(done) if k in wanted]
     keys = ("global_step", "wall_s", "success", "collision", "regret_median")
     return {k: np.array([float(r[k]) for r in rows]) for k in keys}

@@ -30,7 +30,7 @@ import numpy as np
 
 from ltima_gym.env import LTIMAEnv
 from training.parallel import run_tasks
-from training.suites import MAX_TIME, SUITE_VERSION, SuiteCase, suite
+from training.suites import MAX_TIME, SEED_RANGES, SUITE_VERSION, SuiteCase, check_seeds, suite
 
 __all__ = ["EpisodeResult", "run_episode", "fly_suite", "score", "evaluate", "EXACT_FILE",
            "source_digest", "bootstrap_interval", "validate"]
@@ -343,8 +343,6 @@ def validate(policy: str | Path, episodes: int, workers: int = 1,
     """Success and collision rate and mean return of policy ``policy`` (a spec or checkpoint
     path) on the first validation streets, random and hard (never held-out seeds): what
     training uses to pick checkpoints."""
-    from training.suites import SEED_RANGES, check_seeds
-
     start = SEED_RANGES["validation"].start
     n_hard = int(round(hard_fraction * episodes))
     seeds = check_seeds(range(start, start + episodes), "validation")

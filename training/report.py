@@ -20,10 +20,10 @@ _COLORS = ("k", "tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", 
 
 def policy_label(name: str) -> str:
     """``milp``, ``random``, or a checkpoint's file name with its folder (``bc/policy.pt``)."""
-    if name in ("milp", "random"):
-        return name
-    from training.policies import split_wrapper
+    from training.policies import POLICY_NAMES, split_wrapper
 
+    if name in POLICY_NAMES:
+        return name
     prefix, inner = split_wrapper(name)
     p = Path(inner)
     return prefix + (f"{p.parent.name}/{p.name}" if p.parent.name else p.name)

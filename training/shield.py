@@ -11,7 +11,8 @@ none passes, the MILP expert decides from the current state, and the step is cou
 With ``candidates=True`` (``filter:PATH`` in :func:`training.policies.make_policy`) a second,
 cheap tier comes before the expert: fixed velocity commands (:func:`command_candidates`: the
 learner's command scaled and turned, then :func:`ltima_gym.wrappers.command_table`), nearest
-the learner's command first, each checked the same way. Once a checked step has been flown,
+the learner's command first, checked the same way in one compiled loop
+(:func:`first_safe_command`). Once a checked step has been flown,
 braking (the zero command, in the table) passes the check at the next step, so this tier always
 finds a safe step and the expert is only called where the start state itself fails the check;
 the price is progress: a filtered flight can hover where the expert would have threaded through.
