@@ -31,7 +31,7 @@ from experts.policy import MILPExpert  # noqa: E402
 from ltima.learning import shipped_policies  # noqa: E402
 from ltima_gym.env import LTIMAEnv  # noqa: E402
 from ltima_gym.vehicle import XCELL  # noqa: E402
-from training.policies import load_policy, split_wrapper  # noqa: E402
+from training.policies import make_policy, split_wrapper  # noqa: E402
 from training.suites import suite  # noqa: E402
 
 
@@ -79,7 +79,7 @@ def main() -> None:
     obs_all = np.array([s[3] for s in states])
     masks_all = np.array([s[4] for s in states])
     for path in paths:
-        policy = load_policy(path)
+        policy = make_policy(path)  # a .pt checkpoint or an SB3 baseline's .zip
         policy.act(obs_all[0], env)  # warm-up
         ms = []
         with torch.inference_mode():
@@ -89,7 +89,7 @@ def main() -> None:
                 ms.append(1e3 * (time.perf_counter() - t0))
             t0 = time.perf_counter()
             extra = None
-            if policy.features:
+            if getattr(policy, "features", ()):
                 from training.features import feature_inputs
 
                 extra = np.concatenate([feature_inputs(s[5], s[1][None, :2], policy.features)
@@ -102,7 +102,6 @@ def main() -> None:
         print(f"{'':28s} batch of {len(obs_all)}: {1e6 * batch / len(obs_all):.2f} us per decision")
     for spec in args.wrapped:
         from training.evaluate import run_episode
-        from training.policies import make_policy
 
         policy = make_policy(spec)
         ms, fallbacks, expert = [], 0, 0
