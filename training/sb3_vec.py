@@ -37,7 +37,6 @@ class LTIMAVecEnv(VecEnv):
         self._n_choices = int(single["maneuver"].n)
         self._v_max = float(single["velocity"].high[0])
         dim = int(single["velocity"].shape[0])
-        self.action = action
         self.table = command_table(dim) if action == "discrete" else None
         space = (spaces.Box(-1.0, 1.0, (self._n_choices + dim,), np.float32) if action == "box"
                  else spaces.Discrete(len(self.table) + self._n_choices - 1))
