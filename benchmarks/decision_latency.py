@@ -5,7 +5,10 @@
 The states are those the expert visits flying the first ``--cases`` cases of the held-out
 suite (hand-made files, then random streets). For each state: the expert's ``decide`` (model
 build and HiGHS solve, from a fresh expert so no warm start helps it) and each policy's ``act``
-at batch size 1 (torch, one thread), timed with ``perf_counter``; also the policy's ``predict``
+at batch size 1 (the learned policies' compiled forward pass, :mod:`training.inference`; SB3's
+torch on one thread), in an env replaying the expert's flight, so that the mask and any route
+features are the state's own, timed with ``perf_counter`` (a new world's first decision, which
+builds its route graph, is left out as warm-up); also the policy's ``predict``
 on all states in one batch (route features, where the policy takes them, computed inside the
 timing). Prints medians, p95, p99 and the ratio of medians.
 
@@ -36,7 +39,8 @@ from training.suites import suite  # noqa: E402
 
 
 def _states(n_cases: int):
-    """(env positioned at the state, observation) for every state the expert visits."""
+    """(case, state, previous velocity, observation, mask, world, the expert's action) for
+    every state the expert visits."""
     out = []
     for case in suite("heldout", n_cases):
         env = LTIMAEnv(case.scenario())
@@ -44,11 +48,28 @@ def _states(n_cases: int):
         expert = MILPExpert(XCELL)
         done = False
         while not done:
-            out.append((case.key, env.state.copy(), env.previous_velocity.copy(), obs.copy(),
-                        env.action_masks().copy(), env.world))
-            obs, _, term, trunc, _ = env.step(expert.act(obs, env))
+            action = expert.act(obs, env)
+            out.append((case, env.state.copy(), env.previous_velocity.copy(), obs.copy(),
+                        env.action_masks().copy(), env.world, action))
+            obs, _, term, trunc, _ = env.step(action)
             done = term or trunc
     return out
+
+
+def _time_acts(policy, states) -> np.ndarray:
+    """Milliseconds of ``policy.act`` at every state, in an env replaying the expert's flight
+    (so the mask and any route features are those of the state's own world)."""
+    ms, env = [], None
+    for i, (case, _, _, obs, _, _, action) in enumerate(states):
+        if i == 0 or case is not states[i - 1][0]:
+            env = LTIMAEnv(case.scenario(), **getattr(policy, "env_kwargs", {}))
+            env.reset()
+            policy.act(obs, env)  # warm-up: the route graph of a new world, compiled code
+        t0 = time.perf_counter()
+        policy.act(obs, env)
+        ms.append(1e3 * (time.perf_counter() - t0))
+        env.step(action)
+    return np.array(ms)
 
 
 def _q(ms: np.ndarray) -> str:
@@ -68,25 +89,18 @@ def main() -> None:
     states = _states(args.cases)
     print(f"{len(states)} states from the first {args.cases} held-out cases")
     expert_ms = []
-    for _, state, prev, _, _, world in states:
+    for _, state, prev, _, _, world, _ in states:
         t0 = time.perf_counter()
         MILPExpert(XCELL).decide(state, prev, world)
         expert_ms.append(1e3 * (time.perf_counter() - t0))
     expert_ms = np.array(expert_ms)
     print(f"{'MILP expert decide':28s} {_q(expert_ms)}")
-    env = LTIMAEnv("paper1")
-    env.reset()
     obs_all = np.array([s[3] for s in states])
     masks_all = np.array([s[4] for s in states])
     for path in paths:
         policy = make_policy(path)  # a .pt checkpoint or an SB3 baseline's .zip
-        policy.act(obs_all[0], env)  # warm-up
-        ms = []
         with torch.inference_mode():
-            for o in obs_all:
-                t0 = time.perf_counter()
-                policy.act(o, env)
-                ms.append(1e3 * (time.perf_counter() - t0))
+            ms = _time_acts(policy, states)
             t0 = time.perf_counter()
             extra = None
             if getattr(policy, "features", ()):
@@ -96,7 +110,6 @@ def main() -> None:
                                         for s in states])
             policy.predict(obs_all, masks_all, extra)
             batch = time.perf_counter() - t0
-        ms = np.array(ms)
         name = f"{Path(path).name} act (batch 1)"
         print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
         print(f"{'':28s} batch of {len(obs_all)}: {1e6 * batch / len(obs_all):.2f} us per decision")

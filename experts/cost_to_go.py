@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ltima_gym.kernel import segment_hits
 from ltima_gym.world import World
 
 __all__ = ["CostToGo", "Cell", "cost_to_go", "require_plannable", "planar_obstacles",
@@ -37,6 +38,43 @@ buildings on an open grid: 12 s and 1 GB on 2 cores; 2,000: 85 s)."""
 
 _MAX_SPLITS = 6
 """Depth to which a cell that sees no node is halved before it keeps an optimistic candidate."""
+
+
+@njit(cache=True, nogil=True)
+def _first_node(px: float, py: float, nodes: np.ndarray, cost: np.ndarray, lo: np.ndarray,
+                hi: np.ndarray, y_lo: float, y_hi: float) -> int:
+    """:meth:`CostToGo.first_node` on the enlarged boxes ``lo``/``hi`` and band (touching
+    allowed), at ``z = 0``."""
+    n = nodes.shape[0]
+    total = np.empty(n)
+    for j in range(n):
+        dx, dy = nodes[j, 0] - px, nodes[j, 1] - py
+        total[j] = math.sqrt(dx * dx + dy * dy) + cost[j]
+    for j in np.argsort(total, kind="mergesort"):
+        if not math.isfinite(total[j]):
+            return -1
+        if not segment_hits(lo, hi, y_lo, y_hi, px, py, 0.0, nodes[j, 0], nodes[j, 1], 0.0):
+            return j
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _waypoints(pos: np.ndarray, nodes: np.ndarray, cost: np.ndarray, hop: np.ndarray,
+               lo: np.ndarray, hi: np.ndarray, y_lo: float, y_hi: float, out: np.ndarray) -> None:
+    """:meth:`CostToGo.waypoints` into ``out``."""
+    for i in range(pos.shape[0]):
+        px, py = pos[i, 0], pos[i, 1]
+        j = _first_node(px, py, nodes, cost, lo, hi, y_lo, y_hi)
+        if j < 0:  # node 0 is the goal
+            k = 0
+            out[i, 4] = math.sqrt((nodes[0, 0] - px) ** 2 + (nodes[0, 1] - py) ** 2)
+            j = 0
+        else:
+            k = hop[j] if hop[j] >= 0 else j
+            dx, dy = nodes[j, 0] - px, nodes[j, 1] - py
+            out[i, 4] = math.sqrt(dx * dx + dy * dy) + cost[j]
+        out[i, 0], out[i, 1] = nodes[j, 0], nodes[j, 1]
+        out[i, 2], out[i, 3] = nodes[k, 0], nodes[k, 1]
 
 
 @dataclass(frozen=True)
@@ -113,12 +151,24 @@ class CostToGo:
         return math.inf if j < 0 else float(np.linalg.norm(self.nodes[j] - p[:2]) + self.cost[j])
 
     def first_node(self, p: np.ndarray) -> int:
-        """The node a shortest path from ``p`` heads for first (-1 if none is reachable)."""
-        p = np.asarray(p, dtype=float)[:2]
-        visible = self.segments_clear(np.broadcast_to(p, self.nodes.shape), self.nodes)
-        total = np.where(visible, np.linalg.norm(self.nodes - p, axis=1) + self.cost, np.inf)
-        j = int(np.argmin(total))
-        return j if math.isfinite(total[j]) else -1
+        """The node a shortest path from ``p`` heads for first (-1 if none is reachable): the
+        visible node of least ``|p - q_j| + c_j``, the lowest index on a tie (compiled: nodes
+        in that order, the first visible one wins, so most queries test one or two segments)."""
+        geo = self.world.geometry
+        return int(_first_node(float(p[0]), float(p[1]), self.nodes, self.cost, geo.lo_in,
+                               geo.hi_in, geo.band_in[0], geo.band_in[1]))
+
+    def waypoints(self, positions: np.ndarray) -> np.ndarray:
+        """``(N, 5)`` for planar ``positions`` ``(N, >=2)``: the first and the second waypoint of
+        the shortest path to the goal (x, y each) and its length [m]. Where the goal is cut off
+        the goal is both waypoints and the length is the straight distance (compiled, batch)."""
+        pos = np.asarray(positions, dtype=float)
+        pos = np.ascontiguousarray(pos.reshape(-1, pos.shape[-1])[:, :2])
+        out = np.empty((len(pos), 5))
+        geo = self.world.geometry
+        _waypoints(pos, self.nodes, self.cost, self.next_hop, geo.lo_in, geo.hi_in,
+                   geo.band_in[0], geo.band_in[1], out)
+        return out
 
     def path(self, p: np.ndarray) -> np.ndarray:
         """The shortest path from ``p`` to the goal, ``(k, 2)`` points starting at ``p``."""

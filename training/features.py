@@ -23,6 +23,7 @@ from __future__ import annotations
 from typing import Any, Callable, Sequence
 
 import numpy as np
+from numba import njit
 
 from experts.cost_to_go import cost_to_go, planar_obstacles
 from ltima_gym.world import World
@@ -42,22 +43,34 @@ def route_features(world: World, positions: np.ndarray) -> np.ndarray:
     """``(N, 5)``: first waypoint minus position (x, y), second waypoint minus position, and the
     shortest-path length to the goal, for every planar position in ``positions`` ``(N, >=2)``.
     Where the goal is cut off (inside a margin) the goal itself is the waypoint."""
-    ctg = cost_to_go(world)
-    goal = np.asarray(world.goal, dtype=float)[:2]
-    pos = np.atleast_2d(np.asarray(positions, dtype=float))[:, :2]
-    out = np.empty((len(pos), ROUTE_SIZE), dtype=np.float32)
-    for i, p in enumerate(pos):
-        j = ctg.first_node(p)
-        if j < 0:  # the goal is cut off from here
-            w1 = w2 = goal
-            length = float(np.linalg.norm(goal - p))
-        else:
-            w1 = ctg.nodes[j]
-            k = ctg.next_hop[j]
-            w2 = ctg.nodes[k] if k >= 0 else w1
-            length = float(np.linalg.norm(w1 - p) + ctg.cost[j])
-        out[i, 0:2], out[i, 2:4], out[i, 4] = w1 - p, w2 - p, length
-    return np.clip(out, -1e4, 1e4)
+    pos = np.atleast_2d(np.asarray(positions, dtype=float))
+    way = _cost_to_go(world).waypoints(pos)
+    out = np.empty(way.shape, dtype=np.float32)
+    _relative_route(way, pos, out)
+    return out
+
+
+def _cost_to_go(world: World):
+    """:func:`experts.cost_to_go.cost_to_go`, remembering the last world by identity (a
+    decision asks about the same world again and again; hashing it costs more than the
+    query)."""
+    global _LAST
+    last = _LAST  # one tuple, replaced whole: never a world paired with another's graph
+    if last[0] is not world:
+        last = _LAST = (world, cost_to_go(world))
+    return last[1]
+
+
+_LAST: tuple = (None, None)
+
+
+@njit(cache=True, nogil=True)
+def _relative_route(way: np.ndarray, pos: np.ndarray, out: np.ndarray) -> None:
+    """Waypoints minus the position, clipped to +-1e4 m, as float32 into ``out``."""
+    for i in range(way.shape[0]):
+        for c in range(5):
+            v = way[i, c] - (pos[i, c % 2] if c < 4 else 0.0)
+            out[i, c] = min(max(v, -1e4), 1e4)
 
 
 def local_features(world: World, positions: np.ndarray) -> np.ndarray:
@@ -112,6 +125,8 @@ def feature_inputs(world: World, positions: np.ndarray, features: Sequence[str])
     """``(N, feature_size(features))``: the requested features at ``positions``, in order."""
     pos = np.atleast_2d(np.asarray(positions, dtype=float))
     parts = [FEATURES[f][1](world, pos) for f in check_features(features)]
+    if len(parts) == 1:
+        return parts[0]
     return (np.concatenate(parts, axis=1) if parts
             else np.zeros((len(pos), 0), dtype=np.float32))
 

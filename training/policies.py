@@ -29,6 +29,8 @@ from torch import nn
 
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import XCELL, Vehicle
+from training.features import feature_inputs
+from training.inference import CompiledNet
 
 __all__ = ["HybridPolicyNet", "LearnedPolicy", "RandomPolicy", "load_policy", "save_policy",
            "observation_masks", "require_same_env",
@@ -156,7 +158,7 @@ class LearnedPolicy:
         self.spec, self.kind, self.meta, self.path = spec, kind, dict(meta or {}), path
         self.v_max = float(spec["v_max"])
         self._checked: int | None = None
-        self._weights: tuple | None = None
+        self._net1: CompiledNet | None = None
         self.features = tuple(features)
         """Extra inputs besides the observation (``route``, ``local``: :mod:`training.features`)."""
 
@@ -213,23 +215,26 @@ class LearnedPolicy:
                              f"{obs.shape[0]}")
         if mask is None:
             mask = self.masks_from(obs)[0]
+        x = np.empty(self.obs_mean.size, dtype=np.float32)
+        x[:obs.shape[0]] = obs
         if self.features:
             if env is None:
                 raise ValueError(f"this policy computes {self.features} features from the env: "
                                  f"pass it to act()")
-            from training.features import feature_inputs
-
-            obs = np.concatenate([obs, feature_inputs(env.world, env.state[None, :2],
-                                                      self.features)[0]])
-        return (obs - self.obs_mean) / self.obs_std, mask
+            x[obs.shape[0]:] = feature_inputs(env.world, env.state[None, :2], self.features)[0]
+        x -= self.obs_mean
+        x /= self.obs_std
+        return x, mask
 
     def proposals(self, observation: np.ndarray, env: LTIMAEnv, limit: int = 8
                   ) -> list[dict[str, Any]]:
         """Up to ``limit`` actions, most likely first: every allowed choice with each of its
-        mixture components' mean command, ranked by their joint probability (numpy)."""
+        mixture components' mean command, ranked by their joint probability (the compiled
+        trunk, numpy heads)."""
         x, mask = self._input(observation, env)
-        h = self._trunk(x)
-        _, choice_w, mix_w, mean_w = self._weights
+        net = self._compiled()
+        h = net.trunk(x)
+        choice_w, mix_w, mean_w = net.choice, net.mixture, net.mean
         logits = np.where(mask, h @ choice_w[0] + choice_w[1], -np.inf)
         n, k, d = self.net.n_choices, self.net.components, self.net.dim
         mix = (h @ mix_w[0] + mix_w[1]).reshape(n, k)
@@ -243,37 +248,19 @@ class LearnedPolicy:
             out.append({"maneuver": c, "velocity": (mean[c, j] * self.v_max).astype(np.float32)})
         return out
 
-    def _trunk(self, x: np.ndarray) -> np.ndarray:
-        """The trunk's features of one normalised input, in numpy (no torch call overhead)."""
-        if self._weights is None:
-            lin = [m for m in self.net.trunk if isinstance(m, nn.Linear)]
-            grab = lambda m: (m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
-            self._weights = ([grab(m) for m in lin], grab(self.net.choice),
-                             grab(self.net.mixture), grab(self.net.mean))
-        h = x
-        for w, b in self._weights[0]:
-            h = np.maximum(h @ w + b, 0.0)
-        return h
-
-    def _numpy_decide(self, x: np.ndarray, mask: np.ndarray) -> tuple[int, np.ndarray]:
-        """:meth:`HybridPolicyNet.decide` for one input in numpy: only the heads it needs."""
-        h = self._trunk(x)
-        _, choice_w, mix_w, mean_w = self._weights
-        logits = np.where(mask, h @ choice_w[0] + choice_w[1], -np.inf)
-        c = int(np.argmax(logits))
-        n, k, d = self.net.n_choices, self.net.components, self.net.dim
-        mix = (h @ mix_w[0] + mix_w[1]).reshape(n, k)[c]
-        comp = int(np.argmax(mix))
-        rows = slice((c * k + comp) * d, (c * k + comp + 1) * d)
-        mean = np.tanh(h @ mean_w[0][:, rows] + mean_w[1][rows])
-        return c, mean
+    def _compiled(self) -> CompiledNet:
+        """The network's compiled batch-1 forward pass (:mod:`training.inference`), built once
+        (from the weights at that moment)."""
+        if self._net1 is None:
+            self._net1 = CompiledNet(self.net)
+        return self._net1
 
     def act(self, observation: np.ndarray, env: LTIMAEnv | None = None) -> dict[str, Any]:
         """The action for one raw observation (the action mask and any features read from
-        ``env``), computed in numpy: the same decision as :meth:`predict`, ~10x faster at
-        batch size 1."""
+        ``env``), by the compiled batch-1 forward pass (:mod:`training.inference`): the same
+        decision as :meth:`predict` (to float32 rounding), ~20x faster at batch size 1."""
         x, mask = self._input(observation, env)
-        choice, command = self._numpy_decide(x, mask)
+        choice, command = self._compiled().decide(x, mask)
         return {"maneuver": choice, "velocity": (command * self.v_max).astype(np.float32)}
 
 
