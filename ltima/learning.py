@@ -121,6 +121,7 @@ def _train_hppo(args: argparse.Namespace) -> int:
                            str(args.hyperparams or "training/hyperparams/hppo.yml"))
     hp = dataclasses.replace(hp, seed=args.seed, init=args.init or hp.init,
                              steps=args.steps or hp.steps,
+                             features=tuple(args.features or ()) or hp.features,
                              cost_limit=hp.cost_limit if args.cost_limit is None
                              else args.cost_limit)
     path = train_hppo(hp)
@@ -138,6 +139,9 @@ def _train_sb3(args: argparse.Namespace) -> int:
     if args.cost_limit is not None:
         raise ValueError(f"--cost-limit (PPO-Lagrangian) is a variant of the hybrid PPO (hppo), "
                          f"not of {args.algo}")
+    if args.features:
+        raise ValueError(f"--features are extra inputs of bc, dagger and hppo, not of "
+                         f"{args.algo} (SB3 reads the observation alone)")
     settings = load_hyperparams(args.algo, args.env, args.hyperparams)
     sb3 = split_hyperparams(SB3Args(algo=args.algo, env=args.env, out=args.out, run=args.run),
                             settings)
@@ -201,8 +205,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--epochs", type=positive(int, "--epochs"), default=60)
     p.add_argument("--features", action="append", choices=("route", "local"),
-                   help="extra inputs (repeatable): route = the cost-to-go's next waypoints, "
-                   "local = the nearest enlarged obstacles and walls")
+                   help="bc, dagger, hppo: extra inputs (repeatable): route = the cost-to-go's "
+                   "next waypoints, local = the nearest enlarged obstacles and walls")
     p.add_argument("--hidden", type=positive(int, "--hidden"), nargs="+", metavar="UNITS",
                    help="bc, dagger: the MLP trunk's layer widths (default 256 256)")
     p.add_argument("--mirror", action="store_true",

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from training.hppo import HPPOArgs, HybridDistribution, make_vector_env, train_hppo
+from training.features import ROUTE_SIZE, route_features
+from training.hppo import HPPOArgs, HybridDistribution, _inputs, make_vector_env, train_hppo
 from training.hyperparams import apply_hyperparams, load_hyperparams
 from training.policies import HybridPolicyNet, LearnedPolicy, env_spec, load_policy, save_policy
 
@@ -111,10 +112,22 @@ def test_warm_start_from_a_bc_checkpoint_and_its_refusals(tmp_path):
     bc = save_policy(LearnedPolicy(net, ones * 0, ones, spec, "bc"), tmp_path / "bc.pt")
     path = train_hppo(_short(tmp_path, steps=256, init=str(bc)))
     assert load_policy(path).net.components == 4
-    routed = save_policy(LearnedPolicy(net, ones * 0, ones, spec, "bc", features=("route",)),
-                         tmp_path / "route.pt")
-    with pytest.raises(ValueError, match="extra inputs"):
-        train_hppo(_short(tmp_path, init=str(routed)))
+    # a policy with route features: the rollout computes them for every env at every step
+    size = spec["obs_size"] + ROUTE_SIZE
+    routed_net = HybridPolicyNet(size, 3, 2, (64, 64), components=4)
+    routed = save_policy(LearnedPolicy(routed_net, np.zeros(size), np.ones(size), spec, "bc",
+                                       features=("route",)), tmp_path / "route.pt")
+    back = load_policy(train_hppo(_short(tmp_path / "routed", steps=256, init=str(routed))))
+    assert back.features == ("route",) and back.net.trunk[0].in_features == size
+    vec = make_vector_env("ltima/RandomStreet-v0", 3)
+    obs, _ = vec.reset(seed=5)
+    x = _inputs(obs, vec, ("route",))
+    for i in range(3):  # what the saved policy computes from a single env in that world
+        env = LTIMAEnv(vec.scenarios[i])
+        env_obs, _ = env.reset()
+        np.testing.assert_array_equal(x[i, :spec["obs_size"]], env_obs)
+        np.testing.assert_array_equal(x[i, spec["obs_size"]:],
+                                      route_features(env.world, env.state[None, :2])[0])
     other = dict(spec, ray_range=30.0)
     moved = save_policy(LearnedPolicy(net, ones * 0, ones, other, "bc"), tmp_path / "other.pt")
     with pytest.raises(ValueError, match="ray_range"):
@@ -134,6 +147,18 @@ def test_bad_input_is_a_clear_error(tmp_path):
         apply_hyperparams(HPPOArgs(), load_hyperparams("hppo", "ltima/RandomStreet-v0", bad))
     shipped = apply_hyperparams(HPPOArgs(), load_hyperparams("hppo", "ltima/RandomStreet-v0"))
     assert shipped.hidden == (256, 256)
+    with pytest.raises(ValueError, match="unknown features"):
+        train_hppo(_short(tmp_path, features=("rays",)))
+
+
+def test_from_scratch_with_route_features_and_a_warm_start_keeps_its_inputs(tmp_path):
+    back = load_policy(train_hppo(_short(tmp_path / "a", steps=256, features=("route",))))
+    assert back.features == ("route",)
+    size = back.spec["obs_size"] + ROUTE_SIZE
+    assert back.net.trunk[0].in_features == size and back.obs_mean.shape == (size,)
+    plain = load_policy(train_hppo(_short(tmp_path / "b", steps=256)))
+    with pytest.raises(ValueError, match="keeps its network's inputs"):
+        train_hppo(_short(tmp_path / "c", init=plain.path, features=("route",)))
 
 
 @pytest.mark.slow

@@ -166,3 +166,5 @@ def test_cli_refuses_a_cost_limit_for_the_sb3_baselines(capsys):
 
     assert main(["train", "maskppo", "--cost-limit", "0.02"]) == 2
     assert "--cost-limit (PPO-Lagrangian) is a variant of the hybrid PPO" in capsys.readouterr().err
+    assert main(["train", "ppo", "--features", "route"]) == 2
+    assert "--features are extra inputs of bc, dagger and hppo, not of ppo" in capsys.readouterr().err

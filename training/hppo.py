@@ -8,7 +8,9 @@ clipped value loss, linear learning-rate decay, gradient clipping).
 The actor is a :class:`~training.policies.HybridPolicyNet` (one mixture component from scratch;
 a behaviour-cloned network, four components, for the warm start), so a trained agent loads with
 :func:`~training.policies.load_policy` and acts like the imitation policies: the most likely
-allowed choice and its most likely component's mean. The critic is a separate MLP.
+allowed choice and its most likely component's mean. The critic is a separate MLP. A warm start
+keeps the BC network's extra inputs (the route features, :mod:`training.features`): the actor
+and the critic read them, computed from every env's world and state at every step.
 
 The policy's distribution (:class:`HybridDistribution`): choice ``c`` from the masked softmax,
 component ``k`` from the choice's mixture weights, command ``u ~ N(mu_ck, sigma_ck)`` in units
@@ -53,6 +55,7 @@ from torch import nn
 from training.policies import (HybridPolicyNet, LearnedPolicy, env_spec, load_policy,
                                observation_masks, require_same_env, save_policy)
 from training.curves import ValidationLog
+from training.features import check_features, feature_inputs, feature_size
 from training.hyperparams import require_positive
 from training.suites import check_seeds
 
@@ -81,6 +84,10 @@ class HPPOArgs:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     hidden: tuple[int, ...] = (256, 256)
+    features: tuple[str, ...] = ()
+    """Extra inputs of the actor and the critic (``route``: :mod:`training.features`),
+    computed for every env at every step. A warm start takes its BC network's (naming others
+    is an error)."""
     init: str | None = None
     """A behaviour-cloned checkpoint to start the actor from (RL fine-tuning after BC)."""
     freeze_actor_updates: int = 5
@@ -181,6 +188,18 @@ class _ReturnScale:
         return np.clip(reward / math.sqrt(self.var + 1e-8), -10.0, 10.0)
 
 
+def _inputs(obs: np.ndarray, vec, features: tuple[str, ...]) -> np.ndarray:
+    """The actor's and critic's inputs ``(N, O + F)``: the observations and, for a warm start
+    from a policy with extra inputs, those computed from each env's world and state (float32).
+    ``obs`` must be the envs' current observations (before any reset of the finished ones)."""
+    obs = np.asarray(obs, dtype=np.float32)
+    if not features:
+        return obs
+    extra = [feature_inputs(vec.scenarios[i].world, vec.state[i:i + 1, :2], features)
+             for i in range(len(obs))]
+    return np.concatenate([obs, np.concatenate(extra)], axis=1)
+
+
 def _validate(path: Path, episodes: int) -> dict[str, float]:
     from training.evaluate import validate
 
@@ -209,11 +228,13 @@ def train_hppo(args: HPPOArgs) -> Path:
     obs_size = spec["obs_size"]
 
     # -- the actor (from scratch or from a BC checkpoint), the critic, normalisation --------
+    features = check_features(args.features)
     if args.init:
         bc = load_policy(args.init)
-        if bc.features:
-            raise ValueError(f"{args.init} takes extra inputs {bc.features}; the hybrid PPO "
-                             f"starts only from a policy that reads the observation alone")
+        if features and features != bc.features:
+            raise ValueError(f"{args.init} takes the extra inputs {bc.features or 'none'}, not "
+                             f"{features}: a warm start keeps its network's inputs")
+        features = bc.features
         require_same_env(bc.spec, spec, args.init, f"in {args.env}")
         actor = bc.net.train()
         with torch.no_grad():  # explore around the BC commands, not at their fitted spread
@@ -221,17 +242,19 @@ def train_hppo(args: HPPOArgs) -> Path:
             actor.log_std.bias.fill_(args.init_log_std)
         obs_mean, obs_std = bc.obs_mean, bc.obs_std
     else:
-        actor = HybridPolicyNet(obs_size, n_choices, dim, tuple(args.hidden), components=1)
+        actor = HybridPolicyNet(obs_size + feature_size(features), n_choices, dim,
+                                tuple(args.hidden), components=1)
         with torch.no_grad():
             actor.log_std.bias.fill_(-0.5)
-        obs_mean, obs_std = _random_rollout_stats(vec, spec, args.seed)
-    critic = _mlp((obs_size, *args.hidden), 1)
+        obs_mean, obs_std = _random_rollout_stats(vec, spec, args.seed, features)
+    in_size = obs_size + feature_size(features)
+    critic = _mlp((in_size, *args.hidden), 1)
     lagrangian = args.cost_limit is not None
     if lagrangian and not (math.isfinite(args.cost_limit) and args.cost_limit >= 0
                            and args.lagrangian_lr > 0 and args.lagrangian_init >= 0):
         raise ValueError(f"cost_limit must be >= 0, lagrangian_lr > 0 and lagrangian_init >= 0, "
                          f"got {args.cost_limit}, {args.lagrangian_lr}, {args.lagrangian_init}")
-    cost_critic = _mlp((obs_size, *args.hidden), 1)
+    cost_critic = _mlp((in_size, *args.hidden), 1)
     penalty = float(args.lagrangian_init)
     params = list(actor.parameters()) + list(critic.parameters())
     if lagrangian:
@@ -269,12 +292,13 @@ def train_hppo(args: HPPOArgs) -> Path:
     def snapshot(path: Path) -> Path:
         meta = {"args": _jsonable(dataclasses.asdict(args)), "global_step": global_step,
                 "algo": "hppo"}
-        return save_policy(LearnedPolicy(actor, obs_mean, obs_std, spec, "hppo", meta), path)
+        return save_policy(LearnedPolicy(actor, obs_mean, obs_std, spec, "hppo", meta,
+                                         features=features), path)
 
     # -- rollouts and updates ---------------------------------------------------------------
     T, N = args.num_steps, args.num_envs
     updates = max(1, math.ceil(args.steps / batch))
-    obs_buf = torch.zeros((T, N, obs_size))
+    obs_buf = torch.zeros((T, N, in_size))
     mask_buf = torch.zeros((T, N, n_choices), dtype=torch.bool)
     choice_buf = torch.zeros((T, N), dtype=torch.long)
     cmd_buf = torch.zeros((T, N, dim))
@@ -289,7 +313,7 @@ def train_hppo(args: HPPOArgs) -> Path:
             optim.param_groups[0]["lr"] = args.lr * (1.0 - update / updates)
         finished: list[tuple[float, bool, bool, float]] = []
         for t in range(T):
-            x = (torch.as_tensor(obs, dtype=torch.float32) - mean_t) / std_t
+            x = (torch.as_tensor(_inputs(obs, vec, features)) - mean_t) / std_t
             mask = torch.as_tensor(observation_masks(obs, spec))
             with torch.no_grad():
                 dist = policy_distribution(actor, x, mask)
@@ -311,7 +335,7 @@ def train_hppo(args: HPPOArgs) -> Path:
             cost = np.asarray(info["cost"], dtype=float).copy()
             cut = truncated & ~terminated
             if cut.any():  # bootstrap the value of the state the time limit cut off
-                xt = (torch.as_tensor(obs[cut], dtype=torch.float32) - mean_t) / std_t
+                xt = (torch.as_tensor(_inputs(obs, vec, features)[cut]) - mean_t) / std_t
                 with torch.no_grad():
                     r[cut] += args.gamma * critic(xt)[:, 0].numpy()
                     if lagrangian:
@@ -326,7 +350,7 @@ def train_hppo(args: HPPOArgs) -> Path:
                 obs = vec.reset_done(done)
         # GAE (of the reward, and under cost_limit of the cost)
         with torch.no_grad():
-            x = (torch.as_tensor(obs, dtype=torch.float32) - mean_t) / std_t
+            x = (torch.as_tensor(_inputs(obs, vec, features)) - mean_t) / std_t
             next_done = torch.as_tensor(done, dtype=torch.float32)
             adv = _gae(rew_buf, val_buf, done_buf, critic(x)[:, 0], next_done, args)
             returns = adv + val_buf
@@ -338,7 +362,7 @@ def train_hppo(args: HPPOArgs) -> Path:
             penalty = max(0.0, penalty + args.lagrangian_lr * (j_cost - args.cost_limit))
             writer.add_scalar("lagrangian/episodic_cost", j_cost, global_step)
             writer.add_scalar("lagrangian/penalty", penalty, global_step)
-        b_obs, b_mask = obs_buf.reshape(-1, obs_size), mask_buf.reshape(-1, n_choices)
+        b_obs, b_mask = obs_buf.reshape(-1, in_size), mask_buf.reshape(-1, n_choices)
         b_c, b_u = choice_buf.reshape(-1), cmd_buf.reshape(-1, dim)
         b_logp, b_adv = logp_buf.reshape(-1), adv.reshape(-1)
         b_ret, b_val = returns.reshape(-1), val_buf.reshape(-1)
@@ -436,13 +460,14 @@ def policy_distribution(actor: HybridPolicyNet, x: torch.Tensor, mask: torch.Ten
     return HybridDistribution(logits, mask, mix, mean, log_std)
 
 
-def _random_rollout_stats(vec, spec: dict, seed: int, steps: int = 64
-                          ) -> tuple[np.ndarray, np.ndarray]:
-    """Observation mean and deviation under uniformly random allowed actions."""
+def _random_rollout_stats(vec, spec: dict, seed: int, features: tuple[str, ...] = (),
+                          steps: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and deviation of the inputs (observation and ``features``) under uniformly random
+    allowed actions."""
     rng = np.random.default_rng(seed + 1)
     dim, v_max = spec["velocity_dim"], spec["v_max"]
     obs, _ = vec.reset(seed=int(rng.integers(2 ** 31)))
-    seen = [obs]
+    seen = [_inputs(obs, vec, features)]
     for _ in range(steps):
         masks = observation_masks(obs, spec)
         choice = np.array([rng.choice(np.flatnonzero(m)) for m in masks], dtype=np.int64)
@@ -451,6 +476,6 @@ def _random_rollout_stats(vec, spec: dict, seed: int, steps: int = 64
         done = terminated | truncated
         if done.any():
             obs = vec.reset_done(done)
-        seen.append(obs)
+        seen.append(_inputs(obs, vec, features))
     data = np.concatenate(seen)
     return data.mean(0).astype(np.float32), (data.std(0) + 1e-3).astype(np.float32)
