@@ -85,14 +85,22 @@ def read_curve(run: Path) -> dict[str, np.ndarray]:
 
 
 def agent_name(run: Path) -> str:
+    """The legend entry of a run: its algorithm, its start (``after dagger.pt``) and, when not
+    ``RandomStreet-v0``, its env."""
     args = json.loads((Path(run) / "args.json").read_text())
     algo = args.get("algo", "hppo")
     if algo == "hppo":
         if args.get("cost_limit") is not None:
-            return "hybrid PPO-Lagrangian, from scratch"
-        return "hybrid PPO, after BC" if args.get("init") else "hybrid PPO, from scratch"
-    return {"ppo": "SB3 PPO (flat Box)", "sac": "SB3 SAC (flat Box)",
-            "maskppo": "MaskablePPO (discrete)"}.get(algo, algo)
+            name = "hybrid PPO-Lagrangian, from scratch"
+        elif args.get("init"):
+            name = f"hybrid PPO, after {Path(args['init']).name}"
+        else:
+            name = "hybrid PPO, from scratch"
+    else:
+        name = {"ppo": "SB3 PPO (flat Box)", "sac": "SB3 SAC (flat Box)",
+                "maskppo": "MaskablePPO (discrete)"}.get(algo, algo)
+    env = args.get("env", "ltima/RandomStreet-v0")
+    return name if env == "ltima/RandomStreet-v0" else f"{name} ({env.split('/')[-1]})"
 
 
 def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Path:
@@ -236,7 +244,7 @@ def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1,
     axes[0, 0].set_ylabel("held-out success [%] (257 cases)")
     axes[1, 0].set_ylabel("median arrival regret vs expert [%]")
     axes[0, 1].legend(fontsize=8, loc="lower right")
-    fig.suptitle("RL on RandomStreet-v0: held-out suite during training (mean, range over seeds)")
+    fig.suptitle("RL: held-out suite during training (mean, range over seeds)")
     return _save(fig, out)
 
 
