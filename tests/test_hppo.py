@@ -3,6 +3,7 @@ masking, a short run that trains, checkpoints, resumes and reloads, and bad inpu
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,6 +160,8 @@ def test_from_scratch_with_route_features_and_a_warm_start_keeps_its_inputs(tmp_
     plain = load_policy(train_hppo(_short(tmp_path / "b", steps=256)))
     with pytest.raises(ValueError, match="keeps its network's inputs"):
         train_hppo(_short(tmp_path / "c", init=plain.path, features=("route",)))
+    with pytest.raises(ValueError, match="trained with features .'route',.*same features"):
+        train_hppo(_short(tmp_path / "a", steps=512, run=str(Path(back.path).parent)))
 
 
 @pytest.mark.slow

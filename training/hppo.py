@@ -189,9 +189,9 @@ class _ReturnScale:
 
 
 def _inputs(obs: np.ndarray, vec, features: tuple[str, ...]) -> np.ndarray:
-    """The actor's and critic's inputs ``(N, O + F)``: the observations and, for a warm start
-    from a policy with extra inputs, those computed from each env's world and state (float32).
-    ``obs`` must be the envs' current observations (before any reset of the finished ones)."""
+    """The actor's and critic's inputs ``(N, O + F)``: the observations and the extra inputs
+    ``features`` computed from each env's world and state (float32). ``obs`` must be the envs'
+    current observations (before any reset of the finished ones)."""
     obs = np.asarray(obs, dtype=np.float32)
     if not features:
         return obs
@@ -271,6 +271,12 @@ def train_hppo(args: HPPOArgs) -> Path:
         if state["args"]["env"] != args.env or state["args"]["seed"] != args.seed:
             raise ValueError(f"{run} holds a run of {state['args']['env']} seed "
                              f"{state['args']['seed']}, not {args.env} seed {args.seed}")
+        was = {"init": state["args"].get("init"),
+               "features": tuple(state["args"].get("features") or ())}
+        for key, now in (("init", args.init), ("features", tuple(args.features))):
+            if was[key] != now:  # the actor's inputs and shape come from these
+                raise ValueError(f"{run} was trained with {key} {was[key]!r}, not {now!r}: "
+                                 f"resume it with the same {key}")
         actor.load_state_dict(state["actor"])
         critic.load_state_dict(state["critic"])
         if lagrangian and "cost_critic" in state:
