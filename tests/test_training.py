@@ -295,6 +295,44 @@ def test_filter_never_collides_and_never_calls_the_expert():
     assert env.trajectory.collided
 
 
+class _Hoverer:
+    """Always hovers: safe, and never arrives."""
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation, env):
+        return {"maneuver": 0, "velocity": np.zeros(2, np.float32)}
+
+
+def test_the_watchdog_hands_a_stalled_flight_to_the_expert_until_it_progresses():
+    from training.shield import STALL_PATIENCE
+
+    for patience, arrives in ((None, False), (STALL_PATIENCE, True)):
+        env = LTIMAEnv("paper2", max_time=60.0)
+        shield = ShieldedPolicy(_Hoverer(), XCELL, candidates=True, patience=patience)
+        obs, _ = env.reset()
+        shield.reset()
+        done, steps = False, 0
+        while not done:
+            obs, _, term, trunc, _ = env.step(shield.act(obs, env))
+            done, steps = term or trunc, steps + 1
+        assert env.trajectory.arrived is arrives and not env.trajectory.collided
+        if arrives:  # the hoverer's first patience steps are its own, then the expert's
+            assert 0 < shield.expert_steps <= steps - STALL_PATIENCE
+        else:
+            assert shield.expert_steps == 0
+    from training.policies import make_policy
+
+    path = "training/checkpoints/dagger.pt"
+    assert make_policy(f"shield:{path}").patience == STALL_PATIENCE
+    assert make_policy(f"filter:{path}").patience is None  # the tier without the MILP
+    with pytest.raises(ValueError, match="patience"):
+        ShieldedPolicy(_Hoverer(), XCELL, patience=0)
+    with pytest.raises(ValueError, match="progress"):
+        ShieldedPolicy(_Hoverer(), XCELL, progress=-1.0)
+
+
 # -- evaluation -----------------------------------------------------------------------------------
 def test_evaluate_scores_the_expert_100_and_random_0(tmp_path):
     from training.evaluate import evaluate

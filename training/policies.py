@@ -347,8 +347,8 @@ def file_digest(path: str | Path) -> str:
 def make_policy(spec: str, vehicle: Vehicle = XCELL, seed: int = 0) -> Any:
     """``"milp"`` (the receding-horizon expert, default config), ``"random"``, or a checkpoint
     path (``.pt``, or an SB3 baseline's ``.zip``); ``"shield:PATH"`` wraps a checkpoint in the
-    safety shield with the expert as its fallback, ``"filter:PATH"`` with fixed commands
-    checked first (:mod:`training.shield`)."""
+    safety shield with the expert as its fallback (and its stall watchdog), ``"filter:PATH"``
+    with fixed commands checked first and no watchdog (:mod:`training.shield`)."""
     if spec == "milp":
         from experts.policy import MILPExpert
 
@@ -357,13 +357,14 @@ def make_policy(spec: str, vehicle: Vehicle = XCELL, seed: int = 0) -> Any:
         return RandomPolicy(seed)
     prefix, inner = split_wrapper(spec)
     if prefix:
-        from training.shield import ShieldedPolicy
+        from training.shield import STALL_PATIENCE, ShieldedPolicy
 
         if split_wrapper(inner)[0] or inner in POLICY_NAMES:
             raise ValueError(f"{spec!r}: {prefix} wraps a learned policy's checkpoint path "
                              f"(e.g. {prefix}training/checkpoints/dagger.pt), not {inner!r}")
-        return ShieldedPolicy(make_policy(inner, vehicle, seed), vehicle,
-                              candidates=prefix == "filter:")
+        filtered = prefix == "filter:"
+        return ShieldedPolicy(make_policy(inner, vehicle, seed), vehicle, candidates=filtered,
+                              patience=None if filtered else STALL_PATIENCE)
     if spec.endswith(".zip"):  # an SB3 baseline (training/sb3_baselines.py)
         from training.sb3_baselines import load_sb3_policy
 

@@ -16,22 +16,31 @@ the learner's command first, checked the same way in one compiled loop
 braking (the zero command, in the table) passes the check at the next step, so this tier always
 finds a safe step and the expert is only called where the start state itself fails the check;
 the price is progress: a filtered flight can hover where the expert would have threaded through.
+
+A watchdog (``patience``; :data:`STALL_PATIENCE` for ``shield:PATH``) catches a stalled
+flight: after ``patience`` steps in which the shortest path to the goal
+(:func:`experts.cost_to_go.cost_to_go`) has not shrunk by ``progress`` metres, the expert
+decides the next ``patience`` steps, then the learner again; those steps are counted as
+fallbacks and expert steps.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import numpy as np
 from numba import njit
 
+from experts.cost_to_go import cost_to_go
 from experts.policy import MILPExpert
 from ltima_gym import kernel
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import Vehicle
 
-__all__ = ["ShieldedPolicy", "proposal_is_safe", "command_candidates", "first_safe_command"]
+__all__ = ["ShieldedPolicy", "proposal_is_safe", "command_candidates", "first_safe_command",
+           "STALL_PATIENCE"]
 
 _NO_RAYS = np.empty((0, 3))
 
@@ -108,12 +117,30 @@ def command_candidates(command: np.ndarray, v_max: float) -> np.ndarray:
     return out * np.minimum(1.0, v_max / np.maximum(speed, 1e-12))
 
 
+STALL_PATIENCE = 10
+"""The watchdog's patience of ``shield:PATH`` (:func:`training.policies.make_policy`), chosen on
+the 400 validation streets: behind the shield 100 % arrive with it (the expert on 3.6 % of the
+steps), 99.75 % without (3.4 %). Behind the filter it also lifts 99.5 to 100 %, but calls the
+expert on 0.4 % of the steps and its p99 latency goes from 0.7 to 34 ms on the held-out suite,
+so ``filter:PATH``, the tier without the MILP, leaves it off."""
+
+
 class ShieldedPolicy:
     """``learner`` behind a safety filter, with the MILP expert as the fallback."""
 
     def __init__(self, learner: Any, vehicle: Vehicle, expert: MILPExpert | None = None,
-                 alternatives: int = 8, candidates: bool = False) -> None:
+                 alternatives: int = 8, candidates: bool = False,
+                 patience: int | None = None, progress: float = 1.0) -> None:
+        if patience is not None and not (isinstance(patience, int) and patience >= 1):
+            raise ValueError(f"patience must be an integer >= 1 or None, got {patience!r}")
+        if not (math.isfinite(progress) and progress > 0):
+            raise ValueError(f"progress must be > 0 m, got {progress!r}")
         self.learner = learner
+        self.patience, self.progress = patience, float(progress)
+        """The stall watchdog: after ``patience`` steps in which the shortest path to the goal
+        has not shrunk by ``progress`` metres, the expert decides the next ``patience`` steps
+        (``None``: off)."""
+        self._best, self._since, self._handover = math.inf, 0, 0
         self.alternatives = alternatives
         self.candidates = candidates
         self.vehicle = vehicle
@@ -136,10 +163,32 @@ class ShieldedPolicy:
         self.learner.reset()
         self.expert.reset()
         self.fell_back = self.by_expert = False
+        self._best, self._since, self._handover = math.inf, 0, 0
+
+    def _stalled(self, env: LTIMAEnv) -> bool:
+        """Whether the watchdog hands this step to the expert (:attr:`patience`)."""
+        if self.patience is None:
+            return False
+        if self._handover > 0:  # the expert has the controls for a while
+            self._handover -= 1
+            if self._handover == 0:  # then the learner again, the watchdog re-armed
+                self._best, self._since = math.inf, 0
+            return True
+        left = cost_to_go(env.world).value(env.state)
+        if left < self._best - self.progress:
+            self._best, self._since = left, 0
+        else:
+            self._since += 1
+        if self._since >= self.patience:
+            self._handover = self.patience - 1  # this step and patience - 1 more
+            return True
+        return False
 
     def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]:
         env = env.unwrapped if hasattr(env, "unwrapped") else env
         self.by_expert = False
+        if self._stalled(env):
+            return self._expert_step(env)
         first = self.learner.act(observation, env)  # the learner's own choice (its fast path)
         if proposal_is_safe(env, first):
             self.fell_back = False
@@ -160,6 +209,14 @@ class ShieldedPolicy:
             i = first_safe_command(env, commands.astype(float))
             if i >= 0:
                 return {"maneuver": 0, "velocity": commands[i]}
+        return self._expert_step(env, counted=True)
+
+    def _expert_step(self, env: LTIMAEnv, counted: bool = False) -> dict[str, Any]:
+        """The expert's action from the current state, counted as a fallback and an expert
+        step (``counted``: already counted as a fallback)."""
+        if not counted:
+            self.fell_back = True
+            self.fallbacks += 1
         self.by_expert = True
         self.expert_steps += 1
         return self.expert.decide(env.state, env.previous_velocity, env.world).action
