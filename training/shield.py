@@ -120,9 +120,9 @@ def command_candidates(command: np.ndarray, v_max: float) -> np.ndarray:
 STALL_PATIENCE = 10
 """The watchdog's patience of ``shield:PATH`` (:func:`training.policies.make_policy`), chosen on
 the 400 validation streets: behind the shield 100 % arrive with it (the expert on 3.6 % of the
-steps), 99.75 % without (3.4 %). Behind the filter it also lifts 99.5 to 100 %, but calls the
-expert on 0.4 % of the steps and its p99 latency goes from 0.7 to 34 ms on the held-out suite,
-so ``filter:PATH``, the tier without the MILP, leaves it off."""
+steps), 99.75 % without (3.4 %). ``filter:PATH``, the tier without the MILP, leaves it off:
+behind the filter it lifts 99.5 to 100 % only by calling the MILP on 0.2-0.4 % of the steps,
+each a 40-300 ms solve."""
 
 
 class ShieldedPolicy:
