@@ -25,7 +25,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numba import njit
 
-from experts.cost_to_go import cost_to_go, planar_obstacles
+from experts.cost_to_go import CostToGo, cost_to_go, planar_obstacles
 from ltima_gym.world import World
 
 __all__ = ["ROUTE_SIZE", "LOCAL_BOXES", "LOCAL_RANGE", "LOCAL_SIZE", "route_features",
@@ -50,7 +50,7 @@ def route_features(world: World, positions: np.ndarray) -> np.ndarray:
     return out
 
 
-def _cost_to_go(world: World):
+def _cost_to_go(world: World) -> CostToGo:
     """:func:`experts.cost_to_go.cost_to_go`, remembering the last world by identity (a
     decision asks about the same world again and again; hashing it costs more than the
     query)."""

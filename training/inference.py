@@ -12,9 +12,13 @@ likely component's mean.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
+
+if TYPE_CHECKING:
+    from training.policies import HybridPolicyNet
 
 __all__ = ["dense", "decide", "forward", "forward_decide", "CompiledNet"]
 
@@ -93,7 +97,7 @@ class CompiledNet:
     """The weights of a :class:`training.policies.HybridPolicyNet` as float32 arrays, with the
     buffers of one batch-1 forward pass (not thread-safe: one per policy object)."""
 
-    def __init__(self, net) -> None:
+    def __init__(self, net: HybridPolicyNet) -> None:
         from torch import nn
 
         def grab(m: nn.Linear) -> tuple[np.ndarray, np.ndarray]:
