@@ -349,7 +349,20 @@ def require_plannable(world: World) -> np.ndarray:
     return planar
 
 
-@functools.lru_cache(maxsize=64)
 def cost_to_go(world: World) -> CostToGo:
-    """The :class:`CostToGo` of ``world``, computed once and cached."""
+    """The :class:`CostToGo` of ``world``, computed once and cached (the last world asked for
+    is recognised by identity first: a flight asks about one world again and again, and hashing
+    a :class:`World` costs more than a route query)."""
+    global _LAST
+    last = _LAST  # one tuple, replaced whole: never a world paired with another's graph
+    if last[0] is not world:
+        last = _LAST = (world, _cost_to_go(world))
+    return last[1]
+
+
+_LAST: tuple = (None, None)
+
+
+@functools.lru_cache(maxsize=64)
+def _cost_to_go(world: World) -> CostToGo:
     return CostToGo(world)

@@ -25,7 +25,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numba import njit
 
-from experts.cost_to_go import CostToGo, cost_to_go, planar_obstacles
+from experts.cost_to_go import cost_to_go, planar_obstacles
 from ltima_gym.world import World
 
 __all__ = ["ROUTE_SIZE", "LOCAL_BOXES", "LOCAL_RANGE", "LOCAL_SIZE", "route_features",
@@ -44,24 +44,10 @@ def route_features(world: World, positions: np.ndarray) -> np.ndarray:
     shortest-path length to the goal, for every planar position in ``positions`` ``(N, >=2)``.
     Where the goal is cut off (inside a margin) the goal itself is the waypoint."""
     pos = np.atleast_2d(np.asarray(positions, dtype=float))
-    way = _cost_to_go(world).waypoints(pos)
+    way = cost_to_go(world).waypoints(pos)
     out = np.empty(way.shape, dtype=np.float32)
     _relative_route(way, pos, out)
     return out
-
-
-def _cost_to_go(world: World) -> CostToGo:
-    """:func:`experts.cost_to_go.cost_to_go`, remembering the last world by identity (a
-    decision asks about the same world again and again; hashing it costs more than the
-    query)."""
-    global _LAST
-    last = _LAST  # one tuple, replaced whole: never a world paired with another's graph
-    if last[0] is not world:
-        last = _LAST = (world, cost_to_go(world))
-    return last[1]
-
-
-_LAST: tuple = (None, None)
 
 
 @njit(cache=True, nogil=True)
