@@ -188,6 +188,8 @@ class ShieldedPolicy:
         env = env.unwrapped if hasattr(env, "unwrapped") else env
         self.by_expert = False
         if self._stalled(env):
+            self.fell_back = True
+            self.fallbacks += 1
             return self._expert_step(env)
         first = self.learner.act(observation, env)  # the learner's own choice (its fast path)
         if proposal_is_safe(env, first):
@@ -209,14 +211,10 @@ class ShieldedPolicy:
             i = first_safe_command(env, commands.astype(float))
             if i >= 0:
                 return {"maneuver": 0, "velocity": commands[i]}
-        return self._expert_step(env, counted=True)
+        return self._expert_step(env)
 
-    def _expert_step(self, env: LTIMAEnv, counted: bool = False) -> dict[str, Any]:
-        """The expert's action from the current state, counted as a fallback and an expert
-        step (``counted``: already counted as a fallback)."""
-        if not counted:
-            self.fell_back = True
-            self.fallbacks += 1
+    def _expert_step(self, env: LTIMAEnv) -> dict[str, Any]:
+        """The expert's action from the current state, counted as an expert step."""
         self.by_expert = True
         self.expert_steps += 1
         return self.expert.decide(env.state, env.previous_velocity, env.world).action
