@@ -122,6 +122,7 @@ def _train_hppo(args: argparse.Namespace) -> int:
     hp = dataclasses.replace(hp, seed=args.seed, init=args.init or hp.init,
                              steps=args.steps or hp.steps,
                              features=tuple(args.features or ()) or hp.features,
+                             bc_data=tuple(args.data or ()) or hp.bc_data,
                              cost_limit=hp.cost_limit if args.cost_limit is None
                              else args.cost_limit)
     path = train_hppo(hp)
@@ -142,6 +143,9 @@ def _train_sb3(args: argparse.Namespace) -> int:
     if args.features:
         raise ValueError(f"--features are extra inputs of bc, dagger and hppo, not of "
                          f"{args.algo} (SB3 reads the observation alone)")
+    if args.data:
+        raise ValueError(f"--data (demonstrations) is read by bc, dagger and hppo, not by "
+                         f"{args.algo}")
     settings = load_hyperparams(args.algo, args.env, args.hyperparams)
     sb3 = split_hyperparams(SB3Args(algo=args.algo, env=args.env, out=args.out, run=args.run),
                             settings)
@@ -198,7 +202,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                       "(sb3-contrib's MaskablePPO) from reward")
     p.add_argument("algo", choices=("bc", "dagger", "hppo", "ppo", "sac", "maskppo"))
     p.add_argument("--data", action="append", default=None,
-                   help="dataset folder(s) of expert demonstrations (default data/demos)")
+                   help="dataset folder(s) of expert demonstrations: bc and dagger train on "
+                   "them (default data/demos); hppo's behaviour-cloning term (bc_coef in "
+                   "--hyperparams) reads them")
     p.add_argument("--out", default="runs", help="parent of the run folder")
     p.add_argument("--run", help="dagger and the RL algorithms: an existing run folder to "
                    "resume")

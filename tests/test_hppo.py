@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from training.features import ROUTE_SIZE, route_features
-from training.hppo import HPPOArgs, HybridDistribution, _inputs, make_vector_env, train_hppo
+from training.hppo import (HPPOArgs, HybridDistribution, _inputs, make_vector_env,
+                           route_potential, shaping_reward, train_hppo)
 from training.hyperparams import apply_hyperparams, load_hyperparams
 from training.policies import HybridPolicyNet, LearnedPolicy, env_spec, load_policy, save_policy
 
@@ -271,3 +272,79 @@ def test_two_runs_started_in_the_same_second_get_their_own_folders(tmp_path):
 
     first, second = run_dir("hppo", 0, tmp_path), run_dir("hppo", 0, tmp_path)
     assert first != second and first.is_dir() and second.is_dir()
+
+
+def test_the_shaping_potential_is_the_route_length_around_a_building():
+    from ltima_gym import Box, Scenario, World
+    from ltima_gym.vector import LTIMAVectorEnv
+
+    # one box enlarged to [10, 30] x [-10, 10], goal behind it at (40, 0), open space: from
+    # (0, 0) the route passes (10, 10) and (30, 10): 10 sqrt 2 + 20 + 10 sqrt 2 m
+    world = World(goal=(40.0, 0.0, 0.0), obstacles=(Box((15, -5, -100), (25, 5, 100)),))
+    start = Scenario("one-box", world, np.zeros(6))
+    vec = LTIMAVectorEnv(2, scenario=start)
+    vec.reset(seed=0)
+    v_max = env_spec(vec._proto)["v_max"]
+    route = 20.0 + 20.0 * math.sqrt(2.0)
+    np.testing.assert_allclose(route_potential(vec, 2.0, v_max), [-2.0 * route / v_max] * 2)
+    vec.step({"maneuver": np.zeros(2, np.int64), "velocity": np.array([[0.0, 10.0], [0.0, 0.0]])})
+    moved = vec.state[0, :2]  # in sight of corner (10, 10) now
+    by_hand = math.hypot(10.0 - moved[0], 10.0 - moved[1]) + 20.0 + 10.0 * math.sqrt(2.0)
+    np.testing.assert_allclose(route_potential(vec, 1.0, v_max, np.array([True, False])),
+                               [-by_hand / v_max])
+
+
+def test_shaping_telescopes_to_minus_the_first_potential():
+    # gamma Phi(s') - Phi(s), Phi = 0 at the terminal state: an episode's discounted shaping
+    # is -Phi(s_0), whatever the path; a truncated step keeps its Phi(s')
+    phis, gamma = np.array([-7.0, -5.0, -6.0, -2.0]), 0.9
+    terminal = np.array([False, False, True])
+    f = shaping_reward(phis[:-1], phis[1:], terminal, gamma)
+    np.testing.assert_allclose(f, [gamma * -5 + 7, gamma * -6 + 5, 0 + 6])
+    assert sum(gamma ** t * f[t] for t in range(3)) == pytest.approx(-phis[0])
+    cut = shaping_reward(phis[:-1], phis[1:], np.zeros(3, bool), gamma)
+    assert cut[-1] == pytest.approx(gamma * -2 + 6)
+
+
+def test_a_shaped_run_trains_and_a_bad_weight_is_refused(tmp_path):
+    path = train_hppo(_short(tmp_path, steps=256, shaping=1.0, features=("route",)))
+    assert load_policy(path).features == ("route",)
+    with pytest.raises(ValueError, match="shaping must be a finite weight >= 0"):
+        train_hppo(_short(tmp_path, shaping=-1.0))
+
+
+
+def test_the_behaviour_cloning_term_by_hand():
+    from training.hppo import BC_SIGMA, bc_loss
+
+    torch.manual_seed(0)
+    net = HybridPolicyNet(4, 3, 2, (8,), components=2)
+    x = torch.randn(5, 4)
+    mask = torch.tensor([[True, False, False]] * 3 + [[True, True, True]] * 2)
+    choice = torch.tensor([0, 0, 0, 2, 1])
+    command = torch.rand(5, 2) * 2 - 1
+    with torch.no_grad():
+        logits, mix, mean, _ = net(x)
+        got = float(bc_loss(net, x, mask, choice, command))
+    by_hand = []
+    for i in range(5):
+        lg = logits[i].masked_fill(~mask[i], -1e9)
+        ce = -torch.log_softmax(lg, -1)[choice[i]]
+        err = ((mean[i, choice[i]] - command[i]) ** 2).sum(-1)
+        k = int(err.argmin())
+        wta = -torch.log_softmax(mix[i, choice[i]], -1)[k]
+        by_hand.append(ce + wta + err[k] / (2 * BC_SIGMA ** 2))
+    assert got == pytest.approx(float(torch.stack(by_hand).mean()), rel=1e-5)
+
+
+def test_a_run_with_demonstrations_takes_the_bc_term_and_refuses_half_of_it(tmp_path):
+    from training.demos import generate, train_cases
+
+    demos = tmp_path / "demos"
+    generate(demos, train_cases(1), workers=1, progress=False)
+    path = train_hppo(_short(tmp_path, steps=256, bc_data=(str(demos),), bc_coef=0.5))
+    assert path.is_file()
+    with pytest.raises(ValueError, match="needs both bc_data"):
+        train_hppo(_short(tmp_path, bc_coef=0.5))
+    with pytest.raises(ValueError, match="needs both bc_data"):
+        train_hppo(_short(tmp_path, bc_data=(str(demos),)))

@@ -25,6 +25,22 @@ scaled by the running standard deviation of the discounted return (CleanRL's
 ``NormalizeReward``); observations by a fixed mean and deviation (from a uniformly random
 rollout from scratch, the BC network's own when warm-started), stored in the checkpoint.
 
+Reward shaping (``shaping``, off by default): potential-based (Ng, Harada and Russell 1999),
+``r + gamma Phi(s') - Phi(s)`` with ``Phi(s) = -shaping * L(s) / v_max``, ``L`` the length of
+the shortest path from the position to the goal around the enlarged obstacles (the expert's
+cost-to-go, :mod:`experts.cost_to_go`), and ``Phi = 0`` at a terminal state, so the shaped
+return of every episode differs from the env's by ``-Phi(s_0)`` alone and the optimal policy is
+the env's. It pays for progress along the route, around buildings rather than into them. The
+logged returns and the validation are the env's own.
+
+Demonstration-augmented (``bc_data``, ``bc_coef``, as DAPG, Rajeswaran et al. 2018, with a
+constant weight): every minibatch also takes as many rows of expert demonstrations and adds
+``bc_coef`` times a behaviour-cloning loss on them: the choice's cross-entropy, plus, for the
+expert's choice, the mixture component nearest the expert's command made the likely one
+(cross-entropy) and pulled onto it (squared error over ``2 BC_SIGMA^2``; winner-takes-all, so
+the exploration spread is not trained by it). It keeps the RL policy's commands near the
+expert's where RL has no reason to move them.
+
 Safety-constrained variant (``cost_limit``): PPO-Lagrangian (Ray, Achiam and Amodei 2019, as
 OmniSafe's ``PPOLag``) on ``info["cost"]`` (entering a safety margin). A second critic learns
 the cost's value, GAE gives cost advantages, and the surrogate is PPO's on
@@ -55,12 +71,13 @@ from torch import nn
 from training.policies import (HybridPolicyNet, LearnedPolicy, env_spec, load_policy,
                                observation_masks, require_same_env, save_policy)
 from training.curves import ValidationLog
+from experts.cost_to_go import cost_to_go
 from training.features import check_features, feature_inputs, feature_size
 from training.hyperparams import require_positive
 from training.suites import check_seeds
 
 __all__ = ["HPPOArgs", "HybridDistribution", "policy_distribution", "train_hppo",
-           "make_vector_env"]
+           "make_vector_env", "route_potential", "shaping_reward", "bc_loss"]
 
 
 @dataclass
@@ -88,14 +105,20 @@ class HPPOArgs:
     """Extra inputs of the actor and the critic (``route``: :mod:`training.features`),
     computed for every env at every step. A warm start takes its BC network's (naming others
     is an error)."""
+    shaping: float = 0.0
+    """Weight of the potential-based shaping by the cost-to-go (module docstring); 0: none."""
+    bc_data: tuple[str, ...] = ()
+    """Demonstration folders for the behaviour-cloning term (module docstring); () : none."""
+    bc_coef: float = 0.0
+    """Weight of the behaviour-cloning term on ``bc_data``."""
     init: str | None = None
     """A behaviour-cloned checkpoint to start the actor from (RL fine-tuning after BC)."""
     freeze_actor_updates: int = 5
     """Warm start: the first updates train only the critic, so that the BC policy is not
     pushed around by the advantages of a critic that knows nothing yet."""
-    init_log_std: float = -1.0
-    """Warm start: the command's log std [units of v_max] the BC network starts exploring
-    with (its own fitted spread is far narrower)."""
+    init_log_std: float | None = None
+    """The command's log std [units of v_max] the actor starts exploring with; None: -0.5 from
+    scratch, -1.0 for a warm start (the BC network's own fitted spread is far narrower)."""
     cost_limit: float | None = None
     """PPO-Lagrangian: the episodic cost ``info["cost"]`` the policy may spend (None: plain
     PPO). Cost counts steps that enter a safety margin, so with the default collision rule
@@ -200,6 +223,25 @@ def _inputs(obs: np.ndarray, vec, features: tuple[str, ...]) -> np.ndarray:
     return np.concatenate([obs, np.concatenate(extra)], axis=1)
 
 
+def route_potential(vec, weight: float, v_max: float,
+                    envs: np.ndarray | None = None) -> np.ndarray:
+    """``Phi = -weight * L / v_max`` of the envs ``envs`` (all by default) in their current
+    state, ``L`` [m] the shortest-path length from the position to the goal around the enlarged
+    obstacles."""
+    idx = np.arange(vec.num_envs) if envs is None else np.flatnonzero(envs)
+    phi = np.zeros(len(idx))
+    for j, i in enumerate(idx):
+        phi[j] = cost_to_go(vec.scenarios[i].world).waypoints(vec.state[i:i + 1, :2])[0, 4]
+    return -weight * phi / v_max
+
+
+def shaping_reward(phi: np.ndarray, phi_next: np.ndarray, terminated: np.ndarray,
+                   gamma: float) -> np.ndarray:
+    """``gamma Phi(s') - Phi(s)`` with ``Phi(s') = 0`` where the step ``terminated`` (a
+    truncated step keeps its ``Phi(s')``: the episode would have gone on)."""
+    return gamma * np.where(terminated, 0.0, phi_next) - phi
+
+
 def _validate(path: Path, episodes: int) -> dict[str, float]:
     from training.evaluate import validate
 
@@ -215,6 +257,13 @@ def train_hppo(args: HPPOArgs) -> Path:
     check_seeds([args.seed], "train")
     require_positive(args, ("steps", "num_envs", "num_steps", "update_epochs", "minibatches",
                             "eval_every", "eval_episodes"))
+    if not (math.isfinite(args.shaping) and args.shaping >= 0):
+        raise ValueError(f"shaping must be a finite weight >= 0, got {args.shaping}")
+    if not (math.isfinite(args.bc_coef) and args.bc_coef >= 0):
+        raise ValueError(f"bc_coef must be a finite weight >= 0, got {args.bc_coef}")
+    if bool(args.bc_data) != (args.bc_coef > 0):
+        raise ValueError("the behaviour-cloning term needs both bc_data (demonstration folders) "
+                         "and bc_coef > 0")
     batch = args.num_envs * args.num_steps
     if batch % args.minibatches:
         raise ValueError(f"num_envs * num_steps = {batch} must divide into {args.minibatches} "
@@ -239,15 +288,17 @@ def train_hppo(args: HPPOArgs) -> Path:
         actor = bc.net.train()
         with torch.no_grad():  # explore around the BC commands, not at their fitted spread
             actor.log_std.weight.zero_()
-            actor.log_std.bias.fill_(args.init_log_std)
+            actor.log_std.bias.fill_(-1.0 if args.init_log_std is None else args.init_log_std)
         obs_mean, obs_std = bc.obs_mean, bc.obs_std
     else:
         actor = HybridPolicyNet(obs_size + feature_size(features), n_choices, dim,
                                 tuple(args.hidden), components=1)
         with torch.no_grad():
-            actor.log_std.bias.fill_(-0.5)
+            actor.log_std.bias.fill_(-0.5 if args.init_log_std is None else args.init_log_std)
         obs_mean, obs_std = _random_rollout_stats(vec, spec, args.seed, features)
     in_size = obs_size + feature_size(features)
+    demos = _demonstrations(args.bc_data, features, obs_mean, obs_std, spec) if args.bc_data \
+        else None
     critic = _mlp((in_size, *args.hidden), 1)
     lagrangian = args.cost_limit is not None
     if lagrangian and not (math.isfinite(args.cost_limit) and args.cost_limit >= 0
@@ -313,6 +364,8 @@ def train_hppo(args: HPPOArgs) -> Path:
     obs, _ = vec.reset(seed=int(rng.integers(2 ** 31)))
     done = np.zeros(N, dtype=bool)
     ep_ret, ep_len, ep_cost = np.zeros(N), np.zeros(N, dtype=int), np.zeros(N)
+    shaped = args.shaping > 0
+    phi = route_potential(vec, args.shaping, v_max) if shaped else None
     t_start = time.perf_counter() - wall0
     for update in range(start_update, updates):
         if args.anneal_lr:
@@ -333,10 +386,14 @@ def train_hppo(args: HPPOArgs) -> Path:
                       "velocity": np.clip(u.numpy(), -1.0, 1.0) * v_max}
             obs, reward, terminated, truncated, info = vec.step(action)
             global_step += N
-            ep_ret += reward
+            ep_ret += reward  # the env's return (before any shaping)
             ep_len += 1
             ep_cost += info["cost"]
             done = terminated | truncated
+            if shaped:  # Phi(s') of the state reached (before any reset), 0 where terminal
+                phi_next = route_potential(vec, args.shaping, v_max)
+                reward = reward + shaping_reward(phi, phi_next, terminated, args.gamma)
+                phi = phi_next
             r = scale(reward, done)
             cost = np.asarray(info["cost"], dtype=float).copy()
             cut = truncated & ~terminated
@@ -354,6 +411,8 @@ def train_hppo(args: HPPOArgs) -> Path:
                 ep_ret[i], ep_len[i], ep_cost[i] = 0.0, 0, 0.0
             if done.any():
                 obs = vec.reset_done(done)
+                if shaped:
+                    phi[done] = route_potential(vec, args.shaping, v_max, done)
         # GAE (of the reward, and under cost_limit of the cost)
         with torch.no_grad():
             x = (torch.as_tensor(_inputs(obs, vec, features)) - mean_t) / std_t
@@ -399,6 +458,11 @@ def train_hppo(args: HPPOArgs) -> Path:
                     loss = loss + args.vf_coef * c_loss
                 if train_actor:
                     loss = loss + pg - args.ent_coef * ent
+                    if demos is not None:
+                        j = torch.as_tensor(rng.integers(len(demos[0]), size=len(mb)))
+                        bc = bc_loss(actor, *(d[j] for d in demos))
+                        loss = loss + args.bc_coef * bc
+                        stats.setdefault("bc", []).append(float(bc.detach()))
                 optim.zero_grad()
                 loss.backward()
                 nn.utils.clip_grad_norm_(params, args.max_grad_norm)
@@ -457,6 +521,45 @@ def _value_loss(v: torch.Tensor, old: torch.Tensor, target: torch.Tensor, clip: 
     """PPO's clipped value loss."""
     v_clip = old + (v - old).clamp(-clip, clip)
     return 0.5 * torch.max((v - target) ** 2, (v_clip - target) ** 2).mean()
+
+
+BC_SIGMA = 0.05
+"""[units of v_max] the spread the behaviour-cloning term's squared error is scaled by (1 m/s)."""
+
+
+def bc_loss(actor: HybridPolicyNet, x: torch.Tensor, mask: torch.Tensor, choice: torch.Tensor,
+            command: torch.Tensor) -> torch.Tensor:
+    """Mean behaviour-cloning loss of ``actor`` on demonstration rows (normalised inputs,
+    masks, the expert's choices and commands in units of ``v_max``): the masked choice's
+    cross-entropy, then, under the expert's choice, cross-entropy making the component nearest
+    the expert's command the likely one plus that component's squared error / (2 BC_SIGMA^2)."""
+    logits, mix, mean, _ = actor(x)
+    mask = mask | nn.functional.one_hot(choice, actor.n_choices).bool()
+    ce = nn.functional.cross_entropy(logits.masked_fill(~mask, -1e9), choice, reduction="none")
+    idx = torch.arange(x.shape[0])
+    err = ((mean[idx, choice] - command[:, None, :]) ** 2).sum(-1)  # (B, K)
+    near = err.argmin(-1)
+    wta = nn.functional.cross_entropy(mix[idx, choice], near, reduction="none")
+    return (ce + wta + err[idx, near] / (2 * BC_SIGMA ** 2)).mean()
+
+
+def _demonstrations(folders: tuple[str, ...], features: tuple[str, ...], obs_mean: np.ndarray,
+                    obs_std: np.ndarray, spec: dict) -> tuple[torch.Tensor, ...]:
+    """The good labels of the demonstration ``folders``: normalised inputs (the actor's
+    features and normalisation), masks, choices and commands in units of ``v_max``."""
+    from training.bc import inputs
+    from training.dataset import load_dataset
+
+    data = load_dataset(list(folders))
+    require_same_env(data.manifest["env_spec"], spec, f"the demonstrations {list(folders)}",
+                     "in the env trained on")
+    ok = np.flatnonzero(data.label_ok)
+    if not len(ok):
+        raise ValueError(f"the demonstrations {list(folders)} hold no good labels")
+    x = (inputs(data, features)[ok] - obs_mean) / obs_std
+    u = np.clip(data.velocities[ok] / spec["v_max"], -1.0, 1.0)
+    return (torch.as_tensor(x, dtype=torch.float32), torch.as_tensor(data.masks[ok]),
+            torch.as_tensor(data.choices[ok]), torch.as_tensor(u, dtype=torch.float32))
 
 
 def policy_distribution(actor: HybridPolicyNet, x: torch.Tensor, mask: torch.Tensor
