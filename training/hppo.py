@@ -28,7 +28,7 @@ rollout from scratch, the BC network's own when warm-started), stored in the che
 Reward shaping (``shaping``, off by default): potential-based (Ng, Harada and Russell 1999),
 ``r + gamma Phi(s') - Phi(s)`` with ``Phi(s) = -shaping * L(s) / v_max``, ``L`` the length of
 the shortest path from the position to the goal around the enlarged obstacles (the expert's
-cost-to-go, :mod:`experts.cost_to_go`), and ``Phi = 0`` at a terminal state, so the shaped
+cost-to-go, :mod:`experts.cost_to_go`), and ``Phi = 0`` at a terminal state, so the discounted shaped
 return of every episode differs from the env's by ``-Phi(s_0)`` alone and the optimal policy is
 the env's. It pays for progress along the route, around buildings rather than into them. The
 logged returns and the validation are the env's own.

@@ -15,3 +15,22 @@ ltima/RandomStreet-v0:
   hidden: [256, 256]
   eval_every: 25
   eval_episodes: 60
+# From scratch on the even mix of random and hard streets, with the route features
+# (`--features route`) and the potential-based shaping by the cost-to-go (`shaping`,
+# training/hppo.py). Three seeds fly 72.0-75.9 % of the held-out cases against 66.1-77.8 %
+# unshaped: within the seeds' spread (README).
+ltima/MixedStreet-v0:
+  num_envs: 32
+  num_steps: 64
+  gamma: 0.99
+  gae_lambda: 0.95
+  update_epochs: 4
+  minibatches: 4
+  lr: 3.0e-4
+  clip: 0.2
+  ent_coef: 0.003
+  vf_coef: 0.5
+  hidden: [256, 256]
+  eval_every: 25
+  eval_episodes: 60
+  shaping: 1.0
