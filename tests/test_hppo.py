@@ -348,3 +348,5 @@ def test_a_run_with_demonstrations_takes_the_bc_term_and_refuses_half_of_it(tmp_
         train_hppo(_short(tmp_path, bc_coef=0.5))
     with pytest.raises(ValueError, match="needs both bc_data"):
         train_hppo(_short(tmp_path, bc_data=(str(demos),)))
+    with pytest.raises(ValueError, match="no dataset at"):
+        train_hppo(_short(tmp_path, bc_data=(str(tmp_path / "nope"),), bc_coef=0.5))

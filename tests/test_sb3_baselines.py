@@ -168,3 +168,6 @@ def test_cli_refuses_a_cost_limit_for_the_sb3_baselines(capsys):
     assert "--cost-limit (PPO-Lagrangian) is a variant of the hybrid PPO" in capsys.readouterr().err
     assert main(["train", "ppo", "--features", "route"]) == 2
     assert "--features are extra inputs of bc, dagger and hppo, not of ppo" in capsys.readouterr().err
+    assert main(["train", "sac", "--data", "data/demos"]) == 2
+    assert "--data (demonstrations) is read by bc, dagger and hppo, not by sac" in \
+        capsys.readouterr().err

@@ -68,10 +68,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from experts.cost_to_go import cost_to_go
 from training.policies import (HybridPolicyNet, LearnedPolicy, env_spec, load_policy,
                                observation_masks, require_same_env, save_policy)
 from training.curves import ValidationLog
-from experts.cost_to_go import cost_to_go
 from training.features import check_features, feature_inputs, feature_size
 from training.hyperparams import require_positive
 from training.suites import check_seeds
