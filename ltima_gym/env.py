@@ -63,6 +63,15 @@ def check_reset_options(options: Any) -> None:
                          f"'scenario'")
 
 
+def _generated(source: Callable[[np.random.Generator], Any], rng: np.random.Generator) -> Scenario:
+    """``source(rng)``, refused unless it is a :class:`Scenario`."""
+    sc = source(rng)
+    if not isinstance(sc, Scenario):
+        raise ValueError(f"the scenario function {getattr(source, '__name__', source)!r} returned "
+                         f"{type(sc).__name__}, not a Scenario")
+    return sc
+
+
 class LTIMAEnv(gym.Env):
     """Fly the X-Cell LTI-maneuver automaton down a street to a goal, as fast as possible.
 
@@ -114,7 +123,8 @@ class LTIMAEnv(gym.Env):
     The scenario's start state: a preset (``"paper1"`` ... ``"paper6"``), a :class:`Scenario`, a
     scenario file path, or a street drawn from a seeded generator at every reset: ``"random"``
     (:func:`~ltima_gym.scenarios.random_street`), ``"hard"``
-    (:func:`~ltima_gym.hard_set.hard_street`) or ``"mixed"`` (either, with equal probability).
+    (:func:`~ltima_gym.hard_set.hard_street`) or ``"mixed"`` (either, with equal probability),
+    or by a function of the env's ``np_random`` that returns a :class:`Scenario` (a curriculum).
     ``reset(options={"scenario": ...})`` switches scenario for one episode.
 
     ## Episode End
@@ -239,8 +249,11 @@ class LTIMAEnv(gym.Env):
         if isinstance(scenario, (str, Path)):
             fixed = load_scenario(scenario)
             return lambda rng: fixed
+        if callable(scenario):
+            return lambda rng: _generated(scenario, rng)
         raise ValueError(f"scenario must be a preset name (paper1..paper6), 'random', 'hard', "
-                         f"'mixed', a Scenario or a path to a scenario file, got {scenario!r}")
+                         f"'mixed', a Scenario, a path to a scenario file or a function of a "
+                         f"numpy Generator returning a Scenario, got {scenario!r}")
 
     @property
     def world(self):

@@ -304,3 +304,21 @@ def test_bad_construction_and_reset_options_are_clear_errors():
             LTIMAEnv("paper1").reset(options=bad)
         with pytest.raises(ValueError, match=match):
             LTIMAVectorEnv(2, "paper1").reset(options=bad)
+
+
+def test_a_scenario_function_draws_each_episode_from_the_envs_rng():
+    from ltima_gym.scenarios import random_street
+    from ltima_gym.vector import LTIMAVectorEnv
+
+    def narrow(rng):
+        return random_street(rng, width=(30.0, 30.0))
+
+    env = LTIMAEnv(narrow)
+    env.reset(seed=4)
+    assert env.scenario.world.street.width == 30.0
+    assert env.scenario.world == narrow(np.random.default_rng(4)).world
+    vec = LTIMAVectorEnv(3, scenario=narrow)
+    vec.reset(seed=4)
+    assert [s.world.street.width for s in vec.scenarios] == [30.0] * 3
+    with pytest.raises(ValueError, match="returned int, not a Scenario"):
+        LTIMAEnv(lambda rng: 3).reset(seed=0)

@@ -350,3 +350,32 @@ def test_a_run_with_demonstrations_takes_the_bc_term_and_refuses_half_of_it(tmp_
         train_hppo(_short(tmp_path, bc_data=(str(demos),)))
     with pytest.raises(ValueError, match="no dataset at"):
         train_hppo(_short(tmp_path, bc_data=(str(tmp_path / "nope"),), bc_coef=0.5))
+
+
+def test_reverse_starts_move_back_along_the_route_and_need_generated_streets(tmp_path):
+    from experts.cost_to_go import cost_to_go
+    from training.hppo import ReverseStarts
+
+    starts = ReverseStarts("mixed")
+    rng = np.random.default_rng(0)
+    drawn = [starts(rng) for _ in range(40)]
+    moved = [sc for sc in drawn if "@" in sc.name]
+    assert 20 <= len(moved) < 40  # three in four, where the point clears the margins
+    for sc in moved:  # at level 0: at hover, 10 m of route from the goal, outside the margins
+        route = cost_to_go(sc.world).waypoints(sc.start_state[None, :2])[0, 4]
+        assert route == pytest.approx(10.0, abs=1e-6)
+        np.testing.assert_array_equal(sc.start_state[3:], 0.0)
+        assert not sc.world.point_collides(sc.start_state[:3])
+    starts.level = 0.5
+    far = [cost_to_go(sc.world).waypoints(sc.start_state[None, :2])[0, 4]
+           for sc in (starts(rng) for _ in range(40)) if "@" in sc.name]
+    assert max(far) > 20.0
+    starts.level = 1.0
+    assert not any("@" in starts(rng).name for _ in range(10))  # the streets' own starts
+    path = train_hppo(_short(tmp_path, env="ltima/MixedStreet-v0", steps=256,
+                             reverse_curriculum=0.5))
+    assert path.is_file()
+    with pytest.raises(ValueError, match="needs an env of generated streets"):
+        train_hppo(_short(tmp_path, env="ltima/PaperScenario1-v0", reverse_curriculum=0.5))
+    with pytest.raises(ValueError, match="reverse_curriculum must be a fraction"):
+        train_hppo(_short(tmp_path, reverse_curriculum=2.0))

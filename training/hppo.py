@@ -77,7 +77,7 @@ from training.hyperparams import require_positive
 from training.suites import check_seeds
 
 __all__ = ["HPPOArgs", "HybridDistribution", "policy_distribution", "train_hppo",
-           "make_vector_env", "route_potential", "shaping_reward", "bc_loss"]
+           "make_vector_env", "ReverseStarts", "route_potential", "shaping_reward", "bc_loss"]
 
 
 @dataclass
@@ -105,6 +105,11 @@ class HPPOArgs:
     """Extra inputs of the actor and the critic (``route``: :mod:`training.features`),
     computed for every env at every step. A warm start takes its BC network's (naming others
     is an error)."""
+    reverse_curriculum: float = 0.0
+    """Starts that move back from the goal (:class:`ReverseStarts`, envs of generated streets):
+    over the first ``reverse_curriculum`` fraction of the steps, three in four episodes start
+    at hover on the street's shortest path, at most ``level`` of its length from the goal,
+    ``level`` rising linearly from 0 to 1; 0: the street's own start throughout."""
     shaping: float = 0.0
     """Weight of the potential-based shaping by the cost-to-go (module docstring); 0: none."""
     bc_data: tuple[str, ...] = ()
@@ -179,8 +184,9 @@ def _mlp(sizes: tuple[int, ...], out: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def make_vector_env(env_id: str, num_envs: int):
-    """The compiled vector env of a registered ``ltima/`` id (its kwargs and step limit)."""
+def make_vector_env(env_id: str, num_envs: int, scenario=None):
+    """The compiled vector env of a registered ``ltima/`` id (its kwargs and step limit;
+    ``scenario``, if given, replaces the id's)."""
     import gymnasium as gym
 
     import ltima_gym  # noqa: F401 (registers the ids)
@@ -190,7 +196,53 @@ def make_vector_env(env_id: str, num_envs: int):
     if env_id not in ids:
         raise ValueError(f"unknown env id {env_id!r}; choose one of {ids}")
     spec = gym.spec(env_id)
-    return LTIMAVectorEnv(num_envs, max_episode_steps=spec.max_episode_steps, **spec.kwargs)
+    kwargs = dict(spec.kwargs)
+    if scenario is not None:
+        kwargs["scenario"] = scenario
+    return LTIMAVectorEnv(num_envs, max_episode_steps=spec.max_episode_steps, **kwargs)
+
+
+class ReverseStarts:
+    """A reverse curriculum (Florensa et al. 2017) over generated streets: the street is drawn
+    as the env's generator draws it (``"random"``, ``"hard"`` or ``"mixed"``); while ``level``
+    < 1, three in four episodes start at hover at a point of the street's shortest path to the
+    goal (:mod:`experts.cost_to_go`) whose remaining length is uniform in ``[10 m, max(10 m,
+    level L)]``, ``L`` the whole path's, if the point clears every margin by 1 m (else the
+    street's own start). ``level`` is raised by the trainer."""
+
+    def __init__(self, kind: str, random_options: dict | None = None) -> None:
+        if kind not in ("random", "hard", "mixed"):
+            raise ValueError(f"a reverse curriculum needs an env of generated streets (scenario "
+                             f"'random', 'hard' or 'mixed'), got scenario {kind!r}")
+        self.kind, self.level = kind, 0.0
+        self.random_options = dict(random_options or {})
+
+    def street(self, rng: np.random.Generator):
+        from ltima_gym.hard_set import hard_street
+        from ltima_gym.scenarios import random_street
+
+        if self.kind == "hard" or (self.kind == "mixed" and rng.random() < 0.5):
+            return hard_street(rng)
+        return random_street(rng, **self.random_options)
+
+    def __call__(self, rng: np.random.Generator):
+        sc = self.street(rng)
+        if self.level >= 1.0 or rng.random() < 0.25:
+            return sc
+        path = cost_to_go(sc.world).path(sc.start_state[:2])
+        seg = np.hypot(*np.diff(path, axis=0).T)
+        left = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])  # remaining length per vertex
+        r = rng.uniform(10.0, max(10.0, self.level * left[0]))
+        if r >= left[0]:
+            return sc
+        k = int(np.searchsorted(-left, -r))  # first vertex with remaining < r
+        a, b = path[k - 1], path[k]
+        p = b + (a - b) * (r - left[k]) / max(seg[k - 1], 1e-12)
+        for dx, dy in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
+            if sc.world.point_collides(np.array([p[0] + dx, p[1] + dy, 0.0])):
+                return sc
+        start = np.array([p[0], p[1], 0.0, 0.0, 0.0, 0.0])
+        return dataclasses.replace(sc, start_state=start, name=f"{sc.name}@{r:.0f}m")
 
 
 class _ReturnScale:
@@ -259,6 +311,9 @@ def train_hppo(args: HPPOArgs) -> Path:
                             "eval_every", "eval_episodes"))
     if not (math.isfinite(args.shaping) and args.shaping >= 0):
         raise ValueError(f"shaping must be a finite weight >= 0, got {args.shaping}")
+    if not (0.0 <= args.reverse_curriculum <= 1.0):
+        raise ValueError(f"reverse_curriculum must be a fraction of the steps in [0, 1], got "
+                         f"{args.reverse_curriculum}")
     if not (math.isfinite(args.bc_coef) and args.bc_coef >= 0):
         raise ValueError(f"bc_coef must be a finite weight >= 0, got {args.bc_coef}")
     if bool(args.bc_data) != (args.bc_coef > 0):
@@ -271,7 +326,14 @@ def train_hppo(args: HPPOArgs) -> Path:
     torch.set_num_threads(args.torch_threads)
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
-    vec = make_vector_env(args.env, args.num_envs)
+    starts = None
+    if args.reverse_curriculum > 0:
+        import gymnasium as gym
+
+        make_vector_env(args.env, 1)  # (refuses an unknown id)
+        kwargs = gym.spec(args.env).kwargs
+        starts = ReverseStarts(kwargs.get("scenario"), kwargs.get("random_options"))
+    vec = make_vector_env(args.env, args.num_envs, starts)
     spec = env_spec(vec._proto)
     n_choices, dim, v_max = len(spec["choices"]), spec["velocity_dim"], spec["v_max"]
     obs_size = spec["obs_size"]
@@ -370,6 +432,8 @@ def train_hppo(args: HPPOArgs) -> Path:
     for update in range(start_update, updates):
         if args.anneal_lr:
             optim.param_groups[0]["lr"] = args.lr * (1.0 - update / updates)
+        if starts is not None:
+            starts.level = min(1.0, update / (args.reverse_curriculum * updates))
         finished: list[tuple[float, bool, bool, float]] = []
         for t in range(T):
             x = (torch.as_tensor(_inputs(obs, vec, features)) - mean_t) / std_t

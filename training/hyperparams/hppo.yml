@@ -16,9 +16,11 @@ ltima/RandomStreet-v0:
   eval_every: 25
   eval_episodes: 60
 # From scratch on the even mix of random and hard streets, with the route features
-# (`--features route`) and the potential-based shaping by the cost-to-go (`shaping`,
-# training/hppo.py). Three seeds fly 72.0-75.9 % of the held-out cases against 66.1-77.8 %
-# unshaped: within the seeds' spread (README).
+# (`--features route`), the potential-based shaping by the cost-to-go (`shaping`) and a
+# reverse curriculum (`reverse_curriculum`: over the first half of the steps, most episodes
+# start on the street's shortest path, ever farther back from the goal; training/hppo.py).
+# The recipe of hppo-reverse.pt: `ltima train hppo --env ltima/MixedStreet-v0 --steps 2000000
+# --features route`.
 ltima/MixedStreet-v0:
   num_envs: 32
   num_steps: 64
@@ -34,3 +36,4 @@ ltima/MixedStreet-v0:
   eval_every: 25
   eval_episodes: 60
   shaping: 1.0
+  reverse_curriculum: 0.5
