@@ -214,19 +214,24 @@ def test_learning_curves_draw_every_agent_and_refuse_other_folders(tmp_path):
     from training.curves import agent_name, plot_curves, read_curve
 
     runs = []
-    for i, (init, algo, env) in enumerate(((None, "hppo", "ltima/RandomStreet-v0"),
-                                           ("ckpt/bc.pt", "hppo", "ltima/RandomStreet-v0"),
-                                           ("ckpt/dagger.pt", "hppo", "ltima/MixedStreet-v0"),
-                                           (None, "ppo", "ltima/RandomStreet-v0"))):
+    for i, (init, algo, env, extra) in enumerate((
+            (None, "hppo", "ltima/RandomStreet-v0", {}),
+            ("ckpt/bc.pt", "hppo", "ltima/RandomStreet-v0", {}),
+            ("ckpt/dagger.pt", "hppo", "ltima/MixedStreet-v0", {"bc_coef": 0.25}),
+            (None, "hppo", "ltima/MixedStreet-v0", {"shaping": 1.0, "reverse_curriculum": 0.5}),
+            (None, "ppo", "ltima/RandomStreet-v0", {}))):
         run = tmp_path / f"run{i}"
         run.mkdir()
-        (run / "args.json").write_text(json.dumps({"algo": algo, "init": init, "env": env}))
+        (run / "args.json").write_text(json.dumps({"algo": algo, "init": init, "env": env,
+                                                   "shaping": 0.0, **extra}))
         (run / "curve.csv").write_text("global_step,wall_s,val_success,val_collision\n"
                                        "1000,1.0,0.2,0.1\n2000,2.0,0.4,0.0\n")
         runs.append(run)
     assert [agent_name(r) for r in runs] == [
         "hybrid PPO, from scratch", "hybrid PPO, after bc.pt",
-        "hybrid PPO, after dagger.pt (MixedStreet-v0)", "SB3 PPO (flat Box)"]
+        "hybrid PPO, after dagger.pt, demonstrations in the loss (MixedStreet-v0)",
+        "hybrid PPO, from scratch, shaped + reverse curriculum (MixedStreet-v0)",
+        "SB3 PPO (flat Box)"]
     out = plot_curves(runs, tmp_path / "curves.png")
     assert out.stat().st_size > 10_000
     with pytest.raises(ValueError, match="no curve.csv"):

@@ -85,7 +85,8 @@ def read_curve(run: Path) -> dict[str, np.ndarray]:
 
 
 def agent_name(run: Path) -> str:
-    """The legend entry of a run: its algorithm, its start (``after dagger.pt``) and, when not
+    """The legend entry of a run: its algorithm, its start (``after dagger.pt``), the hybrid
+    PPO's shaping, reverse curriculum and demonstration term where used and, when not
     ``RandomStreet-v0``, its env."""
     args = json.loads((Path(run) / "args.json").read_text())
     algo = args.get("algo", "hppo")
@@ -96,6 +97,12 @@ def agent_name(run: Path) -> str:
             name = f"hybrid PPO, after {Path(args['init']).name}"
         else:
             name = "hybrid PPO, from scratch"
+        extras = [label for key, label in (("shaping", "shaped"),
+                                           ("reverse_curriculum", "reverse curriculum"),
+                                           ("bc_coef", "demonstrations in the loss"))
+                  if args.get(key)]
+        if extras:
+            name += ", " + " + ".join(extras)
     else:
         name = {"ppo": "SB3 PPO (flat Box)", "sac": "SB3 SAC (flat Box)",
                 "maskppo": "MaskablePPO (discrete)"}.get(algo, algo)
