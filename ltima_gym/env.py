@@ -25,7 +25,7 @@ from ltima_gym.vehicle import XCELL, Vehicle
 from ltima_gym import kernel
 from ltima_gym.world import inverse_directions
 
-__all__ = ["LTIMAEnv", "RewardWeights"]
+__all__ = ["LTIMAEnv", "RewardWeights", "GENERATORS", "street_generator"]
 
 _OBS_BOUND = kernel.OBS_BOUND
 
@@ -61,6 +61,27 @@ def check_reset_options(options: Any) -> None:
     if unknown:
         raise ValueError(f"reset has no option {', '.join(map(repr, unknown))}; the only one is "
                          f"'scenario'")
+
+
+GENERATORS = ("random", "hard", "mixed")
+"""The scenario names that draw a new street at every reset."""
+
+
+def street_generator(kind: str, random_options: dict[str, Any] | None = None
+                     ) -> Callable[[np.random.Generator], Scenario]:
+    """The street source of scenario ``kind`` (one of :data:`GENERATORS`): ``random_street``
+    (with ``random_options``), ``hard_street``, or either with equal probability."""
+    from ltima_gym.hard_set import hard_street
+
+    options = dict(random_options or {})
+    if kind == "random":
+        return lambda rng: random_street(rng, **options)
+    if kind == "hard":
+        return hard_street
+    if kind == "mixed":
+        return lambda rng: (hard_street(rng) if rng.random() < 0.5
+                            else random_street(rng, **options))
+    raise ValueError(f"a street generator is one of {GENERATORS}, not {kind!r}")
 
 
 def _generated(source: Callable[[np.random.Generator], Any], rng: np.random.Generator) -> Scenario:
@@ -232,17 +253,8 @@ class LTIMAEnv(gym.Env):
     def _scenario_factory(self, scenario: Any) -> Callable[[np.random.Generator], Scenario]:
         if isinstance(scenario, Scenario):
             return lambda rng: scenario
-        if isinstance(scenario, str) and scenario == "random":
-            options = self._random_options
-            return lambda rng: random_street(rng, **options)
-        if isinstance(scenario, str) and scenario in ("hard", "mixed"):
-            from ltima_gym.hard_set import hard_street
-
-            if scenario == "hard":
-                return hard_street
-            options = self._random_options
-            return lambda rng: (hard_street(rng) if rng.random() < 0.5
-                                else random_street(rng, **options))
+        if isinstance(scenario, str) and scenario in GENERATORS:
+            return street_generator(scenario, self._random_options)
         if isinstance(scenario, str) and scenario in PAPER_SCENARIOS:
             fixed = paper_scenario(scenario)
             return lambda rng: fixed

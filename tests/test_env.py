@@ -322,3 +322,16 @@ def test_a_scenario_function_draws_each_episode_from_the_envs_rng():
     assert [s.world.street.width for s in vec.scenarios] == [30.0] * 3
     with pytest.raises(ValueError, match="returned int, not a Scenario"):
         LTIMAEnv(lambda rng: 3).reset(seed=0)
+
+
+def test_the_street_generators_are_the_envs_own():
+    from ltima_gym.env import street_generator
+
+    for kind in ("random", "hard", "mixed"):
+        env = LTIMAEnv(kind)
+        for seed in range(5):
+            env.reset(seed=seed)
+            drawn = street_generator(kind)(np.random.default_rng(seed))
+            assert env.scenario.world == drawn.world
+    with pytest.raises(ValueError, match="a street generator is one of"):
+        street_generator("paper1")

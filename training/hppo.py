@@ -77,7 +77,7 @@ from training.hyperparams import require_positive
 from training.suites import check_seeds
 
 __all__ = ["HPPOArgs", "HybridDistribution", "policy_distribution", "train_hppo",
-           "make_vector_env", "ReverseStarts", "route_potential", "shaping_reward", "bc_loss"]
+           "make_vector_env", "registered_spec", "ReverseStarts", "route_potential", "shaping_reward", "bc_loss"]
 
 
 @dataclass
@@ -184,18 +184,24 @@ def _mlp(sizes: tuple[int, ...], out: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def make_vector_env(env_id: str, num_envs: int, scenario=None):
-    """The compiled vector env of a registered ``ltima/`` id (its kwargs and step limit;
-    ``scenario``, if given, replaces the id's)."""
+def registered_spec(env_id: str):
+    """The gymnasium spec of a registered ``ltima/`` id; an unknown id is a clear error."""
     import gymnasium as gym
 
     import ltima_gym  # noqa: F401 (registers the ids)
-    from ltima_gym.vector import LTIMAVectorEnv
 
     ids = sorted(k for k in gym.registry if k.startswith("ltima/"))
     if env_id not in ids:
         raise ValueError(f"unknown env id {env_id!r}; choose one of {ids}")
-    spec = gym.spec(env_id)
+    return gym.spec(env_id)
+
+
+def make_vector_env(env_id: str, num_envs: int, scenario=None):
+    """The compiled vector env of a registered ``ltima/`` id (its kwargs and step limit;
+    ``scenario``, if given, replaces the id's)."""
+    from ltima_gym.vector import LTIMAVectorEnv
+
+    spec = registered_spec(env_id)
     kwargs = dict(spec.kwargs)
     if scenario is not None:
         kwargs["scenario"] = scenario
@@ -204,26 +210,20 @@ def make_vector_env(env_id: str, num_envs: int, scenario=None):
 
 class ReverseStarts:
     """A reverse curriculum (Florensa et al. 2017) over generated streets: the street is drawn
-    as the env's generator draws it (``"random"``, ``"hard"`` or ``"mixed"``); while ``level``
+    by the env's own generator (:func:`ltima_gym.env.street_generator`); while ``level``
     < 1, three in four episodes start at hover at a point of the street's shortest path to the
     goal (:mod:`experts.cost_to_go`) whose remaining length is uniform in ``[10 m, max(10 m,
     level L)]``, ``L`` the whole path's, if the point clears every margin by 1 m (else the
     street's own start). ``level`` is raised by the trainer."""
 
     def __init__(self, kind: str, random_options: dict | None = None) -> None:
-        if kind not in ("random", "hard", "mixed"):
+        from ltima_gym.env import GENERATORS, street_generator
+
+        if kind not in GENERATORS:
             raise ValueError(f"a reverse curriculum needs an env of generated streets (scenario "
                              f"'random', 'hard' or 'mixed'), got scenario {kind!r}")
-        self.kind, self.level = kind, 0.0
-        self.random_options = dict(random_options or {})
-
-    def street(self, rng: np.random.Generator):
-        from ltima_gym.hard_set import hard_street
-        from ltima_gym.scenarios import random_street
-
-        if self.kind == "hard" or (self.kind == "mixed" and rng.random() < 0.5):
-            return hard_street(rng)
-        return random_street(rng, **self.random_options)
+        self.street = street_generator(kind, random_options)
+        self.level = 0.0
 
     def __call__(self, rng: np.random.Generator):
         sc = self.street(rng)
@@ -263,15 +263,18 @@ class _ReturnScale:
         return np.clip(reward / math.sqrt(self.var + 1e-8), -10.0, 10.0)
 
 
-def _inputs(obs: np.ndarray, vec, features: tuple[str, ...]) -> np.ndarray:
-    """The actor's and critic's inputs ``(N, O + F)``: the observations and the extra inputs
-    ``features`` computed from each env's world and state (float32). ``obs`` must be the envs'
-    current observations (before any reset of the finished ones)."""
-    obs = np.asarray(obs, dtype=np.float32)
+def _inputs(obs: np.ndarray, vec, features: tuple[str, ...],
+            envs: np.ndarray | None = None) -> np.ndarray:
+    """The actor's and critic's inputs ``(N, O + F)`` of the envs ``envs`` (a boolean mask;
+    all by default): the observations and the extra inputs ``features`` computed from each
+    env's world and state (float32). ``obs`` must be the envs' current observations (before any
+    reset of the finished ones)."""
+    idx = np.arange(len(obs)) if envs is None else np.flatnonzero(envs)
+    obs = np.asarray(obs, dtype=np.float32)[idx]
     if not features:
         return obs
     extra = [feature_inputs(vec.scenarios[i].world, vec.state[i:i + 1, :2], features)
-             for i in range(len(obs))]
+             for i in idx]
     return np.concatenate([obs, np.concatenate(extra)], axis=1)
 
 
@@ -328,10 +331,7 @@ def train_hppo(args: HPPOArgs) -> Path:
     rng = np.random.default_rng(args.seed)
     starts = None
     if args.reverse_curriculum > 0:
-        import gymnasium as gym
-
-        make_vector_env(args.env, 1)  # (refuses an unknown id)
-        kwargs = gym.spec(args.env).kwargs
+        kwargs = registered_spec(args.env).kwargs
         starts = ReverseStarts(kwargs.get("scenario"), kwargs.get("random_options"))
     vec = make_vector_env(args.env, args.num_envs, starts)
     spec = env_spec(vec._proto)
@@ -462,7 +462,7 @@ def train_hppo(args: HPPOArgs) -> Path:
             cost = np.asarray(info["cost"], dtype=float).copy()
             cut = truncated & ~terminated
             if cut.any():  # bootstrap the value of the state the time limit cut off
-                xt = (torch.as_tensor(_inputs(obs, vec, features)[cut]) - mean_t) / std_t
+                xt = (torch.as_tensor(_inputs(obs, vec, features, cut)) - mean_t) / std_t
                 with torch.no_grad():
                     r[cut] += args.gamma * critic(xt)[:, 0].numpy()
                     if lagrangian:
