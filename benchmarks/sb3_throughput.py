@@ -1,12 +1,15 @@
 """SB3 PPO's training throughput on RandomStreet: DummyVecEnv against the compiled vector env.
 
-    python benchmarks/sb3_throughput.py [--steps 40000] [--envs 8]
+    python benchmarks/sb3_throughput.py [--steps 40000] [--envs 8 [32 ...]]
 
 Both sides train the same PPO (MlpPolicy, n_steps 256, batch 256, one torch thread) on the
 same MDP: ``FlatBoxAction(LTIMAEnv("random"))`` under a 100-step time limit in SB3's
 ``DummyVecEnv``, and ``training.sb3_vec.LTIMAVecEnv`` (one compiled loop over all envs). Also
 times collection alone (uniform random flat actions). Prints env steps per second of wall time
-and the ratio, measured side by side in one run (median of 3 for collection).
+and the ratio, measured side by side in one run (median of 3 for collection), for each
+``--envs`` count. During training it also times the env's own calls (reset, step_async,
+step_wait): their share of DummyVecEnv's training time bounds what any vector env can gain,
+``1 / (1 - share)`` (Amdahl), printed as the ceiling.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import gymnasium as gym  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
-from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper  # noqa: E402
 
 import ltima_gym  # noqa: E402,F401
 from ltima_gym.wrappers import FlatBoxAction  # noqa: E402
@@ -33,6 +36,31 @@ from training.sb3_vec import LTIMAVecEnv  # noqa: E402
 def dummy(n: int) -> DummyVecEnv:
     return DummyVecEnv([lambda: FlatBoxAction(gym.make("ltima/RandomStreet-v0"))
                         for _ in range(n)])
+
+
+class Timed(VecEnvWrapper):
+    """Adds up the wall time spent inside the wrapped VecEnv's calls."""
+
+    def __init__(self, venv) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+
+    def reset(self):
+        t0 = time.perf_counter()
+        obs = self.venv.reset()
+        self.seconds += time.perf_counter() - t0
+        return obs
+
+    def step_async(self, actions) -> None:
+        t0 = time.perf_counter()
+        self.venv.step_async(actions)
+        self.seconds += time.perf_counter() - t0
+
+    def step_wait(self):
+        t0 = time.perf_counter()
+        out = self.venv.step_wait()
+        self.seconds += time.perf_counter() - t0
+        return out
 
 
 def collect(env, steps: int) -> float:
@@ -45,30 +73,36 @@ def collect(env, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def train(env, steps: int) -> float:
-    model = PPO("MlpPolicy", env, n_steps=256, batch_size=256, seed=0, verbose=0, device="cpu")
+def train(env, steps: int) -> tuple[float, float]:
+    """Env steps per second of PPO training, and the env's share of that wall time."""
+    timed = Timed(env)
+    model = PPO("MlpPolicy", timed, n_steps=256, batch_size=256, seed=0, verbose=0, device="cpu")
     t0 = time.perf_counter()
     model.learn(steps)
-    return steps / (time.perf_counter() - t0)
+    wall = time.perf_counter() - t0
+    return steps / wall, timed.seconds / wall
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=40_000)
-    p.add_argument("--envs", type=int, default=8)
+    p.add_argument("--envs", type=int, nargs="+", default=[8])
     args = p.parse_args()
     torch.set_num_threads(1)
-    sides = {"DummyVecEnv(FlatBoxAction(LTIMAEnv))": dummy(args.envs),
-             "LTIMAVecEnv (compiled)": LTIMAVecEnv(args.envs, {"scenario": "random"})}
-    rates = {}
-    for name, env in sides.items():
-        c = float(np.median([collect(env, 20_000) for _ in range(3)]))
-        t = train(env, args.steps)
-        rates[name] = (c, t)
-        print(f"{name:40s} collection {c:10,.0f} steps/s   PPO training {t:8,.0f} steps/s")
-    (c0, t0), (c1, t1) = rates.values()
-    print(f"compiled / dummy: collection x{c1 / c0:.1f}, PPO training x{t1 / t0:.2f} "
-          f"({args.envs} envs, {args.steps} PPO steps each)")
+    for n in args.envs:
+        sides = {"DummyVecEnv(FlatBoxAction(LTIMAEnv))": dummy(n),
+                 "LTIMAVecEnv (compiled)": LTIMAVecEnv(n, {"scenario": "random"})}
+        rates = {}
+        for name, env in sides.items():
+            c = float(np.median([collect(env, 20_000) for _ in range(3)]))
+            t, share = train(env, args.steps)
+            rates[name] = (c, t, share)
+            print(f"{n:4d} envs  {name:38s} collection {c:10,.0f} steps/s   PPO training "
+                  f"{t:8,.0f} steps/s, {100 * share:4.1f} % of it in the env")
+        (c0, t0, s0), (c1, t1, _) = rates.values()
+        print(f"{n:4d} envs  compiled / dummy: collection x{c1 / c0:.1f}, PPO training "
+              f"x{t1 / t0:.2f} (ceiling for any vector env x{1 / (1 - s0):.2f}; "
+              f"{args.steps} PPO steps each)")
 
 
 if __name__ == "__main__":

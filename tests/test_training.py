@@ -344,6 +344,8 @@ def test_evaluate_scores_the_expert_100_and_random_0(tmp_path):
     assert m["random"]["score"]["value"] == pytest.approx(0.0)
     assert m["milp"]["success"]["value"] == 1.0 and m["random"]["collision"]["value"] == 1.0
     assert m["milp"]["regret_vs_expert"]["median"] == 0.0
+    lo, hi = m["milp"]["success"]["ci95"]  # 2 of 2: an interval, not the point 100 %
+    assert hi == 1.0 and 0.2 < lo < 0.5
     assert m["milp"]["regret_vs_exact"]["n"] == 2  # paper1 and paper2 ship their eq. (16) times
     paths = write_report(out, tmp_path)
     data = json.loads((tmp_path / "evaluation.json").read_text())
@@ -351,6 +353,29 @@ def test_evaluate_scores_the_expert_100_and_random_0(tmp_path):
     # the second evaluation reads the expert from the cache
     again = evaluate([], "paper", episodes=2, progress=False)
     assert again["results"]["milp"][0].latencies == out["results"]["milp"][0].latencies
+
+
+def test_rates_carry_wilson_intervals_that_do_not_collapse_at_0_and_1():
+    from training.evaluate import wilson_interval
+
+    z2 = 1.959963984540054 ** 2
+    lo, hi = wilson_interval(0, 257)  # none in 257: the upper end is z^2 / (n + z^2) by hand
+    assert lo == 0.0 and hi == pytest.approx(z2 / (257 + z2), rel=1e-12)
+    lo, hi = wilson_interval(257, 257)
+    assert hi == 1.0 and lo == pytest.approx(257 / (257 + z2), rel=1e-12)
+    # Wilson's interval is the set of rates q with |p - q| <= z sqrt(q (1 - q) / n): both ends
+    # solve it with equality, and they lie either side of p
+    for k, n in ((1, 7), (3, 10), (229, 257)):
+        p = k / n
+        for q in wilson_interval(k, n):
+            assert (p - q) ** 2 == pytest.approx(z2 * q * (1 - q) / n, rel=1e-9)
+        assert wilson_interval(k, n)[0] < p < wilson_interval(k, n)[1]
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        wilson_interval(3, 2)
+    scipy_stats = pytest.importorskip("scipy.stats")
+    for k, n in ((0, 10), (3, 10), (229, 257), (257, 257)):
+        ref = scipy_stats.binomtest(k, n).proportion_ci(method="wilson")
+        assert wilson_interval(k, n) == pytest.approx((ref.low, ref.high), abs=1e-12)
 
 
 def test_cli_refuses_unknown_policy_and_suite(capsys):

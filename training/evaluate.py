@@ -6,7 +6,9 @@ success (arrived without collision), collisions, safety-margin cost rate, timeou
 time over successes, arrival-time regret against the receding-horizon expert and against the
 exact shortest time (eq. 16, shipped per case in ``training/suites/exact.json``), agreement with
 the expert's choices on the expert's own states, a normalised score (100 = expert, 0 = random),
-and decision latency at batch size 1. Rates carry bootstrap 95 % intervals over cases.
+and decision latency at batch size 1. Rates carry Wilson score 95 % intervals (a percentile
+bootstrap of a rate that is 0 or 1 on every case collapses to a point), the score a bootstrap
+interval over cases.
 
 The expert's and random policy's flights are cached (``$LTIMA_CACHE``, default
 ``~/.cache/ltima-gym``) under a key made of the suite version, the case, the policy and a digest
@@ -33,7 +35,7 @@ from training.parallel import run_tasks
 from training.suites import MAX_TIME, SEED_RANGES, SUITE_VERSION, SuiteCase, check_seeds, suite
 
 __all__ = ["EpisodeResult", "run_episode", "fly_suite", "score", "evaluate", "EXACT_FILE",
-           "source_digest", "bootstrap_interval", "validate"]
+           "source_digest", "bootstrap_interval", "wilson_interval", "validate"]
 
 EXACT_FILE = Path(__file__).parent / "suites" / "exact.json"
 _CACHED = ("milp", "random")
@@ -217,9 +219,23 @@ def bootstrap_interval(values: Sequence[float], statistic=np.mean, n: int = 2000
     return float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
 
 
+def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson's score interval (95 % at the default ``z``) of a rate of ``k`` in ``n`` trials
+    (Wilson 1927; Brown, Cai and DasGupta 2001 recommend it for small ``n`` and for rates near 0
+    or 1, where the bootstrap and the normal approximation give an interval of width 0)."""
+    if not (0 <= k <= n):
+        raise ValueError(f"a rate needs 0 <= k <= n, got k = {k}, n = {n}")
+    if n == 0:
+        return (math.nan, math.nan)
+    p, z2 = k / n, z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
 def _rate(flags: Iterable[bool]) -> dict[str, Any]:
-    f = np.asarray(list(flags), dtype=float)
-    lo, hi = bootstrap_interval(f)
+    f = np.asarray(list(flags), dtype=bool)
+    lo, hi = wilson_interval(int(f.sum()), len(f))
     return {"value": float(f.mean()) if len(f) else math.nan, "ci95": [lo, hi]}
 
 

@@ -38,7 +38,8 @@ def _rate(r: dict) -> str:
 
 
 def markdown_table(evaluation: dict[str, Any]) -> str:
-    """One row per policy: the suite's metrics (rates in %, 95 % bootstrap intervals)."""
+    """One row per policy: the suite's metrics (rates in %, Wilson 95 % intervals; the score's
+    a bootstrap over cases)."""
     rows = ["| policy | success % | collision % | timeout % | cost rate % | mean arrival [s] | "
             "regret vs expert median / p95 % | regret vs eq. 16 median (n) % | "
             "agreement all / contested / maneuvers % | score | latency p50 / p95 / p99 [ms] | "
@@ -150,8 +151,8 @@ def write_report(evaluation: dict[str, Any], out: str | Path, command: str = "")
     if command:
         md += [f"Reproduce: `{command}`", ""]
     md += [markdown_table(evaluation), "",
-           "Success: arrived without collision. Rates in % with bootstrap 95 % intervals over "
-           "scenarios. Cost rate: steps entering a safety margin per step. Regret: arrival time "
+           "Success: arrived without collision. Rates in % with Wilson score 95 % intervals "
+           "(the score: a bootstrap over scenarios). Cost rate: steps entering a safety margin per step. Regret: arrival time "
            "over the receding-horizon MILP expert's (or eq. 16's proven optimum, on "
            f"{len(evaluation['exact_cases'])} cases) minus 1, over scenarios both flew "
            "successfully. Agreement: the policy's choice on the expert's own states (all steps; "
