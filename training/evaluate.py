@@ -208,15 +208,16 @@ def fly_suite(spec: str, cases: Sequence[SuiteCase], workers: int = 1, progress:
 
 
 # -- scoring -----------------------------------------------------------------------------------
-def bootstrap_interval(values: Sequence[float], statistic=np.mean, n: int = 2000,
+def bootstrap_interval(values: Sequence[Any], statistic=np.mean, n: int = 2000,
                        seed: int = 0) -> tuple[float, float]:
-    """Percentile bootstrap 95 % interval of ``statistic`` over ``values`` (resampling cases)."""
-    v = np.asarray(values, dtype=float)
+    """Percentile bootstrap 95 % interval of ``statistic`` over ``values`` (resampling cases;
+    resamples where ``statistic`` is NaN are left out)."""
+    v = np.asarray(values)
     if len(v) == 0:
         return (math.nan, math.nan)
     rng = np.random.default_rng(seed)
     stats = np.array([statistic(v[rng.integers(0, len(v), len(v))]) for _ in range(n)])
-    return float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
+    return float(np.nanpercentile(stats, 2.5)), float(np.nanpercentile(stats, 97.5))
 
 
 def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -305,8 +306,6 @@ def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
         s = r_exp[idx].mean() - r_rnd[idx].mean()
         return float(100 * (ret[idx].mean() - r_rnd[idx].mean()) / s) if s else math.nan
 
-    rng = np.random.default_rng(0)
-    boots = [norm(rng.integers(0, len(ret), len(ret))) for _ in range(2000)]
     lat = np.array([x for r in results for x in r.latencies]) * 1e3
     steps = sum(r.steps for r in results)
     return {
@@ -319,7 +318,7 @@ def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
         "regret_vs_expert": _regret(times, t_exp),
         "regret_vs_exact": _regret(times, exact),
         "score": {"value": float(100 * (ret.mean() - r_rnd.mean()) / span) if span else math.nan,
-                  "ci95": [float(np.nanpercentile(boots, 2.5)), float(np.nanpercentile(boots, 97.5))]},
+                  "ci95": list(bootstrap_interval(np.arange(len(ret)), norm))},
         "mean_return": float(ret.mean()),
         "latency_ms": {q: float(np.percentile(lat, p)) if len(lat) else math.nan
                        for q, p in (("p50", 50), ("p95", 95), ("p99", 99))},
