@@ -372,6 +372,12 @@ def test_rates_carry_wilson_intervals_that_do_not_collapse_at_0_and_1():
         assert wilson_interval(k, n)[0] < p < wilson_interval(k, n)[1]
     with pytest.raises(ValueError, match="0 <= k <= n"):
         wilson_interval(3, 2)
+
+
+def test_wilson_intervals_equal_scipys():
+    """Against an independent implementation, where scipy is installed (it is no dependency)."""
+    from training.evaluate import wilson_interval
+
     scipy_stats = pytest.importorskip("scipy.stats")
     for k, n in ((0, 10), (3, 10), (229, 257), (257, 257)):
         ref = scipy_stats.binomtest(k, n).proportion_ci(method="wilson")
