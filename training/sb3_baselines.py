@@ -165,17 +165,17 @@ def train_sb3(args: SB3Args) -> Path:
 
     from training.bc import run_dir
     from training.evaluate import validate
-    from training.hppo import make_vector_env, registered_spec
+    from training.hppo import registered_spec
     from training.sb3_vec import LTIMAVecEnv
 
     cls = _classes(args.algo)
     check_seeds([args.seed], "train")
     require_positive(args, ("steps", "num_envs", "eval_every", "eval_episodes"))
     gspec = registered_spec(args.env)  # (refuses an unknown id)
-    spec = env_spec(make_vector_env(args.env, 1)._proto)
     torch.set_num_threads(args.torch_threads)
     vec = LTIMAVecEnv(args.num_envs, dict(gspec.kwargs), gspec.max_episode_steps,
                       action="discrete" if args.algo == "maskppo" else "box")
+    spec = vec.env_spec
     vec.seed(args.seed)
     run = Path(args.run) if args.run else run_dir(args.algo, args.seed, args.out)
     run.mkdir(parents=True, exist_ok=True)

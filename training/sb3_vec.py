@@ -41,7 +41,8 @@ class LTIMAVecEnv(VecEnv):
         space = (spaces.Box(-1.0, 1.0, (self._n_choices + dim,), np.float32) if action == "box"
                  else spaces.Discrete(len(self.table) + self._n_choices - 1))
         super().__init__(n_envs, self.vec.single_observation_space, space)
-        self._spec = env_spec(self.vec._proto)
+        self.env_spec = env_spec(self.vec._proto)
+        """The env's spec (:func:`training.policies.env_spec`): what a checkpoint records."""
         self._obs: np.ndarray | None = None
         self._actions: np.ndarray | None = None
         self._seed: int | None = None
@@ -61,7 +62,7 @@ class LTIMAVecEnv(VecEnv):
         each env's current observation allows."""
         if self.table is None:
             raise AttributeError("action masks belong to the discrete action")
-        return discrete_masks(observation_masks(self._obs, self._spec), len(self.table))
+        return discrete_masks(observation_masks(self._obs, self.env_spec), len(self.table))
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
