@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 
-from experts.cost_to_go import MAX_OBSTACLES
-from experts.policy import MILPExpert
+from ltima.experts.cost_to_go import MAX_OBSTACLES
+from ltima.experts.policy import MILPExpert
 from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World
 
 

@@ -5,7 +5,7 @@
 The states are those the expert visits flying the first ``--cases`` cases of the held-out
 suite (hand-made files, then random streets). For each state: the expert's ``decide`` (model
 build and HiGHS solve, from a fresh expert so no warm start helps it) and each policy's ``act``
-at batch size 1 (the learned policies' compiled forward pass, :mod:`training.inference`; SB3's
+at batch size 1 (the learned policies' compiled forward pass, :mod:`ltima.training.policies.inference`; SB3's
 torch on one thread), in an env replaying the expert's flight, so that the mask and any route
 features are the state's own, timed with ``perf_counter`` (a new world's first decision, which
 builds its route graph, is left out as warm-up); also the policy's ``predict``
@@ -13,7 +13,7 @@ on all states in one batch (route features, where the policy takes them, compute
 timing). Prints medians, p95, p99 and the ratio of medians.
 
 ``--wrapped shield:PATH`` or ``filter:PATH`` (repeatable) also flies those cases with the
-policy behind the shield (:mod:`training.shield`) and times every ``act`` in flight (the
+policy behind the shield (:mod:`ltima.training.policies.shield`) and times every ``act`` in flight (the
 checks, the fixed commands and any call to the expert included): its decisions depend on the
 state it is really in, so it is timed on its own flights, not on the expert's states.
 """
@@ -30,12 +30,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from experts.policy import MILPExpert  # noqa: E402
-from ltima.learning import shipped_policies  # noqa: E402
+from ltima.experts.policy import MILPExpert  # noqa: E402
+from ltima.cli.learning import shipped_policies  # noqa: E402
 from ltima_gym.env import LTIMAEnv  # noqa: E402
 from ltima_gym.vehicle import XCELL  # noqa: E402
-from training.policies import make_policy, split_wrapper  # noqa: E402
-from training.suites import suite  # noqa: E402
+from ltima.training.policies.registry import make_policy, split_wrapper  # noqa: E402
+from ltima.training.common.suites import suite  # noqa: E402
 
 
 def _states(n_cases: int):
@@ -104,7 +104,7 @@ def main() -> None:
             t0 = time.perf_counter()
             extra = None
             if getattr(policy, "features", ()):
-                from training.features import feature_inputs
+                from ltima.training.common.features import feature_inputs
 
                 extra = np.concatenate([feature_inputs(s[5], s[1][None, :2], policy.features)
                                         for s in states])
@@ -114,7 +114,7 @@ def main() -> None:
         print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
         print(f"{'':28s} batch of {len(obs_all)}: {1e6 * batch / len(obs_all):.2f} us per decision")
     for spec in args.wrapped:
-        from training.evaluate import run_episode
+        from ltima.training.evaluation.evaluate import run_episode
 
         policy = make_policy(spec)
         ms, fallbacks, expert = [], 0, 0

@@ -27,9 +27,9 @@ import time
 
 import numpy as np
 
-from experts.paper import PAPER_CONFIG
-from experts.policy import MILPExpert, fly, maneuver_sequence, summarize
-from experts.strategies import PlannerConfig, shortest_time_plan
+from ltima.experts.paper import PAPER_CONFIG
+from ltima.experts.policy import MILPExpert, fly, maneuver_sequence, summarize
+from ltima.experts.strategies import PlannerConfig, shortest_time_plan
 from ltima_gym import XCELL, LTIMAEnv
 from ltima_gym.hard_set import hard_scenarios
 

@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from experts.policy import MILPExpert
-from experts.strategies import PlannerConfig, receding_horizon_plan
+from ltima.experts.policy import MILPExpert
+from ltima.experts.strategies import PlannerConfig, receding_horizon_plan
 from ltima_gym import XCELL, LTIMAEnv, PAPER_SCENARIOS
 
 
@@ -51,7 +51,7 @@ def main() -> None:
     print(f"  solve  {stats(closed['solve'])}")
     print(f"  total  {stats([b + s for b, s in zip(closed['build'], closed['solve'])])}")
     # warm start on the same states: each from the previous state's cold plan, shifted
-    from experts.strategies import shifted_binaries
+    from ltima.experts.strategies import shifted_binaries
 
     cold = [receding_horizon_plan(XCELL, w, x, pv, config) for _, x, pv, w in states]
     warm = [receding_horizon_plan(XCELL, w, x, pv, config,

@@ -14,7 +14,7 @@ import statistics
 
 import numpy as np
 
-from experts.strategies import PlannerConfig, shortest_time_plan
+from ltima.experts.strategies import PlannerConfig, shortest_time_plan
 from ltima_gym import XCELL, paper_scenario
 
 

@@ -4,7 +4,7 @@
 
 Both sides train the same PPO (MlpPolicy, n_steps 256, batch 256, one torch thread) on the
 same MDP: ``FlatBoxAction(LTIMAEnv("random"))`` under a 100-step time limit in SB3's
-``DummyVecEnv``, and ``training.sb3_vec.LTIMAVecEnv`` (one compiled loop over all envs). Also
+``DummyVecEnv``, and ``ltima.training.rl.sb3_vec.LTIMAVecEnv`` (one compiled loop over all envs). Also
 times collection alone (uniform random flat actions). Prints env steps per second of wall time
 and the ratio, measured side by side in one run (median of 3 for collection), for each
 ``--envs`` count. During training it also times the env's own calls (reset, step_async,
@@ -30,7 +30,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper  # noqa:
 
 import ltima_gym  # noqa: E402,F401
 from ltima_gym.wrappers import FlatBoxAction  # noqa: E402
-from training.sb3_vec import LTIMAVecEnv  # noqa: E402
+from ltima.training.rl.sb3_vec import LTIMAVecEnv  # noqa: E402
 
 
 def dummy(n: int) -> DummyVecEnv:

@@ -1,5 +1,8 @@
-"""The ``ltima`` command line: the one place that wires the env, the expert and the learners.
+"""ltima: the MILP expert (:mod:`ltima.experts`), the learning layer (:mod:`ltima.training`) and
+the ``ltima`` command line (:mod:`ltima.cli`) around the :mod:`ltima_gym` environment.
 
-Each command's module imports its layers inside the command, so ``ltima --help`` stays fast and
-``import ltima_gym`` never pulls in a solver or torch.
+Importing ``ltima`` imports nothing else: each subpackage is imported where it is used, so that
+``import ltima_gym`` never pulls in a solver or torch and ``ltima --help`` stays fast.
 """
+
+__version__ = "0.2.0"

@@ -29,6 +29,6 @@ __all__ = [
     "Trajectory", "Vehicle", "LTIStep", "XCELL", "Box", "Street", "World", "FlatBoxAction",
     "DiscreteAction", "LTIMAVectorEnv",
 ]
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 register_envs()

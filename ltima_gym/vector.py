@@ -77,6 +77,12 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         self._out = np.zeros((B, 7))
         self._autoreset = np.zeros(B, dtype=bool)
 
+    @property
+    def single_env(self) -> LTIMAEnv:
+        """The single env of the same arguments that owns the spaces and the scenario source
+        (never stepped): what an observation and an action of every sub-env mean."""
+        return self._proto
+
     # -- resets -------------------------------------------------------------------------------
     def _load(self, i: int, options: dict | None) -> None:
         proto = self._proto

@@ -39,7 +39,7 @@ MAX_RADIUS = 1e3
 """Bound on the goal radius and the safety margin [m]."""
 MAX_OBSTACLES = 100_000
 """Most obstacles a world holds (the environment's step is linear in them; the MILP expert's
-cost-to-go takes fewer, :data:`experts.cost_to_go.MAX_OBSTACLES`)."""
+cost-to-go takes fewer, :data:`ltima.experts.cost_to_go.MAX_OBSTACLES`)."""
 
 
 def _vec3(value: Any, what: str) -> tuple[float, float, float]:

@@ -7,11 +7,10 @@ import dataclasses
 import numpy as np
 import pulp
 
-import experts.milp as milp
-from experts.policy import MILPExpert
-from experts.solvers import solve
-from experts.strategies import (PlannerConfig, receding_horizon_plan, shifted_rows,
-                                shortest_time_plan)
+import ltima.experts.milp as milp
+from ltima.experts.policy import MILPExpert
+from ltima.experts.solvers import solve
+from ltima.experts.strategies import (PlannerConfig, receding_horizon_plan, shifted_rows, shortest_time_plan)
 from ltima_gym import XCELL, Box, LTIMAEnv, World, paper_scenario, random_street
 
 

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from experts.cost_to_go import CostToGo
-from experts.policy import MILPExpert, fly
-from experts.strategies import PlannerConfig, receding_horizon_plan, shortest_time_plan
-from experts.terminal import braking_bands
+from ltima.experts.cost_to_go import CostToGo
+from ltima.experts.policy import MILPExpert, fly
+from ltima.experts.strategies import PlannerConfig, receding_horizon_plan, shortest_time_plan
+from ltima.experts.terminal import braking_bands
 from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World
 from ltima_gym.hard_set import HARD_SET, hard_scenarios
 

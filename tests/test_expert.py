@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-import experts.solvers as solvers
-from experts.paper import PAPER_CONFIG, PAPER_OUTCOMES, run_scenario
-from experts.policy import MILPExpert, fly, maneuver_sequence
-from experts.strategies import shortest_time_plan
+import ltima.experts.solvers as solvers
+from ltima.experts.paper import PAPER_CONFIG, PAPER_OUTCOMES, run_scenario
+from ltima.experts.policy import MILPExpert, fly, maneuver_sequence
+from ltima.experts.strategies import shortest_time_plan
 from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World, paper_scenario
 
 
@@ -133,7 +133,7 @@ def test_cli_bad_input_is_a_clear_error(capsys):
 
 
 def test_shifted_binaries_move_one_step_earlier():
-    from experts.strategies import shifted_binaries
+    from ltima.experts.strategies import shifted_binaries
 
     out = shifted_binaries({"d_1_0": 1.0, "b_4_1": 1.0, "g_2_0_3_1": 1.0, "r_3": 1.0,
                             "delta_goal": 2.0}, horizon=5)
@@ -158,7 +158,7 @@ def test_shortest_time_cli_prints_nothing_but_json():
 
 
 def test_cli_terminal_choices_are_the_planner_terminals():
-    from experts.strategies import TERMINALS
+    from ltima.experts.strategies import TERMINALS
     from ltima.cli import build_parser
 
     action = next(a for a in build_parser()._subparsers._group_actions[0].choices["scenario"]
@@ -217,7 +217,7 @@ def test_an_incumbent_speeds_eq16_up_but_never_changes_its_optimum():
 
 
 def test_the_scenario_3_and_4_placement_sweep_is_reproducible():
-    from experts.paper import placement_sweep
+    from ltima.experts.paper import placement_sweep
 
     corners = [(0.0, -12.0), (-40.0, -3.0), (0.0, -3.0)]
     first = placement_sweep(corners)
@@ -233,9 +233,9 @@ def test_the_scenario_3_and_4_placement_sweep_is_reproducible():
 
 def test_a_seeded_solve_out_of_time_is_retried_on_the_reachable_model_in_the_same_limit(
         monkeypatch):
-    import experts.policy as policy_module
-    from experts.policy import SEEDED_SHARE
-    from experts.strategies import receding_horizon_plan
+    import ltima.experts.policy as policy_module
+    from ltima.experts.policy import SEEDED_SHARE
+    from ltima.experts.strategies import receding_horizon_plan
     from ltima_gym.hard_set import hard_scenarios
 
     calls = []

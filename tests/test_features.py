@@ -7,12 +7,11 @@ import pytest
 
 from ltima_gym import LTIMAEnv, Scenario, World
 from ltima_gym.world import Box, Street
-from training.bc import BCArgs, fit
-from training.dataset import load_dataset
-from training.demos import generate, train_cases
-from training.features import (LOCAL_SIZE, check_features, feature_inputs, feature_size,
-                               local_features, mirror_inputs)
-from training.policies import env_spec
+from ltima.training.imitation.bc import BCArgs, fit
+from ltima.training.common.dataset import load_dataset
+from ltima.training.imitation.demos import generate, train_cases
+from ltima.training.common.features import (LOCAL_SIZE, check_features, feature_inputs, feature_size, local_features, mirror_inputs)
+from ltima.training.common.envs import env_spec
 
 FEATS = ("route", "local")
 
@@ -104,7 +103,7 @@ def test_fit_with_mirror_adds_a_twin_of_every_uncontested_row(demos):
 
 def test_train_bc_cli_takes_the_trunk_mirror_and_features(demos, tmp_path, capsys):
     from ltima.cli import main
-    from training.policies import load_policy
+    from ltima.training.policies.learned import load_policy
 
     assert main(["train", "bc", "--data", str(demos), "--out", str(tmp_path), "--epochs", "2",
                  "--hidden", "16", "8", "--mirror", "--features", "route", "--features",

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from experts.cost_to_go import MAX_OBSTACLES, cost_to_go
-from experts.paper import PAPER_CONFIG, run_scenario
-from experts.policy import MILPExpert
+from ltima.experts.cost_to_go import MAX_OBSTACLES, cost_to_go
+from ltima.experts.paper import PAPER_CONFIG, run_scenario
+from ltima.experts.policy import MILPExpert
 from ltima_gym import XCELL, Box, LTIMAEnv, Street, World, paper_scenario
 from ltima_gym.hard_set import hard_street
 from ltima_gym.scenarios import load_scenario, random_street, save_scenario, scenario_from_dict
@@ -304,7 +304,7 @@ def test_a_coordinate_at_the_bound_is_accepted_and_one_beyond_is_not():
 
 
 def test_a_time_limited_cbc_never_calls_a_feasible_state_infeasible():
-    from experts.strategies import PlannerConfig, receding_horizon_plan
+    from ltima.experts.strategies import PlannerConfig, receding_horizon_plan
     from ltima_gym.hard_set import hard_scenarios
 
     sc = hard_scenarios()["slalom-4"]

@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 import torch
 
-from training.features import ROUTE_SIZE, route_features
-from training.hppo import (HPPOArgs, HybridDistribution, _inputs, make_vector_env,
-                           route_potential, shaping_reward, train_hppo)
-from training.hyperparams import apply_hyperparams, load_hyperparams
-from training.policies import HybridPolicyNet, LearnedPolicy, env_spec, load_policy, save_policy
+from ltima.training.common.features import ROUTE_SIZE, route_features
+from ltima.training.rl.hppo import (HPPOArgs, HybridDistribution, _inputs, route_potential, shaping_reward, train_hppo)
+from ltima.training.common.envs import make_vector_env
+from ltima.training.common.hyperparams import apply_hyperparams, load_hyperparams
+from ltima.training.policies.net import HybridPolicyNet
+from ltima.training.policies.learned import LearnedPolicy, load_policy, save_policy
+from ltima.training.common.envs import env_spec
 
 
 def _normal_logpdf(u, mu, sigma):
@@ -169,21 +171,21 @@ def test_from_scratch_with_route_features_and_a_warm_start_keeps_its_inputs(tmp_
 def test_hppo_from_scratch_learns_to_arrive(tmp_path):
     # a uniformly random policy arrives on none of the validation streets (it collides);
     # 100,000 steps of the hybrid PPO (~20 s) arrive on a quarter or more of them
-    from training.evaluate import validate
+    from ltima.training.evaluation.evaluate import validate
 
     assert validate("random", 30)["success"] == 0.0
     path = train_hppo(HPPOArgs(steps=100_000, eval_every=25, eval_episodes=30,
                                out=str(tmp_path)))
-    from training.curves import read_curve
+    from ltima.training.common.runs import read_curve
 
     success = read_curve(path.parent)["val_success"]
     assert success.max() >= 0.25, success
 
 
 def test_heldout_curves_fly_every_snapshot_once(tmp_path, monkeypatch):
-    import training.curves as curves
-    import training.evaluate as evaluate
-    import training.suites as suites
+    import ltima.training.evaluation.curves as curves
+    import ltima.training.evaluation.evaluate as evaluate
+    import ltima.training.common.suites as suites
 
     run = train_hppo(_short(tmp_path, steps=512)).parent  # snapshots at 256 and 512 steps
     cases = suites.suite("heldout")[7:9]  # two generated streets
@@ -211,7 +213,8 @@ def test_heldout_curves_fly_every_snapshot_once(tmp_path, monkeypatch):
 
 
 def test_learning_curves_draw_every_agent_and_refuse_other_folders(tmp_path):
-    from training.curves import agent_name, plot_curves, read_curve
+    from ltima.training.evaluation.curves import agent_name, plot_curves
+    from ltima.training.common.runs import read_curve
 
     runs = []
     for i, (init, algo, env, extra) in enumerate((
@@ -239,7 +242,7 @@ def test_learning_curves_draw_every_agent_and_refuse_other_folders(tmp_path):
 
 
 def test_the_validation_log_keeps_the_best_across_a_resume(tmp_path):
-    from training.curves import ValidationLog, read_curve
+    from ltima.training.common.runs import ValidationLog, read_curve
 
     log = ValidationLog(tmp_path)
     assert log.record(100, 1.0, {"success": 0.5, "collision": 0.2, "mean_return": 1.0})
@@ -273,7 +276,7 @@ def test_the_vector_env_reports_the_margin_cost_the_ppo_lagrangian_reads():
 
 
 def test_two_runs_started_in_the_same_second_get_their_own_folders(tmp_path):
-    from training.bc import run_dir
+    from ltima.training.common.runs import run_dir
 
     first, second = run_dir("hppo", 0, tmp_path), run_dir("hppo", 0, tmp_path)
     assert first != second and first.is_dir() and second.is_dir()
@@ -289,7 +292,7 @@ def test_the_shaping_potential_is_the_route_length_around_a_building():
     start = Scenario("one-box", world, np.zeros(6))
     vec = LTIMAVectorEnv(2, scenario=start)
     vec.reset(seed=0)
-    v_max = env_spec(vec._proto)["v_max"]
+    v_max = env_spec(vec.single_env)["v_max"]
     route = 20.0 + 20.0 * math.sqrt(2.0)
     np.testing.assert_allclose(route_potential(vec, 2.0, v_max), [-2.0 * route / v_max] * 2)
     vec.step({"maneuver": np.zeros(2, np.int64), "velocity": np.array([[0.0, 10.0], [0.0, 0.0]])})
@@ -320,7 +323,7 @@ def test_a_shaped_run_trains_and_a_bad_weight_is_refused(tmp_path):
 
 
 def test_the_behaviour_cloning_term_by_hand():
-    from training.hppo import BC_SIGMA, bc_loss
+    from ltima.training.rl.hppo import BC_SIGMA, bc_loss
 
     torch.manual_seed(0)
     net = HybridPolicyNet(4, 3, 2, (8,), components=2)
@@ -343,7 +346,7 @@ def test_the_behaviour_cloning_term_by_hand():
 
 
 def test_a_run_with_demonstrations_takes_the_bc_term_and_refuses_half_of_it(tmp_path):
-    from training.demos import generate, train_cases
+    from ltima.training.imitation.demos import generate, train_cases
 
     demos = tmp_path / "demos"
     generate(demos, train_cases(1), workers=1, progress=False)
@@ -358,8 +361,8 @@ def test_a_run_with_demonstrations_takes_the_bc_term_and_refuses_half_of_it(tmp_
 
 
 def test_reverse_starts_move_back_along_the_route_and_need_generated_streets(tmp_path):
-    from experts.cost_to_go import cost_to_go
-    from training.hppo import ReverseStarts
+    from ltima.experts.cost_to_go import cost_to_go
+    from ltima.training.rl.hppo import ReverseStarts
 
     starts = ReverseStarts("mixed")
     rng = np.random.default_rng(0)

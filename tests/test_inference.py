@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from experts.cost_to_go import cost_to_go
-from training.inference import CompiledNet, dense
-from training.policies import HybridPolicyNet
-from training.suites import SuiteCase
+from ltima.experts.cost_to_go import cost_to_go
+from ltima.training.policies.inference import CompiledNet, dense
+from ltima.training.policies.net import HybridPolicyNet
+from ltima.training.common.suites import SuiteCase
 
 
 def test_dense_skips_zero_inputs_and_equals_the_matrix_product():

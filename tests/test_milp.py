@@ -7,14 +7,9 @@ import numpy as np
 import pulp
 import pytest
 
-import experts.milp as milp
-from experts.solvers import solve
-from experts.strategies import (
-    PlannerConfig,
-    fixed_horizon_plan,
-    receding_horizon_plan,
-    shortest_time_plan,
-)
+import ltima.experts.milp as milp
+from ltima.experts.solvers import solve
+from ltima.experts.strategies import (PlannerConfig, fixed_horizon_plan, receding_horizon_plan, shortest_time_plan)
 from ltima_gym import Box, LTIMAEnv, Street, Vehicle, World, paper_scenario, random_street
 
 OPEN = World(goal=(-100.0, 0.0, 0.0))
@@ -259,7 +254,7 @@ def test_a_state_on_a_margin_corner_within_the_solvers_tolerance_still_plans():
     # in this hard street the 5th plan ends on the corner of an enlarged box, leaving the
     # vehicle 1.1e-7 m inside it (the solver's tolerance); the env allows 1e-6 m of contact, and
     # the next plan's rows on that known state must not make it "infeasible" (it did: fallback)
-    from experts.policy import MILPExpert
+    from ltima.experts.policy import MILPExpert
     from ltima_gym.hard_set import hard_street
 
     env = LTIMAEnv(hard_street(np.random.default_rng(3000105)), max_time=120)

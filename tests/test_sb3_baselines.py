@@ -5,8 +5,9 @@ model it saved; masked maneuvers are never chosen; bad input."""
 import numpy as np
 import pytest
 
-from training.hyperparams import load_hyperparams, split_hyperparams
-from training.sb3_baselines import SB3Args, _save, load_sb3_policy, train_sb3
+from ltima.training.common.hyperparams import load_hyperparams, split_hyperparams
+from ltima.training.rl.sb3_baselines import SB3Args, _save, train_sb3
+from ltima.training.policies.sb3 import load_sb3_policy
 
 SMALL = {"ppo": {"n_steps": 16, "batch_size": 64, "n_epochs": 1},
          "maskppo": {"n_steps": 16, "batch_size": 64, "n_epochs": 1},
@@ -49,8 +50,8 @@ def test_a_checkpoint_acts_as_the_model_it_saved(tmp_path):
     from stable_baselines3.common.vec_env import VecNormalize
 
     from ltima_gym.wrappers import flat_to_hybrid
-    from training.policies import env_spec
-    from training.sb3_vec import LTIMAVecEnv
+    from ltima.training.common.envs import env_spec
+    from ltima.training.rl.sb3_vec import LTIMAVecEnv
 
     vec = LTIMAVecEnv(8, {"scenario": "random"}, 100)
     vec.seed(0)
@@ -58,7 +59,7 @@ def test_a_checkpoint_acts_as_the_model_it_saved(tmp_path):
     model = PPO("MlpPolicy", norm, seed=0, device="cpu", **SMALL["ppo"])
     model.learn(256)
     args = SB3Args(algo="ppo")
-    path = _save(model, norm, tmp_path / "ppo.zip", args, env_spec(vec.vec._proto), 256)
+    path = _save(model, norm, tmp_path / "ppo.zip", args, env_spec(vec.vec.single_env), 256)
     policy = load_sb3_policy(path)
     obs, _ = vec.vec.reset(seed=5)
     action, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
@@ -101,8 +102,8 @@ def test_maskable_ppo_acts_as_saved_and_never_picks_a_masked_maneuver(tmp_path):
     from stable_baselines3.common.vec_env import VecNormalize
 
     from ltima_gym.wrappers import discrete_to_hybrid
-    from training.policies import env_spec
-    from training.sb3_vec import LTIMAVecEnv
+    from ltima.training.common.envs import env_spec
+    from ltima.training.rl.sb3_vec import LTIMAVecEnv
 
     vec = LTIMAVecEnv(8, {"scenario": "random"}, 100, action="discrete")
     vec.seed(0)
@@ -110,7 +111,7 @@ def test_maskable_ppo_acts_as_saved_and_never_picks_a_masked_maneuver(tmp_path):
     model = MaskablePPO("MlpPolicy", norm, seed=0, device="cpu", **SMALL["maskppo"])
     model.learn(256)
     path = _save(model, norm, tmp_path / "m.zip", SB3Args(algo="maskppo"),
-                 env_spec(vec.vec._proto), 256)
+                 env_spec(vec.vec.single_env), 256)
     policy = load_sb3_policy(path, "maskppo")
     obs, _ = vec.vec.reset(seed=5)
     n = len(vec.table)
@@ -131,7 +132,7 @@ def test_maskable_ppo_acts_as_saved_and_never_picks_a_masked_maneuver(tmp_path):
 def test_the_discrete_action_maps_commands_and_maneuvers_and_masks_them():
     from ltima_gym import DiscreteAction, LTIMAEnv
     from ltima_gym.wrappers import command_table
-    from training.sb3_vec import LTIMAVecEnv
+    from ltima.training.rl.sb3_vec import LTIMAVecEnv
 
     table = command_table()
     assert table.shape == (65, 2) and not table[0].any()

@@ -7,17 +7,19 @@ import numpy as np
 import pytest
 import torch
 
-from experts.paper import PAPER_CONFIG
-from experts.policy import MILPExpert
+from ltima.experts.paper import PAPER_CONFIG
+from ltima.experts.policy import MILPExpert
 from ltima_gym import XCELL, LTIMAEnv, Scenario, World
 from ltima_gym import kernel
-from training.bc import BCArgs, fit
-from training.dataset import FIELDS, load_dataset, read_episode, write_episode
-from training.demos import generate, rollout, train_cases
-from training.policies import (HybridPolicyNet, LearnedPolicy, RandomPolicy, env_spec,
-                               load_policy, save_policy)
-from training.shield import ShieldedPolicy, proposal_is_safe
-from training.suites import SEED_RANGES, SuiteCase, check_seeds, suite
+from ltima.training.imitation.bc import BCArgs, fit
+from ltima.training.common.dataset import FIELDS, load_dataset, read_episode, write_episode
+from ltima.training.imitation.demos import generate, rollout, train_cases
+from ltima.training.policies.net import HybridPolicyNet
+from ltima.training.policies.learned import LearnedPolicy, load_policy, save_policy
+from ltima.training.policies.baselines import RandomPolicy
+from ltima.training.common.envs import env_spec
+from ltima.training.policies.shield import ShieldedPolicy, proposal_is_safe
+from ltima.training.common.suites import SEED_RANGES, SuiteCase, check_seeds, suite
 
 
 @pytest.fixture(autouse=True)
@@ -37,7 +39,7 @@ def demos(tmp_path_factory):
 def maneuver_data(tmp_path_factory):
     """The paper's formulation flies split-S in scenarios 1, 3 and 5: labels with maneuvers."""
     root = tmp_path_factory.mktemp("paper-demos")
-    from training.demos import _manifest, init_dataset
+    from ltima.training.imitation.demos import _manifest, init_dataset
 
     init_dataset(root, _manifest(PAPER_CONFIG))
     for name in ("paper1", "paper3", "paper5", "paper2"):
@@ -64,7 +66,7 @@ def test_heldout_suite_uses_only_heldout_seeds_and_training_refuses_them(tmp_pat
     with pytest.raises(ValueError, match="not a train seed"):
         generate(tmp_path / "d", [SuiteCase(f"street:{seeds[0]}")], progress=False)
     assert not (tmp_path / "d").exists()  # refused before anything was written
-    from training.dagger import DAggerArgs
+    from ltima.training.imitation.dagger import DAggerArgs
 
     a = DAggerArgs()
     last = a.first_seed + a.rounds * a.episodes_per_round
@@ -78,7 +80,7 @@ def test_heldout_suite_uses_only_heldout_seeds_and_training_refuses_them(tmp_pat
 def test_dataset_round_trips_exactly_and_resumes(demos, tmp_path):
     episode = rollout("street:7")
     root = tmp_path / "d"
-    from training.demos import _manifest, init_dataset
+    from ltima.training.imitation.demos import _manifest, init_dataset
 
     init_dataset(root, _manifest(MILPExpert(XCELL).config))
     path = write_episode(root, episode)
@@ -192,7 +194,7 @@ def test_dagger_labels_the_learners_own_states(tmp_path, demos):
 
 
 def test_dagger_refuses_to_resume_a_run_with_another_recipe(tmp_path, demos):
-    from training.dagger import DAggerArgs, train_dagger
+    from ltima.training.imitation.dagger import DAggerArgs, train_dagger
 
     run = tmp_path / "run"
     run.mkdir()
@@ -206,7 +208,7 @@ def test_dagger_refuses_to_resume_a_run_with_another_recipe(tmp_path, demos):
 
 
 def test_dagger_beta_falls_linearly_to_zero():
-    from training.dagger import beta_schedule
+    from ltima.training.imitation.dagger import beta_schedule
 
     assert [beta_schedule(i, 4, 0.5) for i in range(1, 5)] == [0.375, 0.25, 0.125, 0.0]
 
@@ -260,7 +262,7 @@ class _NoExpert:
 
 
 def test_filter_never_collides_and_never_calls_the_expert():
-    from training.shield import command_candidates
+    from ltima.training.policies.shield import command_candidates
 
     c = command_candidates(np.array([12.0, 5.0]), XCELL.v_max)
     np.testing.assert_allclose(c[0], [9.0, 3.75])  # the learner's command, 3/4 of it first
@@ -281,7 +283,7 @@ def test_filter_never_collides_and_never_calls_the_expert():
         assert info["cost"] == 0
     assert not env.trajectory.collided
     assert 0 < shield.fallbacks < steps and shield.expert_steps == 0
-    from training.policies import make_policy
+    from ltima.training.policies.registry import make_policy
 
     for bad in ("filter:shield:training/checkpoints/dagger.pt", "shield:milp", "filter:random"):
         with pytest.raises(ValueError, match="wraps a learned policy's checkpoint"):
@@ -306,7 +308,7 @@ class _Hoverer:
 
 
 def test_the_watchdog_hands_a_stalled_flight_to_the_expert_until_it_progresses():
-    from training.shield import STALL_PATIENCE
+    from ltima.training.policies.shield import STALL_PATIENCE
 
     for patience, arrives in ((None, False), (STALL_PATIENCE, True)):
         env = LTIMAEnv("paper2", max_time=60.0)
@@ -322,7 +324,7 @@ def test_the_watchdog_hands_a_stalled_flight_to_the_expert_until_it_progresses()
             assert 0 < shield.expert_steps <= steps - STALL_PATIENCE
         else:
             assert shield.expert_steps == 0
-    from training.policies import make_policy
+    from ltima.training.policies.registry import make_policy
 
     path = "training/checkpoints/dagger.pt"
     assert make_policy(f"shield:{path}").patience == STALL_PATIENCE
@@ -335,8 +337,8 @@ def test_the_watchdog_hands_a_stalled_flight_to_the_expert_until_it_progresses()
 
 # -- evaluation -----------------------------------------------------------------------------------
 def test_evaluate_scores_the_expert_100_and_random_0(tmp_path):
-    from training.evaluate import evaluate
-    from training.report import write_report
+    from ltima.training.evaluation.evaluate import evaluate
+    from ltima.training.evaluation.report import write_report
 
     out = evaluate([], "paper", episodes=2, progress=False)
     m = out["policies"]
@@ -356,7 +358,7 @@ def test_evaluate_scores_the_expert_100_and_random_0(tmp_path):
 
 
 def test_rates_carry_wilson_intervals_that_do_not_collapse_at_0_and_1():
-    from training.evaluate import wilson_interval
+    from ltima.training.evaluation.stats import wilson_interval
 
     z2 = 1.959963984540054 ** 2
     lo, hi = wilson_interval(0, 257)  # none in 257: the upper end is z^2 / (n + z^2) by hand
@@ -376,7 +378,7 @@ def test_rates_carry_wilson_intervals_that_do_not_collapse_at_0_and_1():
 
 def test_wilson_intervals_equal_scipys():
     """Against an independent implementation, where scipy is installed (it is no dependency)."""
-    from training.evaluate import wilson_interval
+    from ltima.training.evaluation.stats import wilson_interval
 
     scipy_stats = pytest.importorskip("scipy.stats")
     for k, n in ((0, 10), (3, 10), (229, 257), (257, 257)):
@@ -399,7 +401,7 @@ def test_cli_refuses_unknown_policy_and_suite(capsys):
 def test_ray_round_trip_matches_local_processes(tmp_path):
     """The same tasks on a local Ray instance give the same flights and the same episodes."""
     pytest.importorskip("ray")
-    from training.evaluate import fly_suite
+    from ltima.training.evaluation.evaluate import fly_suite
 
     cases = suite("paper", 2)
     local = fly_suite("random", cases, workers=1, progress=False, use_cache=False)
@@ -414,7 +416,7 @@ def test_ray_round_trip_matches_local_processes(tmp_path):
 
 
 def test_shipped_checkpoints_fit_the_env():
-    from ltima.learning import CHECKPOINTS, shipped_policies
+    from ltima.cli.learning import CHECKPOINTS, shipped_policies
 
     found = [p for p in shipped_policies() if not p.startswith(("shield:", "filter:"))]
     assert {p.rsplit("/", 1)[-1] for p in found} >= {"bc.pt", "dagger.pt"}
@@ -422,7 +424,7 @@ def test_shipped_checkpoints_fit_the_env():
     obs, _ = env.reset()
     from pathlib import Path
 
-    from training.policies import make_policy
+    from ltima.training.policies.registry import make_policy
 
     for path in found:
         policy = make_policy(path)  # .pt checkpoints and the SB3 baselines' .zip
@@ -433,7 +435,7 @@ def test_shipped_checkpoints_fit_the_env():
 def test_minari_export_reloads_the_expert_episodes(demos, tmp_path, monkeypatch):
     minari = pytest.importorskip("minari")
     pytest.importorskip("h5py")
-    from training.minari_export import export_minari
+    from ltima.training.imitation.minari_export import export_minari
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     export_minari(demos, "ltima/test-expert-v0")
@@ -448,7 +450,7 @@ def test_minari_export_reloads_the_expert_episodes(demos, tmp_path, monkeypatch)
 
 def test_route_features_point_at_the_corner_round_a_building():
     from ltima_gym import Box
-    from training.features import route_features
+    from ltima.training.common.features import route_features
 
     # a wall of a building between start and goal: the shortest path turns at its enlarged corner
     world = World(goal=(100.0, 0.0, 0.0), obstacles=(Box((40.0, -30.0, -100.0), (50.0, 10.0, 100.0)),))
@@ -462,7 +464,7 @@ def test_route_features_point_at_the_corner_round_a_building():
 
 
 def test_reobserve_replays_the_states_with_another_observation(demos, tmp_path):
-    from training.demos import reobserve
+    from ltima.training.imitation.demos import reobserve
 
     n = reobserve(demos, tmp_path / "r64", {"n_rays": 64}, workers=1)
     a, b = load_dataset(demos), load_dataset(tmp_path / "r64")
@@ -519,7 +521,7 @@ def test_numpy_act_matches_the_torch_network(maneuver_data):
 
 def test_label_widening_is_graded_by_the_room_a_state_leaves():
     from ltima_gym import Box
-    from training.demos import _widening
+    from ltima.training.imitation.demos import _widening
 
     world = World(goal=(100.0, 0.0, 0.0), obstacles=(Box((40.0, -30.0, -100.0), (50.0, -10.0, 100.0)),))
     at = lambda y: np.array([45.0, y, 0.0, 0.0, 0.0, 0.0])  # above the box's top face at y = -10
@@ -532,8 +534,9 @@ def test_label_widening_is_graded_by_the_room_a_state_leaves():
 def test_evaluation_reloads_a_checkpoint_that_was_rewritten(tmp_path):
     import os
 
-    from training.evaluate import _policy_for
-    from training.policies import HybridPolicyNet, LearnedPolicy, save_policy
+    from ltima.training.evaluation.evaluate import _policy_for
+    from ltima.training.policies.net import HybridPolicyNet
+    from ltima.training.policies.learned import LearnedPolicy, save_policy
 
     spec = _spec()
     ones = np.ones(spec["obs_size"])

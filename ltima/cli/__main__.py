@@ -1,0 +1,5 @@
+import sys
+
+from ltima.cli import main
+
+sys.exit(main())

@@ -1,0 +1,227 @@
+"""``ltima evaluate``, ``ltima demos`` and ``ltima train``: the learning layer's commands."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shlex
+import sys
+from pathlib import Path
+
+from ltima.argtypes import positive, seed
+
+__all__ = ["add_commands", "cmd_evaluate"]
+
+
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from ltima.training.evaluation.evaluate import evaluate
+    from ltima.training.evaluation.report import markdown_table, write_report
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; name a folder for the evaluation")
+    from ltima.training.policies.registry import shipped_policies
+
+    policies = args.policy if args.policy else shipped_policies()
+    evaluation = evaluate(policies, args.suite, args.episodes, args.workers,
+                          progress=not args.quiet, ray_address=args.ray)
+    command = "ltima " + shlex.join(args.argv)
+    paths = write_report(evaluation, out, command)
+    print(markdown_table(evaluation))
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    failed = [r.case for r in evaluation["results"]["milp"] if not r.success]
+    if failed:
+        print(f"ltima: the MILP expert did not arrive safely on {len(failed)} case(s): "
+              f"{', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_demos(args: argparse.Namespace) -> int:
+    from ltima.training.imitation.demos import generate, train_cases
+
+    if args.suite != "train":
+        raise ValueError(f"demonstrations are flown on the train suite only, got {args.suite!r}")
+    env_kwargs = {"n_rays": args.rays, "ray_range": args.ray_range}
+    if not 0.0 <= args.label_margin <= 5.0:
+        raise ValueError(f"--label-margin must lie in [0, 5] m, got {args.label_margin}")
+    if args.reobserve:
+        from ltima.training.imitation.demos import reobserve
+
+        n = reobserve(args.reobserve, args.out, env_kwargs, args.workers)
+        print(f"{args.out}: {n} episodes of {args.reobserve} replayed with {args.rays} rays")
+        return 0
+    counts = generate(args.out, train_cases(args.episodes, args.first_seed, args.kind),
+                      workers=args.workers, ray_address=args.ray, progress=not args.quiet,
+                      env_kwargs=env_kwargs, label_margin=args.label_margin)
+    print(f"{args.out}: {counts['written']} episodes written ({counts['steps']} labels, "
+          f"{counts['failed_labels']} flagged as failed solves), {counts['skipped']} already there")
+    if args.minari:
+        from ltima.training.imitation.minari_export import export_minari
+
+        ds = export_minari(args.out, args.minari)
+        print(f"Minari dataset {args.minari}: {ds.total_episodes} episodes, {ds.total_steps} steps")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from ltima.training.imitation.bc import BCArgs, train_bc
+    from ltima.training.imitation.dagger import DAggerArgs, train_dagger
+
+    if args.algo == "hppo":
+        return _train_hppo(args)
+    if args.algo in ("ppo", "sac", "maskppo"):
+        return _train_sb3(args)
+    data = tuple(args.data or ["data/demos"])
+    if not 0.0 <= args.beta0 <= 1.0:
+        raise ValueError(f"--beta0 is a probability in [0, 1], got {args.beta0}")
+    bc = BCArgs(data=data, out=args.out, seed=args.seed, epochs=args.epochs,
+                features=tuple(args.features or ()), learner_weight=args.learner_weight,
+                maneuver_weight=args.maneuver_weight, mirror=args.mirror,
+                hidden=tuple(args.hidden or BCArgs.hidden))
+    if args.algo == "bc":
+        path = train_bc(bc)
+    elif args.algo == "dagger":
+        path = train_dagger(DAggerArgs(
+            demos=data, out=args.out, run=args.run, seed=args.seed,
+            rounds=args.rounds, episodes_per_round=args.episodes_per_round, beta0=args.beta0,
+            hard_fraction=args.hard_fraction,
+            workers=args.workers, ray=args.ray, bc=bc))
+    else:  # argparse's choices make this unreachable
+        raise ValueError(f"unknown algorithm {args.algo!r}")
+    print(f"wrote {path}")
+    return 0
+
+
+def _train_hppo(args: argparse.Namespace) -> int:
+    from ltima.training.rl.hppo import HPPOArgs, train_hppo
+    from ltima.training.common.hyperparams import apply_hyperparams, load_hyperparams
+
+    settings = load_hyperparams("hppo", args.env, args.hyperparams)
+    hp = apply_hyperparams(HPPOArgs(env=args.env, out=args.out, run=args.run), settings,
+                           str(args.hyperparams or "training/hyperparams/hppo.yml"))
+    hp = dataclasses.replace(hp, seed=args.seed, init=args.init or hp.init,
+                             steps=args.steps or hp.steps,
+                             features=tuple(args.features or ()) or hp.features,
+                             bc_data=tuple(args.data or ()) or hp.bc_data,
+                             cost_limit=hp.cost_limit if args.cost_limit is None
+                             else args.cost_limit)
+    path = train_hppo(hp)
+    print(f"wrote {path}")
+    return 0
+
+
+def _train_sb3(args: argparse.Namespace) -> int:
+    from ltima.training.common.hyperparams import load_hyperparams, split_hyperparams
+    from ltima.training.rl.sb3_baselines import SB3Args, train_sb3
+
+    if args.init:
+        raise ValueError(f"--init starts only the hybrid PPO (hppo) from a BC checkpoint, not "
+                         f"{args.algo}")
+    if args.cost_limit is not None:
+        raise ValueError(f"--cost-limit (PPO-Lagrangian) is a variant of the hybrid PPO (hppo), "
+                         f"not of {args.algo}")
+    if args.features:
+        raise ValueError(f"--features are extra inputs of bc, dagger and hppo, not of "
+                         f"{args.algo} (SB3 reads the observation alone)")
+    if args.data:
+        raise ValueError(f"--data (demonstrations) is read by bc, dagger and hppo, not by "
+                         f"{args.algo}")
+    settings = load_hyperparams(args.algo, args.env, args.hyperparams)
+    sb3 = split_hyperparams(SB3Args(algo=args.algo, env=args.env, out=args.out, run=args.run),
+                            settings)
+    sb3 = dataclasses.replace(sb3, seed=args.seed, steps=args.steps or sb3.steps)
+    path = train_sb3(sb3)
+    print(f"wrote {path}")
+    return 0
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    from ltima.training.common.suites import SUITES
+    from ltima.training.policies.registry import SPEC_HELP
+
+    p = sub.add_parser("evaluate", help="score policies against the MILP expert on a suite")
+    p.add_argument("--policy", action="append",
+                   help=f"{SPEC_HELP}; repeat for several (default: every shipped checkpoint, "
+                        f"and dagger behind shield: and filter:). The expert and random are "
+                        f"always flown: they anchor the score")
+    p.add_argument("--suite", choices=SUITES, default="paper")
+    p.add_argument("--episodes", type=positive(int, "--episodes"),
+                   help="fly only the first N cases of the suite")
+    p.add_argument("--workers", type=positive(int, "--workers"), default=1,
+                   help="processes (default 1)")
+    p.add_argument("--out", default="out/evaluation", help="folder for evaluation.md/.json, figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local' starts one)")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("demos", help="the MILP expert's demonstrations on training streets")
+    p.add_argument("--episodes", type=positive(int, "--episodes"), default=100)
+    p.add_argument("--suite", default="train", help="only 'train': training seeds")
+    p.add_argument("--first-seed", type=int, default=0, help="first training seed (default 0)")
+    p.add_argument("--kind", choices=("street", "hard"), default="street",
+                   help="random streets (RandomStreet-v0's generator) or hard streets")
+    p.add_argument("--workers", type=positive(int, "--workers"), default=1)
+    p.add_argument("--out", default="data/demos", help="dataset folder (resumes if it exists)")
+    p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local' starts one)")
+    p.add_argument("--rays", type=positive(int, "--rays"), default=16,
+                   help="range readings in the recorded observation (the env's n_rays)")
+    p.add_argument("--ray-range", type=float, default=60.0, help="their cap [m]")
+    p.add_argument("--label-margin", type=float, default=0.0,
+                   help="robust demonstrator: the expert plans with every safety margin widened "
+                        "by this [m] (the env still judges the true margin)")
+    p.add_argument("--reobserve", metavar="DATASET",
+                   help="replay DATASET's episodes into --out with this observation (no solves)")
+    p.add_argument("--minari", metavar="DATASET_ID",
+                   help="also export the expert episodes as a Minari dataset (e.g. "
+                        "ltima/milp-expert-v0; needs the minari extra)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_demos)
+
+    p = sub.add_parser("train", help="train a policy: bc or dagger from the expert, hppo "
+                                      "(hybrid-action PPO), ppo or sac (SB3), maskppo "
+                                      "(sb3-contrib's MaskablePPO) from reward")
+    p.add_argument("algo", choices=("bc", "dagger", "hppo", "ppo", "sac", "maskppo"))
+    p.add_argument("--data", action="append", default=None,
+                   help="dataset folder(s) of expert demonstrations: bc and dagger train on "
+                   "them (default data/demos); hppo's behaviour-cloning term (bc_coef in "
+                   "--hyperparams) reads them")
+    p.add_argument("--out", default="runs", help="parent of the run folder")
+    p.add_argument("--run", help="dagger and the RL algorithms: an existing run folder to "
+                   "resume")
+    p.add_argument("--seed", type=seed, default=0)
+    p.add_argument("--epochs", type=positive(int, "--epochs"), default=60)
+    p.add_argument("--features", action="append", choices=("route", "local"),
+                   help="bc, dagger, hppo: extra inputs (repeatable): route = the cost-to-go's "
+                   "next waypoints, local = the nearest enlarged obstacles and walls")
+    p.add_argument("--hidden", type=positive(int, "--hidden"), nargs="+", metavar="UNITS",
+                   help="bc, dagger: the MLP trunk's layer widths (default 256 256)")
+    p.add_argument("--mirror", action="store_true",
+                   help="bc, dagger: also train on every row mirrored in y = 0")
+    p.add_argument("--maneuver-weight", type=float, default=1.0,
+                   help="bc, dagger: weight of rows whose label is a maneuver")
+    p.add_argument("--learner-weight", type=float, default=1.0,
+                   help="dagger: weight of rows from the learner's own states")
+    p.add_argument("--rounds", type=positive(int, "--rounds"), default=4, help="dagger rounds")
+    p.add_argument("--episodes-per-round", type=positive(int, "--episodes-per-round"),
+                   default=120)
+    p.add_argument("--beta0", type=float, default=0.5,
+                   help="dagger: probability of flying the expert's label in round 0")
+    p.add_argument("--hard-fraction", type=float, default=0.5,
+                   help="dagger: fraction of each round's streets that are hard streets")
+    p.add_argument("--workers", type=positive(int, "--workers"), default=2)
+    p.add_argument("--ray", metavar="ADDRESS", help="label on a Ray cluster ('local' starts one)")
+    p.add_argument("--env", default="ltima/RandomStreet-v0", help="RL algorithms: the env id")
+    p.add_argument("--steps", type=positive(int, "--steps"),
+                   help="RL algorithms: environment steps")
+    p.add_argument("--init", metavar="CHECKPOINT",
+                   help="hppo: start the actor from this behaviour-cloned checkpoint")
+    p.add_argument("--cost-limit", type=float, metavar="D",
+                   help="hppo: PPO-Lagrangian, at most D episodic cost (steps entering a "
+                        "safety margin) on average")
+    p.add_argument("--hyperparams", metavar="YAML",
+                   help="RL algorithms: settings per env id (default "
+                        "training/hyperparams/ALGO.yml)")
+    p.set_defaults(func=cmd_train)

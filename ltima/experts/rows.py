@@ -1,0 +1,105 @@
+"""Row-building helpers of the MILP (:mod:`ltima.experts.milp`, :mod:`ltima.experts.obstacles`): affine
+expressions built in one pass, interval bounds for big-M values, Gray-code distances, the
+polygon normals and the maneuvers' maps without rounding residue."""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any, Sequence
+
+import numpy as np
+import pulp
+
+from ltima_gym.world import CONTACT_TOLERANCE
+
+__all__ = ["Expr", "lin", "hamming", "polygon_normals", "CONSTANT_ROW_TOL"]
+
+
+CONSTANT_ROW_TOL = CONTACT_TOLERANCE
+"""How far a row on known values alone may be violated [m]: the environment's tolerance for
+touching an obstacle, so that the state a plan ended in is never "infeasible" by the solver's
+own 1e-7 tolerance."""
+
+Expr = Any  # float | pulp.LpVariable | pulp.LpAffineExpression
+
+
+def polygon_normals(n_sides: int) -> np.ndarray:
+    """``(N, 2)`` face normals of the paper's polygons: ``(sin 2 pi n / N, cos 2 pi n / N)``."""
+    ang = 2.0 * np.pi * np.arange(1, n_sides + 1) / n_sides
+    normals = np.stack([np.sin(ang), np.cos(ang)], axis=1)
+    normals[np.abs(normals) < 1e-12] = 0.0  # sin(pi) is 1.2e-16: no such coefficient
+    return normals
+
+
+def _bounds(expr: Expr) -> tuple[float, float]:
+    """Interval of an affine expression over the box bounds of its variables."""
+    if isinstance(expr, (int, float)):
+        return float(expr), float(expr)
+    if isinstance(expr, pulp.LpVariable):
+        expr = pulp.LpAffineExpression(expr)
+    lo = hi = float(expr.constant)
+    for var, c in expr.items():
+        vlo = -math.inf if var.lowBound is None else var.lowBound
+        vhi = math.inf if var.upBound is None else var.upBound
+        a, b = c * vlo, c * vhi
+        lo += min(a, b)
+        hi += max(a, b)
+    return lo, hi
+
+
+def lin(pairs: Sequence[tuple[float, Expr]], const: float = 0.0) -> pulp.LpAffineExpression:
+    """``sum coef * expr + const`` built in one dictionary pass (PuLP's operators build an
+    intermediate expression per operation, which dominated model building)."""
+    terms: dict = {}
+    for coef, e in pairs:
+        if coef == 0.0:
+            continue
+        if isinstance(e, (int, float)):
+            const += coef * e
+        elif isinstance(e, pulp.LpVariable):
+            terms[e] = terms.get(e, 0.0) + coef
+        else:
+            for v, a in e.items():
+                terms[v] = terms.get(v, 0.0) + coef * a
+            const += coef * e.constant
+    if any(abs(a) < 1e-12 for a in terms.values()):  # rounding residue, e.g. cos(pi/2)
+        terms = {v: a for v, a in terms.items() if abs(a) >= 1e-12}
+    return pulp.LpAffineExpression(terms, constant=const)
+
+
+def hamming(bits: Sequence[Expr], code: Sequence[int]) -> pulp.LpAffineExpression:
+    """Hamming distance of binaries ``bits`` to ``code``: 0 when they spell it, >= 1 otherwise
+    (``sum_k (1 - z_k)`` over the code's ones plus ``sum_k z_k`` over its zeros)."""
+    return lin([(-1.0 if c else 1.0, z) for z, c in zip(bits, code)], float(sum(code)))
+
+
+def _is_const(expr: Expr) -> bool:
+    return isinstance(expr, (int, float)) or (
+        isinstance(expr, pulp.LpAffineExpression) and len(expr) == 0)
+
+
+def _value(expr: Expr) -> float:
+    if isinstance(expr, (int, float)):
+        return float(expr)
+    v = pulp.value(expr)
+    return 0.0 if v is None else float(v)
+
+
+@functools.lru_cache(maxsize=64)
+def _maps(man, planar: bool) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """Maneuver ``man``'s eq. (33) and eq. (37) maps with rounding residue (``sin pi`` is
+    1.2e-16) set to zero, so that no row carries a coefficient the solver drops anyway."""
+    out = []
+    for pair in (man.affine_map(planar), man.path_maps(planar)):
+        arrays = []
+        for a in pair:
+            a = np.array(a, dtype=float)
+            a[np.abs(a) < 1e-12] = 0.0
+            arrays.append(a)
+        out.append(tuple(arrays))
+    return out[0], out[1]
+
+
+class _Infeasible(Exception):
+    """A row that no choice can satisfy (a constant row violated)."""

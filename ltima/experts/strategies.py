@@ -1,0 +1,542 @@
+"""Planning strategies (paper section III.D): receding horizon (eq. 39-40), fixed horizon
+(eq. 15) and exact shortest arrival time (eq. 16). Each returns a :class:`Plan`."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+import pulp
+
+from ltima.experts.cost_to_go import cost_to_go
+from ltima.experts.milp import (OBSTACLE_ROWS, Formulation, _Infeasible, _is_const, _value, build_core, lin)
+from ltima.experts.solvers import BACKENDS, SolveResult, solve
+from ltima.experts.terminal import cost_to_go_objective, safe_stop
+from ltima_gym.vehicle import Vehicle
+from ltima_gym.world import World
+
+__all__ = ["PlannerConfig", "Plan", "receding_horizon_plan", "fixed_horizon_plan",
+           "shortest_time_plan", "arrival_rows", "shifted_rows", "TERMINALS", "ARRIVAL_INSET"]
+
+TERMINALS = ("cost_to_go", "eq39", "time_to_go")
+ARRIVAL_INSET = 1e-4
+"""The MILP's arrival region lies this far inside the environment's goal disc [m], so that a
+plan the solver places on its edge still arrives when flown."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the MILP planner (defaults: the paper's section V.A)."""
+
+    horizon: int = 5
+    """Decision steps T."""
+    n_sides: int = 16
+    """Sides N of the polygons approximating circles."""
+    q: float = 1.0
+    """Weight of the velocity term of eq. (39), per m/s of velocity toward the goal."""
+    r: float = 1.0
+    """Weight of the terminal 1-norm distance of eq. (39) [1/m]."""
+    terminal: str = "cost_to_go"
+    """``"cost_to_go"`` (default): elapsed time plus the shortest path around the obstacles from
+    the horizon's end (:mod:`ltima.experts.terminal`); ``"eq39"``: the paper's heuristic cost;
+    ``"time_to_go"``: elapsed time plus section VI's straight-line time-to-go."""
+    safe_terminal: bool = True
+    """Every receding-horizon plan ends in a state from which braking stays in free space
+    (:func:`ltima.experts.terminal.safe_stop`; planar vehicles)."""
+    normalize_direction: bool = True
+    """Use the unit vector toward the goal in eq. (39); the paper's raw ``p_f - p_0`` makes the
+    velocity term outweigh the position term by the distance to the goal."""
+    backend: str = "highs"
+    """``"highs"`` (default, fast and correct in ``benchmarks/milp_rh.py``) or ``"cbc"``."""
+    time_limit: float = 1.0
+    """Wall-clock limit of one solve [s] (the paper's real-time budget)."""
+    mip_gap: float = 1e-4
+    """Relative MIP gap at which a solve stops."""
+    prune: bool = True
+    """Drop modes and maneuvers that cannot apply within the horizon (section VI)."""
+    warm_start: bool = False
+    """Start each receding-horizon solve from the previous plan's binaries shifted by one step
+    (HiGHS ``setSolution``, CBC initial values). Off by default: ``benchmarks/milp_rh.py``
+    measures no gain on these models."""
+    acceleration_model: str = "disc"
+    """Acceleration rows beyond the first step: ``"disc"`` or the paper's ``"v0"`` (see
+    :func:`ltima.experts.milp.eq31_32_acceleration`)."""
+    arrival_switch: bool = True
+    """Once the goal may be reached within the horizon, solve eq. (16) over the horizon (the
+    paper's "arrival constraints as soon as the waypoint is reachable") and fall back to the
+    receding-horizon cost when that fails."""
+    obstacle_rows: str = "lazy"
+    """Obstacle rows (:mod:`ltima.experts.milp`): ``"all"`` (every box in reach at every step),
+    ``"reachable"`` (only the steps that can reach each box) or ``"lazy"`` (iterative
+    constraint generation: solve, add the violated obstacle-steps, re-solve; exact)."""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.horizon, int) and self.horizon >= 1):
+            raise ValueError(f"horizon must be an integer >= 1, got {self.horizon!r}")
+        if not (isinstance(self.n_sides, int) and self.n_sides >= 4):
+            raise ValueError(f"n_sides must be an integer >= 4, got {self.n_sides!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.terminal not in TERMINALS:
+            raise ValueError(f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
+        for name in ("q", "r"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} must be a finite weight >= 0")
+        if not (math.isfinite(self.time_limit) and self.time_limit > 0):
+            raise ValueError(f"time_limit must be > 0 s, got {self.time_limit}")
+        if not (0 <= self.mip_gap < 1):
+            raise ValueError(f"mip_gap must be in [0, 1), got {self.mip_gap}")
+        if self.acceleration_model not in ("disc", "v0"):
+            raise ValueError(f'acceleration_model must be "disc" or "v0", got '
+                             f'{self.acceleration_model!r}')
+        if self.obstacle_rows not in OBSTACLE_ROWS:
+            raise ValueError(f"obstacle_rows must be one of {OBSTACLE_ROWS}, got "
+                             f"{self.obstacle_rows!r}")
+
+
+@dataclass
+class Plan:
+    """Outcome of one MILP solve: status, cost, timing and the planned trajectory."""
+
+    strategy: str
+    status: str
+    """``optimal``, ``feasible`` (incumbent only, e.g. time limit), ``infeasible``,
+    ``no_solution`` or ``error`` (see :mod:`ltima.experts.solvers`)."""
+    objective: float | None
+    gap: float | None
+    build_time: float
+    solve_time: float
+    backend: str
+    message: str = ""
+    states: np.ndarray | None = None
+    """``(T + 1, 6)`` planned states, ``states[0]`` the current one."""
+    commands: np.ndarray | None = None
+    """``(T, 3)`` planned velocity commands."""
+    modes: list[int] = field(default_factory=list)
+    maneuvers: list[int | None] = field(default_factory=list)
+    durations: np.ndarray | None = None
+    """Duration of each planned step [s]."""
+    arrival_step: int | None = None
+    """Step index at which eq. (16) places the arrival."""
+    binaries: dict[str, float] = field(default_factory=dict, repr=False)
+    iterations: int = 1
+    """Solves it took (more than one under lazy obstacle rows)."""
+    n_binaries: int = 0
+    n_rows: int = 0
+    """Size of the (last) model solved."""
+    constrained: frozenset = frozenset()
+    """``(family, k, i)``: the obstacle-steps whose rows the model held."""
+    incumbent_time: float | None = None
+    """Eq. (16) with an incumbent: the arrival time of the incumbent's maneuver sequence."""
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("optimal", "feasible") and self.states is not None
+
+    @property
+    def arrival_time(self) -> float | None:
+        if self.arrival_step is None or self.durations is None:
+            return None
+        return float(self.durations[: self.arrival_step].sum())
+
+    def action(self, step: int = 0, planar: bool = True) -> dict:
+        """The environment action of planned step ``step``."""
+        if not self.ok:
+            raise ValueError(f"plan has no solution (status {self.status})")
+        man = self.maneuvers[step]
+        cmd = self.commands[step][: 2 if planar else 3].astype(np.float32)
+        return {"maneuver": 0 if man is None else man + 1, "velocity": cmd}
+
+
+def _formulate(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
+               horizon: int, config: PlannerConfig, name: str) -> Formulation:
+    return build_core(Formulation(vehicle, world, state, previous_velocity, horizon,
+                                  config.n_sides, config.prune, name, config.acceleration_model,
+                                  config.obstacle_rows))
+
+
+def _solve_formulation(
+    f: Formulation, strategy: str, config: PlannerConfig, t_start: float,
+    warm: Mapping[str, float] | None = None, time_limit: float | None = None,
+    rows: Iterable[tuple[str, int, int]] = (),
+) -> Plan:
+    """Solve ``f``; under lazy obstacle rows, start from the obstacle-steps ``rows``, add those
+    the solution violates and re-solve until it violates none (its optimum is then that of the
+    model with every reachable obstacle-step: the rows left out hold at the relaxation's
+    optimum), all within one time limit."""
+    if f.obstacle_rows == "lazy":
+        f.seed(rows)
+    build_time = time.perf_counter() - t_start
+    limit = time_limit or config.time_limit
+    solve_time, added, iterations = 0.0, 0.0, 0
+    while True:
+        iterations += 1
+        result: SolveResult = solve(f.prob, config.backend,
+                                    max(limit - solve_time - added, 1e-3), config.mip_gap, warm)
+        solve_time += result.wall_time
+        if not result.has_solution or f.obstacle_rows != "lazy":
+            break
+        t0 = time.perf_counter()
+        missing = f.violations()
+        for key in missing:
+            f.constrain(*key)
+        added += time.perf_counter() - t0
+        if not missing:
+            break
+        if solve_time + added >= limit:
+            result = SolveResult("no_solution", None, None, result.wall_time, result.backend,
+                                 f"time limit reached after {iterations} lazy iterations with "
+                                 f"{len(missing)} obstacle-steps still violated")
+            break
+    plan = Plan(strategy, result.status, result.objective, result.gap, build_time + added,
+                solve_time, result.backend, result.message, iterations=iterations,
+                n_binaries=sum(1 for v in f.prob.variables() if v.cat == pulp.LpInteger),
+                n_rows=len(f.prob.constraints()), constrained=frozenset(f.constrained))
+    if result.has_solution:
+        vals = f.values()
+        plan.states, plan.commands = vals["states"], vals["commands"]
+        plan.modes, plan.maneuvers = vals["modes"], vals["maneuvers"]
+        veh = f.vehicle
+        plan.durations = np.array([veh.dt if m is None else veh.maneuvers[m].duration
+                                   for m in plan.maneuvers])
+        plan.binaries = {v.name: float(round(v.varValue)) for v in f.prob.variables()
+                         if v.cat == pulp.LpInteger and v.varValue is not None}
+    return plan
+
+
+def _failed(strategy: str, config: PlannerConfig, t0: float, message: str) -> Plan:
+    return Plan(strategy, "infeasible", None, None, time.perf_counter() - t0, 0.0,
+                config.backend, message)
+
+
+def _direction(f: Formulation, normalize: bool) -> np.ndarray:
+    g = np.asarray(f.world.goal)[list(f.axes)] - f.x_init[list(f.axes)]
+    norm = float(np.linalg.norm(g))
+    return g / norm if normalize and norm > 0 else g
+
+
+def _l1_distance(f: Formulation, i: int) -> pulp.LpAffineExpression:
+    """``|p_i - p_f|_1`` through one auxiliary variable per axis."""
+    goal = f.world.goal
+    terms = []
+    for a in f.axes:
+        w = f.var(f"w_{i}_{'xyz'[a]}", 0)
+        f.add(w >= f.p[i][a] - goal[a], f"eq39_abs_up_{'xyz'[a]}")
+        f.add(w >= goal[a] - f.p[i][a], f"eq39_abs_lo_{'xyz'[a]}")
+        terms.append(w)
+    return pulp.lpSum(terms)
+
+
+def eq39_objective(f: Formulation, config: PlannerConfig) -> None:
+    """Eq. (39): ``sum_i -q v_i . (p_f - p_0) + r |p_T - p_f|_1``."""
+    g = _direction(f, config.normalize_direction)
+    velocity = pulp.lpSum(-config.q * float(g[k]) * f.v[i][a]
+                          for i in range(f.horizon + 1) for k, a in enumerate(f.axes))
+    f.prob += velocity + config.r * _l1_distance(f, f.horizon)
+
+
+def elapsed_time(f: Formulation) -> pulp.LpAffineExpression:
+    """Duration of the horizon [s]: ``T dt + sum_im d_im (dT_m - dt)``."""
+    veh = f.vehicle
+    extra = pulp.lpSum((veh.maneuvers[m].duration - veh.dt) * f.d[i][m]
+                       for i in range(f.horizon) for m in range(veh.n_maneuvers)
+                       if not _is_const(f.d[i][m]))
+    return f.horizon * veh.dt + extra
+
+
+def time_to_go_objective(f: Formulation, config: PlannerConfig) -> None:
+    """Section VI's alternative: elapsed time plus a piecewise-linear time-to-go from ``x_T``.
+
+    ``ttg = delta / v_max + (v_max - v_T . e) / (2 a)``, ``delta >= (p_T - p_f) . n`` for all N
+    normals (the polygonal distance to the goal), ``e`` the unit direction to the goal and
+    ``a`` the largest forward acceleration: the time to cover the distance at top speed plus
+    the time to turn the velocity toward the goal.
+    """
+    veh = f.vehicle
+    g = _direction(f, True)
+    goal = f.world.goal
+    delta = f.var("delta_goal", 0)
+    for n, (sx, cy) in enumerate(f.normals):
+        f.add(delta >= float(sx) * (f.p[f.horizon][0] - goal[0])
+              + float(cy) * (f.p[f.horizon][1] - goal[1]), f"ttg_distance_n{n}")
+    a_fwd = max(m.a_fwd_max for m in veh.modes)
+    align = pulp.lpSum(float(g[k]) * f.v[f.horizon][a] for k, a in enumerate(f.axes[:2]))
+    f.prob += elapsed_time(f) + delta * (1.0 / veh.v_max) + (veh.v_max - align) * (
+        0.5 / a_fwd)
+
+
+SMOOTHING = 1e-4
+"""Weight of the smoothness tie-break [objective units per m/s of velocity change]."""
+
+
+def smoothing_tie_break(f: Formulation) -> None:
+    """Add ``SMOOTHING * sum_i |v_{i+1} - v_i|_1`` over the LTI steps to the objective.
+
+    Time-optimal plans are far from unique: the lateral velocities of a plan that arrives at
+    the same step can zig-zag freely, and which vertex the solver returns changes with the
+    formulation. The expert's commands are the learners' labels, so among (nearly) equal plans
+    the one that changes velocity least is taken. Maneuver steps are exempt (their velocity
+    change is the maneuver's), so the tie-break never weighs against a maneuver. Its weight is
+    1e-3 s for 10 m/s of velocity change: it can trade only milliseconds of the continuous
+    cost-to-go, never a step of the arrival (whole seconds).
+    """
+    terms = []
+    bound = 2 * f.vehicle.v_max  # |v_{i+1} - v_i|
+    for i in range(f.horizon):
+        off = f.sum_d(i)
+        for a in f.axes:
+            dv = f.v[i + 1][a] - f.v[i][a]
+            if _is_const(dv):
+                continue
+            w = f.var(f"smooth_{i}_{'xyz'[a]}", 0, bound)
+            f.add_relaxed(dv - w, off, f"smooth_up_i{i}_{'xyz'[a]}", bound)
+            f.add_relaxed(-dv - w, off, f"smooth_lo_i{i}_{'xyz'[a]}", bound)
+            terms.append(w)
+    if terms:
+        f.prob.setObjective(f.prob.objective + SMOOTHING * pulp.lpSum(terms))
+
+
+def receding_horizon_plan(
+    vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
+    config: PlannerConfig = PlannerConfig(), warm: Mapping[str, float] | None = None,
+    rows: Iterable[tuple[str, int, int]] = (),
+) -> Plan:
+    """One receding-horizon iteration: eq. (40) (or the time-to-go terminal) from ``state``.
+
+    With ``config.arrival_switch``, once the goal lies within the horizon's reach the iteration
+    solves eq. (16) over the horizon instead, and keeps eq. (40) if that finds no plan.
+    ``rows``: obstacle-steps to start lazy constraint generation from (:func:`shifted_rows`).
+    """
+    t0 = time.perf_counter()
+    if config.arrival_switch and _goal_within_reach(vehicle, world, state, config):
+        plan = shortest_time_plan(vehicle, world, state, previous_velocity, config.horizon,
+                                  config, time_limit=config.time_limit, rows=rows)
+        if plan.ok:
+            return plan
+    try:
+        f = _formulate(vehicle, world, state, previous_velocity, config.horizon, config,
+                       "receding_horizon")
+        if config.safe_terminal and vehicle.planar:
+            safe_stop(f)
+        if config.terminal == "eq39":
+            eq39_objective(f, config)
+        elif config.terminal == "time_to_go":
+            time_to_go_objective(f, config)
+        else:
+            cost_to_go_objective(f, elapsed_time(f))
+        smoothing_tie_break(f)
+    except _Infeasible as err:
+        return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
+    return _solve_formulation(f, "receding_horizon", config, t0, warm, rows=rows)
+
+
+def _goal_within_reach(vehicle: Vehicle, world: World, state: np.ndarray,
+                       config: PlannerConfig) -> bool:
+    """Whether LTI flight could reach the goal within the horizon: accelerating toward it at
+    the largest acceleration from the current velocity component, capped at ``v_max``, over
+    the shortest path around the obstacles."""
+    axes = [0, 1] if vehicle.planar else [0, 1, 2]
+    gap = np.asarray(world.goal)[axes] - np.asarray(state)[axes]
+    dist = float(np.linalg.norm(gap))
+    if dist > world.goal_radius and world.obstacles:
+        dist = max(dist, cost_to_go(world).value(np.asarray(state)))
+    if dist <= world.goal_radius:
+        return True
+    toward = float(np.asarray(state)[[3 + a for a in axes]] @ gap) / dist
+    a_max = max(m.a_max for m in vehicle.modes) * vehicle.dt
+    reach, v = 0.0, toward
+    for _ in range(config.horizon):
+        v = min(v + a_max, vehicle.v_max)
+        reach += max(v, 0.0) * vehicle.dt
+    return dist - world.goal_radius <= reach
+
+
+def _arrival_radius(world: World, epsilon: float | None) -> float:
+    radius = world.goal_radius - ARRIVAL_INSET if epsilon is None else epsilon
+    if not (math.isfinite(radius) and 0 < radius <= world.goal_radius):
+        raise ValueError(f"arrival radius epsilon must be in (0, goal_radius = "
+                         f"{world.goal_radius}] m, got {epsilon}")
+    return radius
+
+
+def arrival_rows(f: Formulation, i: int, off, radius: float, name: str) -> None:
+    """``p_i`` inside the ball of ``radius`` around the goal when ``off = 0``: the N-gon
+    inscribed in the planar circle (and, in 3-D, the inscribed cylinder ``|dz| <= radius /
+    sqrt 2`` under the N-gon of radius ``radius / sqrt 2``), so every point it admits arrives."""
+    goal = f.world.goal
+    rho = radius if f.vehicle.planar else radius / math.sqrt(2.0)
+    for n, (sx, cy) in enumerate(f.normals):
+        row = lin([(float(sx), f.p[i][0]), (float(cy), f.p[i][1])],
+                  -float(sx) * goal[0] - float(cy) * goal[1] - rho * f.shrink)
+        f.add_relaxed(row, off, f"{name}_i{i}_n{n}")
+    if not f.vehicle.planar:
+        f.add_relaxed(lin([(1.0, f.p[i][2])], -goal[2] - rho), off, f"{name}_i{i}_z_up")
+        f.add_relaxed(lin([(-1.0, f.p[i][2])], goal[2] - rho), off, f"{name}_i{i}_z_lo")
+
+
+def fixed_horizon_plan(
+    vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
+    horizon: int, config: PlannerConfig = PlannerConfig(), epsilon: float | None = None,
+    time_limit: float | None = None,
+) -> Plan:
+    """Eq. (15): arrive within ``epsilon`` (default: the goal radius less
+    :data:`ARRIVAL_INSET`) of the goal at step ``T`` (:func:`arrival_rows`); minimise the
+    horizon's duration (maneuvers cost ``dT_m - dt`` more than an LTI step)."""
+    t0 = time.perf_counter()
+    try:
+        f = _formulate(vehicle, world, state, previous_velocity, horizon, config,
+                       "fixed_horizon")
+        arrival_rows(f, horizon, 0.0, _arrival_radius(world, epsilon), "eq15_arrive")
+    except _Infeasible as err:
+        return _failed("fixed_horizon", config, t0, f"row {err} cannot hold")
+    f.prob += elapsed_time(f)
+    smoothing_tie_break(f)
+    plan = _solve_formulation(f, "fixed_horizon", config, t0, time_limit=time_limit)
+    if plan.ok:
+        plan.arrival_step = horizon
+    return plan
+
+
+def shortest_time_plan(
+    vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
+    horizon: int, config: PlannerConfig = PlannerConfig(), epsilon: float | None = None,
+    time_limit: float | None = 600.0, rows: Iterable[tuple[str, int, int]] = (),
+    incumbent: Sequence[int | None] | None = None,
+) -> Plan:
+    """Eq. (16): the exact shortest arrival time within ``T`` steps.
+
+    ``r_i`` selects the arrival step; ``J = sum_i r_i i dt + sum_im d_im (dT_m - dt)``. Steps
+    that cannot reach the goal (distance beyond ``i`` step reaches) get ``r_i = 0`` up front.
+
+    ``incumbent``: a maneuver sequence known to arrive (per step a maneuver index or None for an
+    LTI step, e.g. a receding-horizon flight's; LTI steps after it). The model with those
+    choices fixed is solved first (a small MILP: faces and modes are left); its solution starts
+    the full solve, and its obstacle-steps seed the lazy rows. ``plan.incumbent_time`` is its
+    arrival time; the full solve never returns worse.
+    """
+    t0 = time.perf_counter()
+    try:
+        f = _formulate(vehicle, world, state, previous_velocity, horizon, config,
+                       "shortest_time")
+        radius = _arrival_radius(world, epsilon)
+        goal = world.goal
+        reach = f.move_reach if vehicle.planar else f.step_reach
+        dist0 = float(np.linalg.norm(np.asarray(goal)[list(f.axes)]
+                                     - f.x_init[list(f.axes)]))
+        r = {}
+        for i in range(1, horizon + 1):
+            if dist0 - i * reach > radius:
+                continue
+            r[i] = f.binary(f"r_{i}")
+            arrival_rows(f, i, 1 - r[i], radius, "eq16_arrive")
+        if not r:
+            raise _Infeasible("eq16_no_step_can_arrive")
+        f.add(pulp.lpSum(r.values()) == 1, "eq16_one_arrival")
+        # symmetry breaking: no maneuver once arrived (it would only add cost)
+        for i in range(horizon):
+            arrived = [ri for k, ri in r.items() if k <= i]
+            live = [d for d in f.d[i] if not _is_const(d)]
+            if arrived and live:
+                f.add(pulp.lpSum(live) + pulp.lpSum(arrived) <= 1, f"eq16_no_maneuver_after_i{i}")
+    except _Infeasible as err:
+        return _failed("shortest_time", config, t0, f"row {err} cannot hold")
+    veh = vehicle
+    f.prob += (pulp.lpSum(i * veh.dt * ri for i, ri in r.items())
+               + elapsed_time(f) - horizon * veh.dt)
+    smoothing_tie_break(f)
+    limit = time_limit or config.time_limit
+
+    def arrival_step() -> int:
+        return next(i for i, ri in r.items() if (ri.varValue or 0) > 0.5)
+
+    built = time.perf_counter() - t0  # the model; the incumbent's solve is not building
+    start = None if incumbent is None else _incumbent_plan(f, incumbent, config, limit, rows)
+    if start is not None and start.ok:
+        start.arrival_step = arrival_step()
+        rows = set(rows) | set(start.constrained)
+    spent = 0.0 if start is None else start.solve_time + start.build_time
+    warm = start.binaries if start is not None and start.ok else None
+    plan = _solve_formulation(f, "shortest_time", config, time.perf_counter() - built, warm=warm,
+                              time_limit=max(limit - spent, 1e-3), rows=rows)
+    if plan.ok:
+        plan.arrival_step = arrival_step()
+    if start is None:
+        return plan
+    plan.build_time += start.build_time
+    plan.solve_time += start.solve_time
+    if not start.ok:  # the fixed sequence gave no plan: say so
+        plan.message = (f"{plan.message} (the incumbent's fixed-sequence solve: {start.status}, "
+                        f"{start.message})")
+        return plan
+    plan.incumbent_time = start.arrival_time
+    if plan.ok and plan.objective <= start.objective + 1e-9:
+        return plan
+    # never worse than the incumbent
+    start.status = "feasible"
+    start.message = f"the full solve gave {plan.status} ({plan.message}); the incumbent's plan"
+    start.incumbent_time = start.arrival_time
+    start.build_time, start.solve_time = plan.build_time, plan.solve_time
+    return start
+
+
+def _incumbent_plan(f: Formulation, sequence: Sequence[int | None], config: PlannerConfig,
+                    limit: float, rows: Iterable[tuple[str, int, int]]) -> Plan | None:
+    """Solve ``f`` with its maneuver choices fixed to ``sequence`` (LTI after it) through the
+    binaries' bounds, which are restored after. None if the sequence does not fit the model."""
+    veh, T = f.vehicle, f.horizon
+    if len(sequence) > T:
+        return None
+    fixed = []
+    for i in range(T):
+        want = sequence[i] if i < len(sequence) else None
+        for m in range(veh.n_maneuvers):
+            d, value = f.d[i][m], 1.0 if want == m else 0.0
+            if _is_const(d):
+                if abs(_value(d) - value) > 1e-9:
+                    return None  # the sequence asks for a maneuver the model rules out
+                continue
+            fixed.append((d, d.lowBound, d.upBound))
+            d.lowBound = d.upBound = value
+    t0 = time.perf_counter()
+    try:
+        return _solve_formulation(f, "shortest_time", config, t0, time_limit=0.5 * limit,
+                                  rows=rows)
+    finally:
+        for d, low, up in fixed:
+            d.lowBound, d.upBound = low, up
+
+
+def shifted_rows(constrained: Iterable[tuple[str, int, int]], horizon: int
+                 ) -> set[tuple[str, int, int]]:
+    """The obstacle-steps of the previous plan, one step earlier (the last step keeps those of
+    the step before it, the terminal's stay): where the next lazy solve starts."""
+    out = set()
+    for family, k, i in constrained:
+        if i >= horizon:  # the terminal's segment (safe stop)
+            out.add((family, k, i))
+            continue
+        if i >= 1:
+            out.add((family, k, i - 1))
+        if i == horizon - 1:
+            out.add((family, k, i))
+    return out
+
+
+def shifted_binaries(binaries: Mapping[str, float], horizon: int) -> dict[str, float]:
+    """The previous plan's binaries moved one step earlier (``name_i_rest -> name_{i-1}_rest``);
+    the last step repeats the one before. Names not indexed by step are dropped."""
+    out: dict[str, float] = {}
+    for name, value in binaries.items():
+        family, _, rest = name.partition("_")
+        idx, _, tail = rest.partition("_")
+        if not idx.isdigit():
+            continue
+        i = int(idx)
+        if i >= 1:
+            out[f"{family}_{i - 1}_{tail}" if tail else f"{family}_{i - 1}"] = value
+        if i == horizon - 1:
+            out[f"{family}_{i}_{tail}" if tail else f"{family}_{i}"] = value
+    return out

@@ -1,0 +1,188 @@
+"""What the receding-horizon plan owes beyond its horizon: a cost-to-go that knows the obstacles
+(Bellingham, Richards and How, ACC 2002) and a terminal state that can stop safely
+(Schouwenaars, How and Feron, ACC 2004).
+
+Safety beyond the horizon (:func:`safe_stop`)
+--------------------------------------------
+The braking law ``B``: keep the velocity's direction and let the speed fall as a zero command
+would, ``|v+| = a |v|`` (``a = A_vv``, 1/3 for the X-Cell), but by no more than ``r dt``, ``r``
+the radius of the MILP's acceleration disc (:func:`ltima.experts.milp._disc_radius`). The MILP can fly
+``B`` at every step ``i >= 1`` (the disc), the environment's zero command brakes at least as
+hard (its lens reaches ``a_fwd >= r`` along ``v``), and both move along the ray of ``v``. From
+``x_T`` the braking path is the segment from ``p_T`` to ``p_T + L(|v_T|) v_T / |v_T|``, ``L``
+its stopping distance. The plan must keep that segment in free space, with ``L`` bounded
+linearly per speed band: ``v_T = sum_j y_j``, band ``j`` holding ``|y_j|`` within ``V_j`` (one
+binary per band), the stop point ``p_T + sum_j kappa_j y_j``. Bands are ``r dt`` wide, so one
+braking step always drops the speed a band, and ``kappa_j`` is computed from ``kappa_{j-1}``.
+
+Guarantee (planar vehicles): if ``x_T`` satisfies this, then (1) braking with a zero velocity
+command from ``x_T`` keeps the vehicle in free space forever, coming to hover on the segment, and
+(2) the previous plan's steps 1..T-1 followed by one step of ``B`` satisfy every row of the next
+iteration's MILP, the terminal row included: a feasible plan always exists. So the expert's
+fallback (the previous plan, then braking) never flies into a wall. Not covered: a start state
+that is not itself safe, obstacles that do not cross ``z = 0``, and the climb channel.
+
+Cost-to-go (:func:`cost_to_go_objective`)
+----------------------------------------
+The horizon's end ``p_T`` lies in one cell of :class:`ltima.experts.cost_to_go.CostToGo` (one-hot
+binaries per cell within reach) and aims for one node ``q_j`` that cell sees (one-hot binaries
+per node, a node allowed only if the selected cell has it). The terminal time is
+``theta >= (n . (p_T - q_j) + c_j) / v_max`` for the N polygon normals ``n``: the shortest path
+around the obstacles at top speed (polygonal norm), linear in the node binaries, so N rows in
+all and no big-M. Section VI's velocity-alignment term is left out on purpose: with the safe
+terminal it values a fast final state above a far one, and waiting in order to end fast brings
+the stall back. A tie-break charges
+``epsilon`` per metre that each planned position lags along the first leg of the current
+shortest path, so "wait, then go" never ties with "go now".
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pulp
+
+from ltima.experts.cost_to_go import cost_to_go
+from ltima.experts.milp import Formulation, _disc_radius, _Infeasible, beyond_selected_face, lin
+from ltima_gym.vehicle import Vehicle
+
+__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "stop_reach", "TIE_BREAK"]
+
+TIE_BREAK = 1e-3
+"""Weight of the earlier-progress tie-break [s per m of lag, summed over the horizon]."""
+
+
+@functools.lru_cache(maxsize=16)
+def braking_bands(vehicle: Vehicle, n_sides: int) -> tuple[tuple[float, float], ...]:
+    """``((V_j, kappa_j), ...)``: speed bands (rows ``n . y <= V_j``, so ``|y| <= V_j / cos(pi/N)``)
+    and the stop-point factor that bounds braking law ``B``'s stopping distance in each."""
+    A, B = vehicle.A(0), vehicle.B(0)
+    dt = vehicle.dt
+    a = float(A[3, 3])
+    alpha = float(A[0, 3] - B[0, 0] * A[3, 3] / B[3, 0])  # p+ = p + alpha v + beta v+
+    beta = float(B[0, 0] / B[3, 0])
+    shrink = math.cos(math.pi / n_sides)
+    r = min(_disc_radius(m, shrink) for m in vehicle.modes) * dt
+    if not (0.0 <= a < 1.0 and r > 0):
+        raise ValueError("safe_stop needs a stable velocity loop (0 <= A_vv < 1) and r > 0")
+    top = shrink * r / (1.0 - a)  # below top / cos the zero command never saturates
+    kappa = (alpha + beta * a) / (1.0 - a)  # geometric series of the zero-command steps
+    bands = [(top, kappa)]
+    while top / shrink < vehicle.v_max:
+        prev_top, prev_kappa = top, kappa
+        top = shrink * (prev_top + r)
+        v = np.linspace(prev_top, top / shrink, 200)
+        w = np.maximum(v - r, a * v)  # one braking step; w <= prev_top: the band below
+        kappa = float(np.max((alpha * v + beta * w + prev_kappa * w) / v)) * (1 + 1e-9)
+        bands.append((top, kappa))
+    return tuple(bands)
+
+
+def stop_reach(vehicle: Vehicle, n_sides: int) -> float:
+    """Longest stopping segment the bands allow [m]."""
+    top, kappa = braking_bands(vehicle, n_sides)[-1]
+    return kappa * min(top / math.cos(math.pi / n_sides), vehicle.v_max)
+
+
+def safe_stop(f: Formulation) -> None:
+    """The braking segment from ``x_T`` stays in free space (module docstring)."""
+    veh = f.vehicle
+    T = f.horizon
+    bands = braking_bands(veh, f.n_sides)
+    planar = (0, 1)
+    w = [f.binary(f"safe_band_j{j}") for j in range(len(bands))]
+    f.add(pulp.lpSum(w) == 1, "safe_one_band")  # names not indexed by step: never shifted
+    copies = []
+    for j, (top, _) in enumerate(bands):
+        vmax = top / f.shrink
+        y = [f.var(f"safe_y_j{j}_{'xy'[a]}", -vmax, vmax) for a in planar]
+        for n, (sx, cy) in enumerate(f.normals):
+            f.add(lin([(float(sx), y[0]), (float(cy), y[1]), (-top, w[j])]) <= 0,
+                  f"safe_band_j{j}_row_n{n}")
+        copies.append(y)
+    for a in planar:
+        f.add(f.v[T][a] == pulp.lpSum(y[a] for y in copies), f"safe_split_{'xy'[a]}")
+    stop = [lin([(1.0, f.p[T][a])] + [(kappa, y[a]) for (_, kappa), y in zip(bands, copies)])
+            for a in planar]
+    band = f.world.geometry.band
+    if math.isfinite(band[1]):
+        f.add(stop[1] <= band[1], "safe_street_n")
+        f.add(stop[1] >= band[0], "safe_street_s")
+    faces = [(a, s) for a in planar for s in (-1.0, 1.0)]
+    geo = f.world.geometry
+
+    def rows(k: int, i: int) -> None:
+        sel = [f.binary(f"safe_face_k{k}_f{h}") for h in range(len(faces))]
+        f.add(pulp.lpSum(sel) == 1, f"safe_one_face_k{k}")
+        beyond_selected_face(f, (f.p[T], stop), faces, sel, geo.lo[k], geo.hi[k],
+                             f"safe_avoid_k{k}")
+
+    def segments(i: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        end = f.point(f.p[T])
+        return [(end, np.append(f.point(stop), end[2]))]
+
+    f.obstacle_family("safe", [T], rows, segments, extra=stop_reach(veh, f.n_sides))
+
+
+def _region(f: Formulation) -> tuple[float, float, float, float]:
+    """The decomposition's region: the horizon's reach, widened to a 100 m grid (so that the
+    cached cells are reused while the vehicle flies). Only cells in reach enter the MILP, so the
+    rest of the world is never decomposed (a street of 1000 buildings costs what its reach
+    costs)."""
+    reach = f.move_reach * f.horizon + 1.0
+    lo = np.floor((f.x_init[:2] - reach) / 100.0) * 100.0
+    hi = np.ceil((f.x_init[:2] + reach) / 100.0) * 100.0
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+def cost_to_go_objective(f: Formulation, elapsed) -> None:
+    """Set the objective ``elapsed + theta + tie-break`` (module docstring); ``elapsed`` is the
+    horizon's duration (:func:`ltima.experts.strategies.elapsed_time`)."""
+    veh, T = f.vehicle, f.horizon
+    ctg = cost_to_go(f.world)
+    reach = f.move_reach * T
+    x0 = f.x_init[:2]
+    cells = [cell for cell in ctg.cells(_region(f))
+             if not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
+                     or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach)]
+    if not cells:
+        raise _Infeasible("ctg_no_free_cell_in_reach")
+    # theta's bound: the farthest cell corner from a node it sees, plus that node's cost
+    top = max(float(np.linalg.norm(np.array(corner) - ctg.nodes[j])) + float(ctg.cost[j])
+              for c in cells for j in c.candidates
+              for corner in ((c.lo[0], c.lo[1]), (c.hi[0], c.lo[1]), c.hi, (c.lo[0], c.hi[1])))
+    theta = f.var("ctg_time", 0.0, top / veh.v_max + 1.0)
+    # one cell and one node, each one-hot; the node must be one the cell sees (fewer binaries
+    # than one per cell-node pair: 35 instead of 69 in a 16-building street)
+    node_ids = sorted({j for c in cells for j in c.candidates})
+    wc = [f.binary(f"ctg_cell_k{k}") for k in range(len(cells))]
+    u = {j: f.binary(f"ctg_node_j{j}") for j in node_ids}
+    f.add(pulp.lpSum(wc) == 1, "ctg_one_cell")
+    f.add(pulp.lpSum(u.values()) == 1, "ctg_one_node")
+    for j in node_ids:
+        f.add(u[j] <= pulp.lpSum(w for c, w in zip(cells, wc) if j in c.candidates),
+              f"ctg_node_seen_j{j}")
+    for a in (0, 1):
+        f.add(f.p[T][a] >= pulp.lpSum(float(c.lo[a]) * w for c, w in zip(cells, wc)),
+              f"ctg_cell_lo_{'xy'[a]}")
+        f.add(f.p[T][a] <= pulp.lpSum(float(c.hi[a]) * w for c, w in zip(cells, wc)),
+              f"ctg_cell_hi_{'xy'[a]}")
+    # theta >= (n . (p_T - q_j) + c_j) / v_max for every normal n, the node's q_j and c_j
+    # selected by one-hot binaries: linear in them, so N rows in all and no big-M
+    nodes, costs = ctg.nodes[node_ids], ctg.cost[node_ids]
+    for n, normal in enumerate(f.normals):
+        sx, cy = float(normal[0]) / veh.v_max, float(normal[1]) / veh.v_max
+        node = nodes @ np.array([sx, cy])
+        row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)]
+                  + [(float(c / veh.v_max - q), u[j]) for c, q, j in zip(costs, node, node_ids)])
+        f.add(row <= 0, f"ctg_time_n{n}")
+    first = ctg.first_node(f.x_init)
+    lead = (ctg.nodes[first] - x0) if first >= 0 else np.zeros(2)
+    norm = float(np.linalg.norm(lead))
+    tie = []
+    if norm > 1e-9:
+        lead = lead / norm
+        tie = [(-TIE_BREAK * float(lead[a]), f.p[i][a]) for i in range(1, T + 1) for a in (0, 1)]
+    f.prob += lin([(1.0, elapsed), (1.0, theta)] + tie)

@@ -1,0 +1,74 @@
+"""What an env's observations and actions mean, and how the trainers build envs.
+
+A checkpoint records :func:`env_spec` of the env it was trained on; :func:`require_same_env`
+refuses an env whose observation or action means something else. :func:`registered_spec` and
+:func:`make_vector_env` build the compiled vector env of a registered ``ltima/`` id.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ltima_gym.env import LTIMAEnv
+from ltima_gym.vector import LTIMAVectorEnv
+
+__all__ = ["env_spec", "require_same_env", "observation_masks", "registered_spec",
+           "make_vector_env"]
+
+
+def env_spec(env: LTIMAEnv) -> dict[str, Any]:
+    """What an observation and an action of ``env`` mean: a checkpoint is valid only for this."""
+    env = env.unwrapped if hasattr(env, "unwrapped") else env
+    return {
+        "obs_size": int(env.observation_space.shape[0]),
+        "observation_slices": {k: [s.start, s.stop] for k, s in env.observation_slices.items()},
+        "choices": list(env.maneuver_names),
+        "velocity_dim": int(env.action_space["velocity"].shape[0]),
+        "v_max": float(env.vehicle.v_max),
+        "ray_range": float(env.ray_range),
+        "modes": [m.name for m in env.vehicle.modes],
+        "dt": float(env.vehicle.dt),
+    }
+
+
+def require_same_env(trained: dict[str, Any], here: dict[str, Any], who: str,
+                     where: str = "here") -> None:
+    """Refuse an env (spec ``here``) whose observation or action means something else than in
+    the env ``who`` was trained on (spec ``trained``), naming the first difference."""
+    for k in trained:
+        if here.get(k) != trained[k]:
+            raise ValueError(f"{who} was trained on another env: {k} is {trained[k]!r} there "
+                             f"and {here.get(k)!r} {where}")
+
+
+def observation_masks(obs: np.ndarray, spec: dict[str, Any]) -> np.ndarray:
+    """The action masks ``(B, P + 1)`` that observations ``(B, obs_size)`` of the env of
+    ``spec`` carry: "fly the mode" always allowed, a maneuver where its entry flag is set."""
+    obs = np.atleast_2d(obs)
+    a, b = spec["observation_slices"]["maneuvers"]
+    return np.concatenate([np.ones((obs.shape[0], 1), bool), obs[:, a:b] > 0.5], axis=1)
+
+
+
+def registered_spec(env_id: str) -> gym.envs.registration.EnvSpec:
+    """The gymnasium spec of a registered ``ltima/`` id; an unknown id is a clear error."""
+    import ltima_gym  # noqa: F401 (registers the ids)
+
+    ids = sorted(k for k in gym.registry if k.startswith("ltima/"))
+    if env_id not in ids:
+        raise ValueError(f"unknown env id {env_id!r}; choose one of {ids}")
+    return gym.spec(env_id)
+
+
+def make_vector_env(env_id: str, num_envs: int, scenario: Any = None) -> LTIMAVectorEnv:
+    """The compiled vector env of a registered ``ltima/`` id, through ``gymnasium.make_vec``
+    (its ``vector_entry_point``, kwargs and step limit; ``scenario``, if given, replaces the
+    id's)."""
+    registered_spec(env_id)
+    kwargs = {} if scenario is None else {"scenario": scenario}
+    vec = gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    assert isinstance(vec, LTIMAVectorEnv)
+    return vec

@@ -1,0 +1,36 @@
+"""The exact reference of the suites: eq. (16)'s proven shortest arrival times, per case.
+
+One file per suite version (:data:`~ltima.training.common.paths.EXACT_FILE`, written by
+:mod:`ltima.training.evaluation.exact`). It is loaded or refused: a missing, unreadable or stale
+file (another suite version) is an error, never an empty reference.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ltima.training.common.paths import EXACT_FILE
+from ltima.training.common.suites import SUITE_VERSION
+
+__all__ = ["load_exact", "EXACT_FILE"]
+
+
+def load_exact(path: str | Path = EXACT_FILE) -> dict[str, float]:
+    """Proven-optimal eq. (16) arrival times by case key, from the reference file ``path``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"the exact reference {path} is missing: regenerate it with "
+                         f"python -m ltima.training.evaluation.exact")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as err:
+        raise ValueError(f"the exact reference {path} is not JSON ({err})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("cases"), dict):
+        raise ValueError(f"the exact reference {path} holds no 'cases' object")
+    if data.get("suite_version") != SUITE_VERSION:
+        raise ValueError(f"the exact reference {path} is for suite version "
+                         f"{data.get('suite_version')!r}, not {SUITE_VERSION!r}: regenerate it "
+                         f"with python -m ltima.training.evaluation.exact")
+    return {k: v["arrival_time"] for k, v in data["cases"].items()
+            if v.get("status") == "optimal"}

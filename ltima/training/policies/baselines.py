@@ -1,0 +1,36 @@
+"""Baseline policies that need no training: the random policy, the 0 of the normalised score."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ltima_gym.env import LTIMAEnv
+
+__all__ = ["RandomPolicy"]
+
+
+class RandomPolicy:
+    """Uniform over the allowed choices and the velocity box: the 0 of the normalised score."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]:
+        env = env.unwrapped if hasattr(env, "unwrapped") else env
+        allowed = np.flatnonzero(env.action_masks())
+        v_max = env.vehicle.v_max
+        dim = env.action_space["velocity"].shape[0]
+        return {"maneuver": int(self.rng.choice(allowed)),
+                "velocity": self.rng.uniform(-v_max, v_max, dim).astype(np.float32)}
+
+    def predict(self, observations: np.ndarray, masks: np.ndarray,
+                extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        masks = np.atleast_2d(masks)
+        choices = np.array([self.rng.choice(np.flatnonzero(m)) for m in masks])
+        return choices, self.rng.uniform(-1, 1, (len(masks), 2)).astype(np.float32)

@@ -1,0 +1,151 @@
+"""Every policy by name: the one grammar of policy specs, above everything it builds (as
+``pulp.apis.getSolver`` is above the solvers).
+
+A spec is resolved in this order:
+
+1. ``shield:INNER`` and ``filter:INNER`` wrap the learned policy ``INNER`` (a short name or a
+   checkpoint path) in the safety shield, with the expert as the fallback: ``shield:`` with the
+   stall watchdog, ``filter:`` with fixed commands checked first and no watchdog
+   (:mod:`ltima.training.policies.shield`).
+2. The built-ins: ``milp`` (the receding-horizon expert, default config) and ``random``.
+3. A shipped checkpoint by its short name: the file's stem in
+   :data:`~ltima.training.common.paths.CHECKPOINTS_DIR` (``dagger``, ``hppo-dagger``, ``ppo``
+   ...), the same from any folder.
+4. ``package.module:attr``: an importable policy object, or a class or factory called with no
+   arguments that returns one (anything with ``act(observation, env)``).
+5. Anything else is a checkpoint path: ``.pt`` (:func:`~ltima.training.policies.learned.load_policy`)
+   or an SB3 ``.zip`` with its ``.json`` sidecar.
+
+Ambiguity: the earlier rule wins. A short name never names a file in the current folder (a path
+needs its suffix: ``./dagger.pt``); an import path whose module is ``shield`` or ``filter`` reads
+as a wrapper (name the module by a dotted path instead); a spec with a path separator or a
+``.pt``/``.zip`` suffix is never an import path.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ltima.training.common.paths import CHECKPOINTS_DIR
+
+if TYPE_CHECKING:  # the registry itself stays light: ltima evaluate --help reads SPEC_HELP
+    from ltima_gym.vehicle import Vehicle
+
+__all__ = ["POLICY_NAMES", "WRAPPERS", "CHECKPOINT_SUFFIXES", "split_wrapper", "make_policy",
+           "shipped_names", "shipped_policies", "checkpoint_path", "is_import_path", "SPEC_HELP"]
+
+POLICY_NAMES = ("milp", "random")
+"""The built-in policies."""
+WRAPPERS = ("shield:", "filter:")
+"""Prefixes that wrap a learned policy in the safety shield."""
+CHECKPOINT_SUFFIXES = (".pt", ".zip")
+_IMPORT_PATH = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
+
+SPEC_HELP = ("a policy spec: milp, random, a shipped checkpoint's short name (dagger, "
+             "hppo-dagger, ppo, ...), a checkpoint path (.pt, or an SB3 .zip), an import path "
+             "package.module:attr (a policy object, or a factory returning one), or "
+             "shield:SPEC / filter:SPEC around a learned one; resolved in that order "
+             "(wrappers first)")
+
+
+def split_wrapper(spec: str) -> tuple[str, str]:
+    """``("shield:", "INNER")`` for ``"shield:INNER"``; ``("", spec)`` for an unwrapped one."""
+    prefix = next((w for w in WRAPPERS if spec.startswith(w)), "")
+    return prefix, spec[len(prefix):]
+
+
+def shipped_names() -> list[str]:
+    """The short names of the shipped checkpoints, sorted."""
+    return sorted(p.stem for p in CHECKPOINTS_DIR.iterdir()
+                  if p.suffix in CHECKPOINT_SUFFIXES and p.is_file())
+
+
+def shipped_policies() -> list[str]:
+    """The specs ``ltima evaluate`` flies by default: every shipped checkpoint by its short name,
+    and the DAgger policy behind the shield and behind the filter."""
+    names = shipped_names()
+    return names + [f"{w}dagger" for w in WRAPPERS if "dagger" in names]
+
+
+def is_import_path(spec: str) -> bool:
+    """Whether ``spec`` reads as ``package.module:attr`` (rule 4 of the module docstring)."""
+    return (_IMPORT_PATH.fullmatch(spec) is not None
+            and not spec.endswith(CHECKPOINT_SUFFIXES))
+
+
+def checkpoint_path(spec: str) -> Path | None:
+    """The checkpoint file a learned policy's spec names (a short name or a path; wrappers
+    stripped), or None for a built-in or an import path."""
+    inner = split_wrapper(spec)[1]
+    if inner in POLICY_NAMES or is_import_path(inner):
+        return None
+    for suffix in CHECKPOINT_SUFFIXES:
+        shipped = CHECKPOINTS_DIR / f"{inner}{suffix}"
+        if "/" not in inner and shipped.is_file():
+            return shipped
+    return Path(inner)
+
+
+def _imported(spec: str) -> Any:
+    """The policy an import path names: the object, or what calling it with no arguments gives."""
+    module_name, _, attr = spec.partition(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as err:
+        raise ValueError(f"policy {spec!r}: cannot import {module_name!r} ({err})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"policy {spec!r}: {module_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    if not hasattr(obj, "act") and callable(obj):
+        obj = obj()
+    if not callable(getattr(obj, "act", None)):
+        raise ValueError(f"policy {spec!r} is not a policy: it needs act(observation, env)")
+    return obj
+
+
+def make_policy(spec: str, vehicle: Vehicle | None = None, seed: int = 0) -> Any:
+    """The policy ``spec`` names (the grammar of the module docstring) for ``vehicle`` (default
+    :data:`~ltima_gym.vehicle.XCELL`); a spec that names nothing is a ``ValueError`` that says
+    what is allowed."""
+    if vehicle is None:
+        from ltima_gym.vehicle import XCELL
+
+        vehicle = XCELL
+    if not isinstance(spec, str) or not spec:
+        raise ValueError(f"a policy spec must be a non-empty string, got {spec!r}: {SPEC_HELP}")
+    prefix, inner = split_wrapper(spec)
+    if prefix:
+        from ltima.training.policies.shield import STALL_PATIENCE, ShieldedPolicy
+
+        if split_wrapper(inner)[0] or inner in POLICY_NAMES:
+            raise ValueError(f"{spec!r}: {prefix} wraps a learned policy (e.g. {prefix}dagger), "
+                             f"not {inner!r}")
+        filtered = prefix == "filter:"
+        return ShieldedPolicy(make_policy(inner, vehicle, seed), vehicle, candidates=filtered,
+                              patience=None if filtered else STALL_PATIENCE)
+    if spec == "milp":
+        from ltima.experts.policy import MILPExpert
+
+        return MILPExpert(vehicle)
+    if spec == "random":
+        from ltima.training.policies.baselines import RandomPolicy
+
+        return RandomPolicy(seed)
+    if is_import_path(spec):
+        return _imported(spec)
+    path = checkpoint_path(spec)
+    assert path is not None
+    if path.suffix == ".zip":  # an SB3 baseline (ltima.training.rl.sb3_baselines)
+        from ltima.training.policies.sb3 import load_sb3_policy
+
+        return load_sb3_policy(path)
+    if not path.is_file() and path.suffix not in CHECKPOINT_SUFFIXES:
+        raise ValueError(f"unknown policy {spec!r}: not a built-in {POLICY_NAMES}, not a shipped "
+                         f"checkpoint {shipped_names()} and no checkpoint file; {SPEC_HELP}")
+    from ltima.training.policies.learned import load_policy
+
+    return load_policy(path)

@@ -1,0 +1,112 @@
+"""A stable-baselines3 checkpoint flown as a policy: the ``.zip`` and its ``.json`` sidecar
+(``ltima-sb3/1``: the algorithm, the env spec and the observation normalisation), acting on raw
+observations with the interface of every other policy.
+
+PPO and SAC act on :class:`~ltima_gym.wrappers.FlatBoxAction`'s ``Box``; MaskablePPO
+(``maskppo``) on :class:`~ltima_gym.wrappers.DiscreteAction`'s command table
+(:mod:`ltima.training.rl.sb3_baselines` trains them).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ltima.training.common.envs import env_spec, observation_masks, require_same_env
+from ltima_gym.wrappers import discrete_masks, discrete_to_hybrid, flat_to_hybrid
+
+__all__ = ["ALGOS", "SIDECAR_FORMAT", "SB3Policy", "load_sb3_policy", "sb3_class",
+           "sidecar_path"]
+
+ALGOS = ("ppo", "sac", "maskppo")
+SIDECAR_FORMAT = "ltima-sb3/1"
+
+
+def sb3_class(algo: str) -> Any:
+    """The SB3 (or sb3-contrib) algorithm class of ``algo``."""
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; choose one of {ALGOS}")
+    if algo == "maskppo":
+        from sb3_contrib import MaskablePPO
+
+        return MaskablePPO
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[algo]
+
+
+class SB3Policy:
+    """A trained SB3 model acting on raw observations (normalised inside, as in training)."""
+
+    def __init__(self, model: Any, sidecar: dict[str, Any], path: str | None = None) -> None:
+        self.model, self.path = model, path
+        self.spec, self.algo = sidecar["env_spec"], sidecar["algo"]
+        self.kind = self.algo
+        self.obs_mean = np.asarray(sidecar["obs_mean"], dtype=np.float32)
+        self.obs_std = np.sqrt(np.asarray(sidecar["obs_var"], dtype=np.float32) + 1e-8)
+        self.clip = float(sidecar["clip_obs"])
+        self.n_choices = len(self.spec["choices"])
+        self.v_max = float(self.spec["v_max"])
+        self.table = (np.asarray(sidecar["commands"], dtype=float) if self.algo == "maskppo"
+                      else None)
+        self._checked: int | None = None
+
+    def reset(self) -> None:
+        pass
+
+    def predict(self, observations: np.ndarray, masks: np.ndarray | None = None,
+                extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Choices ``(B,)`` and commands ``(B, D)`` [m/s]; a choice the mask forbids is flown
+        as the mode, as the env does with a rejected maneuver."""
+        obs = np.atleast_2d(np.asarray(observations, dtype=np.float32))
+        if obs.shape[1] != self.spec["obs_size"]:
+            raise ValueError(f"observations must have {self.spec['obs_size']} entries, got "
+                             f"{obs.shape[1]}")
+        if masks is None:
+            masks = observation_masks(obs, self.spec)
+        x = np.clip((obs - self.obs_mean) / self.obs_std, -self.clip, self.clip)
+        if self.table is not None:  # MaskablePPO: the commands, and the allowed maneuvers
+            action, _ = self.model.predict(x, deterministic=True,
+                                           action_masks=discrete_masks(masks, len(self.table)))
+            choice, command = discrete_to_hybrid(action, self.table)
+            return choice, command.astype(np.float32)
+        action, _ = self.model.predict(x, deterministic=True)
+        choice, command = flat_to_hybrid(action, self.n_choices, self.v_max)
+        choice = np.where(np.atleast_2d(masks)[np.arange(len(choice)), choice], choice, 0)
+        return choice, command.astype(np.float32)
+
+    def act(self, observation: np.ndarray, env: Any = None) -> dict[str, Any]:
+        if env is not None:
+            env = env.unwrapped if hasattr(env, "unwrapped") else env
+            if self._checked != id(env):  # once per env, not at every step
+                require_same_env(self.spec, env_spec(env), f"policy {self.path}")
+                self._checked = id(env)
+            masks = env.action_masks()[None]
+        else:
+            masks = None
+        choice, command = self.predict(observation, masks)
+        return {"maneuver": int(choice[0]), "velocity": command[0]}
+
+
+def sidecar_path(path: Path) -> Path:
+    """The ``.json`` sidecar beside an SB3 checkpoint ``path``."""
+    return path.with_suffix(".json")
+
+
+def load_sb3_policy(path: str | Path, algo: str | None = None) -> SB3Policy:
+    """Load ``path`` (an SB3 ``.zip`` with its ``.json`` sidecar); ``algo`` checks its kind."""
+    path = Path(path)
+    side = sidecar_path(path)
+    if not path.is_file() or not side.is_file():
+        raise ValueError(f"{path} is not an SB3 checkpoint of this project (it needs the .zip "
+                         f"and its {side.name} sidecar)")
+    meta = json.loads(side.read_text())
+    if meta.get("format") != SIDECAR_FORMAT:
+        raise ValueError(f"{side} is not a {SIDECAR_FORMAT} sidecar")
+    if algo is not None and meta["algo"] != algo:
+        raise ValueError(f"{path} is a {meta['algo']} checkpoint, not {algo}")
+    model = sb3_class(meta["algo"]).load(str(path), device="cpu")
+    return SB3Policy(model, meta, str(path))
