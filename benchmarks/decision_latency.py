@@ -30,12 +30,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ltima.experts.policy import MILPExpert  # noqa: E402
 from ltima.cli.learning import shipped_policies  # noqa: E402
+from ltima.experts.policy import MILPExpert  # noqa: E402
+from ltima.training.common.suites import suite  # noqa: E402
+from ltima.training.policies.registry import make_policy, split_wrapper  # noqa: E402
 from ltima_gym.env import LTIMAEnv  # noqa: E402
 from ltima_gym.vehicle import XCELL  # noqa: E402
-from ltima.training.policies.registry import make_policy, split_wrapper  # noqa: E402
-from ltima.training.common.suites import suite  # noqa: E402
 
 
 def _states(n_cases: int):

@@ -17,7 +17,7 @@ import numpy as np
 
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import PlannerConfig, receding_horizon_plan
-from ltima_gym import XCELL, LTIMAEnv, PAPER_SCENARIOS
+from ltima_gym import PAPER_SCENARIOS, XCELL, LTIMAEnv
 
 
 def stats(xs: list[float]) -> str:

@@ -31,9 +31,9 @@ import time
 
 import numpy as np
 
+from ltima.experts.milp import OBSTACLE_ROWS
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import PlannerConfig, receding_horizon_plan
-from ltima.experts.milp import OBSTACLE_ROWS
 from ltima_gym import XCELL, LTIMAEnv
 from ltima_gym.scenarios import random_street
 

@@ -29,8 +29,8 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper  # noqa: E402
 
 import ltima_gym  # noqa: E402,F401
-from ltima_gym.wrappers import FlatBoxAction  # noqa: E402
 from ltima.training.rl.sb3_vec import LTIMAVecEnv  # noqa: E402
+from ltima_gym.wrappers import FlatBoxAction  # noqa: E402
 
 
 def dummy(n: int) -> DummyVecEnv:

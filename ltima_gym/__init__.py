@@ -17,9 +17,9 @@ from ltima_gym.scenarios import (
     save_scenario,
 )
 from ltima_gym.trajectory import StepRecord, Trajectory
+from ltima_gym.vector import LTIMAVectorEnv
 from ltima_gym.vehicle import XCELL, LTIStep, Vehicle
 from ltima_gym.world import Box, Street, World
-from ltima_gym.vector import LTIMAVectorEnv
 from ltima_gym.wrappers import DiscreteAction, FlatBoxAction
 
 __all__ = [

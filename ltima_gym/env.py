@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ltima_gym import kernel
 from ltima_gym.scenarios import (
     PAPER_SCENARIOS,
     Scenario,
@@ -22,7 +23,6 @@ from ltima_gym.scenarios import (
 )
 from ltima_gym.trajectory import StepRecord, Trajectory
 from ltima_gym.vehicle import XCELL, Vehicle
-from ltima_gym import kernel
 from ltima_gym.world import inverse_directions
 
 __all__ = ["LTIMAEnv", "RewardWeights", "GENERATORS", "street_generator"]

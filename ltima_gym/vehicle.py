@@ -13,8 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ltima_gym.maneuvers import HAMMERHEAD, SPLIT_S, Maneuver
 from ltima_gym import kernel
+from ltima_gym.maneuvers import HAMMERHEAD, SPLIT_S, Maneuver
 from ltima_gym.modes import (
     CRUISE,
     HOVER,

@@ -22,8 +22,10 @@ __all__ = ["main", "build_parser"]
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from ltima import __version__
+    from ltima.argtypes import positive, seed
+    from ltima.cli import flights, learning
     from ltima.experts.strategies import TERMINALS
-    from ltima import flights, learning
 
     parser = argparse.ArgumentParser(prog="ltima", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

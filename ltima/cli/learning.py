@@ -96,12 +96,13 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def _train_hppo(args: argparse.Namespace) -> int:
-    from ltima.training.rl.hppo import HPPOArgs, train_hppo
     from ltima.training.common.hyperparams import apply_hyperparams, load_hyperparams
+    from ltima.training.common.paths import HYPERPARAMS_DIR
+    from ltima.training.rl.hppo import HPPOArgs, train_hppo
 
     settings = load_hyperparams("hppo", args.env, args.hyperparams)
     hp = apply_hyperparams(HPPOArgs(env=args.env, out=args.out, run=args.run), settings,
-                           str(args.hyperparams or "training/hyperparams/hppo.yml"))
+                           str(args.hyperparams or HYPERPARAMS_DIR / "hppo.yml"))
     hp = dataclasses.replace(hp, seed=args.seed, init=args.init or hp.init,
                              steps=args.steps or hp.steps,
                              features=tuple(args.features or ()) or hp.features,
@@ -223,5 +224,5 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "safety margin) on average")
     p.add_argument("--hyperparams", metavar="YAML",
                    help="RL algorithms: settings per env id (default "
-                        "training/hyperparams/ALGO.yml)")
+                        "the shipped ltima/training/hyperparams/ALGO.yml)")
     p.set_defaults(func=cmd_train)

@@ -38,8 +38,25 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import pulp
 
-from ltima.experts.obstacles import (OBSTACLE_ROWS, ObstacleRows, beyond_selected_face, eq36_obstacles, eq37_38_maneuver_paths)
-from ltima.experts.rows import (CONSTANT_ROW_TOL, Expr, _bounds, _Infeasible, _is_const, _maps, _value, hamming, lin, polygon_normals)
+from ltima.experts.obstacles import (
+    OBSTACLE_ROWS,
+    ObstacleRows,
+    beyond_selected_face,
+    eq36_obstacles,
+    eq37_38_maneuver_paths,
+)
+from ltima.experts.rows import (
+    CONSTANT_ROW_TOL,
+    Expr,
+    Infeasible,
+    expr_bounds,
+    expr_value,
+    hamming,
+    is_constant,
+    lin,
+    maneuver_maps,
+    polygon_normals,
+)
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
@@ -257,7 +274,7 @@ class Formulation(ObstacleRows):
         if i in self._copies:
             return self._copies[i]
         veh = self.vehicle
-        live = [m for m in range(veh.n_maneuvers) if not _is_const(self.d[i][m])]
+        live = [m for m in range(veh.n_maneuvers) if not is_constant(self.d[i][m])]
         if not live:
             self._copies[i] = (list(self.v[i]), 1.0, {})
             return self._copies[i]
@@ -298,7 +315,7 @@ class Formulation(ObstacleRows):
         return hamming(self.sector_bits[i], self.sector_codes[n])
 
     def sum_d(self, i: int) -> Expr:
-        return pulp.lpSum(self.d[i]) if any(not _is_const(x) for x in self.d[i]) else 0.0
+        return pulp.lpSum(self.d[i]) if any(not is_constant(x) for x in self.d[i]) else 0.0
 
     def add_relaxed(self, expr: Expr, off: Expr, name: str, bound: float | None = None) -> None:
         """Add ``expr <= M * off`` with ``M`` the upper bound of ``expr`` (skip if redundant).
@@ -307,19 +324,19 @@ class Formulation(ObstacleRows):
         when it may be dropped. ``M`` is the interval bound of ``expr`` over the variable bounds,
         or ``bound`` where the caller knows a tighter valid one.
         """
-        lo, hi = _bounds(expr)
+        lo, hi = expr_bounds(expr)
         if bound is not None:
             hi = min(hi, bound)
         # a row on known values only (the current state) holds within the env's touching
         # tolerance: a plan that ended on a margin's corner leaves the vehicle 1e-7 m inside it
-        if hi <= (CONSTANT_ROW_TOL if _is_const(expr) else 1e-12):
+        if hi <= (CONSTANT_ROW_TOL if is_constant(expr) else 1e-12):
             return  # holds for every value in the bounds
-        if _is_const(off):
-            off_val = _value(off)
+        if is_constant(off):
+            off_val = expr_value(off)
             if off_val >= 1.0 - 1e-9:
                 return
-            if _is_const(expr):
-                raise _Infeasible(name)
+            if is_constant(expr):
+                raise Infeasible(name)
             self.prob.addConstraint(pulp.LpConstraint(lin([(1.0, expr)]), pulp.LpConstraintLE,
                                                       name, 0.0))
             return
@@ -358,13 +375,13 @@ class Formulation(ObstacleRows):
     # -- solution -----------------------------------------------------------------------------
     def values(self) -> dict[str, np.ndarray]:
         T = self.horizon
-        states = np.array([[_value(e) for e in self.X(i)] for i in range(T + 1)])
-        commands = np.array([[_value(e) for e in self.u[i]] for i in range(T)])
+        states = np.array([[expr_value(e) for e in self.X(i)] for i in range(T + 1)])
+        commands = np.array([[expr_value(e) for e in self.u[i]] for i in range(T)])
         modes = [self.vehicle.mode_of(states[i]) if (self.merged and i > 0)
-                 else int(np.argmax([_value(b) for b in self.b[i]])) for i in range(T)]
+                 else int(np.argmax([expr_value(b) for b in self.b[i]])) for i in range(T)]
         maneuvers = []
         for i in range(T):
-            vals = [_value(d) for d in self.d[i]]
+            vals = [expr_value(d) for d in self.d[i]]
             maneuvers.append(int(np.argmax(vals)) if vals and max(vals) > 0.5 else None)
         return {"states": states, "commands": commands, "modes": modes, "maneuvers": maneuvers}
 
@@ -386,7 +403,7 @@ def _narrowest_sweep(man) -> float:
 def eq12_mode_selection(f: Formulation) -> None:
     """Eq. (12): exactly one LTI mode at the start of every step, ``sum_l b_il = 1``."""
     for i in range(f.horizon):
-        if any(not _is_const(b) for b in f.b[i]):
+        if any(not is_constant(b) for b in f.b[i]):
             f.add(pulp.lpSum(f.b[i]) == 1, f"eq12_one_mode_i{i}")
 
 
@@ -395,13 +412,13 @@ def eq13_maneuver_transitions(f: Formulation) -> None:
     veh = f.vehicle
     rows = [0, 1, 3, 4] if veh.planar else list(range(6))
     for i in range(f.horizon):
-        live = [m for m in range(veh.n_maneuvers) if not _is_const(f.d[i][m])]
+        live = [m for m in range(veh.n_maneuvers) if not is_constant(f.d[i][m])]
         if len(live) > 1:
             f.add(pulp.lpSum(f.d[i][m] for m in live) <= 1, f"eq13_one_maneuver_i{i}")
         if f.hull:
             continue  # the jump is part of eq14's convex-hull rows
         for m in live:
-            C, dvec = _maps(veh.maneuvers[m], veh.planar)[0]
+            C, dvec = maneuver_maps(veh.maneuvers[m], veh.planar)[0]
             x, nxt = f.X(i), f.X(i + 1)
             for r in rows:
                 expr = nxt[r] - pulp.lpSum(float(C[r, c]) * x[c] for c in range(6)
@@ -437,7 +454,7 @@ def eq14_lti_dynamics(f: Formulation) -> None:
                 terms = [float(A[r, 3 + c]) * zl[c] for c in range(3) if A[r, 3 + c]]
                 terms += [float(B[r, c]) * u[c] for c in range(3) if B[r, c]]
                 for m, z in zm.items():
-                    C, dvec = _maps(veh.maneuvers[m], veh.planar)[0]
+                    C, dvec = maneuver_maps(veh.maneuvers[m], veh.planar)[0]
                     terms += [float(C[r, 3 + c]) * z[c] for c in range(3) if C[r, 3 + c]]
                     if dvec[r]:
                         terms.append(float(dvec[r]) * f.d[i][m])
@@ -464,7 +481,7 @@ def eq27_speed_max(f: Formulation) -> None:
             dot = f.velocity_dot(i, normal)
             if i < f.horizon and not f.merged:
                 for l, mode in enumerate(veh.modes):
-                    if _is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0:
+                    if is_constant(f.b[i][l]) and expr_value(f.b[i][l]) == 0.0:
                         continue
                     f.add_relaxed(lin([(1.0, dot)], -mode.v_max * f.shrink), 1 - f.b[i][l],
                                   f"eq27_speed_max_i{i}_l{l}_n{n}")
@@ -495,7 +512,7 @@ def eq29_speed_min(f: Formulation) -> None:
             continue
         slowest = f.slowest_speed(i)
         for l, mode in enumerate(veh.modes):
-            if mode.v_min <= slowest or (_is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0):
+            if mode.v_min <= slowest or (is_constant(f.b[i][l]) and expr_value(f.b[i][l]) == 0.0):
                 continue  # cannot be slower than v_min by then: the row is redundant
             for n, normal in enumerate(f.normals):
                 f.add_relaxed(mode.v_min - f.velocity_dot(i, normal),
@@ -545,19 +562,19 @@ def eq31_32_acceleration(f: Formulation) -> None:
             lti_off = f.sum_d(i)
         use_disc = (i == 0 and f.speed0 < veh.v_floor) or (i > 0 and f.acceleration_model == "disc")
         if f.merged and i > 0:
-            radius = min(_disc_radius(m, f.shrink) for m in veh.modes)
+            radius = min(disc_radius(m, f.shrink) for m in veh.modes)
             for n, (sx, cy) in enumerate(f.normals):
                 f.add_relaxed(lin([(float(sx), ax), (float(cy), ay), (-radius, on)]), lti_off,
                               f"eq32_disc_i{i}_n{n}")
             continue
         for l, mode in enumerate(veh.modes):
-            if _is_const(f.b[i][l]) and _value(f.b[i][l]) == 0.0:
+            if is_constant(f.b[i][l]) and expr_value(f.b[i][l]) == 0.0:
                 continue
             off = (1 - f.b[i][l]) + lti_off
             alpha, beta, along = acceleration_circles(mode)
             ex, ey = (vx, vy) if along else (lin([(-1.0, vy)]), vx)
             k = alpha / f.v_ref
-            radius = _disc_radius(mode, f.shrink)
+            radius = disc_radius(mode, f.shrink)
             for n, (sx, cy) in enumerate(f.normals):
                 sx, cy = float(sx), float(cy)
                 if use_disc:
@@ -574,7 +591,7 @@ def eq31_32_acceleration(f: Formulation) -> None:
                               f"eq32_magnitude_i{i}_l{l}_n{n}")
 
 
-def _disc_radius(mode, shrink: float) -> float:
+def disc_radius(mode, shrink: float) -> float:
     """Radius of the direction-free disc of ``mode`` for steps ``i >= 1``.
 
     It must not be looser than the polygonal lens of step 0, or a plan could keep promising an
@@ -599,7 +616,7 @@ def eq34_entry_speed(f: Formulation) -> None:
     """
     veh = f.vehicle
     for i in range(1, f.horizon):
-        live = [m for m in range(veh.n_maneuvers) if not _is_const(f.d[i][m])]
+        live = [m for m in range(veh.n_maneuvers) if not is_constant(f.d[i][m])]
         if not live:
             continue
         # the paper's (34c) sector binaries c_imn, one-hot per maneuver, become one sector per
@@ -631,7 +648,7 @@ def eq35_entry_steady(f: Formulation) -> None:
     veh = f.vehicle
     for i in range(1, f.horizon):
         for m, man in enumerate(veh.maneuvers):
-            if _is_const(f.d[i][m]):
+            if is_constant(f.d[i][m]):
                 continue
             off = 1 - f.d[i][m]
             eps = 0.5 * man.accel_tolerance * veh.dt / math.sqrt(2.0)
@@ -655,7 +672,7 @@ def street_walls(f: Formulation) -> None:
         y = f.p[i][1]
         if isinstance(y, pulp.LpVariable) and y.lowBound is not None and y.upBound is not None:
             if y.lowBound > y.upBound + 1e-9:
-                raise _Infeasible(f"street_i{i}")
+                raise Infeasible(f"street_i{i}")
 
 
 CORE_FAMILIES = (

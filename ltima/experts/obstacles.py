@@ -21,7 +21,7 @@ import numpy as np
 import pulp
 
 from ltima.experts.cost_to_go import planar_obstacles
-from ltima.experts.rows import Expr, _is_const, _maps, _value, lin
+from ltima.experts.rows import Expr, expr_value, is_constant, lin, maneuver_maps
 
 if TYPE_CHECKING:
     from ltima.experts.milp import Formulation
@@ -119,7 +119,7 @@ class ObstacleRows:
 
     def point(self, exprs: Sequence[Expr]) -> np.ndarray:
         """Value of a point's expressions in the current solution."""
-        return np.array([_value(e) for e in exprs])
+        return np.array([expr_value(e) for e in exprs])
 
 
 def _faces(f: Formulation) -> list[tuple[int, float]]:
@@ -144,7 +144,7 @@ def eq36_obstacles(f: Formulation) -> None:
                              f"eq36_avoid_i{i}_k{k}")
 
     def segments(i: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        if any(_value(d) > 0.5 for d in f.d[i]):
+        if any(expr_value(d) > 0.5 for d in f.d[i]):
             return []
         return [(f.point(f.p[i]), f.point(f.p[i + 1]))]
 
@@ -178,7 +178,7 @@ def eq37_38_maneuver_paths(f: Formulation) -> None:
     geo = f.world.geometry
     live_at, paths_at = {}, {}
     for i in range(f.horizon):
-        live = [m for m in range(veh.n_maneuvers) if not _is_const(f.d[i][m])]
+        live = [m for m in range(veh.n_maneuvers) if not is_constant(f.d[i][m])]
         if not live:
             continue
         live_at[i] = live
@@ -208,7 +208,7 @@ def eq37_38_maneuver_paths(f: Formulation) -> None:
                                       f"eq38_avoid_i{i}_j{j}_k{k}_f{h}_m{m}_e{e}")
 
     def segments(i: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        flown = [m for m in live_at.get(i, ()) if _value(f.d[i][m]) > 0.5]
+        flown = [m for m in live_at.get(i, ()) if expr_value(f.d[i][m]) > 0.5]
         if not flown:
             return []
         pts = [f.point(q) for q in paths_at[i][flown[0]]]
@@ -220,7 +220,7 @@ def eq37_38_maneuver_paths(f: Formulation) -> None:
 def _maneuver_points(f: Formulation, i: int, m: int) -> list[list[Expr]]:
     """Entry, the J samples of eq. (37), and exit of maneuver m started at step i."""
     veh = f.vehicle
-    big, small = _maps(veh.maneuvers[m], veh.planar)[1]
+    big, small = maneuver_maps(veh.maneuvers[m], veh.planar)[1]
     pv = f.p[i] + f.v[i][:2]
     points = [f.p[i]]
     for j in range(big.shape[0]):

@@ -15,7 +15,13 @@ from typing import Any, Iterable, Protocol
 import numpy as np
 
 from ltima.experts.cost_to_go import require_plannable
-from ltima.experts.strategies import (Plan, PlannerConfig, receding_horizon_plan, shifted_binaries, shifted_rows)
+from ltima.experts.strategies import (
+    Plan,
+    PlannerConfig,
+    receding_horizon_plan,
+    shifted_binaries,
+    shifted_rows,
+)
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import Vehicle

@@ -32,7 +32,7 @@ def polygon_normals(n_sides: int) -> np.ndarray:
     return normals
 
 
-def _bounds(expr: Expr) -> tuple[float, float]:
+def expr_bounds(expr: Expr) -> tuple[float, float]:
     """Interval of an affine expression over the box bounds of its variables."""
     if isinstance(expr, (int, float)):
         return float(expr), float(expr)
@@ -74,12 +74,12 @@ def hamming(bits: Sequence[Expr], code: Sequence[int]) -> pulp.LpAffineExpressio
     return lin([(-1.0 if c else 1.0, z) for z, c in zip(bits, code)], float(sum(code)))
 
 
-def _is_const(expr: Expr) -> bool:
+def is_constant(expr: Expr) -> bool:
     return isinstance(expr, (int, float)) or (
         isinstance(expr, pulp.LpAffineExpression) and len(expr) == 0)
 
 
-def _value(expr: Expr) -> float:
+def expr_value(expr: Expr) -> float:
     if isinstance(expr, (int, float)):
         return float(expr)
     v = pulp.value(expr)
@@ -87,7 +87,7 @@ def _value(expr: Expr) -> float:
 
 
 @functools.lru_cache(maxsize=64)
-def _maps(man, planar: bool) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+def maneuver_maps(man, planar: bool) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """Maneuver ``man``'s eq. (33) and eq. (37) maps with rounding residue (``sin pi`` is
     1.2e-16) set to zero, so that no row carries a coefficient the solver drops anyway."""
     out = []
@@ -101,5 +101,5 @@ def _maps(man, planar: bool) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.nd
     return out[0], out[1]
 
 
-class _Infeasible(Exception):
+class Infeasible(Exception):
     """A row that no choice can satisfy (a constant row violated)."""

@@ -12,7 +12,15 @@ import numpy as np
 import pulp
 
 from ltima.experts.cost_to_go import cost_to_go
-from ltima.experts.milp import (OBSTACLE_ROWS, Formulation, _Infeasible, _is_const, _value, build_core, lin)
+from ltima.experts.milp import (
+    OBSTACLE_ROWS,
+    Formulation,
+    Infeasible,
+    build_core,
+    expr_value,
+    is_constant,
+    lin,
+)
 from ltima.experts.solvers import BACKENDS, SolveResult, solve
 from ltima.experts.terminal import cost_to_go_objective, safe_stop
 from ltima_gym.vehicle import Vehicle
@@ -243,7 +251,7 @@ def elapsed_time(f: Formulation) -> pulp.LpAffineExpression:
     veh = f.vehicle
     extra = pulp.lpSum((veh.maneuvers[m].duration - veh.dt) * f.d[i][m]
                        for i in range(f.horizon) for m in range(veh.n_maneuvers)
-                       if not _is_const(f.d[i][m]))
+                       if not is_constant(f.d[i][m]))
     return f.horizon * veh.dt + extra
 
 
@@ -289,7 +297,7 @@ def smoothing_tie_break(f: Formulation) -> None:
         off = f.sum_d(i)
         for a in f.axes:
             dv = f.v[i + 1][a] - f.v[i][a]
-            if _is_const(dv):
+            if is_constant(dv):
                 continue
             w = f.var(f"smooth_{i}_{'xyz'[a]}", 0, bound)
             f.add_relaxed(dv - w, off, f"smooth_up_i{i}_{'xyz'[a]}", bound)
@@ -328,7 +336,7 @@ def receding_horizon_plan(
         else:
             cost_to_go_objective(f, elapsed_time(f))
         smoothing_tie_break(f)
-    except _Infeasible as err:
+    except Infeasible as err:
         return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
     return _solve_formulation(f, "receding_horizon", config, t0, warm, rows=rows)
 
@@ -390,7 +398,7 @@ def fixed_horizon_plan(
         f = _formulate(vehicle, world, state, previous_velocity, horizon, config,
                        "fixed_horizon")
         arrival_rows(f, horizon, 0.0, _arrival_radius(world, epsilon), "eq15_arrive")
-    except _Infeasible as err:
+    except Infeasible as err:
         return _failed("fixed_horizon", config, t0, f"row {err} cannot hold")
     f.prob += elapsed_time(f)
     smoothing_tie_break(f)
@@ -433,15 +441,15 @@ def shortest_time_plan(
             r[i] = f.binary(f"r_{i}")
             arrival_rows(f, i, 1 - r[i], radius, "eq16_arrive")
         if not r:
-            raise _Infeasible("eq16_no_step_can_arrive")
+            raise Infeasible("eq16_no_step_can_arrive")
         f.add(pulp.lpSum(r.values()) == 1, "eq16_one_arrival")
         # symmetry breaking: no maneuver once arrived (it would only add cost)
         for i in range(horizon):
             arrived = [ri for k, ri in r.items() if k <= i]
-            live = [d for d in f.d[i] if not _is_const(d)]
+            live = [d for d in f.d[i] if not is_constant(d)]
             if arrived and live:
                 f.add(pulp.lpSum(live) + pulp.lpSum(arrived) <= 1, f"eq16_no_maneuver_after_i{i}")
-    except _Infeasible as err:
+    except Infeasible as err:
         return _failed("shortest_time", config, t0, f"row {err} cannot hold")
     veh = vehicle
     f.prob += (pulp.lpSum(i * veh.dt * ri for i, ri in r.items())
@@ -494,8 +502,8 @@ def _incumbent_plan(f: Formulation, sequence: Sequence[int | None], config: Plan
         want = sequence[i] if i < len(sequence) else None
         for m in range(veh.n_maneuvers):
             d, value = f.d[i][m], 1.0 if want == m else 0.0
-            if _is_const(d):
-                if abs(_value(d) - value) > 1e-9:
+            if is_constant(d):
+                if abs(expr_value(d) - value) > 1e-9:
                     return None  # the sequence asks for a maneuver the model rules out
                 continue
             fixed.append((d, d.lowBound, d.upBound))

@@ -6,7 +6,7 @@ Safety beyond the horizon (:func:`safe_stop`)
 --------------------------------------------
 The braking law ``B``: keep the velocity's direction and let the speed fall as a zero command
 would, ``|v+| = a |v|`` (``a = A_vv``, 1/3 for the X-Cell), but by no more than ``r dt``, ``r``
-the radius of the MILP's acceleration disc (:func:`ltima.experts.milp._disc_radius`). The MILP can fly
+the radius of the MILP's acceleration disc (:func:`ltima.experts.milp.disc_radius`). The MILP can fly
 ``B`` at every step ``i >= 1`` (the disc), the environment's zero command brakes at least as
 hard (its lens reaches ``a_fwd >= r`` along ``v``), and both move along the ray of ``v``. From
 ``x_T`` the braking path is the segment from ``p_T`` to ``p_T + L(|v_T|) v_T / |v_T|``, ``L``
@@ -45,7 +45,7 @@ import numpy as np
 import pulp
 
 from ltima.experts.cost_to_go import cost_to_go
-from ltima.experts.milp import Formulation, _disc_radius, _Infeasible, beyond_selected_face, lin
+from ltima.experts.milp import Formulation, Infeasible, beyond_selected_face, disc_radius, lin
 from ltima_gym.vehicle import Vehicle
 
 __all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "stop_reach", "TIE_BREAK"]
@@ -64,7 +64,7 @@ def braking_bands(vehicle: Vehicle, n_sides: int) -> tuple[tuple[float, float], 
     alpha = float(A[0, 3] - B[0, 0] * A[3, 3] / B[3, 0])  # p+ = p + alpha v + beta v+
     beta = float(B[0, 0] / B[3, 0])
     shrink = math.cos(math.pi / n_sides)
-    r = min(_disc_radius(m, shrink) for m in vehicle.modes) * dt
+    r = min(disc_radius(m, shrink) for m in vehicle.modes) * dt
     if not (0.0 <= a < 1.0 and r > 0):
         raise ValueError("safe_stop needs a stable velocity loop (0 <= A_vv < 1) and r > 0")
     top = shrink * r / (1.0 - a)  # below top / cos the zero command never saturates
@@ -148,7 +148,7 @@ def cost_to_go_objective(f: Formulation, elapsed) -> None:
              if not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
                      or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach)]
     if not cells:
-        raise _Infeasible("ctg_no_free_cell_in_reach")
+        raise Infeasible("ctg_no_free_cell_in_reach")
     # theta's bound: the farthest cell corner from a node it sees, plus that node's cost
     top = max(float(np.linalg.norm(np.array(corner) - ctg.nodes[j])) + float(ctg.cost[j])
               for c in cells for j in c.candidates

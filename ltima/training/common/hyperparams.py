@@ -1,6 +1,6 @@
 """Hyperparameters per algorithm and env id, in YAML files laid out as the RL Zoo's.
 
-``training/hyperparams/<algo>.yml`` maps env ids to the arguments of that algorithm's dataclass
+``ltima/training/hyperparams/<algo>.yml`` maps env ids to the arguments of that algorithm's dataclass
 (e.g. :class:`ltima.training.rl.hppo.HPPOArgs`); a key ``default`` applies to every env id the file does
 not name, and an env id neither names keeps the dataclass's defaults. A key that is not an
 argument of the algorithm is an error naming the allowed ones.

@@ -16,7 +16,7 @@ heldout     2,000,000 .. 2,999,999  ``ltima evaluate --suite heldout`` only
 
 Training code asks :func:`check_seeds` before it draws a street, so a held-out seed can never
 reach a learner. Suites are fixed and versioned (:data:`SUITE_VERSION`): ``paper`` is the six
-paper scenarios, ``heldout`` the hand-made files in ``training/suites/heldout/`` (slalom,
+paper scenarios, ``heldout`` the hand-made files in ``ltima/training/suites/heldout/`` (slalom,
 chicane, narrowing, a street 70 % blocked, reversals at 3, 9 and 18 m/s), 200 random streets
 (held-out seeds 2,000,000 ..) and 50 hard streets (held-out seeds 2,500,000 ..). Changing a
 suite means bumping the version, which invalidates cached results.
@@ -25,13 +25,18 @@ suite means bumping the version, which invalidates cached results.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
 
 from ltima.training.common.paths import HANDMADE_DIR
-from ltima_gym.scenarios import PAPER_SCENARIOS, Scenario, load_scenario, paper_scenario, random_street
+from ltima_gym.scenarios import (
+    PAPER_SCENARIOS,
+    Scenario,
+    load_scenario,
+    paper_scenario,
+    random_street,
+)
 
 __all__ = ["SEED_RANGES", "SUITE_VERSION", "SUITES", "KINDS", "SuiteCase", "suite", "street",
            "hard", "check_seeds", "train_seeds", "HANDMADE_DIR", "MAX_TIME"]

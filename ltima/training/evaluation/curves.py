@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from ltima.training.common.runs import SNAPSHOTS, read_curve
+
 __all__ = ["agent_name", "plot_curves", "heldout_curve", "plot_heldout_curves"]
 
 HELDOUT_HEADER = "global_step,wall_s,success,collision,regret_median,regret_n"
@@ -127,9 +129,9 @@ def heldout_curve(run: Path, workers: int = 1, points: int | None = None
     snapshots of ``run`` (every one, or every k-th counted back from the last so that at most
     about ``points`` are flown), with their environment steps and wall time (from
     ``curve.csv``); flown once per snapshot, then read from ``heldout.csv``."""
-    from ltima.training.evaluation.stats import regret
-    from ltima.training.evaluation.evaluate import fly_suite
     from ltima.training.common.suites import suite
+    from ltima.training.evaluation.evaluate import fly_suite
+    from ltima.training.evaluation.stats import regret
 
     run = Path(run)
     snaps = sorted(p for p in (run / SNAPSHOTS).glob("step-*") if p.suffix in (".pt", ".zip"))

@@ -4,7 +4,7 @@
 case of the suite (one process per worker, a progress bar), then scores it (:func:`score`):
 success (arrived without collision), collisions, safety-margin cost rate, timeouts, mean arrival
 time over successes, arrival-time regret against the receding-horizon expert and against the
-exact shortest time (eq. 16, shipped per case in ``training/suites/exact.json``), agreement with
+exact shortest time (eq. 16, shipped per case in ``ltima/training/suites/exact.json``), agreement with
 the expert's choices on the expert's own states, a normalised score (100 = expert, 0 = random),
 and decision latency at batch size 1. Rates carry Wilson score 95 % intervals (a percentile
 bootstrap of a rate that is 0 or 1 on every case collapses to a point), the score a bootstrap
@@ -26,13 +26,22 @@ import time
 from dataclasses import asdict, dataclass, field
 from multiprocessing import parent_process
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
-from ltima_gym.env import LTIMAEnv
 from ltima.training.common.parallel import run_tasks
-from ltima.training.common.suites import (MAX_TIME, SEED_RANGES, SUITE_VERSION, SuiteCase, check_seeds, suite)
+from ltima.training.common.suites import (
+    MAX_TIME,
+    SEED_RANGES,
+    SUITE_VERSION,
+    SuiteCase,
+    check_seeds,
+    suite,
+)
+from ltima.training.evaluation.reference import load_exact
+from ltima.training.evaluation.stats import bootstrap_interval, rate, regret
+from ltima_gym.env import LTIMAEnv
 
 __all__ = ["EpisodeResult", "run_episode", "fly_suite", "score", "evaluate", "source_digest",
            "validate", "agreement"]
@@ -113,8 +122,8 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
 @functools.cache
 def source_digest() -> str:
     """A digest of the model's and the expert's source: cached flights are stale without it."""
-    from ltima import experts
     import ltima_gym
+    from ltima import experts
 
     h = hashlib.sha256(SUITE_VERSION.encode())
     for pkg in (ltima_gym, experts):
@@ -140,10 +149,10 @@ def _policy_for(spec: str) -> Any:
     """The policy of ``spec``, loaded once per process and checkpoint version (a checkpoint
     that is rewritten, e.g. a training run's ``last.pt``, is loaded again; the file's
     modification time and size tell, without reading it at every episode)."""
-    from ltima.training.policies.registry import make_policy, split_wrapper
+    from ltima.training.policies.registry import checkpoint_path, make_policy
 
-    path = Path(split_wrapper(spec)[1])
-    stat = path.stat() if path.is_file() else None
+    path = checkpoint_path(spec)
+    stat = path.stat() if path is not None and path.is_file() else None
     key = (spec, None if stat is None else (stat.st_mtime_ns, stat.st_size))
     if key not in _WORKER:
         for old in [k for k in _WORKER if k[0] == spec]:

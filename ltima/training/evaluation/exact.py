@@ -3,7 +3,7 @@
 ``python -m ltima.training.evaluation.exact [--time-limit 60] [--max-obstacles 1]`` solves eq. (16) for paper 1-2
 and for the held-out cases small enough to prove (at most ``--max-obstacles`` buildings), with
 the horizon set to the expert's arrival step count plus two (the expert's flight bounds the
-optimum, so a longer horizon cannot help), and writes ``training/suites/exact.json``. Only
+optimum, so a longer horizon cannot help), and writes ``ltima/training/suites/exact.json``. Only
 proven-optimal times are used as the regret's reference; the rest are kept with their status.
 """
 
@@ -18,10 +18,10 @@ from typing import Sequence
 import numpy as np
 
 from ltima.experts.strategies import PlannerConfig, shortest_time_plan
-from ltima_gym.vehicle import XCELL
-from ltima.training.evaluation.reference import EXACT_FILE
-from ltima.training.evaluation.evaluate import fly_suite
 from ltima.training.common.suites import SUITE_VERSION, suite
+from ltima.training.evaluation.evaluate import fly_suite
+from ltima.training.evaluation.reference import EXACT_FILE
+from ltima_gym.vehicle import XCELL
 
 __all__ = ["solve_exact", "main"]
 

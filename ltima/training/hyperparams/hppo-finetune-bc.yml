@@ -1,10 +1,10 @@
 # Hybrid PPO fine-tuning dagger.pt with the expert's demonstrations in the loss (DAPG-style;
-# training/hppo.py, `bc_coef`): hppo-finetune.yml's settings, plus every minibatch taking as
+# ltima/training/rl/hppo.py, `bc_coef`): hppo-finetune.yml's settings, plus every minibatch taking as
 # many demonstration rows and adding 0.25 x a behaviour-cloning loss on them. Run as
 #   ltima train hppo --env ltima/MixedStreet-v0 --steps 1000000 --seed 0 \
-#       --init training/checkpoints/dagger.pt --hyperparams training/hyperparams/hppo-finetune-bc.yml \
+#       --init dagger --hyperparams ltima/training/hyperparams/hppo-finetune-bc.yml \
 #       --data data/demos-robust --data data/demos-robust-hard2
-# (the demonstrations of bc.pt and dagger.pt: training/checkpoints/bc.md says how they are made).
+# (the demonstrations of bc.pt and dagger.pt: ltima/training/checkpoints/bc.md says how they are made).
 # It halves RL-after-DAgger's median arrival regret for 4-5 points of success (README).
 ltima/MixedStreet-v0:
   num_envs: 32

@@ -1,5 +1,5 @@
 # Hybrid PPO fine-tuning a behaviour-cloned policy (`ltima train hppo --init CHECKPOINT
-# --hyperparams training/hyperparams/hppo-finetune.yml`), the recipe of the shipped
+# --hyperparams ltima/training/hyperparams/hppo-finetune.yml`), the recipe of the shipped
 # hppo-dagger.pt: a smaller learning rate than from scratch, no entropy bonus, exploration
 # around the BC commands at exp(-2.5) v_max = 1.6 m/s, the first 10 updates training only the
 # critic, and validation on 100 streets (50 random, 50 hard) every 25 updates.

@@ -1,4 +1,4 @@
-# Hybrid PPO (training/hppo.py) per env id; keys are fields of training.hppo.HPPOArgs.
+# Hybrid PPO (ltima/training/rl/hppo.py) per env id; keys are fields of ltima.training.rl.hppo.HPPOArgs.
 # `ltima train hppo --env ID` reads the table of ID (else `default`, else HPPOArgs' defaults);
 # flags given on the command line (--steps, --seed, --init) win.
 ltima/RandomStreet-v0:
@@ -18,7 +18,7 @@ ltima/RandomStreet-v0:
 # From scratch on the even mix of random and hard streets, with the route features
 # (`--features route`), the potential-based shaping by the cost-to-go (`shaping`) and a
 # reverse curriculum (`reverse_curriculum`: over the first half of the steps, most episodes
-# start on the street's shortest path, ever farther back from the goal; training/hppo.py).
+# start on the street's shortest path, ever farther back from the goal; ltima/training/rl/hppo.py).
 # The recipe of hppo-reverse.pt: `ltima train hppo --env ltima/MixedStreet-v0 --steps 2000000
 # --features route`.
 ltima/MixedStreet-v0:

@@ -1,6 +1,6 @@
-# sb3-contrib MaskablePPO on the discrete action (training/sb3_baselines.py), with the flat-Box
+# sb3-contrib MaskablePPO on the discrete action (ltima/training/rl/sb3_baselines.py), with the flat-Box
 # PPO's settings (ppo.yml) for a like-for-like comparison. Keys that are fields of
-# training.sb3_baselines.SB3Args set them; the others are keyword arguments of MaskablePPO.
+# ltima.training.rl.sb3_baselines.SB3Args set them; the others are keyword arguments of MaskablePPO.
 ltima/RandomStreet-v0:
   num_envs: 32
   eval_every: 51200

@@ -1,5 +1,5 @@
-# SB3 PPO on the flat Box action (training/sb3_baselines.py). Keys that are fields of
-# training.sb3_baselines.SB3Args set them; the others are keyword arguments of SB3's PPO.
+# SB3 PPO on the flat Box action (ltima/training/rl/sb3_baselines.py). Keys that are fields of
+# ltima.training.rl.sb3_baselines.SB3Args set them; the others are keyword arguments of SB3's PPO.
 ltima/RandomStreet-v0:
   num_envs: 32
   eval_every: 51200

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -18,9 +17,10 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
-from ltima.training.common.dataset import Dataset, load_dataset
-from ltima.training.policies.net import HybridPolicyNet
+from ltima.training.common.dataset import Dataset, inputs, load_dataset
+from ltima.training.common.runs import jsonable, run_dir
 from ltima.training.policies.learned import LearnedPolicy, save_policy
+from ltima.training.policies.net import HybridPolicyNet
 
 __all__ = ["BCArgs", "train_bc", "fit"]
 

@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from ltima.training.imitation.bc import BCArgs, fit
-from ltima.training.common.runs import jsonable, run_dir
 from ltima.training.common.dataset import load_dataset, read_manifest
-from ltima.training.imitation.demos import generate, train_cases
+from ltima.training.common.runs import jsonable, run_dir
 from ltima.training.evaluation.evaluate import validate
+from ltima.training.imitation.bc import BCArgs, fit
+from ltima.training.imitation.demos import generate, train_cases
 from ltima.training.policies.learned import load_policy, save_policy
 
 __all__ = ["DAggerArgs", "train_dagger", "beta_schedule"]

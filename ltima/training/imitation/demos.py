@@ -18,11 +18,18 @@ import numpy as np
 
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import PlannerConfig
-from ltima_gym.env import LTIMAEnv
-from ltima_gym.vehicle import XCELL
-from ltima.training.common.dataset import (episode_id, episode_ids, init_dataset, read_episode, read_manifest, write_episode)
+from ltima.training.common.dataset import (
+    episode_id,
+    episode_ids,
+    init_dataset,
+    read_episode,
+    read_manifest,
+    write_episode,
+)
 from ltima.training.common.parallel import run_tasks
 from ltima.training.common.suites import KINDS, MAX_TIME, SuiteCase, check_seeds, train_seeds
+from ltima_gym.env import LTIMAEnv
+from ltima_gym.vehicle import XCELL
 
 __all__ = ["rollout", "generate", "train_cases", "state_key", "reobserve"]
 

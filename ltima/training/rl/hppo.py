@@ -69,8 +69,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from ltima.training.common.envs import (env_spec, make_vector_env, observation_masks,
-                                        registered_spec, require_same_env)
+from ltima.training.common.envs import (
+    env_spec,
+    make_vector_env,
+    observation_masks,
+    registered_spec,
+    require_same_env,
+)
 from ltima.training.common.features import check_features, feature_size
 from ltima.training.common.hyperparams import require_positive
 from ltima.training.common.runs import ValidationLog, jsonable, run_dir
@@ -78,6 +83,7 @@ from ltima.training.common.suites import check_seeds
 from ltima.training.evaluation.evaluate import validate
 from ltima.training.policies.learned import LearnedPolicy, load_policy, save_policy
 from ltima.training.policies.net import HybridPolicyNet
+from ltima.training.policies.registry import checkpoint_path
 from ltima.training.rl.agent import bc_loss, demonstrations, mlp, policy_distribution, value_loss
 from ltima.training.rl.rollout import ReturnScale, gae, policy_inputs, random_rollout_stats
 from ltima.training.rl.shaping import ReverseStarts, route_potential, shaping_reward
@@ -123,7 +129,8 @@ class HPPOArgs:
     bc_coef: float = 0.0
     """Weight of the behaviour-cloning term on ``bc_data``."""
     init: str | None = None
-    """A behaviour-cloned checkpoint to start the actor from (RL fine-tuning after BC)."""
+    """A behaviour-cloned checkpoint to start the actor from (RL fine-tuning after BC): a
+    shipped checkpoint's short name (``dagger``) or a path."""
     freeze_actor_updates: int = 5
     """Warm start: the first updates train only the critic, so that the BC policy is not
     pushed around by the advantages of a critic that knows nothing yet."""
@@ -223,7 +230,7 @@ def _build_agent(args: HPPOArgs, vec: LTIMAVectorEnv, spec: dict[str, Any]) -> _
     n_choices, dim, obs_size = len(spec["choices"]), spec["velocity_dim"], spec["obs_size"]
     features = check_features(args.features)
     if args.init:
-        bc = load_policy(args.init)
+        bc = load_policy(checkpoint_path(args.init) or args.init)  # a short name or a path
         if features and features != bc.features:
             raise ValueError(f"{args.init} takes the extra inputs {bc.features or 'none'}, not "
                              f"{features}: a warm start keeps its network's inputs")

@@ -31,11 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from ltima_gym.wrappers import discrete_masks, discrete_to_hybrid, flat_to_hybrid
-from ltima.training.common.envs import env_spec, observation_masks, require_same_env
-from ltima.training.common.runs import ValidationLog
 from ltima.training.common.hyperparams import require_positive
+from ltima.training.common.runs import ValidationLog
 from ltima.training.common.suites import check_seeds
+from ltima.training.policies.sb3 import SIDECAR_FORMAT, sb3_class, sidecar_path
 
 __all__ = ["SB3Args", "train_sb3"]
 
@@ -76,9 +75,9 @@ def train_sb3(args: SB3Args) -> Path:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from ltima.training.common.envs import registered_spec
     from ltima.training.common.runs import run_dir
     from ltima.training.evaluation.evaluate import validate
-    from ltima.training.common.envs import registered_spec
     from ltima.training.rl.sb3_vec import LTIMAVecEnv
 
     cls = sb3_class(args.algo)

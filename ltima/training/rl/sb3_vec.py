@@ -17,9 +17,9 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from ltima.training.common.envs import env_spec, observation_masks
 from ltima_gym.vector import LTIMAVectorEnv
 from ltima_gym.wrappers import command_table, discrete_masks, discrete_to_hybrid, flat_to_hybrid
-from ltima.training.common.envs import env_spec, observation_masks
 
 __all__ = ["LTIMAVecEnv"]
 

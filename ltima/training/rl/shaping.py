@@ -5,12 +5,10 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import numpy as np
 
 from ltima.experts.cost_to_go import cost_to_go
-from ltima_gym.scenarios import Scenario
 from ltima_gym.vector import LTIMAVectorEnv
 
 __all__ = ["ReverseStarts", "route_potential", "shaping_reward"]

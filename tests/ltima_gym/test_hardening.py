@@ -9,12 +9,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ltima.experts.cost_to_go import MAX_OBSTACLES, cost_to_go
 from ltima.experts.paper import PAPER_CONFIG, run_scenario
-from ltima.experts.policy import MILPExpert
-from ltima_gym import XCELL, Box, LTIMAEnv, Street, World, paper_scenario
+from ltima_gym import XCELL, LTIMAEnv, Street, World, paper_scenario
 from ltima_gym.hard_set import hard_street
-from ltima_gym.scenarios import load_scenario, random_street, save_scenario, scenario_from_dict
+from ltima_gym.scenarios import load_scenario, save_scenario, scenario_from_dict
 from ltima_gym.trajectory import Trajectory
 from ltima_gym.vector import LTIMAVectorEnv
 from ltima_gym.world import MAX_COORDINATE
@@ -92,112 +90,6 @@ def test_lengths_and_counts_are_bounded(patch, match):
         scenario_from_dict(data)
 
 
-def test_the_expert_refuses_more_obstacles_than_its_cost_to_go_takes():
-    boxes = tuple(Box((200.0 + 3 * i, 10.0, -100.0), (201.0 + 3 * i, 11.0, 100.0))
-                  for i in range(MAX_OBSTACLES + 1))
-    world = World(goal=(-100.0, 0.0, 0.0), obstacles=boxes)
-    with pytest.raises(ValueError, match="at most 1000 obstacles"):
-        MILPExpert(XCELL).decide(np.array([0.0, 0, 0, 10, 0, 0]), np.zeros(3), world)
-
-
-def _reference_visible(ctg, lo, hi):
-    """The separating-axis test written with numpy over every (cell, node, box) at once."""
-    C, n = len(lo), len(ctg.nodes)
-    corners = np.stack([lo, np.stack([hi[:, 0], lo[:, 1]], 1), hi,
-                        np.stack([lo[:, 0], hi[:, 1]], 1)], axis=1)
-    d = ctg.nodes[None, :, None, :] - corners[:, None, :, :]
-    normals = np.stack([-d[..., 1], d[..., 0]], axis=-1)
-    norm = np.linalg.norm(normals, axis=-1, keepdims=True)
-    normals = np.where(norm > 1e-12, normals / np.maximum(norm, 1e-12), 0.0)
-    axes = np.concatenate([normals, np.broadcast_to(np.eye(2), (C, n, 2, 2))], axis=2)
-    valid = np.concatenate([norm[..., 0] > 1e-12, np.ones((C, n, 2), bool)], axis=2)
-    poly = np.concatenate([np.broadcast_to(corners[:, None], (C, n, 4, 2)),
-                           np.broadcast_to(ctg.nodes[None, :, None, :], (C, n, 1, 2))], axis=2)
-    proj = np.einsum("cnap,cnkp->cnak", axes, poly)
-    pmin, pmax = proj.min(-1), proj.max(-1)
-    visible = np.ones((C, n), dtype=bool)
-    for blo, bhi in zip(ctg._lo_in[:, :2], ctg._hi_in[:, :2]):
-        bc = np.array([blo, [bhi[0], blo[1]], bhi, [blo[0], bhi[1]]])
-        bproj = np.einsum("cnap,kp->cnak", axes, bc)
-        sep = (pmax <= bproj.min(-1) + 1e-9) | (bproj.max(-1) <= pmin + 1e-9)
-        visible &= (sep & valid).any(axis=-1)
-    return visible
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_compiled_cell_visibility_equals_the_separating_axis_reference(seed):
-    rng = np.random.default_rng(seed)
-    world = (hard_street(rng) if seed % 2 else random_street(rng, n_obstacles=16)).world
-    ctg = cost_to_go(world)
-    lo = rng.uniform(-150, 150, (60, 2))
-    hi = lo + rng.uniform(0.1, 30, (60, 2))
-    k = min(5, len(ctg.nodes) - 1)
-    lo[:k] = hi[:k] = ctg.nodes[1:k + 1]  # cells with a corner on a node
-    hi[:k] += 1.0
-    got = ctg.visible_from_cells(lo, hi)
-    want = _reference_visible(ctg, lo, hi)
-    assert 0.05 < want.mean() < 0.95  # both answers occur
-    np.testing.assert_array_equal(got, want)
-
-
-# -- the command line -----------------------------------------------------------------------
-def _fly(argv, capsys):
-    from ltima.cli import main
-
-    try:
-        rc = main(argv)
-    except SystemExit as stop:  # argparse's own errors
-        rc = stop.code
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def test_a_preset_name_means_the_preset_even_beside_a_file_of_that_name(tmp_path, monkeypatch,
-                                                                       capsys):
-    monkeypatch.chdir(tmp_path)
-    other = paper_scenario("paper6").to_dict() | {"name": "my-file"}
-    (tmp_path / "paper1").write_text(json.dumps(other))
-    rc, out, _ = _fly(["scenario", "paper1", "--max-time", "3"], capsys)
-    assert out.startswith("paper1:")
-    rc, out, _ = _fly(["scenario", "./paper1", "--max-time", "3"], capsys)
-    assert out.startswith("my-file:")
-
-
-def test_generated_streets_are_seeded_from_the_command_line(tmp_path, capsys):
-    paths = []
-    for seed in (3, 3, 4):
-        path = tmp_path / f"r{len(paths)}.json"
-        _fly(["scenario", "hard", "--seed", str(seed), "--max-time", "4", "--json", str(path)],
-             capsys)
-        paths.append(_strict_json(path.read_text())["world"])
-    assert paths[0] == paths[1] != paths[2]
-
-
-def test_outputs_are_checked_before_the_flight(tmp_path, capsys):
-    rc, out, err = _fly(["scenario", "paper1", "--plot", "/proc/no/x.png"], capsys)
-    assert rc == 2 and out == "" and "--plot /proc/no/x.png: cannot write there" in err
-    rc, out, err = _fly(["scenario", "paper1", "--plot", str(tmp_path / "x.txt")], capsys)
-    assert rc == 2 and out == "" and ".png" in err
-    (tmp_path / "d.json").mkdir()
-    rc, out, err = _fly(["scenario", "paper1", "--json", str(tmp_path / "d.json")], capsys)
-    assert rc == 2 and out == "" and "is a folder" in err
-    (tmp_path / "file").write_text("")
-    rc, out, err = _fly(["scenarios", "--out", str(tmp_path / "file")], capsys)
-    assert rc == 2 and out == "" and "is a file" in err
-    # a missing folder for the trajectory is made, as a user expects
-    rc, out, err = _fly(["scenario", "paper6", "--json", str(tmp_path / "new" / "t.json")],
-                        capsys)
-    assert rc == 0 and (tmp_path / "new" / "t.json").is_file()
-
-
-def test_a_flight_cut_off_by_max_time_says_so_and_fails(capsys):
-    rc, out, err = _fly(["scenario", "paper1", "--max-time", "5"], capsys)
-    assert rc == 1 and "did not arrive within 5 s (--max-time 5)" in err
-    rc, out, err = _fly(["scenario", "paper1", "--max-time", "0"], capsys)
-    assert rc == 2 and "--max-time must be > 0" in err
-
-
-# -- fuzzing --------------------------------------------------------------------------------
 _VALID = [paper_scenario("paper3").to_dict(), hard_street(np.random.default_rng(2)).to_dict()]
 _json = st.recursive(
     st.none() | st.booleans() | st.integers(-10**12, 10**12)
@@ -248,13 +140,13 @@ def test_every_mutated_scenario_file_loads_or_names_the_key(base, pick, op, valu
         assert named, f"{path}: {err}"
 
 
+
 _action_values = st.one_of(
     st.integers(-3, 5), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=3),
     st.booleans(), st.none(),
     st.lists(st.one_of(st.floats(-30, 30), st.text(max_size=2), st.booleans()), max_size=4),
     st.dictionaries(st.sampled_from(["maneuver", "velocity", "x"]), st.integers(0, 2),
                     max_size=3))
-
 
 @settings(max_examples=200, deadline=None)
 @given(maneuver=_action_values, velocity=_action_values, extra=st.booleans())
@@ -301,24 +193,3 @@ def test_a_coordinate_at_the_bound_is_accepted_and_one_beyond_is_not():
     World(goal=(MAX_COORDINATE, 0.0, 0.0))
     with pytest.raises(ValueError, match="within 100000 m"):
         World(goal=(MAX_COORDINATE * 1.0001, 0.0, 0.0))
-
-
-def test_a_time_limited_cbc_never_calls_a_feasible_state_infeasible():
-    from ltima.experts.strategies import PlannerConfig, receding_horizon_plan
-    from ltima_gym.hard_set import hard_scenarios
-
-    sc = hard_scenarios()["slalom-4"]
-    x = np.array(sc.start_state)
-    highs = receding_horizon_plan(XCELL, sc.world, x, x[3:], PlannerConfig(horizon=10, time_limit=30.0))
-    assert highs.status == "optimal"  # the state is feasible
-    # CBC 2.10.3 cut off after 10 ms by its time limit answered "Integer infeasible" here
-    cbc = receding_horizon_plan(XCELL, sc.world, x, x[3:],
-                                PlannerConfig(horizon=10, backend="cbc", time_limit=0.01))
-    assert cbc.status != "infeasible", cbc.message
-
-
-def test_a_negative_seed_is_refused_by_the_parser(capsys):
-    for argv in (["scenario", "hard", "--seed", "-1"], ["shortest-time", "hard", "--seed", "-3"],
-                 ["train", "ppo", "--seed", "x"]):
-        rc, out, err = _fly(argv, capsys)
-        assert rc == 2 and out == "" and "--seed must be" in err and "Traceback" not in err

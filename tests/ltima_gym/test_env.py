@@ -256,6 +256,7 @@ def test_flat_box_wrapper_maps_both_ways():
 
 def test_stepping_after_the_episode_ended_is_refused():
     import numpy as np
+
     from ltima_gym import LTIMAEnv
 
     env = LTIMAEnv("paper6")
@@ -273,6 +274,7 @@ def test_stepping_after_the_episode_ended_is_refused():
 
 def test_planar_goal_off_the_plane_is_refused():
     import numpy as np
+
     from ltima_gym import LTIMAEnv, Scenario, World
 
     sc = Scenario("high-goal", World(goal=(50.0, 0.0, 10.0)), np.zeros(6))

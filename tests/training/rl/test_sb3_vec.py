@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from ltima_gym import FlatBoxAction, LTIMAEnv
 from ltima.training.rl.sb3_vec import LTIMAVecEnv
+from ltima_gym import FlatBoxAction, LTIMAEnv
 
 
 def test_sb3_vec_env_steps_the_same_mdp_with_same_step_autoreset():

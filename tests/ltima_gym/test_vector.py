@@ -92,6 +92,7 @@ def test_make_vec_uses_the_vector_entry_point_with_its_time_limit():
 def test_vector_env_refuses_float_maneuvers_and_transposed_commands():
     import numpy as np
     import pytest
+
     from ltima_gym import LTIMAVectorEnv
 
     vec = LTIMAVectorEnv(3, scenario="paper1")

@@ -1,8 +1,6 @@
 """The expert in closed loop through the env: predictions, the paper's outcomes, fallbacks."""
 
 import dataclasses
-import json
-import math
 
 import numpy as np
 import pytest
@@ -105,33 +103,6 @@ def test_shortest_time_is_never_worse_than_receding_horizon_paper(name):
     assert st.arrival_time <= rh.arrival_time + 1e-9
 
 
-def test_cli_scenario_writes_figure_and_trajectory(tmp_path, capsys):
-    from ltima.cli import main
-
-    rc = main(["scenario", "paper6", "--json", str(tmp_path / "t.json"),
-               "--plot", str(tmp_path / "f.png"), "--terminal", "eq39", "--no-safe-terminal"])
-    assert rc == 0
-    out = capsys.readouterr().out
-    assert "paper6" in out and "paper: reproduced" in out
-    # the default expert is not judged by the paper's decisions, and says so
-    assert main(["scenario", "paper6"]) == 0
-    assert "judged under --terminal eq39 --no-safe-terminal" in capsys.readouterr().out
-    data = json.loads((tmp_path / "t.json").read_text())
-    assert data["arrived"]
-    assert {"solve_time", "solve_status", "solve_message"} <= set(data["steps"][0])
-    assert (tmp_path / "f.png").stat().st_size > 10_000
-
-
-def test_cli_bad_input_is_a_clear_error(capsys):
-    from ltima.cli import main
-
-    assert main(["scenario", "paper9"]) == 2
-    assert "paper1" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as stop:  # argparse's own check: usage line, exit 2
-        main(["scenario", "paper1", "--horizon", "0"])
-    assert stop.value.code == 2 and "--horizon must be >= 1" in capsys.readouterr().err
-
-
 def test_shifted_binaries_move_one_step_earlier():
     from ltima.experts.strategies import shifted_binaries
 
@@ -145,55 +116,6 @@ def test_warm_started_expert_flies_the_same_scenario():
     traj = fly(LTIMAEnv("paper5"), MILPExpert(XCELL, cfg))
     assert traj.arrived and not traj.collided
     assert [s.maneuver for s in traj.steps if s.maneuver] == ["split-S"]
-
-
-def test_shortest_time_cli_prints_nothing_but_json():
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-m", "ltima", "shortest-time", "paper2",
-                          "--horizon", "12"], capture_output=True, text=True, check=True).stdout
-    data = json.loads(out)  # the HiGHS banner used to come first on stdout
-    assert data["status"] == "optimal" and data["arrival_time"] == pytest.approx(11.0)
-
-
-def test_cli_terminal_choices_are_the_planner_terminals():
-    from ltima.experts.strategies import TERMINALS
-    from ltima.cli import build_parser
-
-    action = next(a for a in build_parser()._subparsers._group_actions[0].choices["scenario"]
-                  ._actions if a.dest == "terminal")
-    assert tuple(action.choices) == TERMINALS
-
-
-def test_cli_scenario_exit_code_reports_a_failed_flight(tmp_path, capsys):
-    from ltima.cli import main
-    from ltima_gym import Box, save_scenario
-
-    # the goal walled off: the expert hovers at the wall until max_time
-    walled = Scenario("walled", World(goal=(-100.0, 0.0, 0.0), street=Street(width=40.0),
-                                      obstacles=(Box((-60.0, -21.0, -100.0), (-50.0, 21.0, 100.0)),)),
-                      np.array([0.0, 0.0, 0.0, 3.0, 0.0, 0.0]))
-    save_scenario(walled, tmp_path / "walled.json")
-    assert main(["scenario", str(tmp_path / "walled.json")]) == 1
-    assert "did not arrive" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["scenarios", "--st-time-limit", "0"])
-
-
-def test_eq16_from_a_scenario_file_starts_from_the_receding_horizon_flight(tmp_path, capsys):
-    from ltima.cli import main
-    from ltima_gym.hard_set import hard_scenarios
-    from ltima_gym.scenarios import save_scenario
-
-    save_scenario(hard_scenarios()["reversal-9ms-30m"], tmp_path / "rev.json")
-    assert main(["shortest-time", str(tmp_path / "rev.json"), "--time-limit", "120"]) == 0
-    data = json.loads(capsys.readouterr().out)
-    rh = data["receding_horizon_arrival"]
-    assert data["status"] == "optimal" and data["global"]
-    assert data["horizon"] == math.ceil(rh) + 1
-    # the incumbent is the flight's own maneuver sequence: eq. (16) never does worse than it
-    assert data["arrival_time"] <= data["incumbent_arrival"] + 1e-9
 
 
 def test_an_incumbent_speeds_eq16_up_but_never_changes_its_optimum():

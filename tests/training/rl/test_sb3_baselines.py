@@ -1,4 +1,4 @@
-"""The SB3 baselines (training/sb3_baselines.py): PPO and SAC on the flat Box action and
+"""The SB3 baselines (ltima/training/rl/sb3_baselines.py): PPO and SAC on the flat Box action and
 MaskablePPO on the discrete action run, checkpoint, resume and reload; a checkpoint acts as the
 model it saved; masked maneuvers are never chosen; bad input."""
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ltima.training.common.hyperparams import load_hyperparams, split_hyperparams
-from ltima.training.rl.sb3_baselines import SB3Args, _save, train_sb3
 from ltima.training.policies.sb3 import load_sb3_policy
+from ltima.training.rl.sb3_baselines import SB3Args, _save, train_sb3
 
 SMALL = {"ppo": {"n_steps": 16, "batch_size": 64, "n_epochs": 1},
          "maskppo": {"n_steps": 16, "batch_size": 64, "n_epochs": 1},
@@ -49,9 +49,9 @@ def test_a_checkpoint_acts_as_the_model_it_saved(tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from ltima_gym.wrappers import flat_to_hybrid
     from ltima.training.common.envs import env_spec
     from ltima.training.rl.sb3_vec import LTIMAVecEnv
+    from ltima_gym.wrappers import flat_to_hybrid
 
     vec = LTIMAVecEnv(8, {"scenario": "random"}, 100)
     vec.seed(0)
@@ -92,7 +92,7 @@ def test_bad_input_is_a_clear_error(tmp_path):
 def test_cli_refuses_a_bc_start_for_the_sb3_baselines(capsys):
     from ltima.cli import main
 
-    assert main(["train", "ppo", "--init", "training/checkpoints/bc-plain.pt"]) == 2
+    assert main(["train", "ppo", "--init", "bc-plain"]) == 2
     assert "--init starts only the hybrid PPO" in capsys.readouterr().err
 
 
@@ -101,9 +101,9 @@ def test_maskable_ppo_acts_as_saved_and_never_picks_a_masked_maneuver(tmp_path):
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from ltima_gym.wrappers import discrete_to_hybrid
     from ltima.training.common.envs import env_spec
     from ltima.training.rl.sb3_vec import LTIMAVecEnv
+    from ltima_gym.wrappers import discrete_to_hybrid
 
     vec = LTIMAVecEnv(8, {"scenario": "random"}, 100, action="discrete")
     vec.seed(0)
@@ -130,9 +130,9 @@ def test_maskable_ppo_acts_as_saved_and_never_picks_a_masked_maneuver(tmp_path):
 
 
 def test_the_discrete_action_maps_commands_and_maneuvers_and_masks_them():
+    from ltima.training.rl.sb3_vec import LTIMAVecEnv
     from ltima_gym import DiscreteAction, LTIMAEnv
     from ltima_gym.wrappers import command_table
-    from ltima.training.rl.sb3_vec import LTIMAVecEnv
 
     table = command_table()
     assert table.shape == (65, 2) and not table[0].any()

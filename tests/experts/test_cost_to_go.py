@@ -163,3 +163,47 @@ def test_hard_set_every_flight_arrives_without_fallback(name):
     traj = fly(LTIMAEnv(hard_scenarios()[name], max_time=120), MILPExpert(XCELL))
     assert traj.arrived and not traj.collided
     assert not any(s.extra["fallback"] for s in traj.steps)
+
+
+import math
+
+import pytest
+
+from ltima.experts.cost_to_go import cost_to_go
+from ltima.training.common.suites import SuiteCase
+
+
+def _first_node_numpy(ctg, p):
+    """The definition: the visible node of least |p - q_j| + c_j, lowest index on a tie."""
+    p = np.asarray(p, dtype=float)[:2]
+    visible = ctg.segments_clear(np.broadcast_to(p, ctg.nodes.shape), ctg.nodes)
+    total = np.where(visible, np.linalg.norm(ctg.nodes - p, axis=1) + ctg.cost, np.inf)
+    j = int(np.argmin(total))
+    return j if math.isfinite(total[j]) else -1
+
+
+def test_compiled_first_node_and_waypoints_follow_their_definition():
+    rng = np.random.default_rng(2)
+    checked = cut_off = 0
+    for key in ("street:1000001", "hard:1000002", "hard:1000007", "paper:paper3", "file:chicane"):
+        world = SuiteCase(key).scenario().world
+        ctg = cost_to_go(world)
+        x = sorted([0.0, float(world.goal[0])])
+        pts = np.column_stack([rng.uniform(x[0] - 20, x[1] + 20, 150),
+                               rng.uniform(-30, 30, 150)])
+        pts = np.vstack([pts, ctg.nodes, ctg.nodes + rng.normal(0, 1e-9, ctg.nodes.shape)])
+        way = ctg.waypoints(pts)
+        for p, row in zip(pts, way):
+            j = _first_node_numpy(ctg, p)
+            assert ctg.first_node(p) == j
+            if j < 0:  # goal cut off: the goal twice and the straight distance
+                cut_off += 1
+                np.testing.assert_array_equal(row[:4], np.tile(ctg.nodes[0], 2))
+                assert row[4] == pytest.approx(np.linalg.norm(ctg.nodes[0] - p))
+                continue
+            k = ctg.next_hop[j] if ctg.next_hop[j] >= 0 else j
+            np.testing.assert_array_equal(row[:2], ctg.nodes[j])
+            np.testing.assert_array_equal(row[2:4], ctg.nodes[k])
+            assert row[4] == pytest.approx(ctg.value(p))
+            checked += 1
+    assert checked > 300 and cut_off > 0, (checked, cut_off)

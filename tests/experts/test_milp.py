@@ -9,7 +9,12 @@ import pytest
 
 import ltima.experts.milp as milp
 from ltima.experts.solvers import solve
-from ltima.experts.strategies import (PlannerConfig, fixed_horizon_plan, receding_horizon_plan, shortest_time_plan)
+from ltima.experts.strategies import (
+    PlannerConfig,
+    fixed_horizon_plan,
+    receding_horizon_plan,
+    shortest_time_plan,
+)
 from ltima_gym import Box, LTIMAEnv, Street, Vehicle, World, paper_scenario, random_street
 
 OPEN = World(goal=(-100.0, 0.0, 0.0))
@@ -233,14 +238,13 @@ def test_3d_plans_replay_exactly():
 
 def test_highs_agrees_with_cbc_where_its_presolve_says_infeasible(tmp_path):
     # a lazy receding-horizon model (32-building street) that HiGHS 1.16 with all presolve
-    # rules declares infeasible; solve() switches the faulty rules off (experts/solvers.py)
+    # rules declares infeasible; solve() switches the faulty rules off (ltima/experts/solvers.py)
     import gzip
     import shutil
-
     from pathlib import Path
 
     path = tmp_path / "model.mps"
-    data = Path(__file__).parent / "data" / "highs_presolve_infeasible.mps.gz"
+    data = Path(__file__).parents[1] / "data" / "highs_presolve_infeasible.mps.gz"
     with gzip.open(data) as src, open(path, "wb") as dst:
         shutil.copyfileobj(src, dst)
     _, prob = pulp.LpProblem.fromMPS(str(path))

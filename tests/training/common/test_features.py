@@ -5,13 +5,17 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ltima.training.common.envs import env_spec
+from ltima.training.common.features import (
+    LOCAL_SIZE,
+    check_features,
+    feature_inputs,
+    feature_size,
+    local_features,
+    mirror_inputs,
+)
 from ltima_gym import LTIMAEnv, Scenario, World
 from ltima_gym.world import Box, Street
-from ltima.training.imitation.bc import BCArgs, fit
-from ltima.training.common.dataset import load_dataset
-from ltima.training.imitation.demos import generate, train_cases
-from ltima.training.common.features import (LOCAL_SIZE, check_features, feature_inputs, feature_size, local_features, mirror_inputs)
-from ltima.training.common.envs import env_spec
 
 FEATS = ("route", "local")
 
@@ -76,40 +80,19 @@ def test_mirror_inputs_equal_the_inputs_in_the_mirrored_world():
             break
 
 
-@pytest.fixture(scope="module")
-def demos(tmp_path_factory):
-    root = tmp_path_factory.mktemp("demos")
-    generate(root, train_cases(2), workers=1, progress=False)
-    return root
+from ltima_gym import Scenario, World
 
 
-def test_fit_with_mirror_adds_a_twin_of_every_uncontested_row(demos):
-    data = load_dataset(demos)
-    spec = data.manifest["env_spec"]
-    plain, _ = fit(data, BCArgs(epochs=1, val_fraction=0.0, hidden=(16,)), spec)
-    both, _ = fit(data, BCArgs(epochs=1, val_fraction=0.0, hidden=(16,), mirror=True), spec)
-    uncontested = int((data.masks[data.label_ok].sum(axis=1) == 1).sum())
-    assert both.meta["train_rows"] == plain.meta["train_rows"] + uncontested
-    # the twins' goal y is the rows' negated: the normalisation's mean says so
-    y = spec["observation_slices"]["goal"][0] + 1
-    rows = data.obs[data.label_ok]
-    twins = rows[data.masks[data.label_ok].sum(axis=1) == 1]
-    n = plain.meta["train_rows"]
-    expected = (plain.obs_mean[y] * n - twins[:, y].sum()) / (n + uncontested)
-    assert both.obs_mean[y] == pytest.approx(expected, abs=1e-4)
-    with pytest.raises(ValueError, match="maneuver_weight"):
-        fit(data, BCArgs(epochs=1, maneuver_weight=0.0), spec)
+def test_route_features_point_at_the_corner_round_a_building():
+    from ltima.training.common.features import route_features
+    from ltima_gym import Box
 
-
-def test_train_bc_cli_takes_the_trunk_mirror_and_features(demos, tmp_path, capsys):
-    from ltima.cli import main
-    from ltima.training.policies.learned import load_policy
-
-    assert main(["train", "bc", "--data", str(demos), "--out", str(tmp_path), "--epochs", "2",
-                 "--hidden", "16", "8", "--mirror", "--features", "route", "--features",
-                 "local"]) == 0
-    path = capsys.readouterr().out.split("wrote ")[-1].strip()
-    policy = load_policy(path)
-    args = policy.meta["args"]
-    assert args["hidden"] == [16, 8] and args["mirror"] and policy.features == FEATS
-    assert policy.net.trunk[0].in_features == policy.spec["obs_size"] + feature_size(FEATS)
+    # a wall of a building between start and goal: the shortest path turns at its enlarged corner
+    world = World(goal=(100.0, 0.0, 0.0), obstacles=(Box((40.0, -30.0, -100.0), (50.0, 10.0, 100.0)),))
+    f = route_features(world, np.array([[0.0, 0.0]]))[0]
+    np.testing.assert_allclose(f[0:2], [35.0, 15.0], atol=1e-6)  # corner (40-5, 10+5)
+    np.testing.assert_allclose(f[2:4], [55.0, 15.0], atol=1e-6)  # then (50+5, 10+5)
+    expected = np.hypot(35, 15) + 20.0 + np.hypot(45, 15)
+    assert f[4] == pytest.approx(expected, rel=1e-6)
+    open_space = route_features(World(goal=(30.0, 40.0, 0.0)), np.array([[0.0, 0.0]]))[0]
+    np.testing.assert_allclose(open_space, [30, 40, 30, 40, 50], atol=1e-5)

@@ -10,7 +10,12 @@ import pulp
 import ltima.experts.milp as milp
 from ltima.experts.policy import MILPExpert
 from ltima.experts.solvers import solve
-from ltima.experts.strategies import (PlannerConfig, receding_horizon_plan, shifted_rows, shortest_time_plan)
+from ltima.experts.strategies import (
+    PlannerConfig,
+    receding_horizon_plan,
+    shifted_rows,
+    shortest_time_plan,
+)
 from ltima_gym import XCELL, Box, LTIMAEnv, World, paper_scenario, random_street
 
 

@@ -1,16 +1,12 @@
 """The compiled batch-1 forward pass against torch, and the compiled cost-to-go queries against
 their numpy definitions."""
 
-import math
-
 import numpy as np
 import pytest
 import torch
 
-from ltima.experts.cost_to_go import cost_to_go
 from ltima.training.policies.inference import CompiledNet, dense
 from ltima.training.policies.net import HybridPolicyNet
-from ltima.training.common.suites import SuiteCase
 
 
 def test_dense_skips_zero_inputs_and_equals_the_matrix_product():
@@ -52,37 +48,23 @@ def test_compiled_net_needs_a_hidden_layer():
         CompiledNet(HybridPolicyNet(obs_size=4, n_choices=3, velocity_dim=2, hidden=()))
 
 
-def _first_node_numpy(ctg, p):
-    """The definition: the visible node of least |p - q_j| + c_j, lowest index on a tie."""
-    p = np.asarray(p, dtype=float)[:2]
-    visible = ctg.segments_clear(np.broadcast_to(p, ctg.nodes.shape), ctg.nodes)
-    total = np.where(visible, np.linalg.norm(ctg.nodes - p, axis=1) + ctg.cost, np.inf)
-    j = int(np.argmin(total))
-    return j if math.isfinite(total[j]) else -1
+import pytest
+
+from ltima.training.imitation.bc import BCArgs, fit
+from ltima_gym import LTIMAEnv
 
 
-def test_compiled_first_node_and_waypoints_follow_their_definition():
-    rng = np.random.default_rng(2)
-    checked = cut_off = 0
-    for key in ("street:1000001", "hard:1000002", "hard:1000007", "paper:paper3", "file:chicane"):
-        world = SuiteCase(key).scenario().world
-        ctg = cost_to_go(world)
-        x = sorted([0.0, float(world.goal[0])])
-        pts = np.column_stack([rng.uniform(x[0] - 20, x[1] + 20, 150),
-                               rng.uniform(-30, 30, 150)])
-        pts = np.vstack([pts, ctg.nodes, ctg.nodes + rng.normal(0, 1e-9, ctg.nodes.shape)])
-        way = ctg.waypoints(pts)
-        for p, row in zip(pts, way):
-            j = _first_node_numpy(ctg, p)
-            assert ctg.first_node(p) == j
-            if j < 0:  # goal cut off: the goal twice and the straight distance
-                cut_off += 1
-                np.testing.assert_array_equal(row[:4], np.tile(ctg.nodes[0], 2))
-                assert row[4] == pytest.approx(np.linalg.norm(ctg.nodes[0] - p))
-                continue
-            k = ctg.next_hop[j] if ctg.next_hop[j] >= 0 else j
-            np.testing.assert_array_equal(row[:2], ctg.nodes[j])
-            np.testing.assert_array_equal(row[2:4], ctg.nodes[k])
-            assert row[4] == pytest.approx(ctg.value(p))
-            checked += 1
-    assert checked > 300 and cut_off > 0, (checked, cut_off)
+def test_numpy_act_matches_the_torch_network(maneuver_data):
+    data = maneuver_data
+    policy, _ = fit(data, BCArgs(epochs=5, val_fraction=0.0, hidden=(32, 32)),
+                    data.manifest["env_spec"])
+    env = LTIMAEnv("paper3")
+    obs, _ = env.reset()
+    for _ in range(6):
+        action = policy.act(obs, env)
+        choice, command = policy.predict(obs, env.action_masks()[None])
+        assert action["maneuver"] == choice[0]
+        np.testing.assert_allclose(action["velocity"], command[0], atol=1e-4)
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            break

@@ -1,0 +1,50 @@
+"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ltima.experts.policy import MILPExpert
+from ltima.training.common.dataset import FIELDS, load_dataset, read_episode, write_episode
+from ltima.training.imitation.demos import generate, rollout, train_cases
+from ltima_gym import XCELL
+
+
+# -- datasets -----------------------------------------------------------------------------------
+def test_dataset_round_trips_exactly_and_resumes(demos, tmp_path):
+    episode = rollout("street:7")
+    root = tmp_path / "d"
+    from ltima.training.imitation.demos import _manifest, init_dataset
+
+    init_dataset(root, _manifest(MILPExpert(XCELL).config))
+    path = write_episode(root, episode)
+    back = read_episode(path)
+    for f in FIELDS:
+        np.testing.assert_array_equal(back[f], np.asarray(episode[f]), err_msg=f)
+    t = len(episode["choices"])
+    assert back["obs"].shape[0] == t + 1 and episode["label_ok"].all()
+    # resume: the three episodes there are kept, one new is written, none twice
+    counts = generate(demos, train_cases(4), progress=False)
+    assert counts == {"written": 1, "skipped": 3, "steps": counts["steps"], "failed_labels": 0}
+    data = load_dataset(demos)
+    assert sorted(e["case"] for e in data.episodes) == [f"street:{i}" for i in range(4)]
+    # an interrupted write leaves a temp file, which loading ignores
+    (demos / "episodes" / "expert-street-9.tmp.npz").write_bytes(b"partial")
+    assert len(load_dataset(demos).episodes) == 4
+
+
+def test_dataset_bad_input_is_a_clear_error(tmp_path, demos):
+    with pytest.raises(ValueError, match="no dataset"):
+        load_dataset(tmp_path / "missing")
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(demos, broken)
+    f = sorted((broken / "episodes").glob("*.npz"))[0]
+    f.write_bytes(f.read_bytes()[:200])
+    with pytest.raises(ValueError, match="truncated"):
+        load_dataset(broken)
+    other = dataclasses.replace(MILPExpert(XCELL).config, horizon=7)
+    with pytest.raises(ValueError, match="expert_config"):
+        generate(demos, train_cases(1), config=other, progress=False)

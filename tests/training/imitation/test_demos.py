@@ -1,0 +1,45 @@
+"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+
+import numpy as np
+
+from ltima.training.common.dataset import load_dataset
+from ltima.training.common.suites import SuiteCase
+from ltima.training.imitation.demos import rollout
+from ltima_gym import World
+
+
+def test_reobserve_replays_the_states_with_another_observation(demos, tmp_path):
+    from ltima.training.imitation.demos import reobserve
+
+    n = reobserve(demos, tmp_path / "r64", {"n_rays": 64}, workers=1)
+    a, b = load_dataset(demos), load_dataset(tmp_path / "r64")
+    assert n == len(a.episodes) and b.obs.shape == (len(a), a.obs.shape[1] + 48)
+    np.testing.assert_array_equal(a.states, b.states)
+    np.testing.assert_array_equal(a.obs[:, :12], b.obs[:, :12])  # everything but the rays
+    assert b.manifest["env_kwargs"] == {"n_rays": 64}
+
+
+def test_robust_demonstrator_keeps_the_widened_margin():
+    """With label_margin the expert plans round margins widened by it: its flight keeps that
+    much more clearance than the nominal expert's, which rides the true margin."""
+    world = SuiteCase("hard:3").scenario().world
+    clearance = {}
+    for margin in (0.0, 0.75):
+        ep = rollout("hard:3", label_margin=margin)
+        assert ep["arrived"] and not ep["collided"]
+        pts = np.c_[ep["states"][:, :2], np.zeros(len(ep["states"]))]
+        clearance[margin] = world.path_clearance(pts)
+    assert 5.0 - 1e-3 <= clearance[0.0] < 5.5
+    assert clearance[0.75] >= 5.75 - 1e-3
+
+
+def test_label_widening_is_graded_by_the_room_a_state_leaves():
+    from ltima.training.imitation.demos import _widening
+    from ltima_gym import Box
+
+    world = World(goal=(100.0, 0.0, 0.0), obstacles=(Box((40.0, -30.0, -100.0), (50.0, -10.0, 100.0)),))
+    at = lambda y: np.array([45.0, y, 0.0, 0.0, 0.0, 0.0])  # above the box's top face at y = -10
+    assert _widening(world, at(0.0), 1.5) == 1.5           # 10 m from the box: room for all of it
+    assert _widening(world, at(-4.4), 1.5) == 0.5          # 0.6 m beyond the 5 m margin
+    assert _widening(world, at(-4.9), 1.5) == 0.0          # 0.1 m: no widening, the true margin
+    assert _widening(world, at(0.0), 0.0) == 0.0
