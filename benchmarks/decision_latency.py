@@ -5,7 +5,8 @@
 The states are those the expert visits flying the first ``--cases`` cases of the held-out
 suite (hand-made files, then random streets). For each state: the expert's ``decide`` (model
 build and HiGHS solve, from a fresh expert so no warm start helps it) and each policy's ``act``
-at batch size 1 (the learned policies' compiled forward pass, :mod:`ltima.training.policies.inference`; SB3's
+at batch size 1 (the learned policies' compiled forward pass,
+:mod:`ltima.training.policies.inference`; SB3's
 torch on one thread), in an env replaying the expert's flight, so that the mask and any route
 features are the state's own, timed with ``perf_counter`` (a new world's first decision, which
 builds its route graph, is left out as warm-up); also the policy's ``predict``
@@ -13,7 +14,8 @@ on all states in one batch (route features, where the policy takes them, compute
 timing). Prints medians, p95, p99 and the ratio of medians.
 
 ``--wrapped shield:PATH`` or ``filter:PATH`` (repeatable) also flies those cases with the
-policy behind the shield (:mod:`ltima.training.policies.shield`) and times every ``act`` in flight (the
+policy behind the shield (:mod:`ltima.training.policies.shield`) and times every ``act`` in flight
+(the
 checks, the fixed commands and any call to the expert included): its decisions depend on the
 state it is really in, so it is timed on its own flights, not on the expert's states.
 """
@@ -30,12 +32,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ltima.cli.learning import shipped_policies  # noqa: E402
-from ltima.experts.policy import MILPExpert  # noqa: E402
-from ltima.training.common.suites import suite  # noqa: E402
-from ltima.training.policies.registry import make_policy, split_wrapper  # noqa: E402
-from ltima_gym.env import LTIMAEnv  # noqa: E402
-from ltima_gym.vehicle import XCELL  # noqa: E402
+from ltima.cli.learning import shipped_policies
+from ltima.experts.policy import MILPExpert
+from ltima.training.common.suites import suite
+from ltima.training.policies.registry import make_policy, split_wrapper
+from ltima_gym.env import LTIMAEnv
+from ltima_gym.vehicle import XCELL
 
 
 def _states(n_cases: int):

@@ -7,7 +7,8 @@ terminal). With ``--exact``, eq. (16) is solved from each start with ``T`` = the
 configuration's arrival time in steps, plus one (every step lasts >= 1 s, so that horizon holds
 every plan as fast and an optimum is the global shortest time; the extra step lets eq. 16, which
 counts arrival at the plan's points only, arrive after a flight whose path crossed the goal disc
-between two points; cases needing more than ``--max-horizon`` steps are left out), started from that flight's maneuver sequence as an
+between two points; cases needing more than ``--max-horizon`` steps are left out), started from that
+flight's maneuver sequence as an
 incumbent (``--no-incumbent``: without, for comparison), ``--st-time-limit`` seconds each; the
 receding-horizon arrival is compared with it where it proves optimality.
 

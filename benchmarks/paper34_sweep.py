@@ -4,7 +4,8 @@ The paper gives no coordinates. Scenario 3 (12 m/s) "changes heading, then execu
 clear of the building; scenario 4 (6 m/s) "makes a wider U-turn" round "the obstacle in the
 middle". Each placement of a 10 m x 6 m building (south-west corner on a grid over the 40 m
 street) is flown under the paper's formulation (``PAPER_CONFIG``): scenario 3 is reproduced by
-:func:`ltima.experts.paper.paper_outcome`'s test, scenario 4 when it makes its U-turn in hover clear of
+:func:`ltima.experts.paper.paper_outcome`'s test, scenario 4 when it makes its U-turn in hover clear
+of
 the building and strays at least ``WIDER`` = 1 m farther from the centre line than scenario 2.
 Prints every placement that reproduces one of them and draws the grid (``--figure``).
 

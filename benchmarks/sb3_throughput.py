@@ -4,7 +4,8 @@
 
 Both sides train the same PPO (MlpPolicy, n_steps 256, batch 256, one torch thread) on the
 same MDP: ``FlatBoxAction(LTIMAEnv("random"))`` under a 100-step time limit in SB3's
-``DummyVecEnv``, and ``ltima.training.rl.sb3_vec.LTIMAVecEnv`` (one compiled loop over all envs). Also
+``DummyVecEnv``, and ``ltima.training.rl.sb3_vec.LTIMAVecEnv`` (one compiled loop over all envs).
+Also
 times collection alone (uniform random flat actions). Prints env steps per second of wall time
 and the ratio, measured side by side in one run (median of 3 for collection), for each
 ``--envs`` count. During training it also times the env's own calls (reset, step_async,
@@ -24,13 +25,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import gymnasium as gym  # noqa: E402
-from stable_baselines3 import PPO  # noqa: E402
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper  # noqa: E402
+import gymnasium as gym
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
 
-import ltima_gym  # noqa: E402,F401
-from ltima.training.rl.sb3_vec import LTIMAVecEnv  # noqa: E402
-from ltima_gym.wrappers import FlatBoxAction  # noqa: E402
+import ltima_gym  # noqa: F401
+from ltima.training.rl.sb3_vec import LTIMAVecEnv
+from ltima_gym.wrappers import FlatBoxAction
 
 
 def dummy(n: int) -> DummyVecEnv:

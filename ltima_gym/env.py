@@ -5,9 +5,10 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -25,7 +26,7 @@ from ltima_gym.trajectory import StepRecord, Trajectory
 from ltima_gym.vehicle import XCELL, Vehicle
 from ltima_gym.world import inverse_directions
 
-__all__ = ["LTIMAEnv", "RewardWeights", "GENERATORS", "street_generator"]
+__all__ = ["LTIMAEnv", "RewardWeights", "GENERATORS", "street_generator", "unwrapped"]
 
 _OBS_BOUND = kernel.OBS_BOUND
 
@@ -164,6 +165,8 @@ class LTIMAEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+    action_space: spaces.Dict
+    observation_space: spaces.Box
 
     def __init__(
         self,
@@ -328,12 +331,14 @@ class LTIMAEnv(gym.Env):
             vehicle.mode_of(state)  # raises: the speed lies in no mode
             raise AssertionError("the kernel and Vehicle.mode_of disagree on the mode")
         rejected = None
+        path: np.ndarray | None
+        command: np.ndarray | None = applied  # None for a maneuver's step
         if executed < 0:
             path = None
             if maneuver > 0:
                 rejected = vehicle.entry_violation(state, previous, maneuver - 1)
         else:
-            path, applied, scale = self._path[:n_path].copy(), None, 1.0
+            path, command, scale = self._path[:n_path].copy(), None, 1.0
 
         potential_before = self._potential
         self._potential = -distance / vehicle.v_max
@@ -356,9 +361,10 @@ class LTIMAEnv(gym.Env):
             self._ended = "collided" if collided else "arrived"
 
         traj = self.trajectory
+        assert traj is not None  # (set by reset)
         mode_name = vehicle.modes[flown].name
         maneuver_name = None if executed < 0 else vehicle.maneuvers[executed].name
-        traj.steps.append(StepRecord(t0, state, mode_name, maneuver_name, applied, duration,
+        traj.steps.append(StepRecord(t0, state, mode_name, maneuver_name, command, duration,
                                      nxt, path))
         traj.final_state = nxt
         traj.collided = collided
@@ -370,7 +376,7 @@ class LTIMAEnv(gym.Env):
             "mode": mode_name,
             "maneuver": maneuver_name,
             "maneuver_rejected": rejected,
-            "command": applied,
+            "command": command,
             "saturation": 1.0 - scale,
             "rewards": components,
             "cost": float(margin_hit),
@@ -381,6 +387,16 @@ class LTIMAEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return self._obs.copy(), float(reward), terminated, truncated, info
+
+    @property
+    def obs_size(self) -> int:
+        """Entries of an observation (the Box's one dimension)."""
+        return self._obs_size
+
+    @property
+    def velocity_dim(self) -> int:
+        """Entries of the velocity command: 2 for a planar vehicle, else 3."""
+        return self._dim
 
     def action_masks(self) -> np.ndarray:
         """Which entries of ``Discrete(P + 1)`` can be executed now (0, no maneuver, always)."""
@@ -436,3 +452,9 @@ class LTIMAEnv(gym.Env):
                              f"[-{self.vehicle.v_max}, {self.vehicle.v_max}] m/s, got "
                              f"{np.asarray(velocity).tolist()}")
         return int(maneuver), (vx, vy, vz)
+
+
+def unwrapped(env: Any) -> LTIMAEnv:
+    """The :class:`LTIMAEnv` under any Gymnasium wrappers of ``env`` (``env`` itself if it has
+    none)."""
+    return cast(LTIMAEnv, env.unwrapped if hasattr(env, "unwrapped") else env)

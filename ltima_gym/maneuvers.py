@@ -9,7 +9,8 @@ No gymnasium. A maneuver is given by body-frame parameters (Table 3) and turned 
 Body-frame convention (Fig. 8). We read ``y_h`` as the forward axis and ``x_h`` as the axis to
 the right, so ``gamma = atan2(-dx_h, dy_h)`` is the counter-clockwise angle from the entry velocity
 to the displacement, and a positive ``dpsi`` is a turn to the right (``delta = -dpsi``). With this
-reading the split-S ends 10 m ahead and 6.5 m to the right, so it fits the 20 m street of the paper's
+reading the split-S ends 10 m ahead and 6.5 m to the right, so it fits the 20 m street of the
+paper's
 scenario 5 after a small turn, as the paper reports; with ``x_h`` forward it would end 10 m to the
 side and could not.
 
@@ -181,7 +182,8 @@ class Maneuver:
 
     def entry_ok(self, vx: float, vy: float, vz: float, prev_vx: float, prev_vy: float,
                  dt: float) -> bool:
-        """Whether eq. (34)-(35) hold within the tolerances (the fast form of ``entry_violation``)."""
+        """Whether eq. (34)-(35) hold within the tolerances (the fast form of
+        ``entry_violation``)."""
         return kernel.entry_ok(self.table_row(), float(vx), float(vy), float(vz),
                                float(prev_vx), float(prev_vy), float(dt))
 

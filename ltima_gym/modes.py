@@ -124,7 +124,8 @@ class ClimbDynamics:
 
 
 def continuous_matrices(mode: LTIMode, climb: ClimbDynamics) -> tuple[np.ndarray, np.ndarray]:
-    """``(A_cl, B_cl)`` of eq. (20): decoupled first-order velocity loops, integrated to position."""
+    """``(A_cl, B_cl)`` of eq. (20): decoupled first-order velocity loops, integrated to
+    position."""
     a = np.zeros((6, 6))
     b = np.zeros((6, 3))
     a[0:3, 3:6] = np.eye(3)

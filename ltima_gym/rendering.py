@@ -123,7 +123,7 @@ class Renderer:
         if self.mode == "human":
             self._plt.pause(0.001)
             return None
-        return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+        return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()  # type: ignore[attr-defined]
 
     def close(self) -> None:
         self._plt.close(self.fig)

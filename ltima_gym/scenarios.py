@@ -159,7 +159,8 @@ def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
         for key in ("name", "description"):
             if key in data and not isinstance(data[key], str):
                 raise ValueError(f'"{key}" must be a string, got {data[key]!r}')
-        world = World(goal=_numbers(data["goal"], '"goal"'), obstacles=tuple(boxes), street=street,
+        gx, gy, gz = _numbers(data["goal"], '"goal"')
+        world = World(goal=(gx, gy, gz), obstacles=tuple(boxes), street=street,
                       goal_radius=_number(data.get("goal_radius", 5.0), '"goal_radius"'),
                       safety_margin=_number(data.get("safety_margin", 5.0), '"safety_margin"'))
         state = np.array(_numbers(start["position"], '"start.position"')

@@ -83,6 +83,13 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         (never stepped): what an observation and an action of every sub-env mean."""
         return self._proto
 
+    def scenario(self, i: int) -> Scenario:
+        """The scenario sub-env ``i`` flies now (a ``ValueError`` before the first reset)."""
+        sc = self.scenarios[i]
+        if sc is None:
+            raise ValueError("the vector env has no scenario before reset(): call reset() first")
+        return sc
+
     # -- resets -------------------------------------------------------------------------------
     def _load(self, i: int, options: dict | None) -> None:
         proto = self._proto
@@ -133,7 +140,7 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         if done.shape != (self.num_envs,):
             raise ValueError(f"done must be a ({self.num_envs},) bool array, got {done.shape}")
         for i in np.flatnonzero(done):
-            self._load(i, None)
+            self._load(int(i), None)
         self._autoreset &= ~done
         return self._obs.copy()
 
@@ -189,7 +196,7 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
             r = self._autoreset
             cost = cost & ~r
             for i in np.flatnonzero(r):
-                self._load(i, None)
+                self._load(int(i), None)
             reward = np.where(r, 0.0, reward)
             terminated = terminated & ~r
             truncated = truncated & ~r

@@ -136,11 +136,11 @@ class Vehicle:
         table = np.zeros((n_man, k.MAN_COLS))
         aff = np.zeros((n_man, 6, 7))
         path = np.zeros((n_man, j_max, 3, 6))
-        for i, m in enumerate(self.maneuvers):
-            table[i] = m.table_row()
-            mat, vec = m.affine_map(self.planar)
+        for i, man in enumerate(self.maneuvers):
+            table[i] = man.table_row()
+            mat, vec = man.affine_map(self.planar)
             aff[i, :, :6], aff[i, :, 6] = mat, vec
-            big, small = m.path_maps(self.planar)
+            big, small = man.path_maps(self.planar)
             path[i, :, :, :5] = big[-1]  # padding repeats the last sample
             path[i, :, :, 5] = small[-1]
             path[i, :len(big), :, :5], path[i, :len(big), :, 5] = big, small

@@ -213,7 +213,8 @@ class World:
         return bool(self.geometry.segments_collide(p[None], p[None]).any())
 
     def path_collides(self, points: np.ndarray) -> bool:
-        """Whether the polyline through ``points`` (shape ``(n, 3)``) enters an enlarged obstacle."""
+        """Whether the polyline through ``points`` (shape ``(n, 3)``) enters an enlarged
+        obstacle."""
         pts = np.asarray(points, dtype=float)
         return bool(self.geometry.segments_collide(pts[:-1], pts[1:]).any())
 

@@ -17,6 +17,13 @@ COMMAND_HEADINGS = 16
 """Headings of :class:`DiscreteAction`'s velocity commands, evenly spaced from east."""
 
 
+def _hybrid_spaces(space: spaces.Dict) -> tuple[spaces.Discrete, spaces.Box]:
+    """The ``maneuver`` and ``velocity`` parts of the LTI-MA action space."""
+    maneuver, velocity = space["maneuver"], space["velocity"]
+    assert isinstance(maneuver, spaces.Discrete) and isinstance(velocity, spaces.Box)
+    return maneuver, velocity
+
+
 def flat_to_hybrid(actions: np.ndarray, n_choices: int, v_max: float
                    ) -> tuple[np.ndarray, np.ndarray]:
     """:class:`FlatBoxAction`'s map on a batch ``(B, P + 1 + D)``: maneuver indices ``(B,)``
@@ -38,22 +45,24 @@ class FlatBoxAction(gym.ActionWrapper):
         space = env.action_space
         if not (isinstance(space, spaces.Dict) and set(space.spaces) == {"maneuver", "velocity"}):
             raise ValueError(f"FlatBoxAction wraps the LTI-MA Dict action space, got {space}")
-        self._n_choices = int(space["maneuver"].n)
-        self._v_max = float(space["velocity"].high[0])
-        self._dim = int(space["velocity"].shape[0])
-        self.action_space = spaces.Box(-1.0, 1.0, (self._n_choices + self._dim,), np.float32)
+        maneuver, velocity = _hybrid_spaces(space)
+        self._n_choices = int(maneuver.n)
+        self._v_max = float(velocity.high[0])
+        self._dim = int(velocity.shape[0])
+        self._shape = (self._n_choices + self._dim,)
+        self.action_space = spaces.Box(-1.0, 1.0, self._shape, np.float32)
 
     def action(self, action: Any) -> dict[str, Any]:
         a = np.asarray(action, dtype=float)
-        if a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be a finite array of shape {self.action_space.shape}, "
+        if a.shape != self._shape or not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be a finite array of shape {self._shape}, "
                              f"got {a!r}")
         maneuver, velocity = flat_to_hybrid(a[None], self._n_choices, self._v_max)
         return {"maneuver": int(maneuver[0]), "velocity": velocity[0]}
 
     def to_flat(self, action: dict[str, Any]) -> np.ndarray:
         """The flat action that this wrapper maps back to ``action`` (for demonstrations)."""
-        flat = np.full(self.action_space.shape, -1.0, dtype=np.float32)
+        flat = np.full(self._shape, -1.0, dtype=np.float32)
         flat[int(action["maneuver"])] = 1.0
         flat[self._n_choices:] = np.asarray(action["velocity"], dtype=float) / self._v_max
         return flat
@@ -105,24 +114,27 @@ class DiscreteAction(gym.ActionWrapper):
         space = env.action_space
         if not (isinstance(space, spaces.Dict) and set(space.spaces) == {"maneuver", "velocity"}):
             raise ValueError(f"DiscreteAction wraps the LTI-MA Dict action space, got {space}")
-        dim = int(space["velocity"].shape[0])
+        maneuver, velocity = _hybrid_spaces(space)
+        dim = int(velocity.shape[0])
         self.table = command_table(dim) if table is None else np.asarray(table, dtype=float)
         if self.table.ndim != 2 or self.table.shape[1] != dim:
             raise ValueError(f"table must be (K, {dim}) velocity commands, got "
                              f"{self.table.shape}")
-        self._n_maneuvers = int(space["maneuver"].n) - 1
-        self.action_space = spaces.Discrete(len(self.table) + self._n_maneuvers)
+        self._n_maneuvers = int(maneuver.n) - 1
+        self._n_actions = len(self.table) + self._n_maneuvers
+        self.action_space = spaces.Discrete(self._n_actions)
 
     def action(self, action: Any) -> dict[str, Any]:
         if isinstance(action, np.ndarray) and action.shape == ():
             action = action.item()
         if (isinstance(action, bool) or not isinstance(action, (int, np.integer))
-                or not 0 <= action < self.action_space.n):
-            raise ValueError(f"action must be an integer in [0, {self.action_space.n - 1}], "
+                or not 0 <= action < self._n_actions):
+            raise ValueError(f"action must be an integer in [0, {self._n_actions - 1}], "
                              f"got {action!r}")
         maneuver, velocity = discrete_to_hybrid(np.array([action]), self.table)
         return {"maneuver": int(maneuver[0]), "velocity": velocity[0].astype(np.float32)}
 
     def action_masks(self) -> np.ndarray:
         """``(K + P,)``: every command, and the maneuvers the wrapped env allows now."""
-        return discrete_masks(self.env.unwrapped.action_masks(), len(self.table))[0]
+        masks = self.env.unwrapped.action_masks()  # type: ignore[attr-defined]
+        return discrete_masks(masks, len(self.table))[0]

@@ -113,8 +113,8 @@ def test_no_private_name_crosses_a_module() -> None:
 def test_one_copy_of_every_module() -> None:
     """Every project module imported in this process is the one its installed name says:
     no ``ltima.experts.milp`` or ``training.x`` loaded a second time from the source tree."""
-    import ltima.cli  # noqa: F401  (imports every command's modules lazily; load them all)
-    import ltima.training.evaluation.evaluate  # noqa: F401
+    import ltima.cli
+    import ltima.training.evaluation.evaluate
     import ltima.training.rl.hppo  # noqa: F401
 
     wrong = []

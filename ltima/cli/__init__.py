@@ -4,7 +4,8 @@
                    [planner options]
     ltima scenarios [--out DIR] [--no-shortest-time] [planner options]
     ltima shortest-time NAME|FILE [--horizon T] [--no-incumbent] [planner options]
-    ltima evaluate [--policy milp|random|PATH|shield:PATH|filter:PATH ...] [--suite paper|heldout|all]
+    ltima evaluate [--policy milp|random|PATH|shield:PATH|filter:PATH ...] [--suite
+    paper|heldout|all]
                    [--episodes N] [--workers K] [--out DIR]
     ltima demos --episodes N [--suite train] [--workers K] [--out DIR]
     ltima train bc|dagger [--data DIR] [--out DIR] [--seed S] ...
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 __all__ = ["main", "build_parser"]
 

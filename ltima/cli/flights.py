@@ -1,4 +1,5 @@
-"""``ltima scenario``, ``ltima scenarios`` and ``ltima shortest-time``: flights of the MILP expert."""
+"""``ltima scenario``, ``ltima scenarios`` and ``ltima shortest-time``: flights of the MILP
+expert."""
 
 from __future__ import annotations
 
@@ -197,6 +198,7 @@ def cmd_shortest_time(args: argparse.Namespace) -> int:
     env = LTIMAEnv(scenario=args.name)  # presets, generated streets (--seed) or a file
     env.reset(seed=args.seed)
     sc = env.scenario
+    assert sc is not None  # (reset drew it)
     # the receding-horizon flight flies the default expert's horizon; --horizon is eq. (16)'s
     config = config_from_args(argparse.Namespace(**{**vars(args), "horizon": 5}))
     rh_time, sequence = None, None

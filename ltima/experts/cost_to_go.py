@@ -99,10 +99,10 @@ class CostToGo:
         self.box_hi = geo.hi[spans, :2].copy()
         self._lo_in, self._hi_in = geo.lo_in[spans], geo.hi_in[spans]
         self.band = geo.band
-        corners = []
+        listed = []
         for lo, hi in zip(self.box_lo, self.box_hi):
-            corners += [(lo[0], lo[1]), (hi[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1])]
-        corners = np.array(corners, dtype=float).reshape(-1, 2)
+            listed += [(lo[0], lo[1]), (hi[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1])]
+        corners = np.array(listed, dtype=float).reshape(-1, 2)
         if len(corners):  # drop corners inside another enlarged box or beyond the band
             corners = corners[self.segments_clear(corners, corners)]
         self.nodes = np.vstack([np.asarray(world.goal[:2], dtype=float)[None], corners])
@@ -322,7 +322,7 @@ def _merge(cells: list[Cell]) -> list[Cell]:
                 if abs(c.lo[axis] - cur.hi[axis]) <= 1e-9:
                     lo, hi = list(cur.lo), list(cur.hi)
                     hi[axis] = c.hi[axis]
-                    cur = Cell(tuple(lo), tuple(hi), cur.candidates, cur.exact)
+                    cur = Cell((lo[0], lo[1]), (hi[0], hi[1]), cur.candidates, cur.exact)
                 else:
                     merged.append(cur)
                     cur = c

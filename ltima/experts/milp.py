@@ -23,7 +23,8 @@ Conventions
   same face of an enlarged box (eq. 36 with one binary set per segment), which keeps the whole
   segment out: no corner cutting. Maneuvers are checked segment by segment along their
   sampled path (eq. 37-38), with binaries shared by all maneuvers as in the paper.
-* Obstacle rows (eq. 36-38) live in :mod:`ltima.experts.obstacles`, added per obstacle-step ``(k, i)``
+* Obstacle rows (eq. 36-38) live in :mod:`ltima.experts.obstacles`, added per obstacle-step ``(k,
+i)``
   (``obstacle_rows``: all, only the reachable ones, or lazily by constraint generation); the
   row-building helpers in :mod:`ltima.experts.rows`.
 """
@@ -32,8 +33,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 import pulp
@@ -144,7 +146,8 @@ class Formulation(ObstacleRows):
             row_p, row_v = [], []
             for a in range(3):
                 if a not in self.axes:
-                    row_p.append(0.0), row_v.append(0.0)
+                    row_p.append(0.0)
+                    row_v.append(0.0)
                     continue
                 reach = self.move_reach if a < 2 else self.step_reach
                 lo, hi = x0[a] - i * reach, x0[a] + i * reach
@@ -185,8 +188,9 @@ class Formulation(ObstacleRows):
         bits = max(1, math.ceil(math.log2(self.n_sides)))
         gray = [n ^ (n >> 1) for n in range(self.n_sides)]
         self.sector_codes = [[(g >> k) & 1 for k in range(bits)] for g in gray]
-        self.sector_bits = [None] + [self.sector_code(f"s_{i}") if need_sector else None
-                                     for i in range(1, T)]
+        self.sector_bits: list[list[Any] | None] = [None]
+        self.sector_bits += [self.sector_code(f"s_{i}") if need_sector else None
+                             for i in range(1, T)]
 
     @functools.cached_property
     def step_reach(self) -> float:
@@ -312,7 +316,9 @@ class Formulation(ObstacleRows):
 
     def not_sector(self, i: int, n: int) -> Expr:
         """0 when step i's velocity sector is n, >= 1 otherwise (Hamming distance of the codes)."""
-        return hamming(self.sector_bits[i], self.sector_codes[n])
+        bits = self.sector_bits[i]
+        assert bits is not None  # (steps without a sector code have no such row)
+        return hamming(bits, self.sector_codes[n])
 
     def sum_d(self, i: int) -> Expr:
         return pulp.lpSum(self.d[i]) if any(not is_constant(x) for x in self.d[i]) else 0.0
@@ -373,7 +379,7 @@ class Formulation(ObstacleRows):
         return lin([(float(normal[0]), vec[0]), (float(normal[1]), vec[1])])
 
     # -- solution -----------------------------------------------------------------------------
-    def values(self) -> dict[str, np.ndarray]:
+    def values(self) -> dict[str, Any]:
         T = self.horizon
         states = np.array([[expr_value(e) for e in self.X(i)] for i in range(T + 1)])
         commands = np.array([[expr_value(e) for e in self.u[i]] for i in range(T)])
@@ -474,7 +480,8 @@ def eq14_lti_dynamics(f: Formulation) -> None:
 
 
 def eq27_speed_max(f: Formulation) -> None:
-    """Eq. (27): ``v_i . n <= v_max,l cos(pi/N)`` in mode l; ``v_T`` within the overall ``v_max``."""
+    """Eq. (27): ``v_i . n <= v_max,l cos(pi/N)`` in mode l; ``v_T`` within the overall
+    ``v_max``."""
     veh = f.vehicle
     for i in range(1, f.horizon + 1):
         for n, normal in enumerate(f.normals):
@@ -521,7 +528,8 @@ def eq29_speed_min(f: Formulation) -> None:
 
 
 def eq23_30_climb(f: Formulation) -> None:
-    """Eq. (23a) via the bounds of ``u_z``; eq. (30): ``zdd_min <= (vz_{i+1} - vz_i)/dt <= zdd_max``."""
+    """Eq. (23a) via the bounds of ``u_z``; eq. (30): ``zdd_min <= (vz_{i+1} - vz_i)/dt <=
+    zdd_max``."""
     veh = f.vehicle
     if veh.planar:
         return

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import TYPE_CHECKING, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pulp
@@ -25,6 +26,8 @@ from ltima.experts.rows import Expr, expr_value, is_constant, lin, maneuver_maps
 
 if TYPE_CHECKING:
     from ltima.experts.milp import Formulation
+    from ltima_gym.vehicle import Vehicle
+    from ltima_gym.world import World
 
 __all__ = ["OBSTACLE_ROWS", "ObstacleRows", "eq36_obstacles", "eq37_38_maneuver_paths",
            "beyond_selected_face"]
@@ -33,8 +36,24 @@ OBSTACLE_ROWS = ("all", "reachable", "lazy")
 
 
 class ObstacleRows:
-    """Which obstacle-steps a :class:`~ltima.experts.milp.Formulation` holds rows for, and the check of
-    a solution against the ones it left out."""
+    """Which obstacle-steps a :class:`~ltima.experts.milp.Formulation` holds rows for, and the check
+    of a solution against the ones it left out."""
+
+    if TYPE_CHECKING:  # what the Formulation it is mixed into provides
+        world: World
+        vehicle: Vehicle
+        horizon: int
+        x_init: np.ndarray
+        obstacle_rows: str
+        axes: tuple[int, ...]
+        constrained: set[tuple[str, int, int]]
+        _families: dict[str, tuple[Callable, Callable, Sequence[int], float]]
+
+        @property
+        def step_reach(self) -> float: ...
+
+        @property
+        def move_reach(self) -> float: ...
 
     @functools.cached_property
     def _gaps(self) -> list[tuple[int, float]]:

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -22,7 +23,7 @@ from ltima.experts.strategies import (
     shifted_binaries,
     shifted_rows,
 )
-from ltima_gym.env import LTIMAEnv
+from ltima_gym.env import LTIMAEnv, unwrapped
 from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
@@ -79,7 +80,7 @@ class MILPExpert:
         return self.last is not None and self.last.fallback is not None
 
     def act(self, observation: np.ndarray | None, env: LTIMAEnv) -> dict[str, Any]:
-        env = env.unwrapped if hasattr(env, "unwrapped") else env
+        env = unwrapped(env)
         return self.decide(env.state, env.previous_velocity, env.world).action
 
     def decide(
@@ -91,7 +92,8 @@ class MILPExpert:
         other failure becomes a fallback decision."""
         require_plannable(world)
         cfg = self.config
-        warm, rows = None, ()
+        warm: dict[str, float] | None = None
+        rows: set[tuple[str, int, int]] = set()
         if self._previous is not None and self._previous.ok:
             rows = shifted_rows(self._previous.constrained, cfg.horizon)
             if cfg.warm_start:
@@ -138,6 +140,7 @@ class MILPExpert:
                   plan: Plan) -> ExpertDecision:
         prev, k = self._previous, self._offset + 1
         if prev is not None and prev.ok and k < len(prev.maneuvers):
+            assert prev.states is not None  # (an ok plan has its states)
             predicted = prev.states[k]
             man = prev.maneuvers[k]
             entry_ok = man is None or self.vehicle.entry_violation(
@@ -156,9 +159,10 @@ def fly(env: LTIMAEnv, expert: MILPExpert, seed: int | None = None,
         max_steps: int = 200) -> Trajectory:
     """Fly one episode of ``env`` with ``expert`` in closed loop; the trajectory records the
     solve time and status of every step (``solve_time``, ``solve_status``, ``fallback``)."""
-    env = env.unwrapped if hasattr(env, "unwrapped") else env
+    env = unwrapped(env)
     obs, _ = env.reset(seed=seed)
     expert.reset()
+    assert env.trajectory is not None  # (reset made it)
     for _ in range(max_steps):
         decision = expert.decide(env.state, env.previous_velocity, env.world)
         obs, _, terminated, truncated, _ = env.step(decision.action)

@@ -1,4 +1,5 @@
-"""Row-building helpers of the MILP (:mod:`ltima.experts.milp`, :mod:`ltima.experts.obstacles`): affine
+"""Row-building helpers of the MILP (:mod:`ltima.experts.milp`, :mod:`ltima.experts.obstacles`):
+affine
 expressions built in one pass, interval bounds for big-M values, Gray-code distances, the
 polygon normals and the maneuvers' maps without rounding residue."""
 
@@ -6,7 +7,8 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pulp
@@ -87,17 +89,18 @@ def expr_value(expr: Expr) -> float:
 
 
 @functools.lru_cache(maxsize=64)
-def maneuver_maps(man, planar: bool) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+def maneuver_maps(man: Any, planar: bool
+                  ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """Maneuver ``man``'s eq. (33) and eq. (37) maps with rounding residue (``sin pi`` is
     1.2e-16) set to zero, so that no row carries a coefficient the solver drops anyway."""
-    out = []
+    out: list[tuple[np.ndarray, np.ndarray]] = []
     for pair in (man.affine_map(planar), man.path_maps(planar)):
         arrays = []
         for a in pair:
             a = np.array(a, dtype=float)
             a[np.abs(a) < 1e-12] = 0.0
             arrays.append(a)
-        out.append(tuple(arrays))
+        out.append((arrays[0], arrays[1]))
     return out[0], out[1]
 
 

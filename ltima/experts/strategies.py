@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import pulp
@@ -154,6 +154,7 @@ class Plan:
         """The environment action of planned step ``step``."""
         if not self.ok:
             raise ValueError(f"plan has no solution (status {self.status})")
+        assert self.commands is not None  # (a plan that is ok has its commands)
         man = self.maneuvers[step]
         cmd = self.commands[step][: 2 if planar else 3].astype(np.float32)
         return {"maneuver": 0 if man is None else man + 1, "velocity": cmd}
@@ -480,7 +481,8 @@ def shortest_time_plan(
                         f"{start.message})")
         return plan
     plan.incumbent_time = start.arrival_time
-    if plan.ok and plan.objective <= start.objective + 1e-9:
+    if (plan.ok and plan.objective is not None and start.objective is not None
+            and plan.objective <= start.objective + 1e-9):
         return plan
     # never worse than the incumbent
     start.status = "feasible"

@@ -6,7 +6,8 @@ Safety beyond the horizon (:func:`safe_stop`)
 --------------------------------------------
 The braking law ``B``: keep the velocity's direction and let the speed fall as a zero command
 would, ``|v+| = a |v|`` (``a = A_vv``, 1/3 for the X-Cell), but by no more than ``r dt``, ``r``
-the radius of the MILP's acceleration disc (:func:`ltima.experts.milp.disc_radius`). The MILP can fly
+the radius of the MILP's acceleration disc (:func:`ltima.experts.milp.disc_radius`). The MILP can
+fly
 ``B`` at every step ``i >= 1`` (the disc), the environment's zero command brakes at least as
 hard (its lens reaches ``a_fwd >= r`` along ``v``), and both move along the ray of ``v``. From
 ``x_T`` the braking path is the segment from ``p_T`` to ``p_T + L(|v_T|) v_T / |v_T|``, ``L``

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ltima_gym import Box, Street, World, paper_scenario
+from ltima_gym import Box, Scenario, Street, World, paper_scenario
 from ltima_gym.scenarios import save_scenario
 
 
@@ -89,7 +89,6 @@ def test_a_negative_seed_is_refused_by_the_parser(capsys):
 
 
 
-from ltima_gym import Scenario
 
 
 def test_cli_scenario_writes_figure_and_trajectory(tmp_path, capsys):

@@ -3,6 +3,7 @@
 import pytest
 
 from ltima.training.common.features import feature_size
+from ltima.training.policies.learned import load_policy
 
 FEATS = ("route", "local")
 
@@ -20,7 +21,6 @@ def test_train_bc_cli_takes_the_trunk_mirror_and_features(demos, tmp_path, capsy
     assert policy.net.trunk[0].in_features == policy.spec["obs_size"] + feature_size(FEATS)
 
 
-from ltima.training.policies.learned import load_policy
 
 
 def test_cli_refuses_unknown_policy_and_suite(capsys):

@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from ltima.experts.cost_to_go import CostToGo
+from ltima.experts.cost_to_go import CostToGo, cost_to_go
 from ltima.experts.policy import MILPExpert, fly
 from ltima.experts.strategies import PlannerConfig, receding_horizon_plan, shortest_time_plan
 from ltima.experts.terminal import braking_bands
+from ltima.training.common.suites import SuiteCase
 from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World
 from ltima_gym.hard_set import HARD_SET, hard_scenarios
 
@@ -165,12 +166,8 @@ def test_hard_set_every_flight_arrives_without_fallback(name):
     assert not any(s.extra["fallback"] for s in traj.steps)
 
 
-import math
 
-import pytest
 
-from ltima.experts.cost_to_go import cost_to_go
-from ltima.training.common.suites import SuiteCase
 
 
 def _first_node_numpy(ctg, p):

@@ -10,7 +10,7 @@ from ltima_gym.scenarios import scenario_from_dict
 
 
 def test_paper_presets():
-    assert PAPER_SCENARIOS == tuple(f"paper{i}" for i in range(1, 7))
+    assert tuple(f"paper{i}" for i in range(1, 7)) == PAPER_SCENARIOS
     speeds = [paper_scenario(n).start_state[3] for n in PAPER_SCENARIOS]
     assert speeds == [12, 6, 12, 6, 12, 12]
     widths = [paper_scenario(n).world.street.width for n in PAPER_SCENARIOS]
@@ -103,7 +103,7 @@ def _free_path_exists(world, start, goal, cell=0.25):
     X, Y = np.meshgrid(xs, ys, indexing="ij")
     free = np.ones(X.shape, bool)
     for b in world.obstacles:
-        free &= ~((X > b.min[0] - m) & (X < b.max[0] + m) & (Y > b.min[1] - m) & (Y < b.max[1] + m))
+        free &= ~((b.min[0] - m < X) & (b.max[0] + m > X) & (b.min[1] - m < Y) & (b.max[1] + m > Y))
     def idx(p):
         return int(np.argmin(abs(xs - p[0]))), int(np.argmin(abs(ys - p[1])))
     seen = np.zeros_like(free)

@@ -40,9 +40,10 @@ from __future__ import annotations
 import json
 import time
 import zipfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
@@ -94,7 +95,7 @@ def write_episode(root: str | Path, episode: dict[str, Any]) -> Path:
         raise ValueError(f"episode lacks fields {missing}")
     path = Path(root) / "episodes" / f"{episode_id(str(episode['source']), str(episode['case']))}.npz"
     tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, **{f: np.asarray(episode[f]) for f in FIELDS})
+    np.savez_compressed(tmp, **{f: np.asarray(episode[f]) for f in FIELDS})  # type: ignore[arg-type]
     tmp.replace(path)
     return path
 

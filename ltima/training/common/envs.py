@@ -12,7 +12,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ltima_gym.env import LTIMAEnv
+from ltima_gym.env import LTIMAEnv, unwrapped
 from ltima_gym.vector import LTIMAVectorEnv
 
 __all__ = ["env_spec", "require_same_env", "observation_masks", "registered_spec",
@@ -21,12 +21,12 @@ __all__ = ["env_spec", "require_same_env", "observation_masks", "registered_spec
 
 def env_spec(env: LTIMAEnv) -> dict[str, Any]:
     """What an observation and an action of ``env`` mean: a checkpoint is valid only for this."""
-    env = env.unwrapped if hasattr(env, "unwrapped") else env
+    env = unwrapped(env)
     return {
-        "obs_size": int(env.observation_space.shape[0]),
+        "obs_size": env.obs_size,
         "observation_slices": {k: [s.start, s.stop] for k, s in env.observation_slices.items()},
         "choices": list(env.maneuver_names),
-        "velocity_dim": int(env.action_space["velocity"].shape[0]),
+        "velocity_dim": env.velocity_dim,
         "v_max": float(env.vehicle.v_max),
         "ray_range": float(env.ray_range),
         "modes": [m.name for m in env.vehicle.modes],

@@ -6,7 +6,8 @@ plans against the exact boxes and the shortest path around them. Two features gi
 what it lacks, each a cheap query (tens of microseconds, no MILP):
 
 - ``route`` (5 numbers, metres): the vector to the first and the second waypoint of the current
-  shortest path to the goal (:mod:`ltima.experts.cost_to_go`, a visibility graph solved once per world)
+  shortest path to the goal (:mod:`ltima.experts.cost_to_go`, a visibility graph solved once per
+  world)
   and its length. It says which side of a building the route passes.
 - ``local`` (``2 + 5 LOCAL_BOXES`` numbers): the two street walls' enlarged edges (y minus the
   position's y) and the ``LOCAL_BOXES`` nearest enlarged obstacles crossing ``z = 0``, nearest
@@ -20,7 +21,8 @@ rows and for decisions alike.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numba import njit

@@ -1,7 +1,9 @@
 """Hyperparameters per algorithm and env id, in YAML files laid out as the RL Zoo's.
 
-``ltima/training/hyperparams/<algo>.yml`` maps env ids to the arguments of that algorithm's dataclass
-(e.g. :class:`ltima.training.rl.hppo.HPPOArgs`); a key ``default`` applies to every env id the file does
+``ltima/training/hyperparams/<algo>.yml`` maps env ids to the arguments of that algorithm's
+dataclass
+(e.g. :class:`ltima.training.rl.hppo.HPPOArgs`); a key ``default`` applies to every env id the file
+does
 not name, and an env id neither names keeps the dataclass's defaults. A key that is not an
 argument of the algorithm is an error naming the allowed ones.
 """
@@ -31,7 +33,7 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
         raise ValueError(f"{path} is not valid YAML: {err}") from None
     if not isinstance(table, dict) or not all(isinstance(v, dict) for v in table.values()):
         raise ValueError(f"{path} must map env ids to tables of settings")
-    return dict(table.get(env_id, table.get("default", {})))
+    return dict(table.get(env_id, table.get("default")) or {})
 
 
 def apply_hyperparams(args: Any, settings: dict[str, Any], source: str = "hyperparameters") -> Any:

@@ -8,9 +8,10 @@ local Ray instance, any other address joins that cluster.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any
 
 __all__ = ["run_tasks"]
 

@@ -24,8 +24,8 @@ suite means bumping the version, which invalidates cached results.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -110,9 +110,9 @@ def check_seeds(seeds: Iterable[int], purpose: str = "train") -> list[int]:
             raise ValueError(f"seeds must be integers, got {s!r}")
         if int(s) not in allowed:
             owner = next((p for p, r in SEED_RANGES.items() if int(s) in r), None)
+            never = " and is never trained on" if owner == "heldout" else ""
             raise ValueError(f"seed {s} is not a {purpose} seed (those are {allowed.start}.."
-                             f"{allowed.stop - 1}); it belongs to "
-                             f"{owner or 'no purpose'}{' and is never trained on' if owner == 'heldout' else ''}")
+                             f"{allowed.stop - 1}); it belongs to {owner or 'no purpose'}{never}")
         out.append(int(s))
     return out
 

@@ -6,7 +6,8 @@ validated checkpoint in ``snapshots/``. Runs of one agent (the ``args.json`` alg
 start) are drawn as their seeds' mean with the range shaded, the expert's level as a line.
 
     python -m ltima.training.evaluation.curves RUN [RUN ...] --out docs/learning_curves.png
-    python -m ltima.training.evaluation.curves RUN [RUN ...] --heldout --points 10 --out docs/heldout_curves.png
+    python -m ltima.training.evaluation.curves RUN [RUN ...] --heldout --points 10 --out
+    docs/heldout_curves.png
 
 ``--heldout`` flies every snapshot over the held-out suite (``ltima evaluate``'s cases and
 scoring: success, and median arrival regret against the expert) and draws those; a run's
@@ -139,7 +140,10 @@ def heldout_curve(run: Path, workers: int = 1, points: int | None = None
         raise ValueError(f"{run} has no {SNAPSHOTS}/ (a run from before snapshots were kept)")
     if points is not None and points < 1:
         raise ValueError(f"points must be >= 1, got {points}")
-    step_of = lambda snap: int(snap.stem.split("-")[1])
+
+    def step_of(snap: Path) -> int:
+        return int(snap.stem.split("-")[1])
+
     budget = json.loads((run / "args.json").read_text()).get("steps")
     if budget:  # SB3 runs before a fix validated at every step past the budget: the first only
         last = next((i for i, p in enumerate(snaps) if step_of(p) >= budget), len(snaps) - 1)
@@ -159,9 +163,9 @@ def heldout_curve(run: Path, workers: int = 1, points: int | None = None
         step = step_of(snap)
         results = fly_suite(str(snap), cases, workers, progress=False)
         times = {r.case: r.arrival_time for r in results if r.success}
-        regret = regret(times, expert)
+        late = regret(times, expert)
         row = [step, f"{wall.get(step, math.nan):.1f}", np.mean([r.success for r in results]),
-               np.mean([r.collided for r in results]), regret["median"], regret["n"]]
+               np.mean([r.collided for r in results]), late["median"], late["n"]]
         with path.open("a", newline="") as fh:
             csv.writer(fh).writerow(row)
         done[step] = dict(zip(HELDOUT_HEADER.split(","), map(str, row)))

@@ -4,7 +4,8 @@
 case of the suite (one process per worker, a progress bar), then scores it (:func:`score`):
 success (arrived without collision), collisions, safety-margin cost rate, timeouts, mean arrival
 time over successes, arrival-time regret against the receding-horizon expert and against the
-exact shortest time (eq. 16, shipped per case in ``ltima/training/suites/exact.json``), agreement with
+exact shortest time (eq. 16, shipped per case in ``ltima/training/suites/exact.json``), agreement
+with
 the expert's choices on the expert's own states, a normalised score (100 = expert, 0 = random),
 and decision latency at batch size 1. Rates carry Wilson score 95 % intervals (a percentile
 bootstrap of a rate that is 0 or 1 on every case collapses to a point), the score a bootstrap
@@ -23,10 +24,11 @@ import json
 import math
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from multiprocessing import parent_process
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -109,6 +111,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
             total += reward
             cost_steps += int(info["cost"] > 0)
     traj = env.trajectory
+    assert traj is not None  # (reset made it)
     return EpisodeResult(
         case=case.key, policy=policy_name, arrived=bool(traj.arrived),
         collided=bool(traj.collided), timeout=bool(truncated and not terminated),
@@ -142,7 +145,7 @@ def _cache_path(policy: str, case: SuiteCase, digest: str) -> Path:
 
 
 # -- flying a suite ----------------------------------------------------------------------------
-_WORKER: dict[str, Any] = {}
+_WORKER: dict[tuple[str, tuple[int, int] | None], Any] = {}
 
 
 def _policy_for(spec: str) -> Any:
@@ -239,7 +242,7 @@ def agreement(policy: Any, expert: Sequence[EpisodeResult]) -> dict[str, Any] | 
     if len(obs) == 0 or (spec is not None and spec["obs_size"] != obs.shape[1]):
         return None  # no expert states in this policy's observation
     extra = None
-    if getattr(policy, "features", ()):
+    if getattr(policy, "features", ()) and spec is not None:
         from ltima.training.common.features import feature_inputs
 
         parts = []

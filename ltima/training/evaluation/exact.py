@@ -1,6 +1,7 @@
 """Exact shortest arrival times (eq. 16) for the suites, solved once and shipped.
 
-``python -m ltima.training.evaluation.exact [--time-limit 60] [--max-obstacles 1]`` solves eq. (16) for paper 1-2
+``python -m ltima.training.evaluation.exact [--time-limit 60] [--max-obstacles 1]`` solves eq. (16)
+for paper 1-2
 and for the held-out cases small enough to prove (at most ``--max-obstacles`` buildings), with
 the horizon set to the expert's arrival step count plus two (the expert's flight bounds the
 optimum, so a longer horizon cannot help), and writes ``ltima/training/suites/exact.json``. Only
@@ -13,7 +14,7 @@ import argparse
 import json
 import math
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -152,7 +152,8 @@ def write_report(evaluation: dict[str, Any], out: str | Path, command: str = "")
         md += [f"Reproduce: `{command}`", ""]
     md += [markdown_table(evaluation), "",
            "Success: arrived without collision. Rates in % with Wilson score 95 % intervals "
-           "(the score: a bootstrap over scenarios). Cost rate: steps entering a safety margin per step. Regret: arrival time "
+           "(the score: a bootstrap over scenarios). Cost rate: steps entering a safety margin "
+           "per step. Regret: arrival time "
            "over the receding-horizon MILP expert's (or eq. 16's proven optimum, on "
            f"{len(evaluation['exact_cases'])} cases) minus 1, over scenarios both flew "
            "successfully. Agreement: the policy's choice on the expert's own states (all steps; "

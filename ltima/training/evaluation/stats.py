@@ -4,14 +4,16 @@ cases, arrival-time regret."""
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 __all__ = ["bootstrap_interval", "wilson_interval", "rate", "regret"]
 
 
-def bootstrap_interval(values: Sequence[Any], statistic: Callable[[np.ndarray], Any] = np.mean, n: int = 2000,
+def bootstrap_interval(values: Sequence[Any] | np.ndarray,
+                       statistic: Callable[[np.ndarray], Any] = np.mean, n: int = 2000,
                        seed: int = 0) -> tuple[float, float]:
     """Percentile bootstrap 95 % interval of ``statistic`` over ``values`` (resampling cases;
     resamples where ``statistic`` is NaN are left out)."""
@@ -41,10 +43,12 @@ def rate(flags: Iterable[bool]) -> dict[str, Any]:
     lo, hi = wilson_interval(int(f.sum()), len(f))
     return {"value": float(f.mean()) if len(f) else math.nan, "ci95": [lo, hi]}
 
-def regret(times: dict[str, float], reference: dict[str, float]) -> dict[str, Any]:
+def regret(times: Mapping[str, float | None], reference: Mapping[str, float | None]
+           ) -> dict[str, Any]:
     """Arrival-time regret ``t / t_ref - 1`` over the cases both arrived in: ``{"n", "median",
     "p95"}``."""
-    r = [times[k] / reference[k] - 1.0 for k in times if k in reference and reference[k] > 0]
+    r = [t / ref - 1.0 for k, t in times.items()
+         if t is not None and (ref := reference.get(k)) is not None and ref > 0]
     if not r:
         return {"n": 0, "median": math.nan, "p95": math.nan}
     return {"n": len(r), "median": float(np.median(r)), "p95": float(np.percentile(r, 95))}

@@ -1,6 +1,7 @@
 """Behaviour cloning of the MILP expert (CleanRL-style: one dataclass of arguments, one run).
 
-``ltima train bc --data data/demos`` trains a :class:`~ltima.training.policies.net.HybridPolicyNet` on the
+``ltima train bc --data data/demos`` trains a :class:`~ltima.training.policies.net.HybridPolicyNet`
+on the
 dataset's good labels (failed solves and fallbacks are left out), holding out a tenth of the
 episodes to pick the best epoch, and writes ``runs/bc__<seed>__<time>/`` with ``policy.pt``
 (the best epoch), ``args.json`` and TensorBoard logs.
@@ -10,9 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -44,13 +46,15 @@ class BCArgs:
     maneuver about half the time: 10 (the earlier default) tipped nearly all of them into
     maneuvers (2 % agreement there)."""
     features: tuple[str, ...] = ()
-    """Extra inputs (:mod:`ltima.training.common.features`): ``route`` (the cost-to-go's next waypoints),
+    """Extra inputs (:mod:`ltima.training.common.features`): ``route`` (the cost-to-go's next
+    waypoints),
     ``local`` (the nearest enlarged obstacles and walls)."""
     learner_weight: float = 1.0
     """Weight of a row from a state the learner visited (DAgger rounds) against the expert's."""
     mirror: bool = False
     """Also train on every uncontested row mirrored in ``y = 0`` (an exact symmetry of the
-    automaton and the rules: :func:`ltima.training.common.features.mirror_inputs`), doubling the data."""
+    automaton and the rules: :func:`ltima.training.common.features.mirror_inputs`), doubling the
+    data."""
     val_fraction: float = 0.1
     """Fraction of episodes held out to pick the best epoch."""
     threads: int = 1
@@ -145,6 +149,9 @@ def fit(data: Dataset, args: BCArgs, spec: dict[str, Any], kind: str = "bc",
         if float(val_loss) < best:
             best = float(val_loss)
             best_state = {k: v.clone() for k, v in net.state_dict().items()}
+    if best_state is None:
+        raise ValueError("behaviour cloning never reached a finite validation loss (NaN from "
+                         "the first epoch): check the data and the learning rate")
     net.load_state_dict(best_state)
     meta = {"args": jsonable(dataclasses.asdict(args)), "train_rows": int(len(train_idx)),
             "val_rows": int(len(val_idx)), "best_val_loss": best,

@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from ltima.training.common.dataset import load_dataset, read_manifest
 from ltima.training.common.runs import jsonable, run_dir
@@ -65,8 +66,10 @@ def _require_same_run(old: dict[str, Any], new: dict[str, Any], run: Path) -> No
     :data:`_RESUMABLE`): a round's streets and labels depend on them, and a resumed round would
     silently gain episodes of another recipe."""
     # the nested BC arguments are compared field by field ("bc.mirror")
-    flat = lambda d: {f"{k}.{j}" if isinstance(v, dict) else k: w for k, v in d.items()
-                      for j, w in (v.items() if isinstance(v, dict) else [(None, v)])}
+    def flat(d: dict[str, Any]) -> dict[str, Any]:
+        return {f"{k}.{j}" if isinstance(v, dict) else k: w for k, v in d.items()
+                for j, w in (v.items() if isinstance(v, dict) else [(None, v)])}
+
     old, new = flat(old), flat(new)
     for key in sorted(set(old) | set(new)):
         if key not in _RESUMABLE and old.get(key) != new.get(key):

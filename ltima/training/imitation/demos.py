@@ -1,7 +1,9 @@
 """Demonstrations: the receding-horizon expert flies training streets, or labels the states a
-learner visits (DAgger), and every episode lands in a dataset (:mod:`ltima.training.common.dataset`).
+learner visits (DAgger), and every episode lands in a dataset
+(:mod:`ltima.training.common.dataset`).
 
-Only training seeds are flown (:func:`ltima.training.common.suites.check_seeds`): the paper scenarios and the
+Only training seeds are flown (:func:`ltima.training.common.suites.check_seeds`): the paper
+scenarios and the
 held-out files and seeds are evaluation cases and are refused here.
 """
 
@@ -10,9 +12,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import platform
+from collections.abc import Iterable, Sequence
 from multiprocessing import parent_process
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -89,6 +92,7 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     rng = np.random.default_rng(seed)
     known = known_labels or {}
     obs, _ = env.reset(seed=0)
+    assert env.scenario is not None  # (reset drew it)
     world = env.scenario.world
     widened: dict[float, Any] = {}  # extra margin -> the widened world (None: it swallows the goal)
     robust = MILPExpert(XCELL, expert.config)
@@ -142,8 +146,10 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     rec["masks"].append(env.action_masks())
     out: dict[str, Any] = {k: np.asarray(v) for k, v in rec.items()}
     out["label_status"] = np.asarray(rec["label_status"], dtype="U16")
-    out.update(terminated=terminated, truncated=truncated, arrived=env.trajectory.arrived,
-               collided=env.trajectory.collided, case=case_key, source=source, beta=float(beta))
+    traj = env.trajectory
+    assert traj is not None
+    out.update(terminated=terminated, truncated=truncated, arrived=traj.arrived,
+               collided=traj.collided, case=case_key, source=source, beta=float(beta))
     return out
 
 
@@ -266,7 +272,8 @@ def reobserve(source: str | Path, out: str | Path, env_kwargs: dict[str, Any],
     source, out = Path(source), Path(out)
     cfg = dict(read_manifest(source)["expert_config"])
     label_margin = cfg.pop("label_margin", 0.0)
-    config = PlannerConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
+    fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}
+    config = PlannerConfig(**fields)
     meta = _manifest(config, env_kwargs, label_margin)
     meta["reobserved_from"] = str(source)
     root = init_dataset(out, meta)

@@ -31,7 +31,7 @@ def export_minari(root: str | Path, dataset_id: str, description: str | None = N
     import ltima_gym  # noqa: F401  (registers the env ids)
 
     root = Path(root)
-    buffer = []
+    buffer: list[dict[str, Any]] = []
     for stem in sorted(episode_ids(root)):
         ep = read_episode(root / "episodes" / f"{stem}.npz")
         if str(ep["source"]) != "expert":

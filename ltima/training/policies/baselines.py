@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from ltima_gym.env import LTIMAEnv
+from ltima_gym.env import LTIMAEnv, unwrapped
 
 __all__ = ["RandomPolicy"]
 
@@ -22,10 +22,10 @@ class RandomPolicy:
         pass
 
     def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]:
-        env = env.unwrapped if hasattr(env, "unwrapped") else env
+        env = unwrapped(env)
         allowed = np.flatnonzero(env.action_masks())
         v_max = env.vehicle.v_max
-        dim = env.action_space["velocity"].shape[0]
+        dim = env.velocity_dim
         return {"maneuver": int(self.rng.choice(allowed)),
                 "velocity": self.rng.uniform(-v_max, v_max, dim).astype(np.float32)}
 

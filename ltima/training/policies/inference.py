@@ -94,7 +94,8 @@ def forward_decide(x: np.ndarray, weights: tuple, biases: tuple, buffers: tuple,
 
 
 class CompiledNet:
-    """The weights of a :class:`ltima.training.policies.net.HybridPolicyNet` as float32 arrays, with the
+    """The weights of a :class:`ltima.training.policies.net.HybridPolicyNet` as float32 arrays, with
+    the
     buffers of one batch-1 forward pass (not thread-safe: one per policy object)."""
 
     def __init__(self, net: HybridPolicyNet) -> None:

@@ -26,7 +26,7 @@ from ltima.training.common.envs import env_spec, observation_masks, require_same
 from ltima.training.common.features import feature_inputs
 from ltima.training.policies.inference import CompiledNet
 from ltima.training.policies.net import HybridPolicyNet
-from ltima_gym.env import LTIMAEnv
+from ltima_gym.env import LTIMAEnv, unwrapped
 
 __all__ = ["LearnedPolicy", "load_policy", "save_policy", "file_digest", "CHECKPOINT_FORMAT"]
 
@@ -53,7 +53,8 @@ class LearnedPolicy:
         self._checked: int | None = None
         self._net1: CompiledNet | None = None
         self.features = tuple(features)
-        """Extra inputs besides the observation (``route``, ``local``: :mod:`ltima.training.common.features`)."""
+        """Extra inputs besides the observation (``route``, ``local``:
+        :mod:`ltima.training.common.features`)."""
 
     def reset(self) -> None:
         pass
@@ -66,7 +67,7 @@ class LearnedPolicy:
 
     def check_env(self, env: LTIMAEnv) -> None:
         """Refuse an env whose observation or action means something else than at training."""
-        env = env.unwrapped if hasattr(env, "unwrapped") else env
+        env = unwrapped(env)
         if self._checked == id(env):
             return
         require_same_env(self.spec, env_spec(env), f"policy {self.path or self.kind}")
@@ -99,7 +100,7 @@ class LearnedPolicy:
         read from ``env`` where given: the mask, and the features the policy takes)."""
         mask = None
         if env is not None:
-            env = env.unwrapped if hasattr(env, "unwrapped") else env
+            env = unwrapped(env)
             self.check_env(env)
             mask = env.action_masks()
         obs = np.asarray(observation, dtype=np.float32).reshape(-1)
@@ -142,7 +143,8 @@ class LearnedPolicy:
         return out
 
     def _compiled(self) -> CompiledNet:
-        """The network's compiled batch-1 forward pass (:mod:`ltima.training.policies.inference`), built once
+        """The network's compiled batch-1 forward pass (:mod:`ltima.training.policies.inference`),
+        built once
         (from the weights at that moment)."""
         if self._net1 is None:
             self._net1 = CompiledNet(self.net)
@@ -150,7 +152,8 @@ class LearnedPolicy:
 
     def act(self, observation: np.ndarray, env: LTIMAEnv | None = None) -> dict[str, Any]:
         """The action for one raw observation (the action mask and any features read from
-        ``env``), by the compiled batch-1 forward pass (:mod:`ltima.training.policies.inference`): the same
+        ``env``), by the compiled batch-1 forward pass (:mod:`ltima.training.policies.inference`):
+        the same
         decision as :meth:`predict` (to float32 rounding), ~20x faster at batch size 1."""
         x, mask = self._input(observation, env)
         choice, command = self._compiled().decide(x, mask)

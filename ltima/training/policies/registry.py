@@ -13,7 +13,8 @@ A spec is resolved in this order:
    ...), the same from any folder.
 4. ``package.module:attr``: an importable policy object, or a class or factory called with no
    arguments that returns one (anything with ``act(observation, env)``).
-5. Anything else is a checkpoint path: ``.pt`` (:func:`~ltima.training.policies.learned.load_policy`)
+5. Anything else is a checkpoint path: ``.pt``
+(:func:`~ltima.training.policies.learned.load_policy`)
    or an SB3 ``.zip`` with its ``.json`` sidecar.
 
 Ambiguity: the earlier rule wins. A short name never names a file in the current folder (a path

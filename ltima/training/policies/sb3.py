@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ltima.training.common.envs import env_spec, observation_masks, require_same_env
+from ltima_gym.env import unwrapped
 from ltima_gym.wrappers import discrete_masks, discrete_to_hybrid, flat_to_hybrid
 
 __all__ = ["ALGOS", "SIDECAR_FORMAT", "SB3Policy", "load_sb3_policy", "sb3_class",
@@ -80,7 +81,7 @@ class SB3Policy:
 
     def act(self, observation: np.ndarray, env: Any = None) -> dict[str, Any]:
         if env is not None:
-            env = env.unwrapped if hasattr(env, "unwrapped") else env
+            env = unwrapped(env)
             if self._checked != id(env):  # once per env, not at every step
                 require_same_env(self.spec, env_spec(env), f"policy {self.path}")
                 self._checked = id(env)

@@ -8,7 +8,8 @@ proposals, most likely first (its choices and mixture components, up to ``altern
 none passes, the MILP expert decides from the current state, and the step is counted
 (``fell_back``, ``fallbacks``, ``expert_steps``).
 
-With ``candidates=True`` (``filter:PATH`` in :func:`ltima.training.policies.registry.make_policy`) a second,
+With ``candidates=True`` (``filter:PATH`` in :func:`ltima.training.policies.registry.make_policy`) a
+second,
 cheap tier comes before the expert: fixed velocity commands (:func:`command_candidates`: the
 learner's command scaled and turned, then :func:`ltima_gym.wrappers.command_table`), nearest
 the learner's command first, checked the same way in one compiled loop
@@ -36,7 +37,7 @@ from numba import njit
 from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.policy import MILPExpert
 from ltima_gym import kernel
-from ltima_gym.env import LTIMAEnv
+from ltima_gym.env import LTIMAEnv, unwrapped
 from ltima_gym.vehicle import Vehicle
 
 __all__ = ["ShieldedPolicy", "proposal_is_safe", "command_candidates", "first_safe_command",
@@ -64,7 +65,7 @@ def first_safe_command(env: LTIMAEnv, commands: np.ndarray) -> int:
     """Index of the first velocity command of ``commands`` ``(M, D)`` whose step, then braking,
     stays safe from the env's current state (:func:`proposal_is_safe` for each, in one compiled
     loop); -1 if none."""
-    env = env.unwrapped if hasattr(env, "unwrapped") else env
+    env = unwrapped(env)
     cmd = np.zeros((len(commands), 3))
     cmd[:, :np.shape(commands)[1]] = commands
     boxes, world = env.world.packed
@@ -75,7 +76,7 @@ def first_safe_command(env: LTIMAEnv, commands: np.ndarray) -> int:
 def _buffers(env: LTIMAEnv) -> tuple[np.ndarray, np.ndarray]:
     """Scratch arrays of the kernel's step: a maneuver's path samples, an observation."""
     path = np.empty((max([m.n_samples for m in env.vehicle.maneuvers], default=0) + 2, 3))
-    return path, np.empty(env.observation_space.shape[0], dtype=np.float32)
+    return path, np.empty(env.obs_size, dtype=np.float32)
 
 
 _SCALES = (0.75, 0.5, 0.25)
@@ -84,7 +85,7 @@ _TURNS = np.deg2rad((15.0, -15.0, 30.0, -30.0, 60.0, -60.0))
 
 def proposal_is_safe(env: LTIMAEnv, action: dict[str, Any]) -> bool:
     """Whether ``action`` from the env's current state, then braking, stays safe."""
-    env = env.unwrapped if hasattr(env, "unwrapped") else env
+    env = unwrapped(env)
     maneuver, (cx, cy, cz) = env._parse_action(action)
     boxes, world = env.world.packed
     # no rays: the check needs the path's collisions, not the observation along it
@@ -118,7 +119,8 @@ def command_candidates(command: np.ndarray, v_max: float) -> np.ndarray:
 
 
 STALL_PATIENCE = 10
-"""The watchdog's patience of ``shield:PATH`` (:func:`ltima.training.policies.registry.make_policy`), chosen on
+"""The watchdog's patience of ``shield:PATH``
+(:func:`ltima.training.policies.registry.make_policy`), chosen on
 the 400 validation streets: behind the shield 100 % arrive with it (the expert on 3.6 % of the
 steps), 99.75 % without (3.4 %). ``filter:PATH``, the tier without the MILP, leaves it off:
 behind the filter it lifts 99.5 to 100 % only by calling the MILP on 0.2-0.4 % of the steps,
@@ -185,7 +187,7 @@ class ShieldedPolicy:
         return False
 
     def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]:
-        env = env.unwrapped if hasattr(env, "unwrapped") else env
+        env = unwrapped(env)
         self.by_expert = False
         if self._stalled(env):
             self.fell_back = True

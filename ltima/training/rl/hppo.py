@@ -5,11 +5,14 @@ parameters). Neither stable-baselines3 nor sb3-contrib has it; this is one file 
 of CleanRL's ``ppo_continuous_action.py`` (clipped surrogate, GAE, advantage normalisation,
 clipped value loss, linear learning-rate decay, gradient clipping).
 
-The actor is a :class:`~ltima.training.policies.net.HybridPolicyNet` (one mixture component from scratch;
+The actor is a :class:`~ltima.training.policies.net.HybridPolicyNet` (one mixture component from
+scratch;
 a behaviour-cloned network, four components, for the warm start), so a trained agent loads with
-:func:`~ltima.training.policies.learned.load_policy` and acts like the imitation policies: the most likely
+:func:`~ltima.training.policies.learned.load_policy` and acts like the imitation policies: the most
+likely
 allowed choice and its most likely component's mean. The critic is a separate MLP. A warm start
-keeps the BC network's extra inputs (the route features, :mod:`ltima.training.common.features`): the actor
+keeps the BC network's extra inputs (the route features, :mod:`ltima.training.common.features`): the
+actor
 and the critic read them, computed from every env's world and state at every step.
 
 The policy's distribution (:class:`HybridDistribution`): choice ``c`` from the masked softmax,
@@ -28,7 +31,8 @@ rollout from scratch, the BC network's own when warm-started), stored in the che
 Reward shaping (``shaping``, off by default): potential-based (Ng, Harada and Russell 1999),
 ``r + gamma Phi(s') - Phi(s)`` with ``Phi(s) = -shaping * L(s) / v_max``, ``L`` the length of
 the shortest path from the position to the goal around the enlarged obstacles (the expert's
-cost-to-go, :mod:`ltima.experts.cost_to_go`), and ``Phi = 0`` at a terminal state, so the discounted shaped
+cost-to-go, :mod:`ltima.experts.cost_to_go`), and ``Phi = 0`` at a terminal state, so the discounted
+shaped
 return of every episode differs from the env's by ``-Phi(s_0)`` alone and the optimal policy is
 the env's. It pays for progress along the route, around buildings rather than into them. The
 logged returns and the validation are the env's own.
@@ -321,7 +325,7 @@ def _collect(ro: _Rollout, vec: LTIMAVectorEnv, agent: _Agent, spec: dict[str, A
     """Fill ``ro``'s storage with ``num_steps`` steps of every env (same-step autoreset, a
     truncated step bootstrapped with ``gamma V(s_T)``); returns ``(return, arrived, collided,
     cost)`` of every episode that finished."""
-    buf, v_max, shaped = ro.buffers, spec["v_max"], ro.phi is not None
+    buf, v_max = ro.buffers, spec["v_max"]
     finished: list[tuple[float, bool, bool, float]] = []
     for t in range(args.num_steps):
         x = agent.normalise(policy_inputs(ro.obs, vec, agent.features))
@@ -342,7 +346,7 @@ def _collect(ro: _Rollout, vec: LTIMAVectorEnv, agent: _Agent, spec: dict[str, A
         ro.ep_len += 1
         ro.ep_cost += info["cost"]
         ro.done = terminated | truncated
-        if shaped:  # Phi(s') of the state reached (before any reset), 0 where terminal
+        if ro.phi is not None:  # Phi(s') of the state reached (before any reset), 0 if terminal
             phi_next = route_potential(vec, args.shaping, v_max)
             reward = reward + shaping_reward(ro.phi, phi_next, terminated, args.gamma)
             ro.phi = phi_next
@@ -363,8 +367,7 @@ def _collect(ro: _Rollout, vec: LTIMAVectorEnv, agent: _Agent, spec: dict[str, A
             ro.ep_ret[i], ro.ep_len[i], ro.ep_cost[i] = 0.0, 0, 0.0
         if ro.done.any():
             ro.obs = vec.reset_done(ro.done)
-            if shaped:
-                assert ro.phi is not None
+            if ro.phi is not None:
                 ro.phi[ro.done] = route_potential(vec, args.shaping, v_max, ro.done)
     return finished
 
@@ -471,7 +474,7 @@ def train_hppo(args: HPPOArgs) -> Path:
     starts = None
     if args.reverse_curriculum > 0:
         kwargs = registered_spec(args.env).kwargs
-        starts = ReverseStarts(kwargs.get("scenario"), kwargs.get("random_options"))
+        starts = ReverseStarts(str(kwargs.get("scenario")), kwargs.get("random_options"))
     vec = make_vector_env(args.env, args.num_envs, starts)
     spec = env_spec(vec.single_env)
 

@@ -44,7 +44,7 @@ def policy_inputs(obs: np.ndarray, vec: LTIMAVectorEnv, features: tuple[str, ...
     obs = np.asarray(obs, dtype=np.float32)[idx]
     if not features:
         return obs
-    extra = [feature_inputs(vec.scenarios[i].world, vec.state[i:i + 1, :2], features)
+    extra = [feature_inputs(vec.scenario(int(i)).world, vec.state[i:i + 1, :2], features)
              for i in idx]
     return np.concatenate([obs, np.concatenate(extra)], axis=1)
 

@@ -8,7 +8,8 @@ is rejected by the env, which then flies the mode) and the command in units of `
 MaskablePPO (``maskppo``) acts on :class:`~ltima_gym.wrappers.DiscreteAction`'s
 ``Discrete(K + P)``: K fixed velocity commands (hover and 4 speeds x 16 headings) and the
 maneuvers, the ones the state does not allow masked out. All step the compiled vector env
-through :class:`~ltima.training.rl.sb3_vec.LTIMAVecEnv`, with SB3's ``VecNormalize`` (observations and
+through :class:`~ltima.training.rl.sb3_vec.LTIMAVecEnv`, with SB3's ``VecNormalize`` (observations
+and
 returns, as the RL Zoo does for continuous control).
 
 A run folder ``runs/<algo>__<seed>__<time>/`` holds TensorBoard logs, ``curve.csv``
@@ -52,7 +53,8 @@ class SB3Args:
     out: str = "runs"
     run: str | None = None
     params: dict[str, Any] = field(default_factory=dict)
-    """Keyword arguments of the SB3 algorithm (``n_steps``, ``batch_size``, ``learning_rate``...)."""
+    """Keyword arguments of the SB3 algorithm (``n_steps``, ``batch_size``,
+    ``learning_rate``...)."""
     torch_threads: int = 1
 
 
@@ -98,8 +100,8 @@ def train_sb3(args: SB3Args) -> Path:
             raise ValueError(f"{run} holds a {meta['algo']} run of {meta['args']['env']}, not "
                              f"{args.algo} on {args.env}")
         norm = VecNormalize(vec, gamma=args.params.get("gamma", 0.99))
-        norm.obs_rms.mean = np.asarray(meta["obs_mean"])
-        norm.obs_rms.var = np.asarray(meta["obs_var"])
+        norm.obs_rms.mean = np.asarray(meta["obs_mean"])  # type: ignore[attr-defined]
+        norm.obs_rms.var = np.asarray(meta["obs_var"])  # type: ignore[attr-defined]
         model = cls.load(str(last), env=norm, device="cpu")
         done_steps = int(meta["global_step"])
     else:

@@ -5,13 +5,15 @@ action of :class:`~ltima_gym.wrappers.FlatBoxAction` (what SB3's PPO and SAC act
 ``action="discrete"``, :class:`~ltima_gym.wrappers.DiscreteAction`'s (sb3-contrib's
 MaskablePPO, which reads ``env_method("action_masks")``), SB3's
 same-step autoreset, and ``info["terminal_observation"]``, ``info["is_success"]`` and
-``info["episode"]`` on the step an episode ends, as SB3 and the RL Zoo read them. ``DummyVecEnv`` of ``FlatBoxAction(LTIMAEnv)``
+``info["episode"]`` on the step an episode ends, as SB3 and the RL Zoo read them. ``DummyVecEnv`` of
+``FlatBoxAction(LTIMAEnv)``
 is the same MDP, stepped one Python env at a time.
 """
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -33,16 +35,19 @@ class LTIMAVecEnv(VecEnv):
             raise ValueError(f'action must be "box" or "discrete", got {action!r}')
         self.vec = LTIMAVectorEnv(n_envs, max_episode_steps=max_episode_steps,
                                   **(env_kwargs or {}))
-        single = self.vec.single_action_space
-        self._n_choices = int(single["maneuver"].n)
-        self._v_max = float(single["velocity"].high[0])
-        dim = int(single["velocity"].shape[0])
+        velocity = self.vec.single_env.action_space["velocity"]
+        assert isinstance(velocity, spaces.Box)
+        self._n_choices = len(self.vec.single_env.maneuver_names)
+        self._v_max = float(velocity.high[0])
+        dim = self.vec.single_env.velocity_dim
         self.table = command_table(dim) if action == "discrete" else None
-        space = (spaces.Box(-1.0, 1.0, (self._n_choices + dim,), np.float32) if action == "box"
-                 else spaces.Discrete(len(self.table) + self._n_choices - 1))
+        space: spaces.Space = (
+            spaces.Box(-1.0, 1.0, (self._n_choices + dim,), np.float32) if self.table is None
+            else spaces.Discrete(len(self.table) + self._n_choices - 1))
         super().__init__(n_envs, self.vec.single_observation_space, space)
         self.env_spec = env_spec(self.vec.single_env)
-        """The env's spec (:func:`ltima.training.common.envs.env_spec`): what a checkpoint records."""
+        """The env's spec (:func:`ltima.training.common.envs.env_spec`): what a checkpoint
+        records."""
         self._obs: np.ndarray | None = None
         self._actions: np.ndarray | None = None
         self._seed: int | None = None
@@ -62,6 +67,8 @@ class LTIMAVecEnv(VecEnv):
         each env's current observation allows."""
         if self.table is None:
             raise AttributeError("action masks belong to the discrete action")
+        if self._obs is None:
+            raise ValueError("no observation before reset(): call reset() first")
         return discrete_masks(observation_masks(self._obs, self.env_spec), len(self.table))
 
     def step_async(self, actions: np.ndarray) -> None:

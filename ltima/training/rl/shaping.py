@@ -59,7 +59,7 @@ def route_potential(vec: LTIMAVectorEnv, weight: float, v_max: float,
     idx = np.arange(vec.num_envs) if envs is None else np.flatnonzero(envs)
     phi = np.zeros(len(idx))
     for j, i in enumerate(idx):
-        phi[j] = cost_to_go(vec.scenarios[i].world).waypoints(vec.state[i:i + 1, :2])[0, 4]
+        phi[j] = cost_to_go(vec.scenario(int(i)).world).waypoints(vec.state[i:i + 1, :2])[0, 4]
     return -weight * phi / v_max
 
 

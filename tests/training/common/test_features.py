@@ -80,7 +80,6 @@ def test_mirror_inputs_equal_the_inputs_in_the_mirrored_world():
             break
 
 
-from ltima_gym import Scenario, World
 
 
 def test_route_features_point_at_the_corner_round_a_building():

@@ -33,6 +33,8 @@ def test_heldout_curves_fly_every_snapshot_once(short_hppo, tmp_path, monkeypatc
     assert sum(s != "milp" for s in flown) == 2
     again = curves.heldout_curve(run)  # read back, nothing flown
     assert sum(s != "milp" for s in flown) == 2 and again["success"][1] == last["success"][0]
+    (run / "heldout.csv").unlink()  # both snapshots flown in one call score alike
+    assert curves.heldout_curve(run)["success"].tolist() == both["success"].tolist()
     out = curves.plot_heldout_curves([run], tmp_path / "h.png")
     assert out.stat().st_size > 10_000
     with pytest.raises(ValueError, match="no snapshots"):

@@ -15,7 +15,8 @@ from ltima.training.policies.learned import save_policy
 from ltima_gym import XCELL
 
 
-# -- DAgger -----------------------------------------------------------------------------------------
+# -- DAgger
+# -----------------------------------------------------------------------------------------
 def test_dagger_labels_the_learners_own_states(tmp_path, demos):
     data = load_dataset(demos)
     policy, _ = fit(data, BCArgs(epochs=3, val_fraction=0.0, hidden=(16,)),

@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 import torch
 
+from ltima.training.imitation.bc import BCArgs, fit
 from ltima.training.policies.inference import CompiledNet, dense
 from ltima.training.policies.net import HybridPolicyNet
+from ltima_gym import LTIMAEnv
 
 
 def test_dense_skips_zero_inputs_and_equals_the_matrix_product():
@@ -48,10 +50,7 @@ def test_compiled_net_needs_a_hidden_layer():
         CompiledNet(HybridPolicyNet(obs_size=4, n_choices=3, velocity_dim=2, hidden=()))
 
 
-import pytest
 
-from ltima.training.imitation.bc import BCArgs, fit
-from ltima_gym import LTIMAEnv
 
 
 def test_numpy_act_matches_the_torch_network(maneuver_data):

@@ -34,7 +34,6 @@ def test_shipped_checkpoints_fit_the_env():
     assert set(found) >= {"bc", "dagger", "hppo-dagger", "ppo", "sac", "maskppo"}
     env = LTIMAEnv("paper1")
     obs, _ = env.reset()
-    from pathlib import Path
 
     from ltima.training.policies.registry import make_policy
 

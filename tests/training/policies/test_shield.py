@@ -8,7 +8,8 @@ from ltima.training.policies.shield import ShieldedPolicy, proposal_is_safe
 from ltima_gym import XCELL, LTIMAEnv, Scenario, World, kernel
 
 
-# -- the shield -------------------------------------------------------------------------------------
+# -- the shield
+# -------------------------------------------------------------------------------------
 def test_step_then_brake_agrees_with_the_braking_distance():
     """Flying at a wall across open space: safe exactly when the braking distance (the sum of
     the zero-command steps' displacements) ends short of the wall's margin."""
