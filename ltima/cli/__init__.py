@@ -1,14 +1,17 @@
-"""The ``ltima`` command line.
+"""The ltima command line: fly the paper's scenarios and eq. (16), evaluate policies on a suite,
+generate demonstrations and train learners.
 
     ltima scenario NAME|FILE [--seed S] [--max-time T] [--plot out.png] [--json out.json]
                    [planner options]
     ltima scenarios [--out DIR] [--no-shortest-time] [planner options]
     ltima shortest-time NAME|FILE [--horizon T] [--no-incumbent] [planner options]
-    ltima evaluate [--policy milp|random|PATH|shield:PATH|filter:PATH ...] [--suite
-    paper|heldout|all]
-                   [--episodes N] [--workers K] [--out DIR]
+    ltima evaluate [--policy SPEC ...] [--suite paper|heldout|all] [--episodes N]
+                   [--workers K] [--out DIR]
     ltima demos --episodes N [--suite train] [--workers K] [--out DIR]
-    ltima train bc|dagger [--data DIR] [--out DIR] [--seed S] ...
+    ltima train bc|dagger|hppo|ppo|sac|maskppo [--data DIR] [--out DIR] [--seed S] ...
+
+A policy SPEC is milp, random, a shipped checkpoint's short name (dagger), a checkpoint path,
+package.module:attr, or shield:SPEC / filter:SPEC (ltima evaluate --help says more).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ def _own_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("LTIMA_CACHE", str(tmp_path / "cache"))
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def maneuver_data(tmp_path_factory):
     """The paper's formulation flies split-S in scenarios 1, 3 and 5: labels with maneuvers."""
     root = tmp_path_factory.mktemp("paper-demos")

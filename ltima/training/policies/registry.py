@@ -101,8 +101,8 @@ def _imported(spec: str) -> Any:
         if not hasattr(obj, part):
             raise ValueError(f"policy {spec!r}: {module_name!r} has no attribute {attr!r}")
         obj = getattr(obj, part)
-    if not hasattr(obj, "act") and callable(obj):
-        obj = obj()
+    if isinstance(obj, type) or (not hasattr(obj, "act") and callable(obj)):
+        obj = obj()  # a class, or a factory
     if not callable(getattr(obj, "act", None)):
         raise ValueError(f"policy {spec!r} is not a policy: it needs act(observation, env)")
     return obj
