@@ -320,7 +320,7 @@ class LTIMAEnv(gym.Env):
         if self._ended is not None:
             raise RuntimeError(f"the episode ended ({self._ended} at t = {self.t:g} s); call "
                                f"reset() before stepping again")
-        maneuver, (cx, cy, cz) = self._parse_action(action)
+        maneuver, (cx, cy, cz) = self.parse_action(action)
         vehicle, state, previous = self.vehicle, self.state, self.previous_velocity
         nxt, applied = np.empty(6), np.empty(3)
         (flown, scale, executed, n_path, duration, margin_hit, collided, arrived, distance,
@@ -418,7 +418,9 @@ class LTIMAEnv(gym.Env):
             self._renderer = None
 
     # -- helpers ------------------------------------------------------------------------------
-    def _parse_action(self, action: Any) -> tuple[int, tuple[float, float, float]]:
+    def parse_action(self, action: Any) -> tuple[int, tuple[float, float, float]]:
+        """``(maneuver index, (cx, cy, cz) [m/s])`` of a hybrid action, or a ``ValueError`` that
+        says what was wrong (what ``step`` accepts)."""
         try:
             maneuver, velocity = action["maneuver"], action["velocity"]
             if len(action) != 2:

@@ -7,6 +7,13 @@ street of scenario 6 forces, is not a collision.
 
 Paths are checked continuously: an LTI step is the straight segment between its end points (the
 paper's linear interpolation), a maneuver the polyline through its path samples (eq. 37).
+
+Boxes that touch are one solid: where two boxes share part of a face (or a box meets a street
+wall), the seam is inside their union, not a passage along two boundaries. Every geometry adds a
+bridge box across each such seam (:func:`seam_bridges`), inside the union, so every check that
+reads the geometry (collisions, arrival, range readings, the MILP's rows, the cost-to-go) sees
+the union. A margin above twice the contact tolerance makes the enlarged boxes overlap, so the
+margin's geometry needs no bridge and stays as it was.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ __all__ = [
     "MAX_OBSTACLES",
     "GeometryCache",
     "inverse_directions",
+    "seam_bridges",
 ]
 
 CONTACT_TOLERANCE = 1e-6
@@ -189,11 +197,26 @@ class World:
         return cache
 
     @property
+    def bridges(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` ``(B, 3)``: the bridge boxes across the seams of touching boxes
+        (:func:`seam_bridges`), not enlarged."""
+        cache = self.__dict__.get("_bridges")
+        if cache is None:
+            lo = np.array([b.min for b in self.obstacles], dtype=float).reshape(-1, 3)
+            hi = np.array([b.max for b in self.obstacles], dtype=float).reshape(-1, 3)
+            band = None if self.street is None else (self.street.y_min, self.street.y_max)
+            cache = seam_bridges(lo, hi, band)
+            object.__setattr__(self, "_bridges", cache)
+        return cache
+
+    @property
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
         """``(boxes, scalars)`` in the layouts of :mod:`ltima_gym.kernel`."""
         packed = self.__dict__.get("_packed")
         if packed is None:
             g, c, k = self.geometry, self.contact_geometry, kernel
+            if g.n != c.n:  # the kernel's box sets align: the margin's too holds the bridges
+                g = GeometryCache(self, self.safety_margin, bridges=True)
             boxes = np.ascontiguousarray(np.stack([g.lo_in, g.hi_in, c.lo_in, c.hi_in, g.raw_lo,
                                                    g.raw_hi]))
             scalars = np.zeros(k.WORLD_COLS)
@@ -246,13 +269,19 @@ class World:
 class GeometryCache:
     """Arrays of the world enlarged by ``margin``, built once, for the hot collision checks.
 
-    The checks themselves are those of :mod:`ltima_gym.kernel`, which the environment runs.
+    The obstacles are the world's boxes, then the bridges across their seams
+    (:attr:`World.bridges`) where the enlarged boxes would only touch (``margin`` at most twice
+    the contact tolerance; ``bridges`` forces them in or out). The checks themselves are those of
+    :mod:`ltima_gym.kernel`, which the environment runs.
     """
 
-    def __init__(self, world: World, margin: float) -> None:
+    def __init__(self, world: World, margin: float, bridges: bool | None = None) -> None:
         m, tol = margin, CONTACT_TOLERANCE
         raw_lo = np.array([b.min for b in world.obstacles], dtype=float).reshape(-1, 3)
         raw_hi = np.array([b.max for b in world.obstacles], dtype=float).reshape(-1, 3)
+        if bridges if bridges is not None else margin <= 2 * tol:
+            b_lo, b_hi = world.bridges
+            raw_lo, raw_hi = np.concatenate([raw_lo, b_lo]), np.concatenate([raw_hi, b_hi])
         self.raw_lo, self.raw_hi = raw_lo, raw_hi
         self.lo, self.hi = raw_lo - m, raw_hi + m
         self.lo_in, self.hi_in = self.lo + tol, self.hi - tol
@@ -312,6 +341,55 @@ class GeometryCache:
             a = np.where(left, a, c)
         boxes = np.minimum(np.minimum(dist(a), dist(np.zeros_like(a))), dist(np.ones_like(a)))
         return np.minimum(walls, boxes.min(axis=1))
+
+
+def seam_bridges(lo: np.ndarray, hi: np.ndarray, band: tuple[float, float] | None = None,
+                 tol: float = CONTACT_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+    """Bridge boxes ``(lo, hi)`` across the seams of boxes ``lo``/``hi`` ``(n, 3)`` that touch.
+
+    Boxes ``A`` and ``B`` touch across axis ``a`` when ``A.max[a]`` and ``B.min[a]`` are within
+    ``2 tol`` (a path between them would enter each by less than the contact tolerance) and their
+    extents on the other two axes overlap by more than ``2 tol`` (a face, not an edge or a
+    corner). The bridge spans that overlap and, across the seam ``s``, ``[s - h_A, s + h_B]``
+    with ``h`` half each box's thickness along ``a``: it lies inside ``A | B``. A box whose side
+    meets a street wall (``y = band[0]`` or ``band[1]``, the walls being everything beyond)
+    gets a bridge from half its thickness inside to as far into the wall. Sorting by the seam
+    coordinate keeps this ``O(n log n)`` plus the touching pairs."""
+    lo = np.asarray(lo, dtype=float).reshape(-1, 3)
+    hi = np.asarray(hi, dtype=float).reshape(-1, 3)
+    out_lo: list[np.ndarray] = []
+    out_hi: list[np.ndarray] = []
+    half = 0.5 * (hi - lo)
+    for a in range(3):
+        others = [b for b in range(3) if b != a]
+        order = np.argsort(lo[:, a], kind="stable")
+        starts = lo[order, a]
+        first = np.searchsorted(starts, hi[:, a] - 2 * tol, side="left")
+        last = np.searchsorted(starts, hi[:, a] + 2 * tol, side="right")
+        for i in np.flatnonzero(last > first):
+            for j in order[first[i]:last[i]]:
+                if j == i:
+                    continue
+                o_lo = np.maximum(lo[i, others], lo[j, others])
+                o_hi = np.minimum(hi[i, others], hi[j, others])
+                if np.all(o_hi - o_lo > 2 * tol):
+                    seam = 0.5 * (hi[i, a] + lo[j, a])
+                    b_lo, b_hi = np.empty(3), np.empty(3)
+                    b_lo[others], b_hi[others] = o_lo, o_hi
+                    b_lo[a], b_hi[a] = seam - half[i, a], seam + half[j, a]
+                    out_lo.append(b_lo)
+                    out_hi.append(b_hi)
+    if band is not None:
+        for side, wall in ((0, band[0]), (1, band[1])):
+            face = lo[:, 1] if side == 0 else hi[:, 1]
+            for i in np.flatnonzero(np.abs(face - wall) <= 2 * tol):
+                b_lo, b_hi = lo[i].copy(), hi[i].copy()
+                b_lo[1], b_hi[1] = wall - half[i, 1], wall + half[i, 1]
+                out_lo.append(b_lo)
+                out_hi.append(b_hi)
+    if not out_lo:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.array(out_lo), np.array(out_hi)
 
 
 def inverse_directions(directions: np.ndarray) -> np.ndarray:

@@ -86,7 +86,7 @@ _TURNS = np.deg2rad((15.0, -15.0, 30.0, -30.0, 60.0, -60.0))
 def proposal_is_safe(env: LTIMAEnv, action: dict[str, Any]) -> bool:
     """Whether ``action`` from the env's current state, then braking, stays safe."""
     env = unwrapped(env)
-    maneuver, (cx, cy, cz) = env._parse_action(action)
+    maneuver, (cx, cy, cz) = env.parse_action(action)
     boxes, world = env.world.packed
     # no rays: the check needs the path's collisions, not the observation along it
     return kernel.step_then_brake(*env.vehicle.packed, boxes, world, _NO_RAYS, env.ray_range,

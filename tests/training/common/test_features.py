@@ -95,3 +95,16 @@ def test_route_features_point_at_the_corner_round_a_building():
     assert f[4] == pytest.approx(expected, rel=1e-6)
     open_space = route_features(World(goal=(30.0, 40.0, 0.0)), np.array([[0.0, 0.0]]))[0]
     np.testing.assert_allclose(open_space, [30, 40, 30, 40, 50], atol=1e-5)
+
+
+def test_route_features_round_a_wall_of_touching_boxes():
+    """Margin 0, a wall of two boxes meeting at y = 0 with a gap at the north wall: the first
+    waypoint is the wall's north end, not the goal straight through the seam."""
+    from ltima.training.common.features import route_features
+
+    world = World(goal=(90.0, 0.0, 0.0), street=Street(60.0), safety_margin=0.0,
+                  obstacles=(Box((40.0, -30.0, -100.0), (50.0, 0.0, 100.0)),
+                             Box((40.0, 0.0, -100.0), (50.0, 20.0, 100.0))))
+    f = route_features(world, np.zeros((1, 2)))[0]
+    assert f[1] == pytest.approx(20.0, abs=1e-6) and f[0] == pytest.approx(40.0, abs=1e-6)
+    assert f[4] > 90.0

@@ -11,8 +11,13 @@ import pytest
 from ltima.experts.policy import MILPExpert
 from ltima.training.policies.baselines import RandomPolicy
 from ltima.training.policies.learned import LearnedPolicy
-from ltima.training.policies.registry import (checkpoint_path, is_import_path, make_policy,
-                                              shipped_names, shipped_policies)
+from ltima.training.policies.registry import (
+    checkpoint_path,
+    is_import_path,
+    make_policy,
+    shipped_names,
+    shipped_policies,
+)
 from ltima.training.policies.sb3 import SB3Policy
 from ltima.training.policies.shield import ShieldedPolicy
 from ltima_gym import LTIMAEnv

@@ -129,3 +129,17 @@ def test_the_watchdog_hands_a_stalled_flight_to_the_expert_until_it_progresses()
         ShieldedPolicy(_Hoverer(), XCELL, patience=0)
     with pytest.raises(ValueError, match="progress"):
         ShieldedPolicy(_Hoverer(), XCELL, progress=-1.0)
+
+
+def test_the_kernel_check_refuses_a_command_along_a_seam():
+    """Two boxes meeting at y = 0 (margin 0) close the street: flying along the seam and then
+    braking is no safe proposal; the same command in the open street is."""
+    from ltima_gym import Box, Scenario, Street, World
+
+    boxes = (Box((-50, -20, -100), (-40, 0, 100)), Box((-50, 0, -100), (-40, 20, 100)))
+    for obstacles, safe in ((boxes, False), ((), True)):
+        world = World(goal=(-150.0, 0.0, 0.0), obstacles=obstacles, street=Street(40.0),
+                      safety_margin=0.0)
+        env = LTIMAEnv(Scenario("seam", world, np.array([-20.0, 0, 0, -10.0, 0, 0])))
+        env.reset(seed=0)
+        assert proposal_is_safe(env, {"maneuver": 0, "velocity": [-15.0, 0.0]}) is safe
