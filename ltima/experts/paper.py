@@ -16,8 +16,9 @@ from ltima_gym.scenarios import Scenario
 from ltima_gym.trajectory import Trajectory
 from ltima_gym.vehicle import XCELL, Vehicle
 
-__all__ = ["PAPER_OUTCOMES", "PAPER_CONFIG", "paper_outcome", "run_scenario", "ScenarioResult",
-           "Placement", "placement_sweep", "WIDER"]
+__all__ = ["PAPER_OUTCOMES", "PAPER_CONFIG", "PAPER_TIMES", "TIME_TOLERANCE", "U_TURN",
+           "paper_outcome", "run_scenario", "ScenarioResult", "Placement", "placement_sweep",
+           "WIDER"]
 
 PAPER_CONFIG = PlannerConfig(terminal="eq39", safe_terminal=False)
 """The paper's own formulation (eq. 39-40, nothing beyond the horizon), under which its
@@ -31,39 +32,75 @@ PAPER_OUTCOMES = {
     "paper5": "turns north-east, then executes the split-S inside the 20 m street",
     "paper6": "slows down and turns on the spot in the 10 m street",
 }
+PAPER_TIMES = {"paper1": 12.0, "paper2": 10.0}
+"""The arrival times the paper states ("~12 s", "~10 s") [s]."""
+TIME_TOLERANCE = 1.0
+"""How far a flown arrival may be from the paper's "~" time and still match it [s]: one
+decision step."""
+U_TURN = 1.0
+"""A U-turn strays at least this far from the start's line [m]: turning back without it is a
+stop-and-reverse (what scenario 6's "turns on the spot" describes), not a U-turn."""
 
 
 def _heading_deg(v: np.ndarray) -> float:
     return math.degrees(math.atan2(v[1], v[0]))
 
 
-def paper_outcome(name: str, trajectory: Trajectory) -> tuple[bool, str]:
-    """Whether ``trajectory`` shows the decision the paper reports for scenario ``name``."""
+def _lateral(trajectory: Trajectory) -> float:
+    """Largest distance from the start's line ``y = y_0`` over every point flown [m]."""
+    y0 = float(trajectory.steps[0].state[1]) if trajectory.steps else 0.0
+    return float(np.abs(trajectory.path()[:, 1] - y0).max()) if trajectory.steps else 0.0
+
+
+def _on_time(name: str, trajectory: Trajectory) -> tuple[bool, str]:
+    """Whether the arrival is within :data:`TIME_TOLERANCE` of the paper's stated time."""
+    if name not in PAPER_TIMES:
+        return True, ""
+    t, paper = trajectory.arrival_time, PAPER_TIMES[name]
+    if t is None:
+        return False, f"; paper ~{paper:.0f} s, did not arrive"
+    ok = abs(t - paper) <= TIME_TOLERANCE
+    return ok, f"; arrived at {t:.1f} s, paper ~{paper:.0f} s ({'within' if ok else 'beyond'} " \
+               f"{TIME_TOLERANCE:.0f} s)"
+
+
+def paper_outcome(name: str, trajectory: Trajectory, wider_than: float | None = None
+                  ) -> tuple[bool, str]:
+    """Whether ``trajectory`` shows what the paper's section V.B reports for scenario ``name``
+    (:data:`PAPER_OUTCOMES`), judged by the words: the maneuver and when it starts, a U-turn's
+    lateral excursion (scenario 4's "wider" one beyond ``wider_than`` + :data:`WIDER`, scenario
+    2's excursion), a turn on the spot, and the stated times within :data:`TIME_TOLERANCE`."""
     steps = trajectory.steps
     maneuvers = [s for s in steps if s.maneuver is not None]
     hover = any(s.mode == "hover" for s in steps)
     ok_flight = trajectory.arrived and not trajectory.collided
+    on_time, when = _on_time(name, trajectory)
+    if not ok_flight:
+        return False, "collided" if trajectory.collided else "did not arrive"
     if name in ("paper1", "paper3", "paper5"):
         if len(maneuvers) != 1 or maneuvers[0].maneuver != "split-S":
-            return False, f"maneuvers flown: {[s.maneuver for s in maneuvers]}"
+            return False, f"maneuvers flown: {[s.maneuver for s in maneuvers]}{when}"
         entry = maneuvers[0].state
         speed = math.hypot(entry[3], entry[4])
         heading = _heading_deg(entry[3:5])
-        detail = f"split-S entered at {speed:.2f} m/s, heading {heading:+.1f} deg"
+        detail = f"split-S entered at {speed:.2f} m/s, heading {heading:+.1f} deg{when}"
         if name == "paper1":
-            return ok_flight and speed > 14.0, detail
+            return speed > 14.0 and on_time, detail
         if name == "paper3":
-            return ok_flight and abs(heading) >= 3.0, detail
-        return ok_flight and heading >= 1.0, detail  # north-east: turned left of east first
+            return abs(heading) >= 3.0, detail
+        return heading >= 1.0, detail  # north-east: turned left of east first
+    lateral = _lateral(trajectory)
     if name in ("paper2", "paper4"):
-        lateral = max(abs(s.state[1]) for s in steps)
-        detail = f"no maneuver: {not maneuvers}, hover: {hover}, max abs(y) {lateral:.1f} m"
-        return ok_flight and not maneuvers and hover, detail
+        need = U_TURN if wider_than is None else max(U_TURN, wider_than + WIDER)
+        kind = "U-turn" if lateral >= U_TURN else "stop-and-reverse, no U-turn"
+        detail = (f"{kind}: max lateral excursion {lateral:.1f} m (a "
+                  f"{'wider ' if wider_than is not None else ''}U-turn needs >= {need:.1f} m), "
+                  f"maneuvers {len(maneuvers)}, hover {hover}{when}")
+        return not maneuvers and hover and lateral >= need and on_time, detail
     if name == "paper6":
-        lateral = max(abs(s.state[1]) for s in steps)
-        detail = f"no maneuver: {not maneuvers}, hover: {hover}, max abs(y) {lateral:.3f} m"
-        return ok_flight and not maneuvers and hover and lateral < 0.5, detail
-    return ok_flight, "arrived without collision" if ok_flight else "did not arrive"
+        detail = f"no maneuver: {not maneuvers}, hover: {hover}, max lateral {lateral:.3f} m"
+        return not maneuvers and hover and lateral < 0.5, detail
+    return True, "arrived without collision"
 
 
 @dataclass
@@ -88,7 +125,10 @@ def run_scenario(scenario: str | Scenario, config: PlannerConfig = PlannerConfig
     paper_formulation = (config.terminal, config.safe_terminal) == (PAPER_CONFIG.terminal,
                                                                     PAPER_CONFIG.safe_terminal)
     if name in PAPER_OUTCOMES and paper_formulation:
-        reproduced, detail = paper_outcome(name, trajectory)
+        wider = None
+        if name == "paper4":  # "wider" than scenario 2's U-turn, flown the same way
+            wider = _lateral(run_scenario("paper2", config, vehicle, max_time).trajectory)
+        reproduced, detail = paper_outcome(name, trajectory, wider)
     elif name in PAPER_OUTCOMES:  # the paper's decisions belong to the paper's formulation
         reproduced = None
         detail = (f"{'arrived' if trajectory.arrived else 'did not arrive'}; the paper's "
@@ -129,10 +169,7 @@ def placement_sweep(corners: list[tuple[float, float]], size: tuple[float, float
     from ltima_gym.scenarios import OBSTACLE_HEIGHT, paper_scenario
     from ltima_gym.world import Box, World
 
-    def lateral(traj: Trajectory) -> float:
-        return max(abs(float(s.state[1])) for s in traj.steps)
-
-    lateral2 = lateral(run_scenario("paper2", config).trajectory)
+    lateral2 = _lateral(run_scenario("paper2", config).trajectory)
     out = []
     for x, y in corners:
         box = Box((x, y, -OBSTACLE_HEIGHT), (x + size[0], y + size[1], OBSTACLE_HEIGHT))
@@ -149,8 +186,7 @@ def placement_sweep(corners: list[tuple[float, float]], size: tuple[float, float
             continue
         three = run_scenario(flights["paper3"], config)
         four = run_scenario(flights["paper4"], config)
-        ok4, _ = paper_outcome("paper4", four.trajectory)
-        wide = lateral(four.trajectory)
-        out.append(Placement(x, y, True, bool(three.reproduced),
-                             bool(ok4 and wide >= lateral2 + WIDER), wide, three.detail))
+        ok4, _ = paper_outcome("paper4", four.trajectory, lateral2)
+        out.append(Placement(x, y, True, bool(three.reproduced), ok4, _lateral(four.trajectory),
+                             three.detail))
     return lateral2, out

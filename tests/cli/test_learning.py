@@ -1,4 +1,4 @@
-"""The learners' extra inputs (route, local geometry) and the y-mirror augmentation."""
+"""The learning commands (ltima evaluate, demos, train): their arguments and refusals."""
 
 import pytest
 

@@ -1,4 +1,4 @@
-"""Bad input is a clear error, failures are reported, files round-trip (the hardening issue)."""
+"""The expert's limits as clear errors, and its geometry against a reference implementation."""
 
 import numpy as np
 import pytest

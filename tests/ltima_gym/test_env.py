@@ -28,9 +28,16 @@ def test_checkers_pass_for_every_registered_id(env_id):
 
 
 def test_register_envs_is_idempotent():
-    gym.register_envs(ltima_gym)
-    ltima_gym.register_envs()
-    assert all(i in gym.registry for i in ENV_IDS)
+    """Registering again registers nothing: Gymnasium only warns when an id is overridden, so
+    a warning here is the failure."""
+    import warnings
+
+    before = {i: gym.spec(i) for i in ENV_IDS}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym.register_envs(ltima_gym)
+        ltima_gym.register_envs()
+    assert all(gym.spec(i) is before[i] for i in ENV_IDS)
 
 
 def rollout(env_id: str, seed: int, steps: int = 30) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Bad input is a clear error, failures are reported, files round-trip (the hardening issue)."""
+"""Bad input is a clear error, files round-trip, and every action either steps or is refused."""
 
 import copy
 import json
@@ -180,13 +180,21 @@ def test_env_actions_step_or_raise_a_value_error_without_corrupting_the_state(ma
 def test_vector_env_actions_step_or_raise_a_value_error(maneuver, velocity):
     env = LTIMAVectorEnv(2, scenario="paper1")
     env.reset(seed=0)
-    before = env.state.copy() if hasattr(env, "state") else None
+    before = env.state.copy()
+    man = np.asarray(maneuver) if isinstance(maneuver, (list, np.ndarray)) else None
+    vel = np.asarray(velocity) if isinstance(velocity, (list, np.ndarray)) else None
+    valid = (man is not None and man.shape == (2,) and man.dtype.kind in "iu"
+             and bool(((man >= 0) & (man <= 2)).all())
+             and vel is not None and vel.shape == (2, 2) and vel.dtype.kind in "iuf"
+             and bool(np.isfinite(vel).all()) and bool((np.abs(vel) <= XCELL.v_max).all()))
     try:
         env.step({"maneuver": maneuver, "velocity": velocity})
     except ValueError as err:
         assert any(w in str(err) for w in ("action", "maneuver", "velocity"))
-        if before is not None:
-            np.testing.assert_array_equal(env.state, before)
+        np.testing.assert_array_equal(env.state, before)
+        assert not valid, err
+    else:
+        assert valid, f"accepted maneuver {maneuver!r}, velocity {velocity!r}"
 
 
 def test_a_coordinate_at_the_bound_is_accepted_and_one_beyond_is_not():

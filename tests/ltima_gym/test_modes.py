@@ -96,6 +96,13 @@ def test_lti_step_clips_command_radially(xcell):
     step = xcell.lti_step(np.array([0, 0, 0, 19.0, 0, 0]), np.array([20.0, 20.0, 0]))
     # requested 28.3 m/s radial -> 20 m/s at 45 deg
     assert np.hypot(*step.command[:2]) <= 20.0 + 1e-9
+    # flying 20 m/s at 45 deg, the clipped command is the velocity itself: no acceleration, so
+    # nothing else scales it; a per-axis clip (20, 20) or none would accelerate
+    v = 20.0 / np.sqrt(2.0)
+    step = xcell.lti_step(np.array([0, 0, 0, v, v, 0]), np.array([20.0, 20.0, 0]))
+    assert step.scale == 1.0
+    np.testing.assert_allclose(step.command[:2], [v, v], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(step.state[3:5], [v, v], rtol=0, atol=1e-12)
 
 
 def test_unsaturated_step_is_exact_and_planar(xcell):

@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""Demonstration datasets: round trips, resumes, and bad folders as clear errors."""
 
 import dataclasses
 
@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from ltima.experts.policy import MILPExpert
-from ltima.training.common.dataset import FIELDS, load_dataset, read_episode, write_episode
+from ltima.training.common.dataset import (
+    FIELDS,
+    episode_id,
+    load_dataset,
+    read_episode,
+    write_episode,
+)
 from ltima.training.imitation.demos import generate, rollout, train_cases
 from ltima_gym import XCELL
 
@@ -25,8 +31,13 @@ def test_dataset_round_trips_exactly_and_resumes(demos, tmp_path):
     t = len(episode["choices"])
     assert back["obs"].shape[0] == t + 1 and episode["label_ok"].all()
     # resume: the three episodes there are kept, one new is written, none twice
+    import shutil
+
+    demos = shutil.copytree(demos, tmp_path / "resumed")  # the shared folder stays as it was
     counts = generate(demos, train_cases(4), progress=False)
-    assert counts == {"written": 1, "skipped": 3, "steps": counts["steps"], "failed_labels": 0}
+    new = read_episode(demos / "episodes" / f"{episode_id('expert', 'street:3')}.npz")
+    assert counts == {"written": 1, "skipped": 3, "steps": len(new["choices"]),
+                      "failed_labels": 0}
     data = load_dataset(demos)
     assert sorted(e["case"] for e in data.episodes) == [f"street:{i}" for i in range(4)]
     # an interrupted write leaves a temp file, which loading ignores

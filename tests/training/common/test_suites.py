@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""The suites and the seed split; the suites' geometry under the seam bridges."""
 
 import numpy as np
 import pytest

@@ -1,5 +1,4 @@
-"""The hybrid-action PPO (ltima/training/rl/hppo.py): its distribution against hand computations,
-masking, a short run that trains, checkpoints, resumes and reloads, and bad input."""
+"""Learning curves: the held-out curve flies every snapshot once; the figures."""
 
 import json
 

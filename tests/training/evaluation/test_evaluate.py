@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""Flying a suite: the expert and random anchors, the cache, Ray, rewritten checkpoints."""
 
 import json
 
@@ -37,7 +37,7 @@ def test_evaluate_scores_the_expert_100_and_random_0(tmp_path):
 @pytest.mark.slow
 def test_ray_round_trip_matches_local_processes(tmp_path):
     """The same tasks on a local Ray instance give the same flights and the same episodes."""
-    pytest.importorskip("ray")
+    pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
     from ltima.training.evaluation.evaluate import fly_suite
 
     cases = suite("paper", 2)

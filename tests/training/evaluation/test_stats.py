@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""Wilson score intervals against their closed forms, their definition and scipy."""
 
 import pytest
 
@@ -23,10 +23,10 @@ def test_rates_carry_wilson_intervals_that_do_not_collapse_at_0_and_1():
 
 
 def test_wilson_intervals_equal_scipys():
-    """Against an independent implementation, where scipy is installed (it is no dependency)."""
-    from ltima.training.evaluation.stats import wilson_interval
+    """Against an independent implementation (scipy, in the dev extra)."""
+    import scipy.stats as scipy_stats
 
-    scipy_stats = pytest.importorskip("scipy.stats")
+    from ltima.training.evaluation.stats import wilson_interval
     for k, n in ((0, 10), (3, 10), (229, 257), (257, 257)):
         ref = scipy_stats.binomtest(k, n).proportion_ci(method="wilson")
         assert wilson_interval(k, n) == pytest.approx((ref.low, ref.high), abs=1e-12)

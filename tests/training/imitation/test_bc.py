@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""Behaviour cloning: the loss falls and beats chance; route features; the y-mirror."""
 
 
 import numpy as np

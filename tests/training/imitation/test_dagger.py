@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""DAgger: the learner's own states labelled; the beta schedule; resume refusals."""
 
 import dataclasses
 import json

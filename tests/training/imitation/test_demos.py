@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""Demonstrations: re-observation, the robust demonstrator's widened margins."""
 
 import numpy as np
 

@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""The Minari export of a demonstrations folder."""
 
 import numpy as np
 import pytest
@@ -7,8 +7,9 @@ from ltima.training.common.dataset import load_dataset, read_episode
 
 
 def test_minari_export_reloads_the_expert_episodes(demos, tmp_path, monkeypatch):
-    minari = pytest.importorskip("minari")
-    pytest.importorskip("h5py")
+    extra = "the minari extra: pip install -e '.[minari]'"
+    minari = pytest.importorskip("minari", reason=extra)
+    pytest.importorskip("h5py", reason=extra)
     from ltima.training.imitation.minari_export import export_minari
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))

@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""Learned-policy checkpoints: round trips, refusals, the shipped ones fit the env."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""The hybrid policy network: masked choices are never picked."""
 
 import numpy as np
 import torch

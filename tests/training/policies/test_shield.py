@@ -1,4 +1,4 @@
-"""The learning layer: seed split, datasets, BC, DAgger's aggregation, the shield, evaluation."""
+"""The shield and the filter: kernel checks, the watchdog, never a collision."""
 
 import numpy as np
 import pytest

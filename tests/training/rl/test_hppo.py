@@ -1,5 +1,4 @@
-"""The hybrid-action PPO (ltima/training/rl/hppo.py): its distribution against hand computations,
-masking, a short run that trains, checkpoints, resumes and reloads, and bad input."""
+"""The hybrid PPO: a short run trains, checkpoints, resumes and reloads; warm starts; bad input."""
 
 from pathlib import Path
 
@@ -164,3 +163,76 @@ def test_a_run_with_demonstrations_takes_the_bc_term_and_refuses_half_of_it(shor
         train_hppo(short_hppo(tmp_path, bc_data=(str(demos),)))
     with pytest.raises(ValueError, match="no dataset at"):
         train_hppo(short_hppo(tmp_path, bc_data=(str(tmp_path / "nope"),), bc_coef=0.5))
+
+
+def _first_update_weights(monkeypatch):
+    """Record the actor's weights as each update starts (what a resume or warm start put in)."""
+    import ltima.training.rl.hppo as hppo
+
+    seen: list[dict[str, torch.Tensor]] = []
+    real = hppo._update
+
+    def spy(ro, targets, agent, *args, **kwargs):
+        seen.append({k: v.detach().clone() for k, v in agent.actor.state_dict().items()})
+        return real(ro, targets, agent, *args, **kwargs)
+
+    monkeypatch.setattr(hppo, "_update", spy)
+    return seen
+
+
+def test_a_resume_continues_from_the_saved_weights(short_hppo, tmp_path, monkeypatch):
+    run = train_hppo(short_hppo(tmp_path, steps=256)).parent
+    saved = torch.load(run / "state.pt", weights_only=False)["actor"]
+    seen = _first_update_weights(monkeypatch)
+    train_hppo(short_hppo(tmp_path, steps=512, run=str(run)))
+    assert len(seen) == 1  # one update left
+    for k, v in saved.items():
+        assert torch.equal(seen[0][k], v), k  # not re-initialised
+    after = torch.load(run / "state.pt", weights_only=False)["actor"]
+    assert any(not torch.equal(after[k], v) for k, v in saved.items())  # and it trained on
+
+
+def test_a_warm_start_flies_the_bc_weights_and_freezes_the_actor_first(short_hppo, tmp_path,
+                                                                       monkeypatch):
+    from ltima_gym import LTIMAEnv
+
+    spec = env_spec(LTIMAEnv("random"))
+    torch.manual_seed(5)
+    net = HybridPolicyNet(spec["obs_size"], 3, 2, (32, 32), components=2)
+    ones = np.ones(spec["obs_size"])
+    bc = save_policy(LearnedPolicy(net, ones * 0, ones, spec, "bc"), tmp_path / "bc.pt")
+    seen = _first_update_weights(monkeypatch)
+    run = train_hppo(short_hppo(tmp_path, steps=768, init=str(bc), freeze_actor_updates=2)).parent
+    start = net.state_dict()
+    for k, v in seen[0].items():
+        if not k.startswith("log_std"):  # the exploration spread is reset; nothing else
+            assert torch.equal(v, start[k]), k
+    # updates 0 and 1 train the critic only; update 2 the actor too
+    assert all(torch.equal(seen[2][k], v) for k, v in seen[0].items())
+    final = torch.load(run / "state.pt", weights_only=False)["actor"]
+    assert any(not torch.equal(final[k], v) for k, v in seen[2].items())
+
+
+def _critic(run: Path) -> dict[str, torch.Tensor]:
+    return torch.load(run / "state.pt", weights_only=False)["critic"]
+
+
+def test_shaping_and_the_demonstration_term_change_what_is_learned(short_hppo, tmp_path):
+    """The same seed with and without each term: shaping changes the rewards the critic learns
+    (the critic's weights differ), the demonstration term the actor's loss (its weights differ,
+    and the loss is logged); with neither, two runs are bit-identical."""
+    from ltima.training.imitation.demos import generate, train_cases
+
+    def run(name, **kw):
+        return train_hppo(short_hppo(tmp_path / name, steps=256, **kw)).parent
+
+    plain, again = run("plain"), run("again")
+    assert all(torch.equal(v, _critic(again)[k]) for k, v in _critic(plain).items())
+    shaped = run("shaped", shaping=1.0)
+    assert any(not torch.equal(v, _critic(shaped)[k]) for k, v in _critic(plain).items())
+    demos = tmp_path / "demos"
+    generate(demos, train_cases(1), workers=1, progress=False)
+    cloned = run("cloned", bc_data=(str(demos),), bc_coef=0.5)
+    a = torch.load(plain / "state.pt", weights_only=False)["actor"]
+    b = torch.load(cloned / "state.pt", weights_only=False)["actor"]
+    assert any(not torch.equal(v, b[k]) for k, v in a.items())

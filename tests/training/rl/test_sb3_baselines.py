@@ -37,6 +37,31 @@ def test_a_few_hundred_steps_run_checkpoint_and_resume(tmp_path, algo):
     assert load_sb3_policy(run / "snapshots" / "step-0000001024.zip", algo).algo == algo
 
 
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_resume_starts_from_the_saved_model(tmp_path, algo, monkeypatch):
+    """The resumed model's weights as its learning starts are the checkpoint's: not a fresh
+    model; and the resumed steps change them."""
+    import torch
+
+    from ltima.training.policies.sb3 import sb3_class
+
+    run = train_sb3(_args(tmp_path, algo, steps=256)).parent
+    saved = {k: v.clone() for k, v in sb3_class(algo).load(str(run / "last.zip"), device="cpu")
+             .policy.state_dict().items()}
+    cls, seen = sb3_class(algo), []
+    real = cls.learn
+
+    def spy(self, *args, **kwargs):
+        seen.append({k: v.detach().clone() for k, v in self.policy.state_dict().items()})
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(cls, "learn", spy)
+    train_sb3(_args(tmp_path, algo, steps=512, run=str(run)))
+    assert all(torch.equal(seen[0][k], v) for k, v in saved.items())
+    after = cls.load(str(run / "last.zip"), device="cpu").policy.state_dict()
+    assert any(not torch.equal(after[k], v) for k, v in saved.items())
+
+
 def test_a_budget_inside_a_rollout_is_validated_once(tmp_path):
     # 8 envs x 16 steps = 128 per rollout: 300 steps end inside the third one, which PPO
     # finishes (384 steps); the last validation comes once, at the first step past 300

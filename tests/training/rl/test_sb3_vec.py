@@ -30,9 +30,14 @@ def test_sb3_vec_env_steps_the_same_mdp_with_same_step_autoreset():
 
 
 def test_sb3_ppo_trains_on_the_compiled_vec_env():
+    import torch
     from stable_baselines3 import PPO
 
     model = PPO("MlpPolicy", LTIMAVecEnv(4, {"scenario": "random"}), n_steps=32, batch_size=64,
                 n_epochs=1, seed=0, device="cpu")
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
     model.learn(256)
     assert model.num_timesteps >= 256
+    after = model.policy.state_dict()
+    assert any(not torch.equal(after[k], v) for k, v in before.items())  # it updated
+    assert np.isfinite(model.logger.name_to_value["train/value_loss"])

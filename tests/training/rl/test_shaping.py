@@ -1,5 +1,4 @@
-"""The hybrid-action PPO (ltima/training/rl/hppo.py): its distribution against hand computations,
-masking, a short run that trains, checkpoints, resumes and reloads, and bad input."""
+"""Potential-based shaping by the route length, and the reverse curriculum's starts."""
 
 import math
 

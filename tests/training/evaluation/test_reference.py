@@ -1,0 +1,51 @@
+"""The exact reference: loaded or refused, never silently empty; never above the expert."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ltima.training.common.paths import EXACT_FILE
+from ltima.training.common.suites import SUITE_VERSION, SuiteCase
+from ltima.training.evaluation.reference import load_exact
+
+
+def test_a_missing_stale_or_broken_reference_is_an_error(tmp_path):
+    with pytest.raises(ValueError, match="is missing"):
+        load_exact(tmp_path / "exact.json")
+    stale = tmp_path / "stale.json"
+    stale.write_text(json.dumps({"suite_version": "0", "cases": {}}))
+    with pytest.raises(ValueError, match="suite version '0'"):
+        load_exact(stale)
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"suite_version": ')
+    with pytest.raises(ValueError, match="not JSON"):
+        load_exact(broken)
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps([1, 2]))
+    with pytest.raises(ValueError, match="no 'cases'"):
+        load_exact(other)
+
+
+def test_the_shipped_reference_is_this_suites_and_only_proven_optima_count():
+    data = json.loads(EXACT_FILE.read_text())
+    assert data["suite_version"] == SUITE_VERSION
+    exact = load_exact()
+    proven = {k for k, v in data["cases"].items() if v["status"] == "optimal"}
+    assert set(exact) == proven and len(exact) >= 80
+    for key in exact:
+        SuiteCase(key)  # every key names a case of the suites
+
+
+def test_the_proven_optimum_is_never_above_the_experts_arrival():
+    """eq. (16) is the shortest time over every plan, the expert's flight among them: on a
+    sample of the reference's cases the current expert never arrives earlier."""
+    from ltima.training.evaluation.evaluate import fly_suite
+
+    exact = load_exact()
+    keys = ["paper:paper1", "paper:paper2"] + sorted(k for k in exact if k.startswith("street:"))[:4]
+    flights = fly_suite("milp", [SuiteCase(k) for k in keys], progress=False, use_cache=False)
+    for key, flight in zip(keys, flights):
+        assert flight.success, key
+        assert exact[key] <= flight.arrival_time + 1e-9, key
