@@ -116,28 +116,52 @@ def test_formulation_rejects_bad_input():
         formulation([0, 0, 0, math.nan, 0, 0])
 
 
+SHRINK = math.cos(math.pi / 16)  # the 16-gons inscribed in every disc; one normal along +x
+
+
+def _disc(mode):
+    """The direction-free acceleration disc of ``mode`` (its shrunk two-circle lens's smaller
+    half-axis), by hand from the circles' offset alpha and radius beta."""
+    from ltima_gym.modes import acceleration_circles
+
+    alpha, beta, _ = acceleration_circles(mode)
+    return min(mode.a_min * SHRINK, beta * SHRINK - alpha,
+               math.sqrt(max((beta * SHRINK) ** 2 - alpha ** 2, 0.0)))
+
+
 def _oracle_max_distance(steps):
     """1-D reach from rest along +x under the MILP's documented bounds, computed by hand:
-    positions integrate velocity by the trapezoid rule (the bilinear model), the velocity
-    change per step is the shrunk disc of the mode (first step: radius min(a_fwd, a_lat)),
-    the command polygon caps v+ at (2 u_max + v) / 3, the speed polygon at 20 cos(pi/16)."""
-    from ltima_gym.modes import CRUISE, HOVER, acceleration_circles
+    positions integrate velocity by the trapezoid rule (the bilinear model); the velocity
+    change of step 0, from rest, is hover's disc, of every later step the smaller disc of the
+    two modes (the disc model merges them); the command polygon caps v+ at (2 u_max + v) / 3,
+    the speed polygon at 20 cos(pi/16). A 16-gon with a normal along x bounds each by its
+    inradius exactly."""
+    from ltima_gym.modes import CRUISE, HOVER
 
-    shrink = math.cos(math.pi / 16)
-
-    def radius(mode):
-        alpha, beta, _ = acceleration_circles(mode)
-        return min(mode.a_min * shrink, beta * shrink - alpha)
-
-    v_cap, u_cap = 20 * shrink, 20 * shrink
+    v_cap = u_cap = 20 * SHRINK
     v, p, out = 0.0, 0.0, [0.0]
     for i in range(steps):
-        dv = 3 * shrink if i == 0 else radius(HOVER if v <= 3 * shrink else CRUISE)
+        dv = _disc(HOVER) if i == 0 else min(_disc(HOVER), _disc(CRUISE))
         nxt = min(v + dv, v_cap, (2 * u_cap + v) / 3)
         p += 0.5 * (v + nxt)
         v = nxt
         out.append(p)
     return out
+
+
+@pytest.mark.parametrize("k", [2, 4, 7])
+@pytest.mark.parametrize("side", [-1, 1])
+def test_eq16_arrives_exactly_at_the_oracles_reach(k, side):
+    """At the arrival boundary: the goal 1 cm inside step k's reach is reached at step k, 1 cm
+    beyond it at step k + 1. The MILP's arrival region is the 16-gon inscribed in the goal disc
+    (less ARRIVAL_INSET, 1e-4 m), so along x it reaches (5 - 1e-4) cos(pi/16) from the goal."""
+    reach = _oracle_max_distance(k + 2)
+    arrive = (5.0 - 1e-4) * SHRINK
+    goal = reach[k] + arrive + side * 0.01
+    world = World(goal=(goal, 0.0, 0.0), goal_radius=5.0)
+    plan = shortest_time_plan(Vehicle(), world, np.zeros(6), np.zeros(3), k + 2, time_limit=60)
+    assert plan.status == "optimal"
+    assert plan.arrival_step == (k if side < 0 else k + 1)
 
 
 def test_eq16_matches_an_exact_oracle():

@@ -176,6 +176,22 @@ def test_arrival_mid_segment_counts_and_pays_the_bonus():
     assert env.trajectory.arrival_time == 1.0
 
 
+@pytest.mark.parametrize("offset, arrives", [(0.0, True), (0.5e-6, True), (2e-6, False),
+                                             (1e-3, False)])
+def test_arrival_is_the_goal_disc_to_within_the_contact_tolerance(offset, arrives):
+    """Flying straight along y = 0 past a goal 5 m + offset to the side: the path's closest
+    point is 5 + offset from the goal; arrival allows the contact tolerance (1e-6 m), no more."""
+    from ltima_gym.world import CONTACT_TOLERANCE
+
+    assert CONTACT_TOLERANCE == 1e-6
+    world = World(goal=(10.0, 5.0 + offset, 0.0), street=Street(40))
+    env = LTIMAEnv(Scenario("pass", world, np.array([0, 0, 0, 12.0, 0, 0])))
+    env.reset(seed=0)
+    _, _, term, _, info = env.step(act(0, 12.0, 0.0))  # x from 0 to 12 at y = 0
+    assert env.trajectory.steps[-1].next_state[1] == 0.0
+    assert bool(info["arrived"]) is arrives and term is arrives
+
+
 def test_truncation_at_max_time():
     env = LTIMAEnv("paper6", max_time=3.0)
     env.reset(seed=0)

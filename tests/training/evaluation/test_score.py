@@ -54,10 +54,14 @@ def test_the_score_compares_the_same_cases():
     """The normalisation is per case: a policy as good as the expert on every case scores 100
     whatever the cases' spread."""
     same = [_result(r.case, "p", r.episode_return, r.arrival_time) for r in EXPERT]
-    assert score(same, EXPERT, RANDOM, exact={})["score"]["value"] == pytest.approx(100.0)
+    m = score(same, EXPERT, RANDOM, exact={})["score"]
+    assert m["value"] == pytest.approx(100.0)
+    assert m["ci95"] == [pytest.approx(100.0), pytest.approx(100.0)]  # every resample too
     half = [_result(r.case, "p", 0.5 * (r.episode_return - 100.0), r.arrival_time)
             for r in EXPERT]
-    assert score(half, EXPERT, RANDOM, exact={})["score"]["value"] == pytest.approx(50.0)
+    m = score(half, EXPERT, RANDOM, exact={})["score"]
+    assert m["value"] == pytest.approx(50.0)
+    assert m["ci95"] == [pytest.approx(50.0), pytest.approx(50.0)]
 
 
 class _Picker:
