@@ -1,0 +1,79 @@
+# ruff: noqa: E501  (a table of exact source snippets, one per line)
+"""Hand-made mutants of the code behind the README's claims: each must be killed by the tests
+that guard it (a test suite that passes on a mutant cannot fail where it should).
+
+    .venv/bin/python .ci/mutants.py [NAME-PART ...]
+
+Each mutant replaces one exact snippet of one source file, runs its tests, and puts the file
+back; the exit status is the number of mutants that survived."""
+import pathlib
+import subprocess
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+MUTANTS = [
+ ("score: expert's mean instead of random's", "ltima/training/evaluation/evaluate.py",
+  '"score": {"value": float(100 * (ret.mean() - r_rnd.mean()) / span)', '"score": {"value": float(100 * (np.median(ret) - r_rnd.mean()) / span)',
+  "tests/training/evaluation/test_score.py"),
+ ("score: per-case normalisation dropped", "ltima/training/evaluation/evaluate.py",
+  "return float(100 * (ret[idx].mean() - r_rnd[idx].mean()) / s) if s else math.nan", "return float(100 * (ret[idx].mean() - r_rnd[idx].mean()) / span) if s else math.nan",
+  "tests/training/evaluation/test_score.py"),
+ ("regret inverted", "ltima/training/evaluation/stats.py", "r = [t / ref - 1.0 for k, t in times.items()", "r = [ref / t - 1.0 for k, t in times.items()",
+  "tests/training/evaluation/test_score.py"),
+ ("Wilson half-width halved", "ltima/training/evaluation/stats.py", "return (max(0.0, centre - half), min(1.0, centre + half))", "return (max(0.0, centre - 0.5 * half), min(1.0, centre + half))",
+  "tests/training/evaluation/test_stats.py"),
+ ("agreement: every step contested", "ltima/training/evaluation/evaluate.py", "man, contested = target > 0, masks.sum(axis=1) > 1", "man, contested = target > 0, masks.sum(axis=1) >= 1",
+  "tests/training/evaluation/test_score.py"),
+ ("radial clip removed", "ltima_gym/kernel.py", "    if norm > v_max:\n        cx, cy = cx * v_max / norm, cy * v_max / norm", "    if norm > 1e9:\n        cx, cy = cx * v_max / norm, cy * v_max / norm",
+  "tests/ltima_gym/test_modes.py"),
+ ("radial clip per axis", "ltima_gym/kernel.py", "    if norm > v_max:\n        cx, cy = cx * v_max / norm, cy * v_max / norm", "    if norm > v_max:\n        cx, cy = min(max(cx, -v_max), v_max), min(max(cy, -v_max), v_max)",
+  "tests/ltima_gym/test_modes.py"),
+ ("arrival tolerance 1 m", "ltima_gym/world.py", "scalars[k.W_GOAL_R2] = (self.goal_radius + CONTACT_TOLERANCE) ** 2", "scalars[k.W_GOAL_R2] = (self.goal_radius + 1.0) ** 2",
+  "tests/ltima_gym/test_env.py tests/experts/test_cost_to_go.py"),
+ ("MILP arrival inset 0.2 m", "ltima/experts/strategies.py", "ARRIVAL_INSET = 1e-4", "ARRIVAL_INSET = 0.2",
+  "tests/experts/test_milp.py"),
+ ("obstacle rows: one end beyond the face", "ltima/experts/obstacles.py", "        for e, point in enumerate(points):\n            f.add_relaxed(", "        for e, point in enumerate(points[:1]):\n            f.add_relaxed(",
+  "tests/experts/test_milp.py"),
+ ("obstacle rows: box shrunk 0.5 m", "ltima/experts/obstacles.py", "        bound = float(lo[a]) if s < 0 else float(hi[a])\n        for e, point in enumerate(points):", "        bound = float(lo[a]) + 0.5 if s < 0 else float(hi[a]) - 0.5\n        for e, point in enumerate(points):",
+  "tests/experts/test_milp.py"),
+ ("MILP disc without its third bound", "ltima/experts/milp.py", "    return min(mode.a_min * shrink, beta * shrink - alpha,\n               math.sqrt(max((beta * shrink) ** 2 - alpha ** 2, 0.0)))", "    return min(mode.a_min * shrink, beta * shrink - alpha + 0.01)",
+  "tests/experts/test_milp.py"),
+ ("seams: no wall bridges", "ltima_gym/world.py", "            for i in np.flatnonzero(np.abs(face - wall) <= 2 * tol):", "            for i in np.flatnonzero(np.abs(face - wall) < 0):",
+  "tests/ltima_gym/test_seams.py"),
+ ("seams: no box bridges", "ltima_gym/world.py", "                if np.all(o_hi - o_lo > 2 * tol):", "                if np.all(o_hi - o_lo > 1e9):",
+  "tests/ltima_gym/test_seams.py tests/experts/test_seams.py"),
+ ("paper check: any reversal is a U-turn", "ltima/experts/paper.py", "U_TURN = 1.0\n", "U_TURN = 0.0\n",
+  "tests/experts/test_expert.py"),
+ ("paper check: times ignored", "ltima/experts/paper.py", "    ok = abs(t - paper) <= TIME_TOLERANCE\n", "    ok = True\n",
+  "tests/experts/test_expert.py"),
+ ("resume ignores the saved weights", "ltima/training/rl/hppo.py", "    agent.actor.load_state_dict(state[\"actor\"])\n", "",
+  "tests/training/rl/test_hppo.py"),
+ ("shaping has no effect", "ltima/training/rl/hppo.py", "            reward = reward + shaping_reward(ro.phi, phi_next, terminated, args.gamma)", "            reward = reward + 0 * shaping_reward(ro.phi, phi_next, terminated, args.gamma)",
+  "tests/training/rl/test_hppo.py"),
+ ("reference: missing file is empty", "ltima/training/evaluation/reference.py", "    if not path.is_file():\n        raise ValueError(", "    if not path.is_file():\n        return {}\n        raise ValueError(",
+  "tests/training/evaluation/test_reference.py"),
+ ("registry: class import path not instantiated", "ltima/training/policies/registry.py", "    if isinstance(obj, type) or (not hasattr(obj, \"act\") and callable(obj)):", "    if not hasattr(obj, \"act\") and callable(obj):",
+  "tests/training/policies/test_registry.py"),
+]
+only = sys.argv[1:]
+rows = []
+for name, path, old, new, tests in MUTANTS:
+    if only and not any(o in name for o in only):
+        continue
+    p = ROOT / path
+    src = p.read_text()
+    if src.count(old) != 1:
+        sys.exit(f"mutant {name!r}: its snippet occurs {src.count(old)} times in {path}, not once")
+    p.write_text(src.replace(old, new))
+    try:
+        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests.split()],
+                           cwd=ROOT, capture_output=True, text=True, timeout=900)
+        killed = r.returncode != 0
+    finally:
+        p.write_text(src)
+    rows.append((name, "killed" if killed else "SURVIVED"))
+    print(f"{name}: {'killed' if killed else 'SURVIVED'}", flush=True)
+survived = [n for n, r in rows if r != "killed"]
+print(f"{len(rows) - len(survived)} of {len(rows)} mutants killed"
+      + (f"; survived: {survived}" if survived else ""))
+sys.exit(len(survived))
