@@ -26,7 +26,8 @@ from ltima_gym.trajectory import StepRecord, Trajectory
 from ltima_gym.vehicle import XCELL, Vehicle
 from ltima_gym.world import inverse_directions
 
-__all__ = ["LTIMAEnv", "RewardWeights", "GENERATORS", "street_generator", "unwrapped"]
+__all__ = ["LTIMAEnv", "RewardWeights", "GENERATORS", "street_generator", "unwrapped",
+           "check_seed", "require_positive_number"]
 
 _OBS_BOUND = kernel.OBS_BOUND
 
@@ -182,8 +183,8 @@ class LTIMAEnv(gym.Env):
     ) -> None:
         if not isinstance(vehicle, Vehicle):
             raise ValueError(f"vehicle must be a Vehicle, got {type(vehicle).__name__}")
-        if not (math.isfinite(max_time) and max_time > 0):
-            raise ValueError(f"max_time must be > 0 s, got {max_time}")
+        require_positive_number(max_time, "max_time", "s")
+        require_positive_number(ray_range, "ray_range", "m")
         if not (isinstance(n_rays, int) and not isinstance(n_rays, bool) and n_rays >= 0):
             raise ValueError(f"n_rays must be an integer >= 0, got {n_rays!r}")
         if isinstance(reward, dict):  # gym.make(..., reward={"time": 1}) and the like
@@ -205,8 +206,6 @@ class LTIMAEnv(gym.Env):
             if unknown:
                 raise ValueError(f"random_options: random_street has no argument "
                                  f"{', '.join(map(repr, unknown))}; it takes {allowed}")
-        if not (math.isfinite(ray_range) and ray_range > 0):
-            raise ValueError(f"ray_range must be > 0 m, got {ray_range}")
         if collision_on not in ("margin", "contact"):
             raise ValueError(f'collision_on must be "margin" or "contact", got {collision_on!r}')
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -280,6 +279,7 @@ class LTIMAEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        check_seed(seed)
         super().reset(seed=seed)
         check_reset_options(options)
         source = self._scenario_source
@@ -403,6 +403,8 @@ class LTIMAEnv(gym.Env):
         return np.concatenate([[True], self._obs[self._mask_slice] > 0.5])
 
     def render(self) -> np.ndarray | None:
+        if self.trajectory is None:
+            raise gym.error.ResetNeeded("call reset() before render(): there is no flight yet")
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode to the env")
             return None
@@ -460,3 +462,23 @@ def unwrapped(env: Any) -> LTIMAEnv:
     """The :class:`LTIMAEnv` under any Gymnasium wrappers of ``env`` (``env`` itself if it has
     none)."""
     return cast(LTIMAEnv, env.unwrapped if hasattr(env, "unwrapped") else env)
+
+
+def require_positive_number(value: Any, name: str, unit: str) -> None:
+    """A ``ValueError`` naming ``name`` unless ``value`` is a finite real number > 0 (not a
+    bool, not a string)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number > 0 [{unit}], got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if not value > 0:
+        raise ValueError(f"{name} must be > 0 {unit}, got {value!r}")
+
+
+def check_seed(seed: Any) -> None:
+    """A ``ValueError`` naming the seed unless it is None or an integer >= 0 (what
+    :func:`gymnasium.utils.seeding.np_random` takes)."""
+    if seed is None:
+        return
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")

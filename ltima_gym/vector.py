@@ -19,7 +19,7 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from ltima_gym import kernel
-from ltima_gym.env import LTIMAEnv, RewardWeights, check_reset_options
+from ltima_gym.env import LTIMAEnv, RewardWeights, check_reset_options, check_seed
 from ltima_gym.scenarios import Scenario
 from ltima_gym.vehicle import XCELL, Vehicle
 
@@ -76,6 +76,8 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         self._obs = np.zeros((B, self._proto._obs_size), dtype=np.float32)
         self._out = np.zeros((B, 7))
         self._autoreset = np.zeros(B, dtype=bool)
+        self._was_reset = False
+        self._env_rngs: list[np.random.Generator] | None = None
 
     @property
     def single_env(self) -> LTIMAEnv:
@@ -96,7 +98,7 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
         source = proto._scenario_source
         if options and "scenario" in options:
             source = proto._scenario_factory(options["scenario"])
-        sc = source(self.np_random)
+        sc = source(self.np_random if self._env_rngs is None else self._env_rngs[i])
         if self.vehicle.planar and (sc.start_state[2] != 0.0 or sc.start_state[5] != 0.0):
             raise ValueError(f"scenario {sc.name!r}: a planar vehicle needs z = vz = 0 at the "
                              f"start, got z={sc.start_state[2]}, vz={sc.start_state[5]}")
@@ -123,14 +125,25 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
     def reset(self, *, seed: int | list[int] | None = None,
               options: dict | None = None) -> tuple[np.ndarray, dict]:
         check_reset_options(options)
-        if seed is not None:
-            self._np_random, self._np_random_seed = gym.utils.seeding.np_random(
-                seed if isinstance(seed, int) else seed[0])
-        elif not hasattr(self, "_np_random") or self._np_random is None:
-            self._np_random, self._np_random_seed = gym.utils.seeding.np_random()
+        if isinstance(seed, (list, tuple)):  # one seed per env, as SyncVectorEnv takes them
+            if len(seed) != self.num_envs:
+                raise ValueError(f"seed must be one integer or a list of {self.num_envs} (one per "
+                                 f"env), got a list of {len(seed)}")
+            for s in seed:
+                check_seed(s)
+            self._np_random, self._np_random_seed = gym.utils.seeding.np_random(seed[0])
+            self._env_rngs = [gym.utils.seeding.np_random(s)[0] for s in seed]
+        else:
+            check_seed(seed)
+            self._env_rngs = None
+            if seed is not None:
+                self._np_random, self._np_random_seed = gym.utils.seeding.np_random(seed)
+            elif not hasattr(self, "_np_random") or self._np_random is None:
+                self._np_random, self._np_random_seed = gym.utils.seeding.np_random()
         for i in range(self.num_envs):
             self._load(i, options)
         self._autoreset[:] = False
+        self._was_reset = True
         return self._obs.copy(), {}
 
     def reset_done(self, done: np.ndarray) -> np.ndarray:
@@ -146,6 +159,8 @@ class LTIMAVectorEnv(gym.vector.VectorEnv):
 
     # -- the batched automaton ----------------------------------------------------------------
     def step(self, actions: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        if not self._was_reset:
+            raise gym.error.ResetNeeded("call reset() before step(): no env has a scenario yet")
         B, veh = self.num_envs, self.vehicle
         try:
             man = np.asarray(actions["maneuver"])

@@ -29,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     from ltima import __version__
     from ltima.argtypes import positive, seed
     from ltima.cli import flights, learning
+    from ltima.experts.milp import MAX_HORIZON
     from ltima.experts.strategies import TERMINALS
 
     parser = argparse.ArgumentParser(prog="ltima", description=__doc__,
@@ -39,11 +40,12 @@ def build_parser() -> argparse.ArgumentParser:
     def planner_args(p: argparse.ArgumentParser, horizon: int | None = 5,
                      limit: float = 1.0) -> None:
         p.add_argument("--solver", choices=("highs", "cbc"), default="highs")
-        p.add_argument("--horizon", type=positive(int, "--horizon"), default=horizon,
+        p.add_argument("--horizon", type=positive(int, "--horizon", MAX_HORIZON), default=horizon,
                        help="decision steps T" + ("" if horizon else " (default: the receding-"
                                                   "horizon flight's arrival time in steps, "
                                                   "which holds every faster plan)"))
-        p.add_argument("--time-limit", type=float, default=limit, help="per solve [s]")
+        p.add_argument("--time-limit", type=positive(float, "--time-limit"), default=limit,
+                       help="per solve [s]")
         p.add_argument("--terminal", choices=TERMINALS, default="cost_to_go",
                        help="terminal cost of the receding-horizon plan (default cost_to_go)")
         p.add_argument("--no-safe-terminal", action="store_true",
@@ -67,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the exact shortest time (eq. 16) of scenarios 1 and 2")
     p.add_argument("--max-time", type=positive(float, "--max-time"), default=60.0,
                    help="flight time after which a flight is cut off [s] (default 60)")
-    p.add_argument("--st-horizon", type=int, default=14)
+    p.add_argument("--st-horizon", type=positive(int, "--st-horizon", MAX_HORIZON), default=14,
+                   help="eq. (16)'s horizon of scenarios 1 and 2 [steps]")
     p.add_argument("--st-time-limit", type=positive(float, "--st-time-limit"), default=600.0,
                    help="eq. (16) time limit [s] (> 0)")
     planner_args(p)

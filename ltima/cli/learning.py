@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from ltima.argtypes import positive, seed
+from ltima.argtypes import fraction, number, positive, seed
 
 __all__ = ["add_commands", "cmd_evaluate"]
 
@@ -45,8 +45,6 @@ def cmd_demos(args: argparse.Namespace) -> int:
     if args.suite != "train":
         raise ValueError(f"demonstrations are flown on the train suite only, got {args.suite!r}")
     env_kwargs = {"n_rays": args.rays, "ray_range": args.ray_range}
-    if not 0.0 <= args.label_margin <= 5.0:
-        raise ValueError(f"--label-margin must lie in [0, 5] m, got {args.label_margin}")
     if args.reobserve:
         from ltima.training.imitation.demos import reobserve
 
@@ -75,8 +73,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.algo in ("ppo", "sac", "maskppo"):
         return _train_sb3(args)
     data = tuple(args.data or ["data/demos"])
-    if not 0.0 <= args.beta0 <= 1.0:
-        raise ValueError(f"--beta0 is a probability in [0, 1], got {args.beta0}")
     bc = BCArgs(data=data, out=args.out, seed=args.seed, epochs=args.epochs,
                 features=tuple(args.features or ()), learner_weight=args.learner_weight,
                 maneuver_weight=args.maneuver_weight, mirror=args.mirror,
@@ -161,7 +157,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demos", help="the MILP expert's demonstrations on training streets")
     p.add_argument("--episodes", type=positive(int, "--episodes"), default=100)
     p.add_argument("--suite", default="train", help="only 'train': training seeds")
-    p.add_argument("--first-seed", type=int, default=0, help="first training seed (default 0)")
+    p.add_argument("--first-seed", type=number(int, "--first-seed", 0), default=0, help="first training seed (default 0)")
     p.add_argument("--kind", choices=("street", "hard"), default="street",
                    help="random streets (RandomStreet-v0's generator) or hard streets")
     p.add_argument("--workers", type=positive(int, "--workers"), default=1)
@@ -169,8 +165,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('local' starts one)")
     p.add_argument("--rays", type=positive(int, "--rays"), default=16,
                    help="range readings in the recorded observation (the env's n_rays)")
-    p.add_argument("--ray-range", type=float, default=60.0, help="their cap [m]")
-    p.add_argument("--label-margin", type=float, default=0.0,
+    p.add_argument("--ray-range", type=positive(float, "--ray-range"), default=60.0, help="their cap [m]")
+    p.add_argument("--label-margin", type=number(float, "--label-margin", 0.0, 5.0), default=0.0,
                    help="robust demonstrator: the expert plans with every safety margin widened "
                         "by this [m] (the env still judges the true margin)")
     p.add_argument("--reobserve", metavar="DATASET",
@@ -201,16 +197,16 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="bc, dagger: the MLP trunk's layer widths (default 256 256)")
     p.add_argument("--mirror", action="store_true",
                    help="bc, dagger: also train on every row mirrored in y = 0")
-    p.add_argument("--maneuver-weight", type=float, default=1.0,
+    p.add_argument("--maneuver-weight", type=number(float, "--maneuver-weight", 0.0), default=1.0,
                    help="bc, dagger: weight of rows whose label is a maneuver")
-    p.add_argument("--learner-weight", type=float, default=1.0,
+    p.add_argument("--learner-weight", type=number(float, "--learner-weight", 0.0), default=1.0,
                    help="dagger: weight of rows from the learner's own states")
     p.add_argument("--rounds", type=positive(int, "--rounds"), default=4, help="dagger rounds")
     p.add_argument("--episodes-per-round", type=positive(int, "--episodes-per-round"),
                    default=120)
-    p.add_argument("--beta0", type=float, default=0.5,
+    p.add_argument("--beta0", type=fraction("--beta0"), default=0.5,
                    help="dagger: probability of flying the expert's label in round 0")
-    p.add_argument("--hard-fraction", type=float, default=0.5,
+    p.add_argument("--hard-fraction", type=fraction("--hard-fraction"), default=0.5,
                    help="dagger: fraction of each round's streets that are hard streets")
     p.add_argument("--workers", type=positive(int, "--workers"), default=2)
     p.add_argument("--ray", metavar="ADDRESS", help="label on a Ray cluster ('local' starts one)")
@@ -219,7 +215,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="RL algorithms: environment steps")
     p.add_argument("--init", metavar="CHECKPOINT",
                    help="hppo: start the actor from this behaviour-cloned checkpoint")
-    p.add_argument("--cost-limit", type=float, metavar="D",
+    p.add_argument("--cost-limit", type=number(float, "--cost-limit", 0.0), metavar="D",
                    help="hppo: PPO-Lagrangian, at most D episodic cost (steps entering a "
                         "safety margin) on average")
     p.add_argument("--hyperparams", metavar="YAML",

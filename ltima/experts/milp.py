@@ -66,6 +66,10 @@ __all__ = ["Formulation", "build_core", "polygon_normals", "OBSTACLE_ROWS", "lin
            "beyond_selected_face", "eq36_obstacles", "eq37_38_maneuver_paths"]
 
 
+MAX_HORIZON = 120
+"""Most decision steps a formulation takes: twice the suites' longest flight (60 s at 1 s a
+step); the model grows linearly with it, and 10,000 steps would need gigabytes."""
+
 @dataclass
 class Formulation(ObstacleRows):
     """Variables and constraints of one LTI-MA MILP over ``T`` steps from a known state."""
@@ -88,8 +92,9 @@ class Formulation(ObstacleRows):
 
     def __post_init__(self) -> None:
         veh, T, N = self.vehicle, self.horizon, self.n_sides
-        if not (isinstance(T, int) and T >= 1):
-            raise ValueError(f"horizon T must be an integer >= 1, got {T!r}")
+        if not (isinstance(T, int) and 1 <= T <= MAX_HORIZON):
+            raise ValueError(f"horizon T must be an integer in [1, {MAX_HORIZON}] steps, got "
+                             f"{T!r}")
         if not (isinstance(N, int) and N >= 4):
             raise ValueError(f"the polygons need N >= 4 sides, got {N!r}")
         if self.acceleration_model not in ("disc", "v0"):

@@ -13,6 +13,7 @@ import pulp
 
 from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.milp import (
+    MAX_HORIZON,
     OBSTACLE_ROWS,
     Formulation,
     Infeasible,
@@ -82,8 +83,9 @@ class PlannerConfig:
     constraint generation: solve, add the violated obstacle-steps, re-solve; exact)."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.horizon, int) and self.horizon >= 1):
-            raise ValueError(f"horizon must be an integer >= 1, got {self.horizon!r}")
+        if not (isinstance(self.horizon, int) and 1 <= self.horizon <= MAX_HORIZON):
+            raise ValueError(f"horizon must be an integer in [1, {MAX_HORIZON}] steps, got "
+                             f"{self.horizon!r}")
         if not (isinstance(self.n_sides, int) and self.n_sides >= 4):
             raise ValueError(f"n_sides must be an integer >= 4, got {self.n_sides!r}")
         if self.backend not in BACKENDS:
@@ -94,7 +96,7 @@ class PlannerConfig:
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be a finite weight >= 0")
         if not (math.isfinite(self.time_limit) and self.time_limit > 0):
-            raise ValueError(f"time_limit must be > 0 s, got {self.time_limit}")
+            raise ValueError(f"time_limit must be a finite number > 0 [s], got {self.time_limit}")
         if not (0 <= self.mip_gap < 1):
             raise ValueError(f"mip_gap must be in [0, 1), got {self.mip_gap}")
         if self.acceleration_model not in ("disc", "v0"):

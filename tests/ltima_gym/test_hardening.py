@@ -201,3 +201,55 @@ def test_a_coordinate_at_the_bound_is_accepted_and_one_beyond_is_not():
     World(goal=(MAX_COORDINATE, 0.0, 0.0))
     with pytest.raises(ValueError, match="within 100000 m"):
         World(goal=(MAX_COORDINATE * 1.0001, 0.0, 0.0))
+
+
+# -- the env's API: seeds, arguments, calls out of order -----------------------------------
+def test_the_vector_env_refuses_to_step_before_reset():
+    import gymnasium as gym
+
+    env = LTIMAVectorEnv(2, scenario="random")
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
+        env.step({"maneuver": np.zeros(2, int), "velocity": np.zeros((2, 2))})
+
+
+@pytest.mark.parametrize("seed", [1.5, True, -1, "3", []])
+def test_a_bad_seed_is_named(seed):
+    with pytest.raises(ValueError, match="seed must be"):
+        LTIMAEnv("random").reset(seed=seed)
+    with pytest.raises(ValueError, match="seed must be"):
+        LTIMAVectorEnv(2, scenario="random").reset(seed=seed)
+
+
+def test_a_list_of_seeds_seeds_each_env_and_an_integer_keeps_its_stream():
+    both = LTIMAVectorEnv(2, scenario="random")
+    both.reset(seed=[3, 7])
+    for i, s in enumerate((3, 7)):
+        one = LTIMAVectorEnv(1, scenario="random")
+        one.reset(seed=s)
+        assert one.scenarios[0].world == both.scenarios[i].world
+        np.testing.assert_array_equal(one.state[0], both.state[i])
+    shared = LTIMAVectorEnv(2, scenario="random")  # an integer: one stream, as before
+    shared.reset(seed=3)
+    assert shared.scenarios[0].world == both.scenarios[0].world
+    assert shared.scenarios[1].world != both.scenarios[1].world
+    with pytest.raises(ValueError, match="a list of 2"):
+        both.reset(seed=[1, 2, 3])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"max_time": "60"}, "max_time must be a number"), ({"max_time": True}, "max_time must be"),
+    ({"max_time": float("inf")}, "max_time must be finite"), ({"ray_range": None}, "ray_range"),
+])
+def test_bad_env_arguments_are_named(kwargs, match):
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=match):
+        gym.make("ltima/RandomStreet-v0", **kwargs)
+
+
+def test_render_before_reset_says_to_reset():
+    import gymnasium as gym
+
+    env = LTIMAEnv("paper1", render_mode="rgb_array")
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
+        env.render()
