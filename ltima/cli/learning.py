@@ -157,7 +157,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demos", help="the MILP expert's demonstrations on training streets")
     p.add_argument("--episodes", type=positive(int, "--episodes"), default=100)
     p.add_argument("--suite", default="train", help="only 'train': training seeds")
-    p.add_argument("--first-seed", type=number(int, "--first-seed", 0), default=0, help="first training seed (default 0)")
+    p.add_argument("--first-seed", type=number(int, "--first-seed", 0), default=0,
+                   help="first training seed (default 0)")
     p.add_argument("--kind", choices=("street", "hard"), default="street",
                    help="random streets (RandomStreet-v0's generator) or hard streets")
     p.add_argument("--workers", type=positive(int, "--workers"), default=1)

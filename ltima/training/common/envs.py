@@ -16,7 +16,7 @@ from ltima_gym.env import LTIMAEnv, unwrapped
 from ltima_gym.vector import LTIMAVectorEnv
 
 __all__ = ["env_spec", "require_same_env", "observation_masks", "registered_spec",
-           "make_vector_env"]
+           "make_vector_env", "check_env_spec"]
 
 
 def env_spec(env: LTIMAEnv) -> dict[str, Any]:
@@ -33,6 +33,36 @@ def env_spec(env: LTIMAEnv) -> dict[str, Any]:
         "dt": float(env.vehicle.dt),
     }
 
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_positive(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and 0 < x < float("inf")
+
+
+def check_env_spec(spec: Any, where: str) -> dict[str, Any]:
+    """``spec`` if it is a complete env spec (what :func:`env_spec` writes), else a
+    ``ValueError`` naming ``where`` and the first entry that is missing or malformed."""
+    if not isinstance(spec, dict) or not spec:
+        raise ValueError(f"{where}: the env spec must be a non-empty object, got {spec!r:.80}")
+    checks = {
+        "obs_size": lambda v: _is_int(v) and v > 0,
+        "observation_slices": lambda v: isinstance(v, dict) and "maneuvers" in v and all(
+            isinstance(s, list) and len(s) == 2 and all(map(_is_int, s)) for s in v.values()),
+        "choices": lambda v: isinstance(v, list) and v and all(isinstance(c, str) for c in v),
+        "velocity_dim": lambda v: v in (2, 3) and _is_int(v),
+        "v_max": _is_positive, "ray_range": _is_positive, "dt": _is_positive,
+        "modes": lambda v: isinstance(v, list) and all(isinstance(m, str) for m in v),
+    }
+    for key, ok in checks.items():
+        if key not in spec:
+            raise ValueError(f"{where}: the env spec has no {key!r} (it holds {sorted(spec)})")
+        if not ok(spec[key]):
+            raise ValueError(f"{where}: the env spec's {key!r} is malformed: {spec[key]!r:.80}")
+    return spec
 
 def require_same_env(trained: dict[str, Any], here: dict[str, Any], who: str,
                      where: str = "here") -> None:

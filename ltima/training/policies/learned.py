@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ltima.training.common.envs import env_spec, observation_masks, require_same_env
+from ltima.training.common.envs import check_env_spec, env_spec, observation_masks, require_same_env
 from ltima.training.common.features import feature_inputs
 from ltima.training.policies.inference import CompiledNet
 from ltima.training.policies.net import HybridPolicyNet
@@ -203,13 +203,71 @@ def load_policy(path: str | Path) -> LearnedPolicy:
                          f"({type(err).__name__}: {str(err).splitlines()[0][:200]})") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint")
+    net, mean, std, spec, features = _checked_parts(data, str(path))
+    return LearnedPolicy(net, mean, std, spec, str(data["kind"]), data.get("meta"), str(path),
+                         features)
+
+
+def _checked_parts(data: dict[str, Any], where: str
+                   ) -> tuple[HybridPolicyNet, np.ndarray, np.ndarray, dict[str, Any],
+                              tuple[str, ...]]:
+    """The network (weights loaded), normalisation, env spec and features of a checkpoint's
+    dict, every part checked against the others; a ``ValueError`` naming ``where`` and the
+    part otherwise."""
+    from ltima.training.common.features import check_features, feature_size
+
+    missing = [k for k in ("net", "state_dict", "obs_mean", "obs_std", "env_spec", "kind")
+               if k not in data]
+    if missing:
+        raise ValueError(f"{where}: the checkpoint lacks {missing}")
     n = data["net"]
-    net = HybridPolicyNet(n["obs_size"], n["n_choices"], n["velocity_dim"], tuple(n["hidden"]),
+    keys = ("obs_size", "n_choices", "velocity_dim", "hidden", "components")
+    if not isinstance(n, dict) or any(k not in n for k in keys):
+        raise ValueError(f"{where}: the checkpoint's 'net' must hold {list(keys)}, got {n!r:.100}")
+    sizes = [n["obs_size"], n["n_choices"], n["velocity_dim"], n["components"]]
+    hidden = n["hidden"]
+    if (not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in sizes)
+            or not isinstance(hidden, (list, tuple)) or not hidden
+            or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden)):
+        raise ValueError(f"{where}: the checkpoint's 'net' sizes must be integers > 0, got {n}")
+    spec = check_env_spec(data["env_spec"], where)
+    raw_features = data.get("features", ())
+    if not isinstance(raw_features, (list, tuple)):
+        raise ValueError(f"{where}: the checkpoint's 'features' must be a list, got "
+                         f"{raw_features!r:.80}")
+    try:
+        features = check_features(tuple(raw_features))
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"{where}: {err}") from None
+    inputs = spec["obs_size"] + feature_size(features)
+    if n["obs_size"] != inputs:
+        raise ValueError(f"{where}: the network takes {n['obs_size']} inputs, but its env spec "
+                         f"and features give {inputs}")
+    if n["n_choices"] != len(spec["choices"]) or n["velocity_dim"] != spec["velocity_dim"]:
+        raise ValueError(f"{where}: the network's {n['n_choices']} choices and "
+                         f"{n['velocity_dim']}-D command disagree with its env spec's "
+                         f"{len(spec['choices'])} and {spec['velocity_dim']}")
+    try:
+        mean = np.asarray(data["obs_mean"], dtype=np.float64)
+        std = np.asarray(data["obs_std"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: obs_mean and obs_std must be lists of numbers") from None
+    if mean.shape != (inputs,) or std.shape != (inputs,) or not (
+            np.isfinite(mean).all() and np.isfinite(std).all() and (std > 0).all()):
+        raise ValueError(f"{where}: obs_mean and obs_std must be {inputs} finite numbers (std "
+                         f"> 0), got shapes {mean.shape} and {std.shape}")
+    net = HybridPolicyNet(n["obs_size"], n["n_choices"], n["velocity_dim"], tuple(hidden),
                           n["components"])
-    net.load_state_dict(data["state_dict"])
-    return LearnedPolicy(net, np.array(data["obs_mean"]), np.array(data["obs_std"]),
-                         data["env_spec"], data["kind"], data.get("meta"), str(path),
-                         tuple(data.get("features", ())))
+    state = data["state_dict"]
+    if not isinstance(state, dict):
+        raise ValueError(f"{where}: the checkpoint's 'state_dict' must be a dict of tensors")
+    try:
+        net.load_state_dict(state)
+    except (RuntimeError, TypeError, KeyError) as err:
+        first = str(err).strip().splitlines()[0][:200]
+        raise ValueError(f"{where}: the weights do not fit the network its 'net' describes "
+                         f"({first})") from None
+    return net, mean, std, spec, features
 
 
 def file_digest(path: str | Path) -> str:

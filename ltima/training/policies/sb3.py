@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ltima.training.common.envs import env_spec, observation_masks, require_same_env
+from ltima.training.common.envs import check_env_spec, env_spec, observation_masks, require_same_env
 from ltima_gym.env import unwrapped
 from ltima_gym.wrappers import discrete_masks, discrete_to_hybrid, flat_to_hybrid
 
@@ -104,10 +104,32 @@ def load_sb3_policy(path: str | Path, algo: str | None = None) -> SB3Policy:
     if not path.is_file() or not side.is_file():
         raise ValueError(f"{path} is not an SB3 checkpoint of this project (it needs the .zip "
                          f"and its {side.name} sidecar)")
-    meta = json.loads(side.read_text())
-    if meta.get("format") != SIDECAR_FORMAT:
-        raise ValueError(f"{side} is not a {SIDECAR_FORMAT} sidecar")
+    try:
+        meta = json.loads(side.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as err:
+        raise ValueError(f"{side} is not JSON ({err})") from None
+    if not isinstance(meta, dict) or meta.get("format") != SIDECAR_FORMAT:
+        raise ValueError(f"{side} is not a {SIDECAR_FORMAT} sidecar (a JSON object with "
+                         f"\"format\": \"{SIDECAR_FORMAT}\")")
+    if meta.get("algo") not in ALGOS:
+        raise ValueError(f"{side}: 'algo' must be one of {ALGOS}, got {meta.get('algo')!r}")
     if algo is not None and meta["algo"] != algo:
         raise ValueError(f"{path} is a {meta['algo']} checkpoint, not {algo}")
-    model = sb3_class(meta["algo"]).load(str(path), device="cpu")
+    spec = check_env_spec(meta.get("env_spec"), str(side))
+    size = spec["obs_size"]
+    for key in ("obs_mean", "obs_var"):
+        values = meta.get(key)
+        if not (isinstance(values, list) and len(values) == size
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)):
+            raise ValueError(f"{side}: {key!r} must be {size} numbers (the env spec's "
+                             f"observation), got {values!r:.80}")
+    if not isinstance(meta.get("clip_obs"), (int, float)) or (
+            meta["algo"] == "maskppo" and not isinstance(meta.get("commands"), list)):
+        raise ValueError(f"{side}: needs 'clip_obs' (and for maskppo its 'commands' table)")
+    try:
+        model = sb3_class(meta["algo"]).load(str(path), device="cpu")
+    except Exception as err:  # SB3 reads the zip: a truncated or foreign file fails in there
+        first = str(err).strip().splitlines()[0][:200] if str(err).strip() else ""
+        raise ValueError(f"{path} is not a readable {meta['algo']} model "
+                         f"({type(err).__name__}: {first})") from None
     return SB3Policy(model, meta, str(path))
