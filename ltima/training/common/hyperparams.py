@@ -11,6 +11,8 @@ argument of the algorithm is an error naming the allowed ones.
 from __future__ import annotations
 
 import dataclasses
+import math
+import typing
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +30,13 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
     if not path.is_file():
         raise ValueError(f"no hyperparameter file {path}")
     try:
-        table = yaml.safe_load(path.read_text()) or {}
+        table = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as err:
         raise ValueError(f"{path} is not valid YAML: {err}") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path} is not UTF-8 text ({err.reason} at byte {err.start})") from None
+    if table is None:
+        raise ValueError(f"{path} is empty: it must map env ids (or 'default') to settings")
     if not isinstance(table, dict) or not all(isinstance(v, dict) for v in table.values()):
         raise ValueError(f"{path} must map env ids to tables of settings")
     return dict(table.get(env_id, table.get("default")) or {})
@@ -43,12 +49,67 @@ def apply_hyperparams(args: Any, settings: dict[str, Any], source: str = "hyperp
     if unknown:
         raise ValueError(f"{source}: {', '.join(unknown)} is not a setting of "
                          f"{type(args).__name__}; allowed: {', '.join(sorted(fields))}")
-    clean = {}
-    for key, value in settings.items():
-        if isinstance(getattr(args, key), tuple) and isinstance(value, list):
-            value = tuple(value)
-        clean[key] = value
+    hints = typing.get_type_hints(type(args))
+    clean = {key: _typed(value, hints[key], f"{source}: {key}") for key, value in settings.items()}
     return dataclasses.replace(args, **clean)
+
+
+def _number(value: Any, kind: type, what: str) -> Any:
+    """``value`` as ``kind`` (int or float): numbers, and strings that read as one (YAML 1.1
+    reads an unquoted ``3e-4`` as a string); a bool, or anything else, is refused."""
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            raise ValueError(f"{what} must be a number, got the string {value!r}") from None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{what} must be a finite number, got {value!r}")
+    if kind is int:
+        if float(value) != int(value):
+            raise ValueError(f"{what} must be an integer, got {value!r}")
+        return int(value)
+    return float(value)
+
+
+def _typed(value: Any, hint: Any, what: str) -> Any:
+    """``value`` checked against (and converted to) the dataclass field's type ``hint``: int,
+    float, bool, str, ``X | None``, ``tuple[X, ...]`` (from a list) and ``dict``."""
+    args = typing.get_args(hint)
+    if type(None) in args:  # X | None
+        if value is None:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _typed(value, inner[0], what) if len(inner) == 1 else value
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"{what} must be a list, got {value!r}")
+        return tuple(_typed(v, args[0], f"{what}[{i}]") for i, v in enumerate(value))
+    if origin is dict or hint is dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"{what} must be a table of settings, got {value!r}")
+        return {k: _sb3_value(v) for k, v in value.items()}
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{what} must be true or false, got {value!r}")
+        return value
+    if hint in (int, float):
+        return _number(value, hint, what)
+    if hint is str and not isinstance(value, str):
+        raise ValueError(f"{what} must be a string, got {value!r}")
+    return value
+
+
+def _sb3_value(value: Any) -> Any:
+    """An SB3 keyword argument from YAML: a string that reads as a number (``3e-4``) becomes
+    the number; anything else is SB3's to check."""
+    if isinstance(value, str):
+        for kind in (int, float):
+            try:
+                return kind(value)
+            except ValueError:
+                pass
+    return value
 
 
 def split_hyperparams(args: Any, settings: dict[str, Any]) -> Any:
