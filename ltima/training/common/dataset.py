@@ -48,7 +48,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["DATASET_FORMAT", "FIELDS", "write_episode", "read_episode", "episode_ids",
-           "init_dataset", "load_dataset", "read_manifest", "Dataset", "episode_id", "inputs"]
+           "init_dataset", "load_dataset", "read_manifest", "Dataset", "episode_id", "inputs",
+           "check_episodes"]
 
 DATASET_FORMAT = "ltima-demos/1"
 FIELDS = ("obs", "masks", "states", "prev_velocities", "choices", "velocities", "label_ok",
@@ -68,10 +69,12 @@ def init_dataset(root: str | Path, manifest: dict[str, Any]) -> Path:
     if root.exists() and not root.is_dir():
         raise ValueError(f"dataset path {root} is a file; name a folder")
     path = root / "manifest.json"
+    if not path.is_file() and episode_ids(root):
+        raise ValueError(f"{root} holds {len(episode_ids(root))} episode files but no "
+                         f"manifest.json, so they cannot be checked against this recipe: use a "
+                         f"new --out folder (or restore its manifest)")
     if path.is_file():
-        old = json.loads(path.read_text())
-        if old.get("format") != DATASET_FORMAT:
-            raise ValueError(f"{root} holds something else than a {DATASET_FORMAT} dataset")
+        old = _manifest_file(path)
         new = json.loads(json.dumps(manifest, default=str))  # as it would read back
         old["expert_config"] = {"label_margin": 0.0, **old.get("expert_config", {})}
         for key in ("env_spec", "expert_config"):
@@ -146,16 +149,47 @@ class Dataset:
         return {e["case"] for e in self.episodes}
 
 
+def _manifest_file(path: Path) -> dict[str, Any]:
+    """A dataset's ``manifest.json``, checked: JSON, an object, this format, a complete env
+    spec; a ``ValueError`` naming the file otherwise."""
+    from ltima.training.common.envs import check_env_spec
+
+    try:
+        m = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path} is not JSON ({err}): the dataset's manifest is damaged; "
+                         f"use a new folder") from None
+    if not isinstance(m, dict) or m.get("format") != DATASET_FORMAT:
+        raise ValueError(f"{path} is not the manifest of a {DATASET_FORMAT} dataset")
+    check_env_spec(m.get("env_spec"), str(path))
+    return m
+
+
 def read_manifest(root: str | Path) -> dict[str, Any]:
     """The manifest of the dataset at ``root``; a clear error where there is none."""
     root = Path(root)
     path = root / "manifest.json"
     if not path.is_file():
         raise ValueError(f"no dataset at {root} (no manifest.json); make one with ltima demos")
-    m = json.loads(path.read_text())
-    if m.get("format") != DATASET_FORMAT:
-        raise ValueError(f"{root} is not a {DATASET_FORMAT} dataset")
-    return m
+    return _manifest_file(path)
+
+
+def check_episodes(root: str | Path, stems: Iterable[str]) -> None:
+    """Every episode ``stems`` of the dataset at ``root`` reads whole and carries observations
+    of the manifest's env (a resume adopts them as done); a ``ValueError`` naming the first
+    that does not."""
+    root = Path(root)
+    size = read_manifest(root)["env_spec"]["obs_size"]
+    for stem in sorted(stems):
+        path = root / "episodes" / f"{stem}.npz"
+        _require_width(read_episode(path), path, size)
+
+
+def _require_width(ep: dict[str, np.ndarray], path: Path, size: int) -> None:
+    if ep["obs"].ndim != 2 or ep["obs"].shape[1] != size:
+        raise ValueError(f"episode file {path} holds observations of {ep['obs'].shape[1:]} "
+                         f"entries, not the manifest's {size}: it belongs to another recipe; "
+                         f"use a new folder")
 
 
 def load_dataset(roots: str | Path | Iterable[str | Path]) -> Dataset:
@@ -171,8 +205,11 @@ def load_dataset(roots: str | Path | Iterable[str | Path]) -> Dataset:
         if manifest and m["env_spec"] != manifest["env_spec"]:
             raise ValueError(f"{root} was made for another env than {roots[0]}")
         manifest = manifest or m
+        size = m["env_spec"]["obs_size"]
         for stem in sorted(episode_ids(root)):
-            ep = read_episode(root / "episodes" / f"{stem}.npz")
+            path = root / "episodes" / f"{stem}.npz"
+            ep = read_episode(path)
+            _require_width(ep, path, size)
             t = len(ep["choices"])
             parts["obs"].append(ep["obs"][:t])
             parts["masks"].append(ep["masks"][:t])

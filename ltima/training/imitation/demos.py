@@ -22,6 +22,7 @@ import numpy as np
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import PlannerConfig
 from ltima.training.common.dataset import (
+    check_episodes,
     episode_id,
     episode_ids,
     init_dataset,
@@ -225,6 +226,7 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
     root = init_dataset(out, _manifest(config, env_kwargs, label_margin))
     have = episode_ids(root)
     todo = [c for c in cases if episode_id(source, c.key) not in have]
+    check_episodes(root, {episode_id(source, c.key) for c in cases} & have)  # adopted as done
     cfg = dataclasses.asdict(config)
     # a learner's states may repeat ones labelled before: list each dataset's episodes once
     listed = {r: episode_ids(r) for r in (*label_roots, root)} if learner is not None else {}

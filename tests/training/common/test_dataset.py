@@ -59,3 +59,41 @@ def test_dataset_bad_input_is_a_clear_error(tmp_path, demos):
     other = dataclasses.replace(MILPExpert(XCELL).config, horizon=7)
     with pytest.raises(ValueError, match="expert_config"):
         generate(demos, train_cases(1), config=other, progress=False)
+
+
+def test_a_resumed_folder_adopts_nothing_it_cannot_check(tmp_path, demos):
+    """Episodes without a manifest, an episode of another recipe (8 rays under a 16-ray
+    manifest), a truncated episode file, a damaged manifest: each refused, naming the file,
+    before any flight."""
+    import shutil
+
+    eight = tmp_path / "eight"
+    generate(eight, train_cases(1), progress=False, env_kwargs={"n_rays": 8})
+    orphan = tmp_path / "orphan"
+    shutil.copytree(eight, orphan)
+    (orphan / "manifest.json").unlink()
+    with pytest.raises(ValueError, match="1 episode files but no manifest.json"):
+        generate(orphan, train_cases(2), progress=False)
+    mixed = shutil.copytree(demos, tmp_path / "mixed")
+    stem = episode_id("expert", "street:0")
+    shutil.copy(eight / "episodes" / f"{stem}.npz", mixed / "episodes" / f"{stem}.npz")
+    for run in (lambda: generate(mixed, train_cases(3), progress=False),
+                lambda: load_dataset(mixed)):  # nor does training read it
+        with pytest.raises(ValueError, match=f"{stem}.npz holds observations of \\(20,\\) "
+                                             f"entries, not the manifest's 28"):
+            run()
+    cut = shutil.copytree(demos, tmp_path / "cut")
+    path = cut / "episodes" / f"{stem}.npz"
+    path.write_bytes(path.read_bytes()[:300])
+    with pytest.raises(ValueError, match=f"{stem}.npz is truncated"):
+        generate(cut, train_cases(3), progress=False)
+    for text, match in (('{"format": "ltima-demos/1", ', "is not JSON"),
+                        ("[1, 2, 3]", "is not the manifest"),
+                        ('{"format": "ltima-demos/1", "env_spec": {}}', "env spec must be")):
+        bad = shutil.copytree(demos, tmp_path / f"bad{len(text)}")
+        (bad / "manifest.json").write_text(text)
+        with pytest.raises(ValueError, match=match) as err:
+            generate(bad, train_cases(3), progress=False)
+        assert "manifest.json" in str(err.value)
+        with pytest.raises(ValueError, match=match):
+            load_dataset(bad)
