@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from ltima_gym.world import MAX_OBSTACLES, Box, Street, World
+from ltima_gym.world import MAX_COORDINATE, MAX_OBSTACLES, Box, Street, World
 
 MAX_SPEED = 1e3
 """Bound on each start velocity component [m/s] (the vehicle's own limits are checked by the
@@ -70,6 +70,10 @@ class Scenario:
         if state.shape != (6,) or not np.all(np.isfinite(state)):
             raise ValueError(f"scenario {self.name!r}: start state must be 6 finite numbers "
                              f"[x, y, z, vx, vy, vz], got {self.start_state!r}")
+        if np.abs(state[:3]).max() > MAX_COORDINATE:
+            raise ValueError(f"scenario {self.name!r}: the start position must lie within "
+                             f"{MAX_COORDINATE:g} m of the origin on every axis, got "
+                             f"{state[:3].tolist()}")
         if np.abs(state[3:]).max() > MAX_SPEED:
             raise ValueError(f"scenario {self.name!r}: start velocity components must be within "
                              f"{MAX_SPEED:g} m/s, got {state[3:].tolist()}")
@@ -180,9 +184,11 @@ def load_scenario(path: str | Path) -> Scenario:
                          f"{', '.join(PAPER_SCENARIOS)} and the generated 'random', 'hard', "
                          f"'mixed'")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as err:
         raise ValueError(f"{path}: not valid JSON ({err})") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
     return scenario_from_dict(data, source=str(path))
 
 

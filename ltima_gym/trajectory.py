@@ -80,6 +80,13 @@ def _array(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     return arr
 
 
+
+def _name(value: Any, what: str) -> str:
+    """A mode's or a maneuver's name: a non-empty string (a number is not a name)."""
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"{what} must be a name (a non-empty string), got {value!r}")
+    return value
+
 @dataclass
 class StepRecord:
     """One step of the automaton, as flown."""
@@ -128,8 +135,9 @@ class StepRecord:
         return cls(
             t=float(data["t"]),
             state=_array(data["state"], (6,), f"{what}.state"),
-            mode=str(data["mode"]),
-            maneuver=data["maneuver"],
+            mode=_name(data["mode"], f"{what}.mode"),
+            maneuver=None if data["maneuver"] is None else _name(data["maneuver"],
+                                                                 f"{what}.maneuver"),
             command=None if data["command"] is None
             else _array(data["command"], (-1,), f"{what}.command"),
             duration=float(data["duration"]),
@@ -228,9 +236,11 @@ class Trajectory:
         """Read a trajectory file written by :meth:`save`."""
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
+            data = json.loads(path.read_text(encoding="utf-8"))
         except OSError as err:
             raise ValueError(f"cannot read trajectory file {str(path)!r} ({err.strerror})") from None
         except json.JSONDecodeError as err:
             raise ValueError(f"{path}: not valid JSON ({err})") from None
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
         return cls.from_dict(data, str(path))

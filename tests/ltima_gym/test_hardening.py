@@ -253,3 +253,45 @@ def test_render_before_reset_says_to_reset():
     env = LTIMAEnv("paper1", render_mode="rgb_array")
     with pytest.raises(gym.error.ResetNeeded, match="reset"):
         env.render()
+
+
+# -- files a user hands us: encodings, names, the stated limits ----------------------------
+def test_files_that_are_not_utf8_are_named(tmp_path):
+    data = paper_scenario("paper1").to_dict()
+    data["description"] = "caf\u00e9"
+    path = tmp_path / "latin1.json"
+    path.write_bytes(json.dumps(data, ensure_ascii=False).encode("latin-1"))
+    with pytest.raises(ValueError, match="latin1.json: not UTF-8 text"):
+        load_scenario(path)
+    traj = LTIMAEnv("paper1")
+    traj.reset(seed=0)
+    traj.step({"maneuver": 0, "velocity": np.array([5.0, 0.0], dtype=np.float32)})
+    tpath = tmp_path / "t.json"
+    traj.trajectory.save(tpath)
+    tpath.write_bytes(tpath.read_bytes().replace(b'"paper1"', b'"caf\xe9"'))
+    with pytest.raises(ValueError, match="t.json: not UTF-8 text"):
+        Trajectory.load(tpath)
+
+
+def test_a_maneuver_that_is_a_number_is_refused(tmp_path):
+    env = LTIMAEnv("paper1")
+    env.reset(seed=0)
+    env.step({"maneuver": 0, "velocity": np.array([5.0, 0.0], dtype=np.float32)})
+    path = tmp_path / "t.json"
+    env.trajectory.save(path)
+    data = json.loads(path.read_text())
+    data["steps"][0]["maneuver"] = 7
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="maneuver must be a name"):
+        Trajectory.load(path)
+
+
+def test_the_start_position_bound_is_checked():
+    data = paper_scenario("paper1").to_dict()
+    data["start"]["position"] = [1e308, 0, 0]
+    with pytest.raises(ValueError, match="start position must lie within 100000 m"):
+        scenario_from_dict(data)
+    data["start"]["position"] = [MAX_COORDINATE, 0, 0]
+    data["street"] = None
+    data["goal"] = [MAX_COORDINATE - 50.0, 0, 0]
+    scenario_from_dict(data)  # at the bound: accepted
