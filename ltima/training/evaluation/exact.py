@@ -1,11 +1,23 @@
-"""Exact shortest arrival times (eq. 16) for the suites, solved once and shipped.
+"""The exact reference of a suite: eq. (16) solved for every case, from the expert's flight.
 
-``python -m ltima.training.evaluation.exact [--time-limit 60] [--max-obstacles 1]`` solves eq. (16)
-for paper 1-2
-and for the held-out cases small enough to prove (at most ``--max-obstacles`` buildings), with
-the horizon set to the expert's arrival step count plus two (the expert's flight bounds the
-optimum, so a longer horizon cannot help), and writes ``ltima/training/suites/exact.json``. Only
-proven-optimal times are used as the regret's reference; the rest are kept with their status.
+    python -m ltima.training.evaluation.exact [--suite all] [--time-limit 60] [--workers 2]
+                                              [--out FILE]
+
+For every case the expert (the default receding-horizon MILP) flies, eq. (16) is solved with
+the horizon the flight's arrival allows (its step count plus one: the flight bounds the
+optimum, so a longer horizon cannot help) and the flight's maneuver sequence as the incumbent
+(:func:`ltima.experts.strategies.shortest_time_plan`), under a time limit per case. Each case
+records its status (``optimal``: proven within the MIP gap; ``feasible``: a plan, not proven;
+``no_solution``; ``expert_failed``: no flight to start from), the arrival time, the proven
+lower bound on it (the solver's bound, never weaker than the shortest route around the
+enlarged obstacles at top speed), the MIP gap, the horizon, the solver and its version, the
+limit, the solve time and the commit, and the expert's and the random policy's arrival and
+return, so anyone can score against the file without flying the MILP.
+
+The run resumes: every solved case is appended to ``FILE.partial.jsonl`` at once, and a run
+started again solves only the cases not there yet; the reference file is written when every
+case is in. Only proven optima serve as the regret's reference
+(:func:`ltima.training.evaluation.reference.load_exact`).
 """
 
 from __future__ import annotations
@@ -13,61 +25,142 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import subprocess
 import time
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ltima.experts.strategies import PlannerConfig, shortest_time_plan
-from ltima.training.common.suites import SUITE_VERSION, suite
-from ltima.training.evaluation.evaluate import fly_suite
+from ltima.training.common.parallel import run_tasks
+from ltima.training.common.paths import PACKAGE_DIR
+from ltima.training.common.suites import SUITE_VERSION, SUITES, SuiteCase, suite
+from ltima.training.evaluation.evaluate import EpisodeResult, fly_suite
 from ltima.training.evaluation.reference import EXACT_FILE
-from ltima_gym.vehicle import XCELL
 
-__all__ = ["solve_exact", "main"]
+__all__ = ["solve_case", "build_reference", "main"]
 
 
-def solve_exact(keys: Sequence[str], horizons: dict[str, int], time_limit: float) -> dict:
-    """eq. (16) for each case key at its horizon: ``{key: {status, arrival_time, ...}}``."""
-    from ltima.training.common.suites import SuiteCase
+def _commit() -> str:
+    """The source's git commit, or ``"unknown"`` outside a checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PACKAGE_DIR, text=True,
+                             capture_output=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 else "unknown"
 
-    out = {}
-    for key in keys:
-        sc = SuiteCase(key).scenario()
-        x = np.array(sc.start_state)
-        t0 = time.perf_counter()
-        plan = shortest_time_plan(XCELL, sc.world, x, x[3:], horizons[key], PlannerConfig(),
-                                  time_limit=time_limit)
-        out[key] = {"status": plan.status, "arrival_time": plan.arrival_time,
-                    "horizon": horizons[key], "solve_time": time.perf_counter() - t0,
-                    "gap": plan.gap}
-        print(f"{key}: {plan.status} {plan.arrival_time} s (T={horizons[key]}, "
-              f"{out[key]['solve_time']:.1f} s)", flush=True)
-    return out
+
+def route_bound(key: str) -> tuple[float, float]:
+    """``(route length [m], its time at top speed [s])`` of case ``key``: the shortest path
+    from the start to the goal disc around the enlarged obstacles, a lower bound on any flight
+    (the disc's radius taken off only where no obstacle or wall reaches into the disc, so that
+    every point of it sees the goal)."""
+    from ltima.experts.cost_to_go import cost_to_go
+    from ltima_gym.vehicle import XCELL
+
+    sc = SuiteCase(key).scenario()
+    world = sc.world
+    length = float(cost_to_go(world).waypoints(np.asarray(sc.start_state)[None, :2])[0, 4])
+    g = np.asarray(world.goal)
+    geo = world.geometry
+    near = geo.n and bool((np.maximum(geo.lo[:, :2] - g[:2], 0) ** 2
+                           + np.maximum(g[:2] - geo.hi[:, :2], 0) ** 2).sum(1).min()
+                          < world.goal_radius ** 2)
+    walls = abs(g[1] - geo.band[0]) < world.goal_radius or abs(g[1] - geo.band[1]) < world.goal_radius
+    free = length - (0.0 if (near or walls) else world.goal_radius)
+    return length, max(0.0, free) / XCELL.v_max
+
+
+def solve_case(key: str, horizon: int, incumbent: list[int | None], time_limit: float
+               ) -> dict[str, Any]:
+    """eq. (16) for case ``key`` within ``horizon`` steps from ``incumbent``: one record of the
+    reference file (without the policies' flights)."""
+    from importlib.metadata import version
+
+    from ltima.experts.strategies import PlannerConfig, shortest_time_plan
+    from ltima_gym.vehicle import XCELL
+
+    sc = SuiteCase(key).scenario()
+    x = np.asarray(sc.start_state, dtype=float)
+    t0 = time.perf_counter()
+    plan = shortest_time_plan(XCELL, sc.world, x, x[3:], horizon, PlannerConfig(),
+                              time_limit=time_limit, incumbent=incumbent)
+    solve_time = time.perf_counter() - t0
+    length, route_time = route_bound(key)
+    bound = route_time
+    if plan.ok and plan.objective is not None and plan.gap is not None:
+        bound = max(bound, plan.objective * (1.0 - plan.gap))  # the solver's proven bound
+    if plan.arrival_time is not None:
+        bound = min(bound, plan.arrival_time)
+    return {"case": key, "status": plan.status, "arrival_time": plan.arrival_time,
+            "lower_bound": bound, "gap": plan.gap, "route_length": length, "horizon": horizon,
+            "solver": f"highs {version('highspy')}", "limit": {"kind": "time", "value": time_limit},
+            "solve_time": solve_time, "incumbent_time": plan.incumbent_time,
+            "message": plan.message}
+
+
+def _flight(r: EpisodeResult) -> dict[str, Any]:
+    return {"arrival_time": r.arrival_time if r.success else None,
+            "return": r.episode_return, "success": r.success}
+
+
+def build_reference(suite_name: str, time_limit: float, workers: int, out: Path) -> dict:
+    """Solve (or resume) the reference of ``suite_name``; returns the file's content."""
+    from ltima_gym.vehicle import XCELL
+
+    cases = suite(suite_name)
+    expert = {r.case: r for r in fly_suite("milp", cases, workers, progress=False)}
+    rand = {r.case: r for r in fly_suite("random", cases, workers, progress=False)}
+    partial = out.with_name(out.name + ".partial.jsonl")
+    done: dict[str, dict] = {}
+    if partial.is_file():
+        for line in partial.read_text().splitlines():
+            rec = json.loads(line)
+            done[rec["case"]] = rec
+    tasks = []
+    for c in cases:
+        r = expert[c.key]
+        if c.key in done or not r.success or r.arrival_time is None:
+            continue
+        horizon = int(math.ceil(r.arrival_time / XCELL.dt - 1e-9)) + 1
+        incumbent = [None if ch == 0 else ch - 1 for ch in r.choices]
+        tasks.append((c.key, horizon, incumbent, time_limit))
+    with partial.open("a") as fh:
+        for i, rec in enumerate(run_tasks(solve_case, tasks, workers), 1):
+            fh.write(json.dumps(rec) + "\n")
+            fh.flush()
+            done[rec["case"]] = rec
+            print(f"[{i}/{len(tasks)}] {rec['case']}: {rec['status']} {rec['arrival_time']} s "
+                  f"(bound {rec['lower_bound']:.2f} s, {rec['solve_time']:.1f} s)", flush=True)
+    records = {}
+    for c in cases:
+        rec = dict(done.get(c.key) or {"status": "expert_failed", "arrival_time": None,
+                                       "lower_bound": route_bound(c.key)[1]})
+        rec.pop("case", None)
+        rec["expert"], rec["random"] = _flight(expert[c.key]), _flight(rand[c.key])
+        records[c.key] = rec
+    return {"suite_version": SUITE_VERSION, "suite": suite_name, "time_limit": time_limit,
+            "commit": _commit(), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "cases": records}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m ltima.training.evaluation.exact", description=__doc__)
-    p.add_argument("--time-limit", type=float, default=60.0)
-    p.add_argument("--max-obstacles", type=int, default=1)
+    p = argparse.ArgumentParser(prog="python -m ltima.training.evaluation.exact",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--suite", choices=SUITES, default="all")
+    p.add_argument("--time-limit", type=float, default=60.0, help="per case [s]")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", type=Path, default=EXACT_FILE)
     args = p.parse_args(argv)
-    cases = suite("all")
-    expert = {r.case: r for r in fly_suite("milp", cases, args.workers)}
-    keys, horizons = [], {}
-    for c in cases:
-        r = expert[c.key]
-        small = c.key in ("paper:paper1", "paper:paper2") or (
-            c.key.startswith("street:")
-            and len(c.scenario().world.obstacles) <= args.max_obstacles)
-        if small and r.success and r.arrival_time is not None:
-            keys.append(c.key)
-            horizons[c.key] = int(math.ceil(r.arrival_time / XCELL.dt)) + 2
-    data = {"suite_version": SUITE_VERSION, "time_limit": args.time_limit,
-            "cases": solve_exact(keys, horizons, args.time_limit)}
-    EXACT_FILE.write_text(json.dumps(data, indent=1) + "\n")
-    proven = sum(v["status"] == "optimal" for v in data["cases"].values())
-    print(f"wrote {EXACT_FILE}: {proven}/{len(keys)} proven optimal")
+    data = build_reference(args.suite, args.time_limit, args.workers, args.out)
+    args.out.write_text(json.dumps(data, indent=1) + "\n")
+    statuses = [v["status"] for v in data["cases"].values()]
+    proven = statuses.count("optimal")
+    print(f"wrote {args.out}: {proven}/{len(statuses)} proven optimal, "
+          f"{statuses.count('feasible')} feasible only")
     return 0
 
 
