@@ -41,7 +41,7 @@ from ltima.training.common.suites import (
     check_seeds,
     suite,
 )
-from ltima.training.evaluation.reference import load_exact
+from ltima.training.evaluation.reference import load_bounds, load_exact
 from ltima.training.evaluation.stats import bootstrap_interval, rate, regret
 from ltima_gym.env import LTIMAEnv
 
@@ -264,10 +264,11 @@ def agreement(policy: Any, expert: Sequence[EpisodeResult]) -> dict[str, Any] | 
 
 
 def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
-          random: Sequence[EpisodeResult], exact: dict[str, float] | None = None
-          ) -> dict[str, Any]:
+          random: Sequence[EpisodeResult], exact: dict[str, float] | None = None,
+          bounds: dict[str, float] | None = None) -> dict[str, Any]:
     """The suite's metrics of one policy's ``results`` (same cases as ``expert``, ``random``)."""
     exact = load_exact() if exact is None else exact
+    bounds = load_bounds() if bounds is None else bounds
     t_exp = {r.case: r.arrival_time for r in expert if r.success}
     times = {r.case: r.arrival_time for r in results if r.success}
     ret = np.array([r.episode_return for r in results])
@@ -290,6 +291,7 @@ def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
         "mean_arrival_time": float(np.mean(list(times.values()))) if times else math.nan,
         "regret_vs_expert": regret(times, t_exp),
         "regret_vs_exact": regret(times, exact),
+        "certified_gap": regret(times, bounds),
         "score": {"value": float(100 * (ret.mean() - r_rnd.mean()) / span) if span else math.nan,
                   "ci95": list(bootstrap_interval(np.arange(len(ret)), norm))},
         "mean_return": float(ret.mean()),
@@ -314,15 +316,16 @@ def evaluate(policies: Sequence[str], suite_name: str = "heldout", episodes: int
             _policy_for(name)
     results = {n: fly_suite(n, cases, workers, progress, ray_address=ray_address)
                for n in names}
-    exact = load_exact()
+    exact, bounds = load_exact(), load_bounds()
     metrics = {}
     for n in names:
-        metrics[n] = score(results[n], results["milp"], results["random"], exact)
+        metrics[n] = score(results[n], results["milp"], results["random"], exact, bounds)
         metrics[n]["agreement"] = (
             {"all": 1.0, "contested": 1.0, "maneuver_recall": 1.0} if n == "milp"
             else agreement(_policy_for(n), results["milp"]))
     return {"suite": suite_name, "version": SUITE_VERSION, "cases": [c.key for c in cases],
             "exact_cases": sorted(k for k in exact if k in {c.key for c in cases}),
+            "bound_cases": sorted(k for k in bounds if k in {c.key for c in cases}),
             "policies": metrics, "results": results}
 
 

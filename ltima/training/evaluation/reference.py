@@ -13,11 +13,28 @@ from pathlib import Path
 from ltima.training.common.paths import EXACT_FILE
 from ltima.training.common.suites import SUITE_VERSION
 
-__all__ = ["load_exact", "EXACT_FILE"]
+__all__ = ["load_exact", "load_bounds", "EXACT_FILE"]
 
 
 def load_exact(path: str | Path = EXACT_FILE) -> dict[str, float]:
     """Proven-optimal eq. (16) arrival times by case key, from the reference file ``path``."""
+    return {k: v["arrival_time"] for k, v in _cases(path).items() if v.get("status") == "optimal"}
+
+
+def load_bounds(path: str | Path = EXACT_FILE) -> dict[str, float]:
+    """Proven lower bounds on the arrival time by case key: the optimum where eq. (16) is
+    proven, else the file's ``lower_bound`` where it has one (the certified gap's reference)."""
+    out = {}
+    for k, v in _cases(path).items():
+        if v.get("status") == "optimal":
+            out[k] = float(v["arrival_time"])
+        elif isinstance(v.get("lower_bound"), (int, float)) and v["lower_bound"] > 0:
+            out[k] = float(v["lower_bound"])
+    return out
+
+
+def _cases(path: str | Path) -> dict[str, dict]:
+    """The reference file's cases, checked (module docstring)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"the exact reference {path} is missing: regenerate it with "
@@ -32,5 +49,4 @@ def load_exact(path: str | Path = EXACT_FILE) -> dict[str, float]:
         raise ValueError(f"the exact reference {path} is for suite version "
                          f"{data.get('suite_version')!r}, not {SUITE_VERSION!r}: regenerate it "
                          f"with python -m ltima.training.evaluation.exact")
-    return {k: v["arrival_time"] for k, v in data["cases"].items()
-            if v.get("status") == "optimal"}
+    return data["cases"]

@@ -42,12 +42,14 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
     a bootstrap over cases)."""
     rows = ["| policy | success % | collision % | timeout % | cost rate % | mean arrival [s] | "
             "regret vs expert median / p95 % | regret vs eq. 16 median (n) % | "
+            "certified gap median / p95 (n) % | "
             "agreement all / contested / maneuvers % | score | latency p50 / p95 / p99 [ms] | "
             "fallbacks / to expert % |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in evaluation["policies"].items():
         ag = m.get("agreement") or {}
         rx, re = m["regret_vs_expert"], m["regret_vs_exact"]
+        cg = m.get("certified_gap", {"median": math.nan, "p95": math.nan, "n": 0})
         s = m["score"]
         lat = m["latency_ms"]
         mat = m["mean_arrival_time"]
@@ -56,6 +58,7 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
             f"{_pct(m['timeout']['value'])} | {_pct(m['cost_rate'], 2)} | "
             f"{'-' if math.isnan(mat) else f'{mat:.2f}'} | "
             f"{_pct(rx['median'])} / {_pct(rx['p95'])} | {_pct(re['median'])} ({re['n']}) | "
+            f"{_pct(cg['median'])} / {_pct(cg['p95'])} ({cg['n']}) | "
             f"{_pct(ag.get('all', math.nan))} / {_pct(ag.get('contested', math.nan))} / "
             f"{_pct(ag.get('maneuver_recall', math.nan))} | "
             f"{s['value']:.1f} [{s['ci95'][0]:.1f}, {s['ci95'][1]:.1f}] | "
@@ -156,7 +159,11 @@ def write_report(evaluation: dict[str, Any], out: str | Path, command: str = "")
            "per step. Regret: arrival time "
            "over the receding-horizon MILP expert's (or eq. 16's proven optimum, on "
            f"{len(evaluation['exact_cases'])} cases) minus 1, over scenarios both flew "
-           "successfully. Agreement: the policy's choice on the expert's own states (all steps; "
+           "successfully. Certified gap: arrival time over the proven lower bound on it "
+           "(the optimum where proven, else the solver's bound; "
+           f"{len(evaluation.get('bound_cases', []))} "
+           "cases) minus 1: an upper bound on the regret against the unknown optimum. "
+           "Agreement: the policy's choice on the expert's own states (all steps; "
            "steps where a maneuver could start; steps where the expert started one). Score: mean "
            "return normalised so that the expert is 100 and the uniform random policy 0. "
            "Latency: wall time of one `act` at batch size 1 on this CPU (the expert's includes "

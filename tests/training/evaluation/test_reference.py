@@ -49,3 +49,15 @@ def test_the_proven_optimum_is_never_above_the_experts_arrival():
     for key, flight in zip(keys, flights):
         assert flight.success, key
         assert exact[key] <= flight.arrival_time + 1e-9, key
+
+
+def test_lower_bounds_come_from_optima_and_the_files_bounds(tmp_path):
+    from ltima.training.evaluation.reference import load_bounds
+
+    path = tmp_path / "exact.json"
+    path.write_text(json.dumps({"suite_version": SUITE_VERSION, "cases": {
+        "a": {"status": "optimal", "arrival_time": 9.0, "lower_bound": 9.0},
+        "b": {"status": "feasible", "arrival_time": 14.0, "lower_bound": 11.5},
+        "c": {"status": "no_solution", "arrival_time": None, "lower_bound": 0.0}}}))
+    assert load_exact(path) == {"a": 9.0}
+    assert load_bounds(path) == {"a": 9.0, "b": 11.5}

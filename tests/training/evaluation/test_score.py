@@ -85,3 +85,13 @@ def test_agreement_counts_all_contested_and_maneuver_steps():
     assert a["contested_steps"] == 2 and a["contested"] == pytest.approx(1 / 2)
     assert a["maneuver_steps"] == 1 and a["maneuver_recall"] == 1.0
     assert agreement(object(), expert) is None  # a policy that needs the env
+
+
+def test_the_certified_gap_is_against_the_bound_where_no_optimum_is_proven():
+    """Case a has a proven optimum (9 s); b only a lower bound (10 s); c none: the certified
+    gap is arrival / bound - 1 over a and b, the regret vs eq. (16) over a alone."""
+    m = score(THIRD, EXPERT, RANDOM, exact={"a": 9.0}, bounds={"a": 9.0, "b": 10.0})
+    assert m["regret_vs_exact"]["n"] == 1
+    assert m["regret_vs_exact"]["median"] == pytest.approx(12 / 9 - 1)
+    assert m["certified_gap"]["n"] == 2
+    assert m["certified_gap"]["median"] == pytest.approx(((12 / 9 - 1) + (12 / 10 - 1)) / 2)
