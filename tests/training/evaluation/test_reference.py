@@ -33,14 +33,32 @@ def test_the_shipped_reference_is_this_suites_and_only_proven_optima_count():
     assert data["suite_version"] == SUITE_VERSION
     exact = load_exact()
     proven = {k for k, v in data["cases"].items() if v["status"] == "optimal"}
-    assert set(exact) == proven and len(exact) >= 80
+    assert set(exact) == proven and len(exact) >= 239
     for key in exact:
         SuiteCase(key)  # every key names a case of the suites
 
 
+def test_the_files_optima_and_bounds_are_consistent_with_its_flights():
+    """Per case: the lower bound never above the optimum or the best plan, and the expert's
+    recorded arrival never a step before the optimum (eq. 16 arrives inside the 16-gon
+    inscribed in the goal disc at decision points, the env anywhere in the disc: on a few
+    cases the flight arrives one step earlier, none more)."""
+    data = json.loads(EXACT_FILE.read_text())
+    early = []
+    for key, v in data["cases"].items():
+        if v["arrival_time"] is not None:
+            assert v["lower_bound"] <= v["arrival_time"] + 1e-9, key
+        if v["status"] == "optimal" and v["expert"]["arrival_time"] is not None:
+            assert v["expert"]["arrival_time"] >= v["arrival_time"] - 1.0 - 1e-9, key
+            early += [key] * (v["expert"]["arrival_time"] < v["arrival_time"])
+    assert len(early) <= 4, early
+    assert sum(v["status"] == "optimal" for v in data["cases"].values()) >= 239
+
+
 def test_the_proven_optimum_is_never_above_the_experts_arrival():
     """eq. (16) is the shortest time over every plan, the expert's flight among them: on a
-    sample of the reference's cases the current expert never arrives earlier."""
+    sample of the reference's cases the current expert never arrives earlier (cases where
+    it ends a step inside the disc but outside eq. 16's 16-gon are left out)."""
     from ltima.training.evaluation.evaluate import fly_suite
 
     exact = load_exact()
