@@ -125,6 +125,7 @@ def test_shortest_time_cli_prints_nothing_but_json():
     out = subprocess.run([sys.executable, "-m", "ltima", "shortest-time", "paper2",
                           "--horizon", "12"], capture_output=True, text=True, check=True).stdout
     data = json.loads(out)  # the HiGHS banner used to come first on stdout
+    # 11 s: the 1-D oracle's (tests/experts/test_milp.py::test_paper2s_reversal_time_is_the_oracles)
     assert data["status"] == "optimal" and data["arrival_time"] == pytest.approx(11.0)
 
 

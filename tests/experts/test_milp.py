@@ -292,3 +292,34 @@ def test_a_state_on_a_margin_corner_within_the_solvers_tolerance_still_plans():
         decision = expert.decide(env.state, env.previous_velocity, env.world)
         assert decision.fallback is None, decision.fallback
         env.step(decision.action)
+
+
+def _oracle_reversal_steps(v0, goal_x, dv):
+    """1-D steps to arrive at ``goal_x`` < 0 from x = 0 flying +x at ``v0``: brake and fly back
+    by ``dv`` per step (trapezoid positions, the speed and command polygons' caps), arriving
+    inside the goal's inscribed 16-gon (its face along x at (5 - 1e-4) cos(pi/16))."""
+    x, v, goal = 0.0, float(v0), goal_x + (5.0 - 1e-4) * SHRINK
+    for k in range(1, 60):
+        nv = max(v - dv, -20 * SHRINK, (-2 * 20 * SHRINK + v) / 3)
+        x += 0.5 * (v + nv)
+        v = nv
+        if x <= goal:
+            return k
+    raise AssertionError("no arrival")
+
+
+def test_paper2s_reversal_time_is_the_oracles():
+    """Paper 2 (6 m/s east, the goal 100 m west): eq. (16)'s 11 s by hand. Every step, step 0's
+    lens included, brakes by at most the merged disc along the velocity (the lens's half-axis
+    along v is beta cos(pi/16) - alpha, the cruise disc's radius), so braking and flying back
+    at that rate is optimal in 1-D: 11 steps; the modes' a_max, a looser bound, gives 10."""
+    from ltima_gym.modes import CRUISE, HOVER
+
+    sc = paper_scenario("paper2")
+    v0, goal = float(sc.start_state[3]), float(sc.world.goal[0])
+    exact = _oracle_reversal_steps(v0, goal, min(_disc(HOVER), _disc(CRUISE)))
+    loose = _oracle_reversal_steps(v0, goal, max(HOVER.a_max, CRUISE.a_max))
+    assert (loose, exact) == (10, 11)
+    x = np.asarray(sc.start_state)
+    plan = shortest_time_plan(Vehicle(), sc.world, x, x[3:], exact + 2, time_limit=60)
+    assert plan.status == "optimal" and plan.arrival_step == exact
