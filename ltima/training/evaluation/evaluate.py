@@ -45,8 +45,8 @@ from ltima.training.evaluation.reference import load_bounds, load_exact
 from ltima.training.evaluation.stats import bootstrap_interval, rate, regret
 from ltima_gym.env import LTIMAEnv
 
-__all__ = ["EpisodeResult", "run_episode", "fly_suite", "score", "evaluate", "source_digest",
-           "validate", "agreement"]
+__all__ = ["EpisodeResult", "run_episode", "fly_suite", "fly_policy", "policy_name", "score",
+           "evaluate", "source_digest", "validate", "agreement"]
 
 _CACHED = ("milp", "random")
 
@@ -91,7 +91,8 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
 
     env = LTIMAEnv(case.scenario(), max_time=max_time, **getattr(policy, "env_kwargs", {}))
     obs, _ = env.reset(seed=0)
-    policy.reset()
+    if callable(getattr(policy, "reset", None)):  # optional in the policy protocol
+        policy.reset()
     latencies, choices, observations, masks = [], [], [], []
     total, cost_steps, fallbacks, expert_steps = 0.0, 0, 0, 0
     t_start = time.perf_counter()
@@ -304,17 +305,38 @@ def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
     }
 
 
-def evaluate(policies: Sequence[str], suite_name: str = "heldout", episodes: int | None = None,
+def policy_name(policy: Any) -> str:
+    """The name a policy object is reported under: its ``name``, else its class's."""
+    name = getattr(policy, "name", None)
+    return name if isinstance(name, str) and name else type(policy).__name__
+
+
+def fly_policy(policy: Any, cases: Sequence[SuiteCase], name: str | None = None,
+               max_time: float = MAX_TIME) -> list[EpisodeResult]:
+    """Fly a policy object (anything with ``act(observation, env)``, optionally ``reset()``)
+    over ``cases`` in this process."""
+    if not callable(getattr(policy, "act", None)):
+        raise ValueError(f"{policy!r:.80} is not a policy: it needs act(observation, env)")
+    name = name or policy_name(policy)
+    return [run_episode(policy, c, name, max_time) for c in cases]
+
+
+def evaluate(policies: Sequence[Any], suite_name: str = "heldout", episodes: int | None = None,
              workers: int = 1, progress: bool = True, ray_address: str | None = None
              ) -> dict[str, Any]:
-    """Fly and score ``policies`` (plus the expert and random, the two anchors) on a suite;
-    returns ``{"suite", "version", "cases", "policies": {name: metrics}, "results": ...}``."""
+    """Fly and score ``policies`` (plus the expert and random, the two anchors) on a suite:
+    spec strings (the registry's grammar), flown in ``workers`` processes, or policy objects,
+    flown in this process under their :func:`policy_name`. Returns ``{"suite", "version",
+    "cases", "policies": {name: metrics}, "results": ...}``."""
     cases = suite(suite_name, episodes)
-    names = list(dict.fromkeys(["milp", "random", *policies]))
+    objects = {policy_name(p): p for p in policies if not isinstance(p, str)}
+    names = list(dict.fromkeys(["milp", "random", *(p if isinstance(p, str) else policy_name(p)
+                                                    for p in policies)]))
     for name in names:  # a bad name or checkpoint fails before any flight
-        if name not in _CACHED:
+        if name not in _CACHED and name not in objects:
             _policy_for(name)
-    results = {n: fly_suite(n, cases, workers, progress, ray_address=ray_address)
+    results = {n: fly_policy(objects[n], cases, n) if n in objects
+               else fly_suite(n, cases, workers, progress, ray_address=ray_address)
                for n in names}
     exact, bounds = load_exact(), load_bounds()
     metrics = {}
@@ -322,7 +344,7 @@ def evaluate(policies: Sequence[str], suite_name: str = "heldout", episodes: int
         metrics[n] = score(results[n], results["milp"], results["random"], exact, bounds)
         metrics[n]["agreement"] = (
             {"all": 1.0, "contested": 1.0, "maneuver_recall": 1.0} if n == "milp"
-            else agreement(_policy_for(n), results["milp"]))
+            else agreement(objects[n] if n in objects else _policy_for(n), results["milp"]))
     return {"suite": suite_name, "version": SUITE_VERSION, "cases": [c.key for c in cases],
             "exact_cases": sorted(k for k in exact if k in {c.key for c in cases}),
             "bound_cases": sorted(k for k in bounds if k in {c.key for c in cases}),

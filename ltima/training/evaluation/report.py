@@ -138,6 +138,21 @@ def save_scores(evaluation: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+
+def _strict(x: Any) -> Any:
+    """``x`` as strict JSON: NaN and infinities (an undefined median, a rate over no case)
+    become null, which every JSON parser reads."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_strict(v) for v in x]
+    if isinstance(x, np.generic):
+        return _strict(x.item())
+    return x
+
+
 def write_report(evaluation: dict[str, Any], out: str | Path, command: str = "") -> list[Path]:
     """Write ``evaluation.md``, ``evaluation.json``, ``trajectories.png`` and ``scores.png``."""
     out = Path(out)
@@ -148,7 +163,8 @@ def write_report(evaluation: dict[str, Any], out: str | Path, command: str = "")
     data = {k: v for k, v in evaluation.items() if k != "results"}
     data["per_case"] = per_case
     json_path = out / "evaluation.json"
-    json_path.write_text(json.dumps(data, indent=1, default=float, allow_nan=True) + "\n")
+    json_path.write_text(json.dumps(_strict(data), indent=1, default=float, allow_nan=False)
+                         + "\n")
     md = [f"# Evaluation: suite `{evaluation['suite']}` (version {evaluation['version']}, "
           f"{len(evaluation['cases'])} scenarios)", ""]
     if command:

@@ -1,0 +1,53 @@
+"""Entering an agent: a policy object or an import path is scored like the shipped ones; the
+goal-seeker floor; results as strict JSON."""
+
+from __future__ import annotations
+
+import json
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from ltima.training.evaluation.evaluate import evaluate
+from ltima.training.evaluation.report import write_report
+
+
+class Brake:
+    """A user's own policy: brake to hover wherever it is."""
+
+    name = "brake"
+
+    def act(self, observation, env):
+        return {"maneuver": 0, "velocity": np.zeros(2, dtype=np.float32)}
+
+
+def test_a_policy_object_is_scored_beside_the_anchors(tmp_path):
+    out = evaluate([Brake()], "paper", episodes=2, progress=False)
+    m = out["policies"]["brake"]
+    assert m["success"]["value"] == 0.0 and m["timeout"]["value"] == 1.0  # hovers until cut off
+    assert m["agreement"] is None  # it has no batch predict: agreement is not defined
+    assert -1.0 < m["score"]["value"] / 100 < 1.0
+
+
+def test_an_import_path_is_scored_and_results_are_strict_json(tmp_path, monkeypatch):
+    module = types.ModuleType("entrants")
+    module.Brake = Brake
+    monkeypatch.setitem(sys.modules, "entrants", module)
+    out = evaluate(["entrants:Brake", "goal-seeker"], "paper", progress=False)
+    assert set(out["policies"]) == {"milp", "random", "entrants:Brake", "goal-seeker"}
+    assert out["policies"]["goal-seeker"]["success"]["value"] == 1.0  # the paper's open streets
+    write_report(out, tmp_path)
+
+    def refuse(name):
+        raise AssertionError(f"{name} is not JSON")
+
+    data = json.loads((tmp_path / "evaluation.json").read_text(), parse_constant=refuse)
+    assert data["policies"]["entrants:Brake"]["mean_arrival_time"] is None  # was NaN
+    assert not any("/" in name for name in data["policies"])  # keyed by names, not paths
+
+
+def test_something_that_cannot_act_is_refused():
+    with pytest.raises(ValueError, match="is not a policy"):
+        evaluate([object()], "paper", episodes=1, progress=False)
