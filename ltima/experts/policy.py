@@ -40,7 +40,13 @@ model 0.26 s and 0.35 s."""
 
 
 class Policy(Protocol):
-    def reset(self) -> None: ...
+    """What flies an env: ``act(observation, env) -> {"maneuver": int, "velocity": (D,)}``.
+
+    The evaluation also reads, where a policy has them (all optional): ``reset()`` at the start
+    of every episode; ``name`` (str, what it is reported as); ``fell_back`` and ``by_expert``
+    (bool, after each ``act``: the step came from a fallback, from the MILP expert); and
+    ``predict(observations, masks, extra=None) -> (choices, commands)`` on batches, for the
+    agreement with the expert on its own states."""
 
     def act(self, observation: np.ndarray, env: LTIMAEnv) -> dict[str, Any]: ...
 
