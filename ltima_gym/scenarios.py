@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ltima_gym.files import read_json
 from ltima_gym.world import MAX_COORDINATE, MAX_OBSTACLES, Box, Street, World
 
 MAX_SPEED = 1e3
@@ -183,13 +184,7 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ValueError(f"no scenario file {str(path)!r}; the presets are "
                          f"{', '.join(PAPER_SCENARIOS)} and the generated 'random', 'hard', "
                          f"'mixed'")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: not valid JSON ({err})") from None
-    except UnicodeDecodeError as err:
-        raise ValueError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
-    return scenario_from_dict(data, source=str(path))
+    return scenario_from_dict(read_json(path, "scenario file"), source=str(path))
 
 
 def save_scenario(scenario: Scenario, path: str | Path) -> None:

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ltima_gym.files import read_json
 from ltima_gym.world import Box, Street, World
 
 __all__ = ["StepRecord", "Trajectory", "FORMAT"]
@@ -235,12 +236,4 @@ class Trajectory:
     def load(cls, path: str | Path) -> Trajectory:
         """Read a trajectory file written by :meth:`save`."""
         path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except OSError as err:
-            raise ValueError(f"cannot read trajectory file {str(path)!r} ({err.strerror})") from None
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{path}: not valid JSON ({err})") from None
-        except UnicodeDecodeError as err:
-            raise ValueError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(read_json(path, "trajectory file"), str(path))

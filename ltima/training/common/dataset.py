@@ -47,6 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from ltima_gym.files import read_json
+
 __all__ = ["DATASET_FORMAT", "FIELDS", "write_episode", "read_episode", "episode_ids",
            "init_dataset", "load_dataset", "read_manifest", "Dataset", "episode_id", "inputs",
            "check_episodes"]
@@ -154,11 +156,7 @@ def _manifest_file(path: Path) -> dict[str, Any]:
     spec; a ``ValueError`` naming the file otherwise."""
     from ltima.training.common.envs import check_env_spec
 
-    try:
-        m = json.loads(path.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path} is not JSON ({err}): the dataset's manifest is damaged; "
-                         f"use a new folder") from None
+    m = read_json(path, "dataset manifest")
     if not isinstance(m, dict) or m.get("format") != DATASET_FORMAT:
         raise ValueError(f"{path} is not the manifest of a {DATASET_FORMAT} dataset")
     check_env_spec(m.get("env_spec"), str(path))

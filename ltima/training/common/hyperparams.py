@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ltima.training.common.paths import HYPERPARAMS_DIR
+from ltima_gym.files import read_text
 
 __all__ = ["HYPERPARAMS_DIR", "load_hyperparams", "apply_hyperparams", "split_hyperparams",
            "require_positive"]
@@ -30,11 +31,9 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
     if not path.is_file():
         raise ValueError(f"no hyperparameter file {path}")
     try:
-        table = yaml.safe_load(path.read_text(encoding="utf-8"))
+        table = yaml.safe_load(read_text(path, "hyperparameter file"))
     except yaml.YAMLError as err:
         raise ValueError(f"{path} is not valid YAML: {err}") from None
-    except UnicodeDecodeError as err:
-        raise ValueError(f"{path} is not UTF-8 text ({err.reason} at byte {err.start})") from None
     if table is None:
         raise ValueError(f"{path} is empty: it must map env ids (or 'default') to settings")
     if not isinstance(table, dict) or not all(isinstance(v, dict) for v in table.values()):

@@ -7,11 +7,11 @@ file (another suite version) is an error, never an empty reference.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ltima.training.common.paths import EXACT_FILE
 from ltima.training.common.suites import SUITE_VERSION
+from ltima_gym.files import read_json
 
 __all__ = ["load_exact", "load_bounds", "EXACT_FILE"]
 
@@ -39,10 +39,7 @@ def _cases(path: str | Path) -> dict[str, dict]:
     if not path.is_file():
         raise ValueError(f"the exact reference {path} is missing: regenerate it with "
                          f"python -m ltima.training.evaluation.exact")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as err:
-        raise ValueError(f"the exact reference {path} is not JSON ({err})") from None
+    data = read_json(path, "exact reference")
     if not isinstance(data, dict) or not isinstance(data.get("cases"), dict):
         raise ValueError(f"the exact reference {path} holds no 'cases' object")
     if data.get("suite_version") != SUITE_VERSION:

@@ -9,7 +9,6 @@ PPO and SAC act on :class:`~ltima_gym.wrappers.FlatBoxAction`'s ``Box``; Maskabl
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +16,7 @@ import numpy as np
 
 from ltima.training.common.envs import check_env_spec, env_spec, observation_masks, require_same_env
 from ltima_gym.env import unwrapped
+from ltima_gym.files import read_json
 from ltima_gym.wrappers import discrete_masks, discrete_to_hybrid, flat_to_hybrid
 
 __all__ = ["ALGOS", "SIDECAR_FORMAT", "SB3Policy", "load_sb3_policy", "sb3_class",
@@ -104,10 +104,7 @@ def load_sb3_policy(path: str | Path, algo: str | None = None) -> SB3Policy:
     if not path.is_file() or not side.is_file():
         raise ValueError(f"{path} is not an SB3 checkpoint of this project (it needs the .zip "
                          f"and its {side.name} sidecar)")
-    try:
-        meta = json.loads(side.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as err:
-        raise ValueError(f"{side} is not JSON ({err})") from None
+    meta = read_json(side, "SB3 sidecar")
     if not isinstance(meta, dict) or meta.get("format") != SIDECAR_FORMAT:
         raise ValueError(f"{side} is not a {SIDECAR_FORMAT} sidecar (a JSON object with "
                          f"\"format\": \"{SIDECAR_FORMAT}\")")

@@ -87,7 +87,7 @@ def test_a_resumed_folder_adopts_nothing_it_cannot_check(tmp_path, demos):
     path.write_bytes(path.read_bytes()[:300])
     with pytest.raises(ValueError, match=f"{stem}.npz is truncated"):
         generate(cut, train_cases(3), progress=False)
-    for text, match in (('{"format": "ltima-demos/1", ', "is not JSON"),
+    for text, match in (('{"format": "ltima-demos/1", ', "not valid JSON"),
                         ("[1, 2, 3]", "is not the manifest"),
                         ('{"format": "ltima-demos/1", "env_spec": {}}', "env spec must be")):
         bad = shutil.copytree(demos, tmp_path / f"bad{len(text)}")

@@ -20,7 +20,7 @@ def test_a_missing_stale_or_broken_reference_is_an_error(tmp_path):
         load_exact(stale)
     broken = tmp_path / "broken.json"
     broken.write_text('{"suite_version": ')
-    with pytest.raises(ValueError, match="not JSON"):
+    with pytest.raises(ValueError, match="not valid JSON"):
         load_exact(broken)
     other = tmp_path / "other.json"
     other.write_text(json.dumps([1, 2]))

@@ -88,7 +88,7 @@ def test_truncated_files_are_value_errors(tmp_path):
 
 
 @pytest.mark.parametrize("sidecar, match", [
-    ("not json", "is not JSON"),
+    ("not json", "not valid JSON"),
     ("[1, 2]", "is not a ltima-sb3/1 sidecar"),
     ({k: v for k, v in PPO_SIDE.items() if k != "algo"}, "'algo' must be one of"),
     (PPO_SIDE | {"algo": "ddpg"}, "'algo' must be one of"),

@@ -28,9 +28,9 @@ def test_checkpoint_round_trips_and_refuses_another_env(tmp_path, maneuver_data)
 
 def test_shipped_checkpoints_fit_the_env():
     from ltima.training.common.paths import CHECKPOINTS_DIR
-    from ltima.training.policies.registry import shipped_policies
+    from ltima.training.policies.registry import shipped_names
 
-    found = [p for p in shipped_policies() if not p.startswith(("shield:", "filter:"))]
+    found = shipped_names()
     assert set(found) >= {"bc", "dagger", "hppo-dagger", "ppo", "sac", "maskppo"}
     env = LTIMAEnv("paper1")
     obs, _ = env.reset()
