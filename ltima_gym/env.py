@@ -95,6 +95,9 @@ def _generated(source: Callable[[np.random.Generator], Any], rng: np.random.Gene
     return sc
 
 
+_REWARD_PARTS = ("time", "goal", "collision", "progress")
+"""The named reward components of ``info["rewards"]``."""
+
 class LTIMAEnv(gym.Env):
     """Fly the X-Cell LTI-maneuver automaton down a street to a goal, as fast as possible.
 
@@ -112,10 +115,13 @@ class LTIMAEnv(gym.Env):
     command [m/s]; ``maneuver = k`` starts maneuver ``k - 1`` of the library (split-S,
     hammerhead), lasting its ``duration``. A maneuver whose entry conditions (eq. 34-35) fail is
     not executed: the step flies the velocity command instead and ``info["maneuver_rejected"]``
-    says why. The command saturates as a velocity controller would (see
+    says why ("" when nothing was rejected). The command saturates as a velocity controller would (see
     :class:`~ltima_gym.vehicle.Vehicle`): radially to ``v_max``, then the velocity change is
     scaled down until the acceleration fits the mode's two-circle profile; ``info["command"]`` is
-    the command applied. NaN, wrong shapes or values outside the box raise ``ValueError``.
+    the command applied (NaN during a maneuver, which takes none). NaN, wrong shapes or values
+    outside the box raise ``ValueError``. ``reset`` and every ``step`` return the same info keys
+    with the same types (what Minari's ``DataCollector(record_infos=True)`` needs):
+    ``info["maneuver"]`` is the maneuver's name or "" for an LTI step.
 
     ## Observation Space
     ``Box(float32)``, D as above, L modes, P maneuvers, K rays:
@@ -162,7 +168,8 @@ class LTIMAEnv(gym.Env):
     (keyword arguments of :func:`random_street`), ``render_mode`` ("human", "rgb_array").
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release. In 0.2.0 the info dict became the same at reset and at every step,
+      with no None values ("" for no maneuver or rejection, NaN commands during a maneuver).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
@@ -311,8 +318,9 @@ class LTIMAEnv(gym.Env):
         self._potential = -float(np.linalg.norm(goal - state[:3])) / self.vehicle.v_max
         if self.render_mode == "human":
             self.render()
-        return self._obs.copy(), {"t": 0.0, "mode": self.vehicle.modes[mode].name,
-                                  "clearance": clearance}
+        return self._obs.copy(), self._info(0.0, 0.0, self.vehicle.modes[mode].name, "", "",
+                                            None, 0.0, dict.fromkeys(_REWARD_PARTS, 0.0), 0.0,
+                                            clearance, False, False)
 
     def step(self, action: dict[str, Any]) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.scenario is None:
@@ -370,23 +378,23 @@ class LTIMAEnv(gym.Env):
         traj.collided = collided
         if arrived:
             traj.arrived, traj.arrival_time = True, self.t
-        info = {
-            "t": self.t,
-            "duration": duration,
-            "mode": mode_name,
-            "maneuver": maneuver_name,
-            "maneuver_rejected": rejected,
-            "command": command,
-            "saturation": 1.0 - scale,
-            "rewards": components,
-            "cost": float(margin_hit),
-            "clearance": clearance,
-            "arrived": arrived,
-            "collided": collided,
-        }
+        info = self._info(self.t, duration, mode_name, maneuver_name or "", rejected or "",
+                          command, 1.0 - scale, components, float(margin_hit), clearance,
+                          arrived, collided)
         if self.render_mode == "human":
             self.render()
         return self._obs.copy(), float(reward), terminated, truncated, info
+
+    def _info(self, t: float, duration: float, mode: str, maneuver: str, rejected: str,
+              command: np.ndarray | None, saturation: float, rewards: dict[str, float],
+              cost: float, clearance: float, arrived: bool, collided: bool) -> dict[str, Any]:
+        """The info dict of reset and step: the same keys and types every time."""
+        cmd = np.full(3, np.nan) if command is None else np.asarray(command, float)
+        return {"t": float(t), "duration": float(duration), "mode": mode, "maneuver": maneuver,
+                "maneuver_rejected": rejected, "command": cmd, "saturation": float(saturation),
+                "rewards": {k: float(v) for k, v in rewards.items()}, "cost": float(cost),
+                "clearance": float(clearance), "arrived": bool(arrived),
+                "collided": bool(collided)}
 
     @property
     def obs_size(self) -> int:

@@ -94,7 +94,7 @@ def test_lazy_rows_reach_the_full_formulations_optimum_and_plans_replay_collisio
         streets.add(seed)
         for k in range(len(lazy.maneuvers)):  # open loop in the env: the plan is executable
             _, _, terminated, _, info = env.step(lazy.action(k))
-            assert not info["collided"] and info["maneuver_rejected"] is None, seed
+            assert not info["collided"] and info["maneuver_rejected"] == "", seed
             np.testing.assert_allclose(env.state, lazy.states[k + 1], atol=2e-3)
             if terminated:
                 break

@@ -205,7 +205,7 @@ def test_plans_replay_exactly_and_collision_free_in_the_env(scenario):
     assert plan.ok
     for k in range(len(plan.maneuvers)):
         _, _, term, _, info = env.step(plan.action(k))
-        assert info["maneuver_rejected"] is None
+        assert info["maneuver_rejected"] == ""
         assert info["saturation"] < 1e-4
         np.testing.assert_allclose(env.state, plan.states[k + 1], atol=2e-3)
         assert not info["collided"]

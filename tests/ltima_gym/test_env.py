@@ -83,7 +83,7 @@ def test_step_is_the_automaton_step_and_info_reports_it():
     expected = env.vehicle.lti_step(x0, np.array([20.0, 0.0, 0.0]))
     obs, reward, term, trunc, info = env.step(act(0, 20.0, 0.0))
     np.testing.assert_allclose(env.state, expected.state)
-    assert info["mode"] == "cruise" and info["maneuver"] is None and info["duration"] == 1.0
+    assert info["mode"] == "cruise" and info["maneuver"] == "" and info["duration"] == 1.0
     assert info["t"] == 1.0 and info["saturation"] > 0  # 12 -> 20 is more than 3 m/s^2
     np.testing.assert_allclose(info["command"], expected.command)
     assert reward == pytest.approx(-1.0 + 0.0)  # time only (progress weight 0 by default)
@@ -99,7 +99,7 @@ def test_maneuver_rejected_then_executed():
     env = LTIMAEnv("paper1")
     env.reset(seed=0)
     _, _, _, _, info = env.step(act(1, 12.0, 0.0))  # split-S at 12 m/s: not allowed
-    assert info["maneuver"] is None and "entry speed" in info["maneuver_rejected"]
+    assert info["maneuver"] == "" and "entry speed" in info["maneuver_rejected"]
     assert info["duration"] == 1.0
     env.step(act(0, 16.5, 0.0))  # 12 -> 15
     assert not env.action_masks()[1]  # accelerated over the last step
@@ -360,3 +360,37 @@ def test_the_street_generators_are_the_envs_own():
             assert env.scenario.world == drawn.world
     with pytest.raises(ValueError, match="a street generator is one of"):
         street_generator("paper1")
+
+
+def test_reset_and_every_step_return_the_same_info_keys_and_types():
+    """What Minari's DataCollector(record_infos=True) needs: no key appears or vanishes, no
+    value switches between None and a number, a string or an array."""
+    env = LTIMAEnv("paper1")
+    _, first = env.reset(seed=0)
+
+    def shape(info):
+        return {k: (type(v).__name__, getattr(v, "shape", None),
+                    shape(v) if isinstance(v, dict) else None) for k, v in info.items()}
+
+    want = shape(first)
+    for action in (act(0, 15.0, 0.0), act(0, 15.0, 0.0), act(1, 0.0, 0.0), act(0, -5.0, 0.0)):
+        _, _, term, trunc, info = env.step(action)
+        assert shape(info) == want
+        if term or trunc:
+            break
+    assert first["maneuver"] == "" and np.isnan(first["command"]).all()
+
+
+def test_minaris_data_collector_records_the_infos(tmp_path, monkeypatch):
+    minari = pytest.importorskip("minari", reason="the minari extra: pip install -e '.[minari]'")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    env = minari.DataCollector(gym.make("ltima/PaperScenario1-v0"), record_infos=True)
+    env.reset(seed=0)
+    for _ in range(6):
+        *_, term, trunc, _ = env.step({"maneuver": 0, "velocity": np.array([15.0, 0.0],
+                                                                           np.float32)})
+        if term or trunc:
+            break
+    data = env.create_dataset("ltima/infos-test-v0", algorithm_name="constant")
+    ep = next(data.iterate_episodes())
+    assert list(ep.infos["maneuver"][:2]) in ([b"", b""], ["", ""])

@@ -51,7 +51,7 @@ def test_vector_env_matches_single_envs(seed, planar, collision_on):
             np.testing.assert_allclose(obs_v[i], o, rtol=1e-5, atol=1e-4)
             assert rew_v[i] == pytest.approx(r, abs=1e-9)
             assert (term_v[i], trunc_v[i]) == (te, tr)
-            assert info["maneuver_executed"][i] == (inf["maneuver"] is not None)
+            assert info["maneuver_executed"][i] == (inf["maneuver"] != "")
             assert info["cost"][i] == inf["cost"]
             done[i] = te or tr
         if done.all():
