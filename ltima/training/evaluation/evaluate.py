@@ -257,7 +257,9 @@ def agreement(policy: Any, expert: Sequence[EpisodeResult]) -> dict[str, Any] | 
     choice, _ = policy.predict(obs, masks, extra)
     hit = choice == target
     man, contested = target > 0, masks.sum(axis=1) > 1
-    return {"all": float(hit.mean()),
+    # on an uncontested step only "fly the mode" is allowed: any policy agrees, so the rate over
+    # all steps is defined only where some step offered a choice
+    return {"all": float(hit.mean()) if contested.any() else math.nan,
             "contested_steps": int(contested.sum()),
             "contested": float(hit[contested].mean()) if contested.any() else math.nan,
             "maneuver_steps": int(man.sum()),

@@ -157,9 +157,18 @@ def write_report(evaluation: dict[str, Any], out: str | Path, command: str = "")
     """Write ``evaluation.md``, ``evaluation.json``, ``trajectories.png`` and ``scores.png``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    per_case = {n: [{k: v for k, v in asdict(r).items()
-                     if k not in ("observations", "masks", "latencies", "path", "choices")}
-                    for r in res] for n, res in evaluation["results"].items()}
+    results = evaluation["results"]
+    expert = {r.case: r.episode_return for r in results["milp"]}
+    rand = {r.case: r.episode_return for r in results["random"]}
+
+    def normalised(r: Any) -> float:  # per case: expert 1, random 0 (rliable's input)
+        span = expert[r.case] - rand[r.case]
+        return (r.episode_return - rand[r.case]) / span if span else math.nan
+
+    per_case = {n: [{**{k: v for k, v in asdict(r).items()
+                        if k not in ("observations", "masks", "latencies", "path", "choices")},
+                     "normalised_score": normalised(r)}
+                    for r in res] for n, res in results.items()}
     data = {k: v for k, v in evaluation.items() if k != "results"}
     data["per_case"] = per_case
     json_path = out / "evaluation.json"

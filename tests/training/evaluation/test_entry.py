@@ -46,6 +46,9 @@ def test_an_import_path_is_scored_and_results_are_strict_json(tmp_path, monkeypa
     data = json.loads((tmp_path / "evaluation.json").read_text(), parse_constant=refuse)
     assert data["policies"]["entrants:Brake"]["mean_arrival_time"] is None  # was NaN
     assert not any("/" in name for name in data["policies"])  # keyed by names, not paths
+    scores = {n: [c["normalised_score"] for c in cases] for n, cases in data["per_case"].items()}
+    assert scores["milp"] == [1.0] * 6 and scores["random"] == [0.0] * 6  # per case
+    assert data["policies"]["random"]["agreement"]["all"] is None  # no step offered a choice
 
 
 def test_something_that_cannot_act_is_refused():
