@@ -46,11 +46,10 @@ WRAPPERS = ("shield:", "filter:")
 CHECKPOINT_SUFFIXES = (".pt", ".zip")
 _IMPORT_PATH = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
 
-SPEC_HELP = ("a policy spec: milp, random, goal-seeker, a shipped checkpoint's short name (dagger, "
-             "hppo-dagger, ppo, ...), a checkpoint path (.pt, or an SB3 .zip), an import path "
-             "package.module:attr (a policy object, or a factory returning one), or "
-             "shield:SPEC / filter:SPEC around a learned one; resolved in that order "
-             "(wrappers first)")
+SPEC_HELP = ("a policy spec: shield:SPEC or filter:SPEC around a learned one; milp, random, "
+             "goal-seeker; a shipped checkpoint's short name (dagger, hppo-dagger, ppo, ...); "
+             "an import path package.module:attr (a policy object, or a class or factory "
+             "returning one); or a checkpoint path (.pt, or an SB3 .zip); resolved in that order")
 
 
 def split_wrapper(spec: str) -> tuple[str, str]:
