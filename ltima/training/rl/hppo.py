@@ -173,10 +173,20 @@ class _Agent:
     features: tuple[str, ...]
     lagrangian: bool
     penalty: float = 0.0
+    _mean_t: torch.Tensor = field(init=False, repr=False)
+    _std_t: torch.Tensor = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.set_normalisation(self.obs_mean, self.obs_std)
+
+    def set_normalisation(self, mean: np.ndarray, std: np.ndarray) -> None:
+        """The inputs' mean and deviation, and their tensors (built once, not at every step)."""
+        self.obs_mean, self.obs_std = mean, std
+        self._mean_t = torch.as_tensor(mean, dtype=torch.float32)
+        self._std_t = torch.as_tensor(std, dtype=torch.float32)
 
     def normalise(self, x: np.ndarray) -> torch.Tensor:
-        return (torch.as_tensor(x) - torch.as_tensor(self.obs_mean, dtype=torch.float32)) \
-            / torch.as_tensor(self.obs_std, dtype=torch.float32)
+        return (torch.as_tensor(x) - self._mean_t) / self._std_t
 
 
 @dataclass
@@ -195,10 +205,10 @@ class _Rollout:
     obs: np.ndarray
     done: np.ndarray
     phi: np.ndarray | None
-    buffers: dict[str, torch.Tensor] = field(default_factory=dict)
-    ep_ret: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    ep_len: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
-    ep_cost: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    buffers: dict[str, torch.Tensor]
+    ep_ret: np.ndarray
+    ep_len: np.ndarray
+    ep_cost: np.ndarray
 
 
 def _check_args(args: HPPOArgs) -> int:
@@ -286,7 +296,7 @@ def _resume(run: Path, args: HPPOArgs, agent: _Agent, scale: ReturnScale
         agent.cost_critic.load_state_dict(state["cost_critic"])
         agent.penalty = float(state["penalty"])
     agent.optim.load_state_dict(state["optim"])
-    agent.obs_mean, agent.obs_std = np.asarray(state["obs_mean"]), np.asarray(state["obs_std"])
+    agent.set_normalisation(np.asarray(state["obs_mean"]), np.asarray(state["obs_std"]))
     scale.__dict__.update(state["scale"])
     return _Progress(state["update"], state["global_step"], state["wall"])
 
