@@ -36,6 +36,7 @@ from ltima_gym.hard_set import hard_scenarios
 
 CONFIGS = {
     "cost_to_go": PlannerConfig(),
+    "route": PlannerConfig(terminal="route"),
     "eq39": PAPER_CONFIG,
     "eq39+safe": PlannerConfig(terminal="eq39"),
     "cost_to_go-unsafe": PlannerConfig(safe_terminal=False),

@@ -139,6 +139,9 @@ class Formulation(ObstacleRows):
         self._families: dict[str, tuple[Callable, Callable, Sequence[int], float]] = {}
         self.constrained: set[tuple[str, int, int]] = set()
         """``(family, k, i)``: obstacle-steps whose rows are in the model."""
+        self.arrived: dict[int, Expr] = {}
+        """Step ``i`` -> an expression in binaries that is 1 when the plan has arrived at or
+        before ``p_i`` (eq. 16's ``sum_{k <= i} r_k``); set before the constraint families."""
         self._build_variables()
 
     # -- variables ----------------------------------------------------------------------------
@@ -324,6 +327,11 @@ class Formulation(ObstacleRows):
         bits = self.sector_bits[i]
         assert bits is not None  # (steps without a sector code have no such row)
         return hamming(bits, self.sector_codes[n])
+
+    def after_arrival(self, i: int) -> Expr:
+        """1 when step ``i`` (``p_i`` to ``p_{i+1}``) is flown after the plan's arrival, else 0:
+        the episode has ended there, so no obstacle row binds that step."""
+        return self.arrived.get(i, 0.0)
 
     def sum_d(self, i: int) -> Expr:
         return pulp.lpSum(self.d[i]) if any(not is_constant(x) for x in self.d[i]) else 0.0

@@ -150,20 +150,21 @@ def eq36_obstacles(f: Formulation) -> None:
     """Eq. (36) on segments: both ends of every LTI step beyond one common face of each box.
 
     ``f_ik`` one-hot over the faces of box k for an LTI step i, all zero during a maneuver
-    (eq. 38 checks the maneuver's own path, whose end points are ``p_i`` and ``p_{i+1}``).
+    (eq. 38 checks the maneuver's own path, whose end points are ``p_i`` and ``p_{i+1}``) and
+    after the plan's arrival (:meth:`~ltima.experts.milp.Formulation.after_arrival`).
     """
     faces = _faces(f)
     geo = f.world.geometry
 
     def rows(k: int, i: int) -> None:
-        # a face is chosen only for an LTI step: sum_j f = 1 - sum_m d_im
+        # a face is chosen only for an LTI step before arrival: sum_j f = 1 - sum_m d_im - A_i
         sel = [f.binary(f"f_{i}_{k}_{j}") for j in range(len(faces))]
-        f.add(pulp.lpSum(sel) == 1 - f.sum_d(i), f"eq36_one_face_i{i}_k{k}")
+        f.add(pulp.lpSum(sel) == 1 - f.sum_d(i) - f.after_arrival(i), f"eq36_one_face_i{i}_k{k}")
         beyond_selected_face(f, (f.p[i], f.p[i + 1]), faces, sel, geo.lo[k], geo.hi[k],
                              f"eq36_avoid_i{i}_k{k}")
 
     def segments(i: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        if any(expr_value(d) > 0.5 for d in f.d[i]):
+        if any(expr_value(d) > 0.5 for d in f.d[i]) or expr_value(f.after_arrival(i)) > 0.5:
             return []
         return [(f.point(f.p[i]), f.point(f.p[i + 1]))]
 

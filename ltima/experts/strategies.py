@@ -30,7 +30,10 @@ from ltima_gym.world import World
 __all__ = ["PlannerConfig", "Plan", "receding_horizon_plan", "fixed_horizon_plan",
            "shortest_time_plan", "arrival_rows", "shifted_rows", "TERMINALS", "ARRIVAL_INSET"]
 
-TERMINALS = ("cost_to_go", "eq39", "time_to_go")
+TERMINALS = ("cost_to_go", "route", "eq39", "time_to_go")
+ROUTE_TERMINALS = ("cost_to_go", "route")
+"""Terminals that price the time beyond the horizon; with them the arrival switch is one model:
+arrive within the horizon (eq. 16's binaries) or pay the terminal (:func:`receding_horizon_plan`)."""
 ARRIVAL_INSET = 1e-4
 """The MILP's arrival region lies this far inside the environment's goal disc [m], so that a
 plan the solver places on its edge still arrives when flown."""
@@ -49,9 +52,11 @@ class PlannerConfig:
     r: float = 1.0
     """Weight of the terminal 1-norm distance of eq. (39) [1/m]."""
     terminal: str = "cost_to_go"
-    """``"cost_to_go"`` (default): elapsed time plus the shortest path around the obstacles from
-    the horizon's end (:mod:`ltima.experts.terminal`); ``"eq39"``: the paper's heuristic cost;
-    ``"time_to_go"``: elapsed time plus section VI's straight-line time-to-go."""
+    """``"cost_to_go"`` (default): elapsed time plus the time to go from the horizon's end, the
+    larger of the shortest path around the obstacles at top speed and the steps the plan's own
+    accelerations need to reach the goal from ``x_T`` (:mod:`ltima.experts.terminal`);
+    ``"route"``: the shortest path alone (the default before 0.3); ``"eq39"``: the paper's
+    heuristic cost; ``"time_to_go"``: elapsed time plus section VI's straight-line time-to-go."""
     safe_terminal: bool = True
     """Every receding-horizon plan ends in a state from which braking stays in free space
     (:func:`ltima.experts.terminal.safe_stop`; planar vehicles)."""
@@ -163,10 +168,42 @@ class Plan:
 
 
 def _formulate(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
-               horizon: int, config: PlannerConfig, name: str) -> Formulation:
-    return build_core(Formulation(vehicle, world, state, previous_velocity, horizon,
-                                  config.n_sides, config.prune, name, config.acceleration_model,
-                                  config.obstacle_rows))
+               horizon: int, config: PlannerConfig, name: str, arrival: float | None = None
+               ) -> tuple[Formulation, dict[int, pulp.LpVariable]]:
+    """The core model; with ``arrival`` (a radius [m]), eq. (16)'s arrival binaries too, made
+    before the obstacle rows so that those after the arrival are relaxed
+    (:func:`arrival_binaries`)."""
+    f = Formulation(vehicle, world, state, previous_velocity, horizon, config.n_sides,
+                    config.prune, name, config.acceleration_model, config.obstacle_rows)
+    r = {} if arrival is None else arrival_binaries(f, arrival)
+    return build_core(f), r
+
+
+def arrival_binaries(f: Formulation, radius: float) -> dict[int, pulp.LpVariable]:
+    """Eq. (16)'s ``r_i`` (1: the plan arrives at ``p_i``), for the steps whose distance from
+    the goal ``i`` move reaches can cover, with :func:`arrival_rows` relaxed by ``1 - r_i`` and at
+    most one arrival. ``f.arrived`` then frees the steps after the arrival of the obstacle rows
+    (the episode ends on arrival, so rows there could only forbid a plan that arrives), and
+    no maneuver is flown after it (it would only add time). Call before the constraint families."""
+    goal = f.world.goal
+    reach = f.move_reach if f.vehicle.planar else f.step_reach
+    dist0 = float(np.linalg.norm(np.asarray(goal)[list(f.axes)] - f.x_init[list(f.axes)]))
+    r = {}
+    for i in range(1, f.horizon + 1):
+        if dist0 - i * reach > radius:
+            continue
+        r[i] = f.binary(f"r_{i}")
+        arrival_rows(f, i, 1 - r[i], radius, "eq16_arrive")
+    if r:
+        f.add(pulp.lpSum(r.values()) <= 1, "eq16_one_arrival")
+    for i in range(1, f.horizon):
+        arrived = [ri for k, ri in r.items() if k <= i]
+        if arrived:
+            f.arrived[i] = pulp.lpSum(arrived)
+            live = [d for d in f.d[i] if not is_constant(d)]
+            if live:
+                f.add(pulp.lpSum(live) + f.arrived[i] <= 1, f"eq16_no_maneuver_after_i{i}")
+    return r
 
 
 def _solve_formulation(
@@ -317,31 +354,46 @@ def receding_horizon_plan(
 ) -> Plan:
     """One receding-horizon iteration: eq. (40) (or the time-to-go terminal) from ``state``.
 
-    With ``config.arrival_switch``, once the goal lies within the horizon's reach the iteration
-    solves eq. (16) over the horizon instead, and keeps eq. (40) if that finds no plan.
+    With ``config.arrival_switch``, once the goal lies within the horizon's reach: under a
+    route terminal (:data:`ROUTE_TERMINALS`) one model holds both ways to finish, arriving at
+    step ``i`` (eq. 16's ``r_i``, cost ``i dt``) or flying the whole horizon and paying the
+    terminal, which is dropped when the plan arrives (so is the safe terminal: the episode ends
+    there); otherwise the iteration solves eq. (16) over the horizon alone, and keeps eq. (40)
+    if that finds no plan. Eq. (16) alone cannot see past the horizon: it flies a plan that
+    arrives late within it (a hammerhead at the last step) over one that arrives sooner just
+    beyond it, and renews that choice at every step (the [yardstick] issue's lee streets).
     ``rows``: obstacle-steps to start lazy constraint generation from (:func:`shifted_rows`).
     """
     t0 = time.perf_counter()
-    if config.arrival_switch and _goal_within_reach(vehicle, world, state, config):
+    near = config.arrival_switch and _goal_within_reach(vehicle, world, state, config)
+    unified = config.terminal in ROUTE_TERMINALS
+    if near and not unified:
         plan = shortest_time_plan(vehicle, world, state, previous_velocity, config.horizon,
                                   config, time_limit=config.time_limit, rows=rows)
         if plan.ok:
             return plan
     try:
-        f = _formulate(vehicle, world, state, previous_velocity, config.horizon, config,
-                       "receding_horizon")
+        f, r = _formulate(vehicle, world, state, previous_velocity, config.horizon, config,
+                          "receding_horizon",
+                          arrival=_arrival_radius(world, None) if near and unified else None)
+        arrived = pulp.lpSum(r.values()) if r else 0.0
         if config.safe_terminal and vehicle.planar:
-            safe_stop(f)
+            safe_stop(f, arrived)
         if config.terminal == "eq39":
             eq39_objective(f, config)
         elif config.terminal == "time_to_go":
             time_to_go_objective(f, config)
         else:
-            cost_to_go_objective(f, elapsed_time(f))
+            early = pulp.lpSum((config.horizon - i) * vehicle.dt * ri for i, ri in r.items())
+            cost_to_go_objective(f, elapsed_time(f) - early, arrived,
+                                 dynamic=config.terminal == "cost_to_go")
         smoothing_tie_break(f)
     except Infeasible as err:
         return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
-    return _solve_formulation(f, "receding_horizon", config, t0, warm, rows=rows)
+    plan = _solve_formulation(f, "receding_horizon", config, t0, warm, rows=rows)
+    if plan.ok and r:
+        plan.arrival_step = next((i for i, ri in r.items() if (ri.varValue or 0) > 0.5), None)
+    return plan
 
 
 def _goal_within_reach(vehicle: Vehicle, world: World, state: np.ndarray,
@@ -398,8 +450,8 @@ def fixed_horizon_plan(
     horizon's duration (maneuvers cost ``dT_m - dt`` more than an LTI step)."""
     t0 = time.perf_counter()
     try:
-        f = _formulate(vehicle, world, state, previous_velocity, horizon, config,
-                       "fixed_horizon")
+        f, _ = _formulate(vehicle, world, state, previous_velocity, horizon, config,
+                          "fixed_horizon")
         arrival_rows(f, horizon, 0.0, _arrival_radius(world, epsilon), "eq15_arrive")
     except Infeasible as err:
         return _failed("fixed_horizon", config, t0, f"row {err} cannot hold")
@@ -430,28 +482,11 @@ def shortest_time_plan(
     """
     t0 = time.perf_counter()
     try:
-        f = _formulate(vehicle, world, state, previous_velocity, horizon, config,
-                       "shortest_time")
-        radius = _arrival_radius(world, epsilon)
-        goal = world.goal
-        reach = f.move_reach if vehicle.planar else f.step_reach
-        dist0 = float(np.linalg.norm(np.asarray(goal)[list(f.axes)]
-                                     - f.x_init[list(f.axes)]))
-        r = {}
-        for i in range(1, horizon + 1):
-            if dist0 - i * reach > radius:
-                continue
-            r[i] = f.binary(f"r_{i}")
-            arrival_rows(f, i, 1 - r[i], radius, "eq16_arrive")
+        f, r = _formulate(vehicle, world, state, previous_velocity, horizon, config,
+                          "shortest_time", arrival=_arrival_radius(world, epsilon))
         if not r:
             raise Infeasible("eq16_no_step_can_arrive")
-        f.add(pulp.lpSum(r.values()) == 1, "eq16_one_arrival")
-        # symmetry breaking: no maneuver once arrived (it would only add cost)
-        for i in range(horizon):
-            arrived = [ri for k, ri in r.items() if k <= i]
-            live = [d for d in f.d[i] if not is_constant(d)]
-            if arrived and live:
-                f.add(pulp.lpSum(live) + pulp.lpSum(arrived) <= 1, f"eq16_no_maneuver_after_i{i}")
+        f.add(pulp.lpSum(r.values()) == 1, "eq16_arrive_once")
     except Infeasible as err:
         return _failed("shortest_time", config, t0, f"row {err} cannot hold")
     veh = vehicle

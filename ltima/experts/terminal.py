@@ -47,9 +47,11 @@ import pulp
 
 from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.milp import Formulation, Infeasible, beyond_selected_face, disc_radius, lin
+from ltima.experts.rows import Expr, expr_value, is_constant
 from ltima_gym.vehicle import Vehicle
 
-__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "stop_reach", "TIE_BREAK"]
+__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "reach_steps", "reach_radius",
+           "stop_reach", "TIE_BREAK", "REACH_STEPS"]
 
 TIE_BREAK = 1e-3
 """Weight of the earlier-progress tie-break [s per m of lag, summed over the horizon]."""
@@ -87,14 +89,16 @@ def stop_reach(vehicle: Vehicle, n_sides: int) -> float:
     return kappa * min(top / math.cos(math.pi / n_sides), vehicle.v_max)
 
 
-def safe_stop(f: Formulation) -> None:
-    """The braking segment from ``x_T`` stays in free space (module docstring)."""
+def safe_stop(f: Formulation, arrived: Expr = 0.0) -> None:
+    """The braking segment from ``x_T`` stays in free space (module docstring), unless
+    ``arrived`` (an expression in binaries) is 1: a plan that arrives within the horizon ends
+    the episode, and ``v_T`` is then a free copy with no stopping segment."""
     veh = f.vehicle
     T = f.horizon
     bands = braking_bands(veh, f.n_sides)
     planar = (0, 1)
     w = [f.binary(f"safe_band_j{j}") for j in range(len(bands))]
-    f.add(pulp.lpSum(w) == 1, "safe_one_band")  # names not indexed by step: never shifted
+    f.add(pulp.lpSum(w) == 1 - arrived, "safe_one_band")  # not indexed by step: never shifted
     copies = []
     for j, (top, _) in enumerate(bands):
         vmax = top / f.shrink
@@ -103,8 +107,14 @@ def safe_stop(f: Formulation) -> None:
             f.add(lin([(float(sx), y[0]), (float(cy), y[1]), (-top, w[j])]) <= 0,
                   f"safe_band_j{j}_row_n{n}")
         copies.append(y)
+    free: list[Expr] = [0.0, 0.0]
+    if not is_constant(arrived):
+        free = [f.var(f"safe_free_{'xy'[a]}", -veh.v_max, veh.v_max) for a in planar]
+        for n, (sx, cy) in enumerate(f.normals):
+            f.add(lin([(float(sx), free[0]), (float(cy), free[1])])
+                  <= veh.v_max * arrived, f"safe_free_row_n{n}")
     for a in planar:
-        f.add(f.v[T][a] == pulp.lpSum(y[a] for y in copies), f"safe_split_{'xy'[a]}")
+        f.add(f.v[T][a] == pulp.lpSum(y[a] for y in copies) + free[a], f"safe_split_{'xy'[a]}")
     stop = [lin([(1.0, f.p[T][a])] + [(kappa, y[a]) for (_, kappa), y in zip(bands, copies)])
             for a in planar]
     band = f.world.geometry.band
@@ -116,11 +126,13 @@ def safe_stop(f: Formulation) -> None:
 
     def rows(k: int, i: int) -> None:
         sel = [f.binary(f"safe_face_k{k}_f{h}") for h in range(len(faces))]
-        f.add(pulp.lpSum(sel) == 1, f"safe_one_face_k{k}")
+        f.add(pulp.lpSum(sel) == 1 - arrived, f"safe_one_face_k{k}")
         beyond_selected_face(f, (f.p[T], stop), faces, sel, geo.lo[k], geo.hi[k],
                              f"safe_avoid_k{k}")
 
     def segments(i: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        if expr_value(arrived) > 0.5:
+            return []
         end = f.point(f.p[T])
         return [(end, np.append(f.point(stop), end[2]))]
 
@@ -138,9 +150,13 @@ def _region(f: Formulation) -> tuple[float, float, float, float]:
     return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
 
-def cost_to_go_objective(f: Formulation, elapsed) -> None:
+def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
+                         dynamic: bool = True) -> None:
     """Set the objective ``elapsed + theta + tie-break`` (module docstring); ``elapsed`` is the
-    horizon's duration (:func:`ltima.experts.strategies.elapsed_time`)."""
+    horizon's duration (:func:`ltima.experts.strategies.elapsed_time`), or the time to the
+    arrival for a plan that may arrive. ``arrived`` (1 when the plan arrives within the horizon)
+    drops every terminal row, so ``theta = 0`` then. ``dynamic``: ``theta`` is also at least
+    :func:`reach_steps`'s time (else it prices the route alone)."""
     veh, T = f.vehicle, f.horizon
     ctg = cost_to_go(f.world)
     reach = f.move_reach * T
@@ -154,22 +170,25 @@ def cost_to_go_objective(f: Formulation, elapsed) -> None:
     top = max(float(np.linalg.norm(np.array(corner) - ctg.nodes[j])) + float(ctg.cost[j])
               for c in cells for j in c.candidates
               for corner in ((c.lo[0], c.lo[1]), (c.hi[0], c.lo[1]), c.hi, (c.lo[0], c.hi[1])))
-    theta = f.var("ctg_time", 0.0, top / veh.v_max + 1.0)
+    top = top / veh.v_max + 1.0
+    if dynamic:
+        top = max(top, (REACH_STEPS + 1) * veh.dt)
+    theta = f.var("ctg_time", 0.0, top)
     # one cell and one node, each one-hot; the node must be one the cell sees (fewer binaries
     # than one per cell-node pair: 35 instead of 69 in a 16-building street)
     node_ids = sorted({j for c in cells for j in c.candidates})
     wc = [f.binary(f"ctg_cell_k{k}") for k in range(len(cells))]
     u = {j: f.binary(f"ctg_node_j{j}") for j in node_ids}
-    f.add(pulp.lpSum(wc) == 1, "ctg_one_cell")
-    f.add(pulp.lpSum(u.values()) == 1, "ctg_one_node")
+    f.add(pulp.lpSum(wc) == 1 - arrived, "ctg_one_cell")
+    f.add(pulp.lpSum(u.values()) == 1 - arrived, "ctg_one_node")
     for j in node_ids:
         f.add(u[j] <= pulp.lpSum(w for c, w in zip(cells, wc) if j in c.candidates),
               f"ctg_node_seen_j{j}")
     for a in (0, 1):
-        f.add(f.p[T][a] >= pulp.lpSum(float(c.lo[a]) * w for c, w in zip(cells, wc)),
-              f"ctg_cell_lo_{'xy'[a]}")
-        f.add(f.p[T][a] <= pulp.lpSum(float(c.hi[a]) * w for c, w in zip(cells, wc)),
-              f"ctg_cell_hi_{'xy'[a]}")
+        f.add_relaxed(lin([(float(c.lo[a]), w) for c, w in zip(cells, wc)] + [(-1.0, f.p[T][a])]),
+                      arrived, f"ctg_cell_lo_{'xy'[a]}")
+        f.add_relaxed(lin([(-float(c.hi[a]), w) for c, w in zip(cells, wc)] + [(1.0, f.p[T][a])]),
+                      arrived, f"ctg_cell_hi_{'xy'[a]}")
     # theta >= (n . (p_T - q_j) + c_j) / v_max for every normal n, the node's q_j and c_j
     # selected by one-hot binaries: linear in them, so N rows in all and no big-M
     nodes, costs = ctg.nodes[node_ids], ctg.cost[node_ids]
@@ -178,7 +197,9 @@ def cost_to_go_objective(f: Formulation, elapsed) -> None:
         node = nodes @ np.array([sx, cy])
         row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)]
                   + [(float(c / veh.v_max - q), u[j]) for c, q, j in zip(costs, node, node_ids)])
-        f.add(row <= 0, f"ctg_time_n{n}")
+        f.add_relaxed(row, arrived, f"ctg_time_n{n}")
+    if dynamic:
+        reach_steps(f, theta, arrived)
     first = ctg.first_node(f.x_init)
     lead = (ctg.nodes[first] - x0) if first >= 0 else np.zeros(2)
     norm = float(np.linalg.norm(lead))
@@ -187,3 +208,43 @@ def cost_to_go_objective(f: Formulation, elapsed) -> None:
         lead = lead / norm
         tie = [(-TIE_BREAK * float(lead[a]), f.p[i][a]) for i in range(1, T + 1) for a in (0, 1)]
     f.prob += lin([(1.0, elapsed), (1.0, theta)] + tie)
+
+
+REACH_STEPS = 20
+"""Most steps beyond the horizon :func:`reach_steps` counts; a goal farther than that in steps
+costs ``REACH_STEPS + 1`` steps there (the route row then takes over at top speed)."""
+
+
+def reach_radius(vehicle: Vehicle, steps: int) -> float:
+    """How far ``steps`` LTI steps of the plan can move the vehicle from where flying on at
+    ``v_T`` takes it [m]: each step changes the velocity by at most ``R = r dt`` (``r`` the
+    plan's acceleration disc), and ``p+ = p + alpha v + beta v+`` with ``alpha + beta = dt``,
+    so ``p_{T+t} = p_T + t dt v_T + sum_s delta_s ((t - s) dt + beta)`` and the offset's
+    radius is ``R (dt t (t - 1) / 2 + beta t)``."""
+    A, B = vehicle.A(0), vehicle.B(0)
+    beta = float(B[0, 0] / B[3, 0])
+    r = min(disc_radius(m, 1.0) for m in vehicle.modes) * vehicle.dt
+    return r * (vehicle.dt * steps * (steps - 1) / 2.0 + beta * steps)
+
+
+def reach_steps(f: Formulation, theta: pulp.LpVariable, arrived: Expr = 0.0) -> None:
+    """``theta >= t dt`` for the fewest steps ``t`` after which the goal disc can meet the
+    reachable set of the plan's own LTI steps from ``x_T``: the disc of :func:`reach_radius`
+    around ``p_T + t dt v_T`` (circumscribed N-gon rows, so the count never exceeds the
+    disc's). It ignores the obstacles, the speed cap and the maneuvers; what it knows is that a
+    vehicle flying fast past the goal, or away from it, needs steps to brake and turn, which
+    the route's length at top speed does not see (the [yardstick] issue's lee streets)."""
+    veh, T = f.vehicle, f.horizon
+    goal = np.asarray(f.world.goal, dtype=float)[:2]
+    rho = f.world.goal_radius
+    z = [f.binary(f"ctg_reach_t{t}") for t in range(REACH_STEPS + 2)]
+    f.add(pulp.lpSum(z) == 1 - arrived, "ctg_reach_one")
+    for t in range(REACH_STEPS + 1):
+        radius = rho + reach_radius(veh, t)
+        for n, (sx, cy) in enumerate(f.normals):
+            sx, cy = float(sx), float(cy)
+            row = lin([(-sx, f.p[T][0]), (-cy, f.p[T][1]),
+                       (-sx * t * veh.dt, f.v[T][0]), (-cy * t * veh.dt, f.v[T][1])],
+                      sx * goal[0] + cy * goal[1] - radius)
+            f.add_relaxed(row, 1 - z[t], f"ctg_reach_t{t}_n{n}")
+    f.add(theta >= pulp.lpSum(t * veh.dt * zt for t, zt in enumerate(z)), "ctg_reach_time")
