@@ -47,7 +47,7 @@ import pulp
 
 from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.milp import Formulation, Infeasible, beyond_selected_face, disc_radius, lin
-from ltima.experts.rows import Expr, expr_value, is_constant
+from ltima.experts.rows import Expr, expr_value, is_constant, polygon_normals
 from ltima_gym.vehicle import Vehicle
 
 __all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "reach_steps", "reach_radius",
@@ -198,8 +198,9 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
         row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)]
                   + [(float(c / veh.v_max - q), u[j]) for c, q, j in zip(costs, node, node_ids)])
         f.add_relaxed(row, arrived, f"ctg_time_n{n}")
-    if dynamic:
-        reach_steps(f, theta, arrived)
+    seeing = [w for c, w in zip(cells, wc) if 0 in c.candidates]  # node 0 is the goal
+    if dynamic and seeing:
+        reach_steps(f, theta, pulp.lpSum(seeing))
     first = ctg.first_node(f.x_init)
     lead = (ctg.nodes[first] - x0) if first >= 0 else np.zeros(2)
     norm = float(np.linalg.norm(lead))
@@ -210,9 +211,12 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
     f.prob += lin([(1.0, elapsed), (1.0, theta)] + tie)
 
 
-REACH_STEPS = 20
+REACH_STEPS = 15
 """Most steps beyond the horizon :func:`reach_steps` counts; a goal farther than that in steps
 costs ``REACH_STEPS + 1`` steps there (the route row then takes over at top speed)."""
+REACH_SIDES = 8
+"""Sides of the polygons circumscribing :func:`reach_steps`'s discs (a lower bound needs only
+that they contain the disc: 8 sides, 8 % wider, half the rows of 16)."""
 
 
 def reach_radius(vehicle: Vehicle, steps: int) -> float:
@@ -227,21 +231,25 @@ def reach_radius(vehicle: Vehicle, steps: int) -> float:
     return r * (vehicle.dt * steps * (steps - 1) / 2.0 + beta * steps)
 
 
-def reach_steps(f: Formulation, theta: pulp.LpVariable, arrived: Expr = 0.0) -> None:
-    """``theta >= t dt`` for the fewest steps ``t`` after which the goal disc can meet the
-    reachable set of the plan's own LTI steps from ``x_T``: the disc of :func:`reach_radius`
-    around ``p_T + t dt v_T`` (circumscribed N-gon rows, so the count never exceeds the
-    disc's). It ignores the obstacles, the speed cap and the maneuvers; what it knows is that a
-    vehicle flying fast past the goal, or away from it, needs steps to brake and turn, which
-    the route's length at top speed does not see (the [yardstick] issue's lee streets)."""
+def reach_steps(f: Formulation, theta: pulp.LpVariable, aimed: Expr) -> None:
+    """``theta >= t dt`` when ``aimed`` (``p_T`` lies in a cell that sees the goal) for the
+    fewest steps ``t`` after which the goal disc can meet the reachable set of the
+    plan's own LTI steps from ``x_T``: the disc of :func:`reach_radius` around
+    ``p_T + t dt v_T`` (circumscribed N-gon rows, so the count never exceeds the disc's). It
+    ignores the speed cap and the maneuvers; what it knows is that a vehicle flying fast past
+    the goal, or away from it, needs steps to brake and turn, which the route's length at top
+    speed does not see (the [yardstick] issue's lee streets). Aimed at a route corner instead,
+    the same rows cost the hard set's slaloms, chicane and zig-zag 2-8 s (a corner is a point to
+    pass near, not to reach), so corners keep the route's time alone."""
     veh, T = f.vehicle, f.horizon
     goal = np.asarray(f.world.goal, dtype=float)[:2]
     rho = f.world.goal_radius
     z = [f.binary(f"ctg_reach_t{t}") for t in range(REACH_STEPS + 2)]
-    f.add(pulp.lpSum(z) == 1 - arrived, "ctg_reach_one")
+    f.add(pulp.lpSum(z) == aimed, "ctg_reach_one")
+    normals = polygon_normals(REACH_SIDES)
     for t in range(REACH_STEPS + 1):
         radius = rho + reach_radius(veh, t)
-        for n, (sx, cy) in enumerate(f.normals):
+        for n, (sx, cy) in enumerate(normals):
             sx, cy = float(sx), float(cy)
             row = lin([(-sx, f.p[T][0]), (-cy, f.p[T][1]),
                        (-sx * t * veh.dt, f.v[T][0]), (-cy * t * veh.dt, f.v[T][1])],

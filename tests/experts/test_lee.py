@@ -1,6 +1,5 @@
 """A goal in a building's lee (the [yardstick] issue's streets): eq. (16) proves 9 s and 8 s.
-The default expert overflies both goals and comes back (23 s and 20 s): the issue's open target,
-tested once its terminal cost knows braking and turning."""
+Before 0.3 the default expert overflew both goals and came back (23 s and 20 s)."""
 
 from __future__ import annotations
 
@@ -9,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltima.experts.strategies import shortest_time_plan
-from ltima_gym import XCELL, load_scenario
+from ltima.experts.policy import MILPExpert, fly
+from ltima.experts.strategies import PlannerConfig, shortest_time_plan
+from ltima_gym import XCELL, LTIMAEnv, load_scenario
 
 DATA = Path(__file__).parents[1] / "data"
 EQ16 = {"lee-middle": 9.0, "lee-north": 8.0}
@@ -23,3 +23,18 @@ def test_eq16_proves_the_lee_optima(name):
     plan = shortest_time_plan(XCELL, sc.world, x, x[3:], int(EQ16[name]) + 2, time_limit=60)
     assert plan.status == "optimal" and plan.arrival_time == EQ16[name]
 
+
+
+@pytest.mark.parametrize("name", list(EQ16))
+def test_the_default_expert_arrives_within_a_second_of_eq16(name):
+    traj = fly(LTIMAEnv(load_scenario(DATA / f"{name}.json"), max_time=60), MILPExpert(XCELL))
+    assert traj.arrived and not traj.collided
+    assert traj.arrival_time <= EQ16[name] + 1.0
+
+
+def test_the_route_terminal_alone_is_a_second_late_in_the_middle_lee():
+    # what the reach term adds: the route's length at top speed does not price the braking
+    cfg = PlannerConfig(terminal="route")
+    traj = fly(LTIMAEnv(load_scenario(DATA / "lee-middle.json"), max_time=60),
+               MILPExpert(XCELL, cfg))
+    assert traj.arrived and traj.arrival_time == EQ16["lee-middle"] + 1.0
