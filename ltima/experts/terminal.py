@@ -35,6 +35,24 @@ terminal it values a fast final state above a far one, and waiting in order to e
 the stall back. A tie-break charges
 ``epsilon`` per metre that each planned position lags along the first leg of the current
 shortest path, so "wait, then go" never ties with "go now".
+
+What the route's length at top speed does not see is the vehicle: flying at 16 m/s past a goal
+20 m to the side costs it one second, braking and turning there costs five. Where ``p_T`` lies in
+a cell that sees the goal, :func:`reach_steps` adds ``theta >= t dt`` for the fewest LTI steps
+``t`` after which the goal disc can meet the plan's own reachable set from ``x_T`` (a disc around
+``p_T + t dt v_T`` growing with the acceleration disc; up to :data:`REACH_STEPS`). Like the
+route term it is a lower bound of the LTI plan's time to go (it ignores the speed cap and the
+maneuvers), so ``theta`` is the larger of two lower bounds. It is aimed at the goal only: aimed at
+route corners it cost the hard set's slaloms 2-8 s, and counting up to 15 steps it priced long
+reversals above the split-S the plan then kept postponing (+3-4 s on 4 held-out streets).
+
+With the arrival switch the receding-horizon model also holds eq. (16)'s arrival binaries
+(:func:`ltima.experts.strategies.receding_horizon_plan`): a plan either arrives at step
+``i <= T`` and costs ``i dt`` (the terminal's rows, the safe terminal's included, then drop) or
+pays the terminal. Before 0.3 the switch solved eq. (16) over the horizon alone, which in a
+building's lee chose "four steps, then a hammerhead into the goal" (11 s) over flying on
+(9 s beyond the horizon), and renewed that choice every step: the continuation of each such
+plan was infeasible because the steps after its arrival still had to clear the building.
 """
 
 from __future__ import annotations
@@ -211,7 +229,7 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
     f.prob += lin([(1.0, elapsed), (1.0, theta)] + tie)
 
 
-REACH_STEPS = 15
+REACH_STEPS = 6
 """Most steps beyond the horizon :func:`reach_steps` counts; a goal farther than that in steps
 costs ``REACH_STEPS + 1`` steps there (the route row then takes over at top speed)."""
 REACH_SIDES = 8
