@@ -10,7 +10,7 @@ from ltima.experts.milp import Formulation, build_core
 from ltima.experts.rows import polygon_normals
 from ltima.experts.solvers import solve
 from ltima.experts.strategies import elapsed_time, shortest_time_plan
-from ltima.experts.terminal import REACH_SIDES, cost_to_go_objective, reach_radius
+from ltima.experts.terminal import REACH_SIDES, REACH_STEPS, cost_to_go_objective, reach_radius
 from ltima_gym import XCELL, Box, Street, World
 
 R2 = math.sqrt(2.0)
@@ -45,19 +45,29 @@ def test_the_route_term_is_the_two_corner_path_at_top_speed():
 
 
 def test_the_reach_term_prices_braking_and_turning_into_the_goal():
-    # open street, flying east at 16 m/s past a goal 10 m to the north: the route's length at
-    # top speed says well under a second to go, the plan's own accelerations several seconds
-    world = World(goal=(40.0, 10.0, 0.0), street=Street(60.0))
-    p, v, theta = _terminal(world, [20.0, 0.0, 0.0, 16.0, 0.0, 0.0])
+    # open street, flying east at 12 m/s past a goal 12 m to the north: the route's length at
+    # top speed says under a second to go, the plan's own accelerations several seconds
+    world = World(goal=(32.0, 12.0, 0.0), street=Street(60.0))
+    p, v, theta = _terminal(world, [20.0, 0.0, 0.0, 12.0, 0.0, 0.0])
     route = _polygonal(np.array(world.goal[:2]) - p) / V_MAX
     steps = next(t for t in range(100)
                  if _polygonal(np.array(world.goal[:2]) - p - t * XCELL.dt * v, REACH_SIDES)
                  <= world.goal_radius + reach_radius(XCELL, t) + 1e-9)
-    assert steps * XCELL.dt > route + 1.0  # the case the route alone misprices
+    assert steps <= REACH_STEPS and steps * XCELL.dt > route + 1.0  # what the route misprices
     assert theta == pytest.approx(max(route, steps * XCELL.dt), abs=1e-6)
     # the reach radius by hand: R (dt t (t - 1) / 2 + beta t), R = 3 m/s per 1 s step (both
     # modes' disc: a_min = 3 m/s^2, the lens's smaller half-axis), beta = 1/2 for the X-Cell
     assert reach_radius(XCELL, 4) == pytest.approx(3.0 * (6 + 2), rel=1e-9)
+
+
+def test_the_reach_term_stops_counting_after_reach_steps():
+    # 16 m/s past a goal 10 m to the north needs 8 steps: more than it counts
+    world = World(goal=(40.0, 10.0, 0.0), street=Street(60.0))
+    p, v, theta = _terminal(world, [20.0, 0.0, 0.0, 16.0, 0.0, 0.0])
+    goal = np.array(world.goal[:2])
+    assert all(_polygonal(goal - p - t * XCELL.dt * v, REACH_SIDES)
+               > world.goal_radius + reach_radius(XCELL, t) for t in range(REACH_STEPS + 1))
+    assert theta == pytest.approx((REACH_STEPS + 1) * XCELL.dt, abs=1e-6)
 
 
 def test_without_the_reach_term_theta_is_the_route_alone():
