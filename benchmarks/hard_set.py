@@ -17,7 +17,9 @@ With ``--generated N``, also flies N streets of the hard generator
 seed) with every configuration and counts arrivals, collisions, stalls and fallbacks.
 
     python benchmarks/hard_set.py [--terminals cost_to_go eq39] [--exact] [--cases NAME ...]
-        [--generated 200 [--first-seed 3000000]]
+        [--files FILE ...] [--generated 200 [--first-seed 3000000]]
+
+``--files`` adds scenario files after the hard set (default the two lee streets of ``tests/data``).
 """
 
 from __future__ import annotations
@@ -25,14 +27,19 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
 from ltima.experts.paper import PAPER_CONFIG
 from ltima.experts.policy import MILPExpert, fly, maneuver_sequence, summarize
 from ltima.experts.strategies import PlannerConfig, shortest_time_plan
-from ltima_gym import XCELL, LTIMAEnv
+from ltima_gym import XCELL, LTIMAEnv, load_scenario
 from ltima_gym.hard_set import hard_scenarios
+
+LEE_FILES = [Path(__file__).parents[1] / "tests" / "data" / f"lee-{side}.json"
+             for side in ("middle", "north")]
+"""A goal in a building's lee (the [yardstick] issue's streets)."""
 
 CONFIGS = {
     "cost_to_go": PlannerConfig(),
@@ -48,6 +55,9 @@ def main() -> None:
     parser.add_argument("--terminals", nargs="+", default=["cost_to_go", "eq39"],
                         choices=list(CONFIGS))
     parser.add_argument("--cases", nargs="+", default=None)
+    parser.add_argument("--files", nargs="*", type=Path, default=LEE_FILES,
+                        help="scenario files flown after the hard set (default: the two lee "
+                             "streets of tests/data)")
     parser.add_argument("--exact", action="store_true", help="also solve eq. (16)")
     parser.add_argument("--no-incumbent", action="store_true",
                         help="eq. (16) without the receding-horizon flight as incumbent")
@@ -60,6 +70,9 @@ def main() -> None:
     if args.generated:
         generated(args)
     cases = hard_scenarios()
+    for path in args.files:
+        sc = load_scenario(path)
+        cases[sc.name] = sc
     names = args.cases or list(cases)
     solves = {t: [] for t in args.terminals}
     arrivals: dict[str, dict[str, float | None]] = {t: {} for t in args.terminals}
