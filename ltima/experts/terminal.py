@@ -243,7 +243,7 @@ def reach_radius(vehicle: Vehicle, steps: int) -> float:
     plan's acceleration disc), and ``p+ = p + alpha v + beta v+`` with ``alpha + beta = dt``,
     so ``p_{T+t} = p_T + t dt v_T + sum_s delta_s ((t - s) dt + beta)`` and the offset's
     radius is ``R (dt t (t - 1) / 2 + beta t)``."""
-    A, B = vehicle.A(0), vehicle.B(0)
+    B = vehicle.B(0)
     beta = float(B[0, 0] / B[3, 0])
     r = min(disc_radius(m, 1.0) for m in vehicle.modes) * vehicle.dt
     return r * (vehicle.dt * steps * (steps - 1) / 2.0 + beta * steps)

@@ -21,11 +21,12 @@ def test_reobserve_replays_the_states_with_another_observation(demos, tmp_path):
 
 def test_robust_demonstrator_keeps_the_widened_margin():
     """With label_margin the expert plans round margins widened by it: its flight keeps that
-    much more clearance than the nominal expert's, which rides the true margin."""
-    world = SuiteCase("hard:3").scenario().world
+    much more clearance than the nominal expert's, which comes within 0.25 m of the true margin
+    on this street (since 0.3; hard:3 before, which the 0.3 expert flies 1.7 m clear)."""
+    world = SuiteCase("hard:2").scenario().world
     clearance = {}
     for margin in (0.0, 0.75):
-        ep = rollout("hard:3", label_margin=margin)
+        ep = rollout("hard:2", label_margin=margin)
         assert ep["arrived"] and not ep["collided"]
         pts = np.c_[ep["states"][:, :2], np.zeros(len(ep["states"]))]
         clearance[margin] = world.path_clearance(pts)
