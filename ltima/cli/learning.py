@@ -141,7 +141,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("evaluate", help="score policies against the MILP expert on a suite")
     p.add_argument("--policy", action="append",
-                   help=f"{SPEC_HELP}; repeat for several (default: goal-seeker, every shipped "
+                   help=f"{SPEC_HELP}; repeat for several (default: goal-seeker, route-follower, every shipped "
                         f"checkpoint, and dagger behind shield: and filter:). The expert and "
                         f"random are always flown: they anchor the score")
     p.add_argument("--suite", choices=SUITES, default="paper")

@@ -7,8 +7,9 @@ A spec is resolved in this order:
    checkpoint path) in the safety shield, with the expert as the fallback: ``shield:`` with the
    stall watchdog, ``filter:`` with fixed commands checked first and no watchdog
    (:mod:`ltima.training.policies.shield`).
-2. The built-ins: ``milp`` (the receding-horizon expert, default config), ``random`` and
-   ``goal-seeker`` (:class:`~ltima.training.policies.baselines.GoalSeeker`).
+2. The built-ins: ``milp`` (the receding-horizon expert, default config), ``random``,
+   ``goal-seeker`` (:class:`~ltima.training.policies.baselines.GoalSeeker`) and
+   ``route-follower`` (:class:`~ltima.training.policies.baselines.RouteFollower`).
 3. A shipped checkpoint by its short name: the file's stem in
    :data:`~ltima.training.common.paths.CHECKPOINTS_DIR` (``dagger``, ``hppo-dagger``, ``ppo``
    ...), the same from any folder.
@@ -39,15 +40,16 @@ if TYPE_CHECKING:  # the registry itself stays light: ltima evaluate --help read
 __all__ = ["POLICY_NAMES", "WRAPPERS", "CHECKPOINT_SUFFIXES", "split_wrapper", "make_policy",
            "shipped_names", "shipped_policies", "checkpoint_path", "is_import_path", "SPEC_HELP"]
 
-POLICY_NAMES = ("milp", "random", "goal-seeker")
-"""The built-in policies (``goal-seeker``: 12 m/s straight at the goal, the heuristic floor)."""
+POLICY_NAMES = ("milp", "random", "goal-seeker", "route-follower")
+"""The built-in policies (``goal-seeker``: 12 m/s straight at the goal, the heuristic floor;
+``route-follower``: the cost-to-go's shortest path at a speed it can brake from)."""
 WRAPPERS = ("shield:", "filter:")
 """Prefixes that wrap a learned policy in the safety shield."""
 CHECKPOINT_SUFFIXES = (".pt", ".zip")
 _IMPORT_PATH = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
 
 SPEC_HELP = ("a policy spec: shield:SPEC or filter:SPEC around a learned one; milp, random, "
-             "goal-seeker; a shipped checkpoint's short name (dagger, hppo-dagger, ppo, ...); "
+             "goal-seeker, route-follower; a shipped checkpoint's short name (dagger, hppo-dagger, ppo, ...); "
              "an import path package.module:attr (a policy object, or a class or factory "
              "returning one); or a checkpoint path (.pt, or an SB3 .zip); resolved in that order")
 
@@ -65,11 +67,12 @@ def shipped_names() -> list[str]:
 
 
 def shipped_policies() -> list[str]:
-    """The specs ``ltima evaluate`` flies by default: the goal-seeker heuristic, every shipped
+    """The specs ``ltima evaluate`` flies by default: the two heuristics, every shipped
     checkpoint by its short name, and the DAgger policy behind the shield and behind the
     filter."""
     names = shipped_names()
-    return ["goal-seeker", *names, *(f"{w}dagger" for w in WRAPPERS if "dagger" in names)]
+    return ["goal-seeker", "route-follower", *names,
+            *(f"{w}dagger" for w in WRAPPERS if "dagger" in names)]
 
 
 def is_import_path(spec: str) -> bool:
@@ -141,6 +144,10 @@ def make_policy(spec: str, vehicle: Vehicle | None = None, seed: int = 0) -> Any
         from ltima.training.policies.baselines import GoalSeeker
 
         return GoalSeeker()
+    if spec == "route-follower":
+        from ltima.training.policies.baselines import RouteFollower
+
+        return RouteFollower()
     if is_import_path(spec):
         return _imported(spec)
     path = checkpoint_path(spec)

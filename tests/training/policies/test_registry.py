@@ -45,11 +45,12 @@ def user_module(monkeypatch):
 
 
 def test_builtins_come_first():
-    from ltima.training.policies.baselines import GoalSeeker
+    from ltima.training.policies.baselines import GoalSeeker, RouteFollower
 
     assert isinstance(make_policy("milp"), MILPExpert)
     assert isinstance(make_policy("random"), RandomPolicy)
     assert isinstance(make_policy("goal-seeker"), GoalSeeker)
+    assert isinstance(make_policy("route-follower"), RouteFollower)
 
 
 def test_short_names_load_the_shipped_checkpoints_from_any_folder(tmp_path, monkeypatch):
@@ -59,7 +60,8 @@ def test_short_names_load_the_shipped_checkpoints_from_any_folder(tmp_path, monk
     assert {"bc", "dagger", "hppo-dagger", "ppo", "sac", "maskppo"} <= set(names)
     assert isinstance(make_policy("dagger"), LearnedPolicy)
     assert isinstance(make_policy("ppo"), SB3Policy)
-    assert shipped_policies() == ["goal-seeker", *names, "shield:dagger", "filter:dagger"]
+    assert shipped_policies() == ["goal-seeker", "route-follower", *names, "shield:dagger",
+                                  "filter:dagger"]
     assert checkpoint_path("filter:dagger").name == "dagger.pt"
 
 
