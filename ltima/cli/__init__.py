@@ -10,8 +10,9 @@ generate demonstrations and train learners.
     ltima demos --episodes N [--suite train] [--workers K] [--out DIR]
     ltima train bc|dagger|hppo|ppo|sac|maskppo [--data DIR] [--out DIR] [--seed S] ...
 
-A policy SPEC is milp, random, a shipped checkpoint's short name (dagger), a checkpoint path,
-package.module:attr, or shield:SPEC / filter:SPEC (ltima evaluate --help says more).
+A policy SPEC is milp, random, goal-seeker, route-follower, a shipped checkpoint's short name
+(dagger), a checkpoint path, package.module:attr, or shield:SPEC / filter:SPEC (ltima evaluate
+--help says more).
 """
 
 from __future__ import annotations
