@@ -1,7 +1,7 @@
 """The exact reference of a suite: eq. (16) solved for every case, from the expert's flight.
 
     python -m ltima.training.evaluation.exact [--suite all] [--time-limit 60] [--workers 2]
-                                              [--out FILE]
+                                              [--second-pass 300] [--out FILE]
 
 For every case the expert (the default receding-horizon MILP) flies, eq. (16) is solved with
 the horizon the flight's arrival allows (its step count plus one: the flight bounds the
@@ -16,8 +16,10 @@ return, so anyone can score against the file without flying the MILP.
 
 The run resumes: every solved case is appended to ``FILE.partial.jsonl`` at once, and a run
 started again solves only the cases not there yet; the reference file is written when every
-case is in. Only proven optima serve as the regret's reference
-(:func:`ltima.training.evaluation.reference.load_exact`).
+case is in. ``--second-pass S`` then solves the cases left ``feasible`` again with an ``S``
+second limit (the hard streets' long flights: 60 s leaves gaps of 58 % or more that 300 s
+closes on some), recorded per case in its ``limit``. Only proven optima serve as the regret's
+reference (:func:`ltima.training.evaluation.reference.load_exact`).
 """
 
 from __future__ import annotations
@@ -106,27 +108,9 @@ def _flight(r: EpisodeResult) -> dict[str, Any]:
             "return": r.episode_return, "success": r.success}
 
 
-def build_reference(suite_name: str, time_limit: float, workers: int, out: Path) -> dict:
-    """Solve (or resume) the reference of ``suite_name``; returns the file's content."""
-    from ltima_gym.vehicle import XCELL
-
-    cases = suite(suite_name)
-    expert = {r.case: r for r in fly_suite("milp", cases, workers, progress=False)}
-    rand = {r.case: r for r in fly_suite("random", cases, workers, progress=False)}
-    partial = out.with_name(out.name + ".partial.jsonl")
-    done: dict[str, dict] = {}
-    if partial.is_file():
-        for line in partial.read_text().splitlines():
-            rec = json.loads(line)
-            done[rec["case"]] = rec
-    tasks = []
-    for c in cases:
-        r = expert[c.key]
-        if c.key in done or not r.success or r.arrival_time is None:
-            continue
-        horizon = int(math.ceil(r.arrival_time / XCELL.dt - 1e-9)) + 1
-        incumbent = [None if ch == 0 else ch - 1 for ch in r.choices]
-        tasks.append((c.key, horizon, incumbent, time_limit))
+def _solve_all(tasks: list[tuple], partial: Path, workers: int, done: dict[str, dict]) -> None:
+    """Solve ``tasks`` (:func:`solve_case`'s arguments) in ``workers`` processes, appending each
+    record to ``partial`` at once and to ``done``."""
     with partial.open("a") as fh:
         for i, rec in enumerate(run_tasks(solve_case, tasks, workers), 1):
             fh.write(json.dumps(rec) + "\n")
@@ -134,6 +118,51 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path)
             done[rec["case"]] = rec
             print(f"[{i}/{len(tasks)}] {rec['case']}: {rec['status']} {rec['arrival_time']} s "
                   f"(bound {rec['lower_bound']:.2f} s, {rec['solve_time']:.1f} s)", flush=True)
+
+
+def _read(partial: Path) -> dict[str, dict]:
+    done: dict[str, dict] = {}
+    if partial.is_file():
+        for line in partial.read_text().splitlines():
+            rec = json.loads(line)
+            done[rec["case"]] = rec
+    return done
+
+
+def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
+                    second_pass: float | None = None) -> dict:
+    """Solve (or resume) the reference of ``suite_name``; returns the file's content. With
+    ``second_pass`` [s], the cases left ``feasible`` (a plan, no proof) are solved again under
+    that limit (resumable too, in ``FILE.pass2.jsonl``), and its record replaces the first
+    one's when it proves more (a better bound or a faster plan)."""
+    from ltima_gym.vehicle import XCELL
+
+    cases = suite(suite_name)
+    expert = {r.case: r for r in fly_suite("milp", cases, workers, progress=False)}
+    rand = {r.case: r for r in fly_suite("random", cases, workers, progress=False)}
+    done = _read(out.with_name(out.name + ".partial.jsonl"))
+
+    def task(key: str, limit: float) -> tuple:
+        r = expert[key]
+        assert r.arrival_time is not None
+        horizon = int(math.ceil(r.arrival_time / XCELL.dt - 1e-9)) + 1
+        return (key, horizon, [None if ch == 0 else ch - 1 for ch in r.choices], limit)
+
+    _solve_all([task(c.key, time_limit) for c in cases if c.key not in done
+                and expert[c.key].success and expert[c.key].arrival_time is not None],
+               out.with_name(out.name + ".partial.jsonl"), workers, done)
+    if second_pass is not None:
+        partial2 = out.with_name(out.name + ".pass2.jsonl")
+        again = _read(partial2)
+        _solve_all([task(c.key, second_pass) for c in cases if c.key in done
+                    and done[c.key]["status"] == "feasible" and c.key not in again],
+                   partial2, workers, again)
+        for key, rec in again.items():
+            first = done.get(key)
+            if first is None or rec["status"] == "optimal" or (
+                    rec["lower_bound"] > first["lower_bound"] and rec["arrival_time"] is not None
+                    and rec["arrival_time"] <= (first["arrival_time"] or math.inf)):
+                done[key] = rec
     records = {}
     for c in cases:
         rec = dict(done.get(c.key) or {"status": "expert_failed", "arrival_time": None,
@@ -141,9 +170,14 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path)
         rec.pop("case", None)
         rec["expert"], rec["random"] = _flight(expert[c.key]), _flight(rand[c.key])
         records[c.key] = rec
-    return {"suite_version": SUITE_VERSION, "suite": suite_name, "time_limit": time_limit,
+    data = {"suite_version": SUITE_VERSION, "suite": suite_name, "time_limit": time_limit,
             "commit": _commit(), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "cases": records}
+    if second_pass is not None:
+        data["second_pass"] = {"time_limit": second_pass, "of": "the cases left feasible",
+                               "cases": sorted(k for k, v in records.items()
+                                               if v.get("limit", {}).get("value") == second_pass)}
+    return data
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -154,8 +188,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--time-limit", type=float, default=60.0, help="per case [s]")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", type=Path, default=EXACT_FILE)
+    p.add_argument("--second-pass", type=float, default=None, metavar="SECONDS",
+                   help="solve the cases left feasible again with this limit [s]")
     args = p.parse_args(argv)
-    data = build_reference(args.suite, args.time_limit, args.workers, args.out)
+    if args.second_pass is not None and not (math.isfinite(args.second_pass)
+                                             and args.second_pass > 0):
+        p.error(f"--second-pass must be a number of seconds > 0, got {args.second_pass}")
+    data = build_reference(args.suite, args.time_limit, args.workers, args.out,
+                           args.second_pass)
     args.out.write_text(json.dumps(data, indent=1) + "\n")
     statuses = [v["status"] for v in data["cases"].values()]
     proven = statuses.count("optimal")

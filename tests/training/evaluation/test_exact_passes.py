@@ -1,0 +1,50 @@
+"""The reference generator's second pass: the cases left feasible solved again under a larger
+limit, resumable, and its record kept only where it proves more."""
+
+from types import SimpleNamespace
+
+from ltima.training.common.suites import suite
+from ltima.training.evaluation import exact
+
+
+def _fake(monkeypatch, calls):
+    def fly_suite(spec, cases, workers, progress=False):
+        return [SimpleNamespace(case=c.key, success=True, arrival_time=10.0, choices=[0] * 10,
+                                episode_return=90.0 if spec == "milp" else -100.0)
+                for c in cases]
+
+    def solve_case(key, horizon, incumbent, limit):
+        calls.append((key, limit))
+        proven = limit > 100 and key.endswith("1")  # the second pass proves paper1 only
+        slow = limit > 100 and key.endswith("2")    # and finds a worse plan for paper2
+        status = "optimal" if proven or (limit < 100 and key.endswith("3")) else "feasible"
+        return {"case": key, "status": status, "arrival_time": 12.0 if slow else 10.0,
+                "lower_bound": 10.0 if status == "optimal" else 8.0 + (limit > 100),
+                "gap": 0.0, "horizon": horizon, "limit": {"kind": "time", "value": limit},
+                "solve_time": 1.0, "message": ""}
+
+    monkeypatch.setattr(exact, "fly_suite", fly_suite)
+    monkeypatch.setattr(exact, "solve_case", solve_case)
+
+
+def test_the_second_pass_re_solves_only_the_feasible_cases_and_keeps_what_proves_more(
+        tmp_path, monkeypatch):
+    calls: list = []
+    _fake(monkeypatch, calls)
+    out = tmp_path / "exact.json"
+    data = exact.build_reference("paper", 60.0, 1, out, second_pass=300.0)
+    keys = [c.key for c in suite("paper")]
+    assert sorted(k for k, lim in calls if lim == 60.0) == sorted(keys)
+    assert sorted(k for k, lim in calls if lim == 300.0) == sorted(k for k in keys
+                                                                  if not k.endswith("3"))
+    cases = data["cases"]
+    assert cases["paper:paper1"]["status"] == "optimal"  # proven by the second pass
+    assert cases["paper:paper1"]["limit"]["value"] == 300.0
+    assert cases["paper:paper2"]["limit"]["value"] == 60.0  # a better bound, a slower plan
+    assert cases["paper:paper4"]["limit"]["value"] == 300.0  # a better bound, the same plan
+    assert cases["paper:paper3"]["status"] == "optimal" and cases["paper:paper3"]["limit"][
+        "value"] == 60.0
+    assert "paper:paper1" in data["second_pass"]["cases"]
+    calls.clear()
+    exact.build_reference("paper", 60.0, 1, out, second_pass=300.0)  # resumes: nothing to do
+    assert calls == []
