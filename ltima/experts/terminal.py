@@ -30,7 +30,7 @@ binaries per cell within reach) and aims for one node ``q_j`` that cell sees (on
 per node, a node allowed only if the selected cell has it). The terminal time is
 ``theta >= (n . (p_T - q_j) + c_j) / v_max`` for the N polygon normals ``n``: the shortest path
 around the obstacles at top speed (polygonal norm), linear in the node binaries, so N rows in
-all and no big-M. Section VI's velocity-alignment term is left out on purpose: with the safe
+all and no big-M (but the arrival binaries' where the plan may arrive). Section VI's velocity-alignment term is left out on purpose: with the safe
 terminal it values a fast final state above a far one, and waiting in order to end fast brings
 the stall back. A tie-break charges
 ``epsilon`` per metre that each planned position lags along the first leg of the current
@@ -208,7 +208,8 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
         f.add_relaxed(lin([(-float(c.hi[a]), w) for c, w in zip(cells, wc)] + [(1.0, f.p[T][a])]),
                       arrived, f"ctg_cell_hi_{'xy'[a]}")
     # theta >= (n . (p_T - q_j) + c_j) / v_max for every normal n, the node's q_j and c_j
-    # selected by one-hot binaries: linear in them, so N rows in all and no big-M
+    # selected by one-hot binaries: linear in them, so N rows in all (big-M only through
+    # ``arrived``, where the plan may arrive)
     nodes, costs = ctg.nodes[node_ids], ctg.cost[node_ids]
     for n, normal in enumerate(f.normals):
         sx, cy = float(normal[0]) / veh.v_max, float(normal[1]) / veh.v_max

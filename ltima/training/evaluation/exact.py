@@ -140,7 +140,8 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
     cases = suite(suite_name)
     expert = {r.case: r for r in fly_suite("milp", cases, workers, progress=False)}
     rand = {r.case: r for r in fly_suite("random", cases, workers, progress=False)}
-    done = _read(out.with_name(out.name + ".partial.jsonl"))
+    partial = out.with_name(out.name + ".partial.jsonl")
+    done = _read(partial)
 
     def task(key: str, limit: float) -> tuple:
         r = expert[key]
@@ -150,7 +151,7 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
 
     _solve_all([task(c.key, time_limit) for c in cases if c.key not in done
                 and expert[c.key].success and expert[c.key].arrival_time is not None],
-               out.with_name(out.name + ".partial.jsonl"), workers, done)
+               partial, workers, done)
     if second_pass is not None:
         partial2 = out.with_name(out.name + ".pass2.jsonl")
         again = _read(partial2)
@@ -158,7 +159,7 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
                     and done[c.key]["status"] == "feasible" and c.key not in again],
                    partial2, workers, again)
         for key, rec in again.items():
-            first = done.get(key)
+            first = done.get(key)  # None only if the first pass's file was removed since
             if first is None or rec["status"] == "optimal" or (
                     rec["lower_bound"] > first["lower_bound"] and rec["arrival_time"] is not None
                     and rec["arrival_time"] <= (first["arrival_time"] or math.inf)):
