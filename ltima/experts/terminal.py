@@ -30,9 +30,9 @@ binaries per cell within reach) and aims for one node ``q_j`` that cell sees (on
 per node, a node allowed only if the selected cell has it). The terminal time is
 ``theta >= (n . (p_T - q_j) + c_j) / v_max`` for the N polygon normals ``n``: the shortest path
 around the obstacles at top speed (polygonal norm), linear in the node binaries, so N rows in
-all and no big-M (but the arrival binaries' where the plan may arrive). Section VI's velocity-alignment term is left out on purpose: with the safe
-terminal it values a fast final state above a far one, and waiting in order to end fast brings
-the stall back. A tie-break charges
+all and no big-M (except through the arrival binaries, where the plan may arrive). Section VI's
+velocity-alignment term is left out on purpose: with the safe terminal it values a fast final
+state above a far one, and waiting in order to end fast brings the stall back. A tie-break charges
 ``epsilon`` per metre that each planned position lags along the first leg of the current
 shortest path, so "wait, then go" never ties with "go now".
 
