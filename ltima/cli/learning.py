@@ -17,7 +17,7 @@ __all__ = ["add_commands", "cmd_evaluate"]
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from ltima.training.evaluation.evaluate import evaluate
-    from ltima.training.evaluation.report import markdown_table, write_report
+    from ltima.training.evaluation.report import markdown_table, policy_label, write_report
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -31,6 +31,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     paths = write_report(evaluation, out, command)
     print(markdown_table(evaluation))
     print(f"wrote {', '.join(str(p) for p in paths)}")
+    for name, m in evaluation["policies"].items():
+        if m.get("backstops"):  # the work budget should end every solve, not the clock
+            print(f"ltima: {policy_label(name)}: the wall-clock backstop cut {m['backstops']} "
+                  f"MILP decision(s) short; those may differ on another machine or load",
+                  file=sys.stderr)
     failed = [r.case for r in evaluation["results"]["milp"] if not r.success]
     if failed:
         print(f"ltima: the MILP expert did not arrive safely on {len(failed)} case(s): "

@@ -22,6 +22,7 @@ from ltima.experts.strategies import (
     receding_horizon_plan,
     shifted_binaries,
     shifted_rows,
+    spend,
 )
 from ltima_gym.env import LTIMAEnv, unwrapped
 from ltima_gym.trajectory import Trajectory
@@ -32,11 +33,11 @@ __all__ = ["Policy", "MILPExpert", "ExpertDecision", "fly", "summarize", "decisi
            "maneuver_sequence", "SEEDED_SHARE"]
 
 SEEDED_SHARE = 0.5
-"""Share of the time limit the lazy solve seeded with the previous plan's obstacle-steps gets;
-if it finds no plan in it, the rest goes to the model with every reachable obstacle-step's rows
-(``obstacle_rows="reachable"``, the same optimum in one solve). The seeded lazy model is usually
-the faster, not always: on two hard-street states it took 0.75 s and 0.9-1.25 s, the reachable
-model 0.26 s and 0.35 s."""
+"""Share of the decision's node budget the lazy solve seeded with the previous plan's
+obstacle-steps gets; if it finds no plan in it, the rest goes to the model with every reachable
+obstacle-step's rows (``obstacle_rows="reachable"``, the same optimum in one solve). The seeded
+lazy model is usually the faster, not always: on two hard-street states it took 0.75 s and
+0.9-1.25 s, the reachable model 0.26 s and 0.35 s."""
 
 
 class Policy(Protocol):
@@ -85,6 +86,12 @@ class MILPExpert:
         """Whether the last action came from a fallback rather than a fresh plan."""
         return self.last is not None and self.last.fallback is not None
 
+    @property
+    def hit_backstop(self) -> bool:
+        """Whether the wall-clock backstop, not the work budget, cut the last decision short
+        (then the decision may differ on another machine or under another load)."""
+        return self.last is not None and self.last.plan.backstop
+
     def act(self, observation: np.ndarray | None, env: LTIMAEnv) -> dict[str, Any]:
         env = unwrapped(env)
         return self.decide(env.state, env.previous_velocity, env.world).action
@@ -119,25 +126,27 @@ class MILPExpert:
 
     def _plan(self, state: np.ndarray, previous_velocity: np.ndarray, world: World,
               warm: dict[str, float] | None, rows: set) -> Plan:
-        """The seeded lazy solve within :data:`SEEDED_SHARE` of the time limit, then, if it ran
-        out of time without a plan, the reachable model within the rest (an infeasible seeded
-        model proves the full one infeasible: its rows are a subset)."""
+        """The seeded lazy solve within :data:`SEEDED_SHARE` of the node budget, then, if it
+        spent that without a plan, the reachable model within the rest of the budget (an
+        infeasible seeded model proves the full one infeasible: its rows are a subset)."""
         cfg = self.config
         if not rows:
             return receding_horizon_plan(self.vehicle, world, state, previous_velocity, cfg,
                                          warm)
-        seeded_cfg = dataclasses.replace(cfg, time_limit=cfg.time_limit * SEEDED_SHARE)
+        seeded_cfg = cfg if cfg.node_limit is None else dataclasses.replace(
+            cfg, node_limit=max(int(cfg.node_limit * SEEDED_SHARE), 2))
         plan = receding_horizon_plan(self.vehicle, world, state, previous_velocity, seeded_cfg,
                                      warm, rows)
-        spent = plan.build_time + plan.solve_time
-        if plan.ok or plan.status not in ("no_solution", "error") or spent >= cfg.time_limit:
+        rest = spend(cfg, plan)
+        if plan.ok or plan.status not in ("no_solution", "error") or (
+                plan.backstop and plan.build_time + plan.solve_time >= cfg.time_limit):
             return plan
-        full_cfg = dataclasses.replace(cfg, time_limit=cfg.time_limit - spent,
-                                       obstacle_rows="reachable")
-        full = receding_horizon_plan(self.vehicle, world, state, previous_velocity, full_cfg,
-                                     warm)
+        full = receding_horizon_plan(self.vehicle, world, state, previous_velocity,
+                                     dataclasses.replace(rest, obstacle_rows="reachable"), warm)
         full.build_time += plan.build_time
         full.solve_time += plan.solve_time
+        full.nodes += plan.nodes
+        full.backstop |= plan.backstop
         full.message = (f"seeded solve: {plan.status} ({plan.message}); reachable model: "
                         f"{full.message}")
         return full
@@ -179,6 +188,8 @@ def fly(env: LTIMAEnv, expert: MILPExpert, seed: int | None = None,
             "solve_status": plan.status,
             "solve_message": plan.message,
             "fallback": decision.fallback,
+            "nodes": plan.nodes,
+            "backstop": plan.backstop,
         })
         if terminated or truncated:
             break
@@ -217,4 +228,5 @@ def summarize(trajectory: Trajectory) -> dict[str, Any]:
         "solve_median": float(np.median(solve)) if solve else math.nan,
         "solve_max": float(np.max(solve)) if solve else math.nan,
         "fallbacks": sum(1 for s in trajectory.steps if s.extra.get("fallback")),
+        "backstops": sum(1 for s in trajectory.steps if s.extra.get("backstop")),
     }

@@ -42,10 +42,29 @@ class SolveResult:
     """Seconds spent in the solver call, conversion included."""
     backend: str
     message: str = ""
+    bound: float | None = None
+    """The solver's proven lower bound on the objective (a minimisation), where it reports one:
+    HiGHS's dual bound, also when no incumbent was found; None for CBC."""
+    nodes: int = 0
+    """Branch-and-bound nodes the solve took (HiGHS; 0 where the backend does not report it)."""
+    stopped_by: str | None = None
+    """What ended an unfinished solve: ``"nodes"`` (the work budget), ``"time"`` (the wall
+    clock), or None (it finished: optimal, infeasible, or an error)."""
 
     @property
     def has_solution(self) -> bool:
         return self.status in ("optimal", "feasible")
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    status: str
+    objective: float | None = None
+    gap: float | None = None
+    message: str = ""
+    bound: float | None = None
+    nodes: int = 0
+    stopped_by: str | None = None
 
 
 def solve(
@@ -55,21 +74,29 @@ def solve(
     mip_gap: float = 1e-4,
     warm_start: Mapping[str, float] | None = None,
     threads: int = 1,
+    node_limit: int | None = None,
 ) -> SolveResult:
-    """Solve ``prob`` in place (variable values are set when a solution exists)."""
+    """Solve ``prob`` in place (variable values are set when a solution exists).
+
+    ``node_limit``: the most branch-and-bound nodes (HiGHS ``mip_max_nodes``, CBC
+    ``maxNodes``), a limit on work that ends a solve at the same point on any machine and
+    under any load; ``time_limit`` [s] is the wall clock's."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown solver backend {backend!r}; choose one of {BACKENDS}")
     if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
         raise ValueError(f"time_limit must be > 0 s or None, got {time_limit}")
+    if node_limit is not None and not (isinstance(node_limit, int) and node_limit >= 1):
+        raise ValueError(f"node_limit must be an integer >= 1 or None, got {node_limit!r}")
     t0 = time.perf_counter()
     try:
         if backend == "highs":
-            status, obj, gap, msg = _solve_highs(prob, time_limit, mip_gap, warm_start, threads)
+            out = _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit)
         else:
-            status, obj, gap, msg = _solve_cbc(prob, time_limit, mip_gap, warm_start, threads)
+            out = _solve_cbc(prob, time_limit, mip_gap, warm_start, threads, node_limit)
     except Exception as err:  # a solver crash must not take the caller down
-        status, obj, gap, msg = "error", None, None, f"{type(err).__name__}: {err}"
-    return SolveResult(status, obj, gap, time.perf_counter() - t0, backend, msg)
+        out = _Outcome("error", message=f"{type(err).__name__}: {err}")
+    return SolveResult(out.status, out.objective, out.gap, time.perf_counter() - t0, backend,
+                       out.message, out.bound, out.nodes, out.stopped_by)
 
 
 _PRESOLVE_RULES_OFF = (1 << 12) | (1 << 13) | (1 << 16)
@@ -99,7 +126,7 @@ def _new_highs(highspy):
     return h
 
 
-def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
+def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> _Outcome:
     import highspy
 
     variables = prob.variables()
@@ -126,12 +153,10 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
                 vals.append(c)
         starts.append(len(cols))
         rhs = -con.constant
-        if con.sense == pulp.LpConstraintLE:
-            lower.append(-inf), upper.append(rhs)
-        elif con.sense == pulp.LpConstraintGE:
-            lower.append(rhs), upper.append(inf)
-        else:
-            lower.append(rhs), upper.append(rhs)
+        low, up = ((-inf, rhs) if con.sense == pulp.LpConstraintLE else
+                   (rhs, inf) if con.sense == pulp.LpConstraintGE else (rhs, rhs))
+        lower.append(low)
+        upper.append(up)
     lp.num_row_ = len(lower)
     lp.row_lower_ = np.array(lower, dtype=float)
     lp.row_upper_ = np.array(upper, dtype=float)
@@ -167,6 +192,8 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     h.setOptionValue("presolve_rule_off", _PRESOLVE_RULES_OFF)
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
+    if node_limit is not None:
+        h.setOptionValue("mip_max_nodes", int(node_limit))
     h.passModel(lp)
     if warm_start:
         pairs = [(index[k], v) for k, v in warm_start.items() if k in index]
@@ -177,7 +204,9 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     S = highspy.HighsModelStatus
     model_status = h.getModelStatus()
     info = h.getInfo()
+    nodes = max(int(info.mip_node_count), 0)
     has_primal = info.primal_solution_status == 2  # kSolutionStatusFeasible
+    stopped_by = None
     if model_status == S.kOptimal:
         status = "optimal"
     elif model_status in (S.kInfeasible, S.kUnboundedOrInfeasible):
@@ -185,20 +214,39 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads):
     elif model_status in (S.kTimeLimit, S.kIterationLimit, S.kInterrupt, S.kSolutionLimit,
                           S.kObjectiveBound, S.kObjectiveTarget):
         status = "feasible" if has_primal else "no_solution"
+        # HiGHS reports its node limit as the "solution limit"
+        stopped_by = "time" if model_status == S.kTimeLimit else (
+            "nodes" if model_status == S.kSolutionLimit else None)
     else:
-        return "error", None, None, f"HiGHS model status {h.modelStatusToString(model_status)}"
+        return _Outcome("error", message=f"HiGHS model status "
+                                         f"{h.modelStatusToString(model_status)}", nodes=nodes)
     violation = _violation(h, lp, np.array(integer, dtype=bool))
     if status in ("optimal", "feasible") and violation > 1e-5:  # never a wrong plan
-        return "error", None, None, (f"HiGHS returned a point that violates the model by "
-                                     f"{violation:.1e}")
+        return _Outcome("error", message=f"HiGHS returned a point that violates the model by "
+                                         f"{violation:.1e}", nodes=nodes)
+    bound = _dual_bound(info, sense, any(integer), status)
+    message = h.modelStatusToString(model_status)
+    if stopped_by == "nodes":
+        message = f"node limit reached ({nodes} nodes)"
     if status in ("optimal", "feasible"):
         values = h.getSolution().col_value
         for j, v in enumerate(variables):
             v.varValue = values[j]
         obj = sense * info.objective_function_value
         gap = float(info.mip_gap) if any(integer) and math.isfinite(info.mip_gap) else 0.0
-        return status, obj, gap, h.modelStatusToString(model_status)
-    return status, None, None, h.modelStatusToString(model_status)
+        return _Outcome(status, obj, gap, message, bound, nodes, stopped_by)
+    return _Outcome(status, None, None, message, bound, nodes, stopped_by)
+
+
+def _dual_bound(info, sense: float, mip: bool, status: str) -> float | None:
+    """HiGHS's proven bound on the minimised objective (None where it has none: an infeasible
+    or a maximised model, or an LP stopped early)."""
+    if sense != 1.0 or status == "infeasible":
+        return None
+    if mip:
+        b = float(info.mip_dual_bound)
+        return b if math.isfinite(b) else None
+    return float(info.objective_function_value) if status == "optimal" else None
 
 
 def _violation(h, lp, integer: np.ndarray) -> float:
@@ -217,7 +265,7 @@ def _violation(h, lp, integer: np.ndarray) -> float:
     return worst
 
 
-def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads):
+def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> _Outcome:
     if warm_start:
         by_name = prob.variablesDict()
         for k, v in warm_start.items():
@@ -226,7 +274,9 @@ def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads):
     with warnings.catch_warnings():  # PuLP 3.3 deprecates its bundled CBC 2.10.3 (see FACTS)
         warnings.simplefilter("ignore", DeprecationWarning)
         solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit, gapRel=mip_gap,
-                                   warmStart=bool(warm_start), threads=threads)
+                                   warmStart=bool(warm_start), threads=threads,
+                                   options=[] if node_limit is None
+                                   else [f"maxNodes {int(node_limit)}"])
     t0 = time.perf_counter()
     prob.solve(solver)
     elapsed = time.perf_counter() - t0
@@ -240,13 +290,19 @@ def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads):
     elif sol == pulp.LpSolutionNoSolutionFound:
         status = "no_solution"
     else:
-        return "error", None, None, f"CBC status {pulp.LpStatus[prob.status]}, solution {sol}"
-    if status == "infeasible" and time_limit is not None and elapsed >= time_limit:
+        return _Outcome("error", message=f"CBC status {pulp.LpStatus[prob.status]}, "
+                                         f"solution {sol}")
+    timed_out = time_limit is not None and elapsed >= time_limit
+    if status == "infeasible" and timed_out:
         # CBC cut short by its time limit can say "Integer infeasible" of a feasible model
         # (its preprocessing's cut generators stopped early): that is no proof
-        return ("no_solution", None, None,
-                f"CBC stopped at its {time_limit:g} s time limit (it said 'infeasible', which a "
-                f"time-limited CBC also says of feasible models)")
+        return _Outcome("no_solution", message=f"CBC stopped at its {time_limit:g} s time limit "
+                        f"(it said 'infeasible', which a time-limited CBC also says of feasible "
+                        f"models)", stopped_by="time")
+    stopped_by = None
+    if status in ("feasible", "no_solution"):  # PuLP does not say which limit: the clock tells
+        stopped_by = "time" if timed_out else ("nodes" if node_limit is not None else None)
     if status in ("optimal", "feasible"):
-        return status, float(pulp.value(prob.objective)), None, pulp.LpStatus[prob.status]
-    return status, None, None, pulp.LpStatus[prob.status]
+        return _Outcome(status, float(pulp.value(prob.objective)), None,
+                        pulp.LpStatus[prob.status], stopped_by=stopped_by)
+    return _Outcome(status, message=pulp.LpStatus[prob.status], stopped_by=stopped_by)

@@ -3,10 +3,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pulp
@@ -28,12 +30,18 @@ from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
 __all__ = ["PlannerConfig", "Plan", "receding_horizon_plan", "fixed_horizon_plan",
-           "shortest_time_plan", "arrival_rows", "shifted_rows", "TERMINALS", "ARRIVAL_INSET"]
+           "shortest_time_plan", "arrival_rows", "shifted_rows", "spend", "TERMINALS",
+           "ARRIVAL_INSET", "NODE_LIMIT", "LAZY_ROUNDS"]
 
 TERMINALS = ("cost_to_go", "route", "eq39", "time_to_go")
 ROUTE_TERMINALS = ("cost_to_go", "route")
 """Terminals that price the time beyond the horizon; with them the arrival switch is one model:
 arrive within the horizon (eq. 16's binaries) or pay the terminal (:func:`receding_horizon_plan`)."""
+NODE_LIMIT = 200
+"""The default work budget of one decision [branch-and-bound nodes]; sized in
+``benchmarks/budget.py``."""
+LAZY_ROUNDS = 20
+"""The default cap on one decision's lazy-row solves."""
 ARRIVAL_INSET = 1e-4
 """The MILP's arrival region lies this far inside the environment's goal disc [m], so that a
 plan the solver places on its edge still arrives when flown."""
@@ -66,7 +74,14 @@ class PlannerConfig:
     backend: str = "highs"
     """``"highs"`` (default, fast and correct in ``benchmarks/milp_rh.py``) or ``"cbc"``."""
     time_limit: float = 1.0
-    """Wall-clock limit of one solve [s] (the paper's real-time budget)."""
+    """Wall-clock backstop of one decision [s], model building included (the paper's real-time
+    budget). The work budget below is what ends a solve, so that a decision is the same on any
+    machine and under any load; a decision the clock cuts short says so (``Plan.backstop``)."""
+    node_limit: int | None = NODE_LIMIT
+    """Branch-and-bound nodes one decision may spend over all its solves (HiGHS
+    ``mip_max_nodes``, CBC ``maxNodes``): the deterministic work budget. None: the clock only."""
+    lazy_rounds: int = LAZY_ROUNDS
+    """Most solves of the lazy-row loop in one decision."""
     mip_gap: float = 1e-4
     """Relative MIP gap at which a solve stops."""
     prune: bool = True
@@ -102,6 +117,12 @@ class PlannerConfig:
                 raise ValueError(f"{name} must be a finite weight >= 0")
         if not (math.isfinite(self.time_limit) and self.time_limit > 0):
             raise ValueError(f"time_limit must be a finite number > 0 [s], got {self.time_limit}")
+        if self.node_limit is not None and not (isinstance(self.node_limit, int)
+                                                and self.node_limit >= 2):
+            raise ValueError(f"node_limit must be an integer >= 2 or None, got "
+                             f"{self.node_limit!r}")
+        if not (isinstance(self.lazy_rounds, int) and self.lazy_rounds >= 1):
+            raise ValueError(f"lazy_rounds must be an integer >= 1, got {self.lazy_rounds!r}")
         if not (0 <= self.mip_gap < 1):
             raise ValueError(f"mip_gap must be in [0, 1), got {self.mip_gap}")
         if self.acceleration_model not in ("disc", "v0"):
@@ -146,6 +167,14 @@ class Plan:
     """``(family, k, i)``: the obstacle-steps whose rows the model held."""
     incumbent_time: float | None = None
     """Eq. (16) with an incumbent: the arrival time of the incumbent's maneuver sequence."""
+    bound: float | None = None
+    """A proven lower bound on the full model's optimal objective (the solver's dual bound;
+    under lazy rows the best over the iterations, each a relaxation of the full model), also
+    where no plan was found; None where the solver reports none."""
+    nodes: int = 0
+    """Branch-and-bound nodes spent (the work budget's unit)."""
+    backstop: bool = False
+    """The wall-clock backstop ended a solve of this plan (the work budget did not)."""
 
     @property
     def ok(self) -> bool:
@@ -209,22 +238,39 @@ def arrival_binaries(f: Formulation, radius: float) -> dict[int, pulp.LpVariable
 def _solve_formulation(
     f: Formulation, strategy: str, config: PlannerConfig, t_start: float,
     warm: Mapping[str, float] | None = None, time_limit: float | None = None,
-    rows: Iterable[tuple[str, int, int]] = (),
+    rows: Iterable[tuple[str, int, int]] = (), node_limit: int | None | str = "config",
 ) -> Plan:
     """Solve ``f``; under lazy obstacle rows, start from the obstacle-steps ``rows``, add those
     the solution violates and re-solve until it violates none (its optimum is then that of the
     model with every reachable obstacle-step: the rows left out hold at the relaxation's
-    optimum), all within one time limit."""
+    optimum).
+
+    The budget is work: at most ``node_limit`` branch-and-bound nodes over all the solves
+    (``config.node_limit`` unless given; None: no limit) and ``config.lazy_rounds`` solves, so
+    that the same model ends at the same point on any machine. The wall clock
+    (``time_limit``, from ``t_start``: model building counts) is a backstop; a solve it ends
+    sets ``plan.backstop``."""
     if f.obstacle_rows == "lazy":
         f.seed(rows)
     build_time = time.perf_counter() - t_start
     limit = time_limit or config.time_limit
-    solve_time, added, iterations = 0.0, 0.0, 0
+    nodes_left = config.node_limit if node_limit == "config" else node_limit
+    assert nodes_left is None or isinstance(nodes_left, int)
+    solve_time, added, iterations, nodes = 0.0, 0.0, 0, 0
+    bound: float | None = None
+    backstop = False
     while True:
         iterations += 1
         result: SolveResult = solve(f.prob, config.backend,
-                                    max(limit - solve_time - added, 1e-3), config.mip_gap, warm)
+                                    max(limit - (time.perf_counter() - t_start), 1e-3),
+                                    config.mip_gap, warm, node_limit=nodes_left)
         solve_time += result.wall_time
+        nodes += result.nodes
+        backstop |= result.stopped_by == "time"
+        if nodes_left is not None:
+            nodes_left = max(nodes_left - max(result.nodes, 1), 0)
+        if result.bound is not None:  # the rows only grow: every model relaxes the full one
+            bound = result.bound if bound is None else max(bound, result.bound)
         if not result.has_solution or f.obstacle_rows != "lazy":
             break
         t0 = time.perf_counter()
@@ -234,15 +280,21 @@ def _solve_formulation(
         added += time.perf_counter() - t0
         if not missing:
             break
-        if solve_time + added >= limit:
+        spent = ("the node budget" if nodes_left == 0 else
+                 f"{iterations} lazy rounds" if iterations >= config.lazy_rounds else
+                 "the time backstop" if time.perf_counter() - t_start >= limit else None)
+        if spent is not None:
+            backstop |= spent == "the time backstop"
             result = SolveResult("no_solution", None, None, result.wall_time, result.backend,
-                                 f"time limit reached after {iterations} lazy iterations with "
-                                 f"{len(missing)} obstacle-steps still violated")
+                                 f"{spent} spent after {iterations} lazy iterations with "
+                                 f"{len(missing)} obstacle-steps still violated",
+                                 stopped_by="time" if backstop else "nodes")
             break
     plan = Plan(strategy, result.status, result.objective, result.gap, build_time + added,
                 solve_time, result.backend, result.message, iterations=iterations,
                 n_binaries=sum(1 for v in f.prob.variables() if v.cat == pulp.LpInteger),
-                n_rows=len(f.prob.constraints()), constrained=frozenset(f.constrained))
+                n_rows=len(f.prob.constraints()), constrained=frozenset(f.constrained),
+                bound=bound, nodes=nodes, backstop=backstop)
     if result.has_solution:
         vals = f.values()
         plan.states, plan.commands = vals["states"], vals["commands"]
@@ -369,9 +421,11 @@ def receding_horizon_plan(
     unified = config.terminal in ROUTE_TERMINALS
     if near and not unified:
         plan = shortest_time_plan(vehicle, world, state, previous_velocity, config.horizon,
-                                  config, time_limit=config.time_limit, rows=rows)
+                                  config, time_limit=config.time_limit, rows=rows,
+                                  node_limit=config.node_limit)
         if plan.ok:
             return plan
+        config = spend(config, plan)  # eq. (40) gets what is left of the decision's budget
     try:
         f, r = _formulate(vehicle, world, state, previous_velocity, config.horizon, config,
                           "receding_horizon",
@@ -394,6 +448,13 @@ def receding_horizon_plan(
     if plan.ok and r:
         plan.arrival_step = next((i for i, ri in r.items() if (ri.varValue or 0) > 0.5), None)
     return plan
+
+
+def spend(config: PlannerConfig, plan: Plan) -> PlannerConfig:
+    """``config`` with the budget ``plan`` used taken off: its nodes and its seconds."""
+    nodes = None if config.node_limit is None else max(config.node_limit - plan.nodes, 2)
+    seconds = max(config.time_limit - plan.build_time - plan.solve_time, 1e-3)
+    return dataclasses.replace(config, node_limit=nodes, time_limit=seconds)
 
 
 def _goal_within_reach(vehicle: Vehicle, world: World, state: np.ndarray,
@@ -467,7 +528,7 @@ def shortest_time_plan(
     vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
     horizon: int, config: PlannerConfig = PlannerConfig(), epsilon: float | None = None,
     time_limit: float | None = 600.0, rows: Iterable[tuple[str, int, int]] = (),
-    incumbent: Sequence[int | None] | None = None,
+    incumbent: Sequence[int | None] | None = None, node_limit: int | None = None,
 ) -> Plan:
     """Eq. (16): the exact shortest arrival time within ``T`` steps.
 
@@ -478,7 +539,11 @@ def shortest_time_plan(
     LTI step, e.g. a receding-horizon flight's; LTI steps after it). The model with those
     choices fixed is solved first (a small MILP: faces and modes are left); its solution starts
     the full solve, and its obstacle-steps seed the lazy rows. ``plan.incumbent_time`` is its
-    arrival time; the full solve never returns worse.
+    arrival time; the full solve never returns worse. ``plan.bound`` is the full solve's
+    proven lower bound, also where it found no plan.
+
+    Limits: ``time_limit`` [s] on the wall clock, ``node_limit`` branch-and-bound nodes (None:
+    none); the incumbent's solve takes at most half of each.
     """
     t0 = time.perf_counter()
     try:
@@ -499,14 +564,20 @@ def shortest_time_plan(
         return next(i for i, ri in r.items() if (ri.varValue or 0) > 0.5)
 
     built = time.perf_counter() - t0  # the model; the incumbent's solve is not building
-    start = None if incumbent is None else _incumbent_plan(f, incumbent, config, limit, rows)
+    start = None if incumbent is None else _incumbent_plan(f, incumbent, config, limit, rows,
+                                                           node_limit)
     if start is not None and start.ok:
         start.arrival_step = arrival_step()
         rows = set(rows) | set(start.constrained)
     spent = 0.0 if start is None else start.solve_time + start.build_time
+    nodes = node_limit if node_limit is None or start is None else max(
+        node_limit - start.nodes, 1)
     warm = start.binaries if start is not None and start.ok else None
     plan = _solve_formulation(f, "shortest_time", config, time.perf_counter() - built, warm=warm,
-                              time_limit=max(limit - spent, 1e-3), rows=rows)
+                              time_limit=max(limit - spent, 1e-3), rows=rows, node_limit=nodes)
+    if start is not None:
+        plan.nodes += start.nodes
+        plan.backstop |= start.backstop
     if plan.ok:
         plan.arrival_step = arrival_step()
     if start is None:
@@ -521,22 +592,24 @@ def shortest_time_plan(
     if (plan.ok and plan.objective is not None and start.objective is not None
             and plan.objective <= start.objective + 1e-9):
         return plan
-    # never worse than the incumbent
+    # never worse than the incumbent; the bound is the full model's (the fixed one's is none)
     start.status = "feasible"
     start.message = f"the full solve gave {plan.status} ({plan.message}); the incumbent's plan"
     start.incumbent_time = start.arrival_time
     start.build_time, start.solve_time = plan.build_time, plan.solve_time
+    start.bound, start.gap = plan.bound, None
     return start
 
 
 def _incumbent_plan(f: Formulation, sequence: Sequence[int | None], config: PlannerConfig,
-                    limit: float, rows: Iterable[tuple[str, int, int]]) -> Plan | None:
+                    limit: float, rows: Iterable[tuple[str, int, int]],
+                    node_limit: int | None) -> Plan | None:
     """Solve ``f`` with its maneuver choices fixed to ``sequence`` (LTI after it) through the
     binaries' bounds, which are restored after. None if the sequence does not fit the model."""
     veh, T = f.vehicle, f.horizon
     if len(sequence) > T:
         return None
-    fixed = []
+    fixed: list[tuple[Any, float | None, float | None]] = []
     for i in range(T):
         want = sequence[i] if i < len(sequence) else None
         for m in range(veh.n_maneuvers):
@@ -550,7 +623,8 @@ def _incumbent_plan(f: Formulation, sequence: Sequence[int | None], config: Plan
     t0 = time.perf_counter()
     try:
         return _solve_formulation(f, "shortest_time", config, t0, time_limit=0.5 * limit,
-                                  rows=rows)
+                                  rows=rows,
+                                  node_limit=None if node_limit is None else node_limit // 2)
     finally:
         for d, low, up in fixed:
             d.lowBound, d.upBound = low, up

@@ -108,6 +108,7 @@ def test_time_limit_falls_back_to_the_previous_plan():
     if second.plan.ok:  # the solver was faster than 0.1 ms: nothing to fall back from
         pytest.skip("solve finished within the 0.1 ms limit")
     assert second.plan.status in ("no_solution", "feasible", "error")
+    assert second.plan.backstop and expert.hit_backstop  # the clock, not the work budget
     assert "previous plan" in second.fallback
     np.testing.assert_allclose(second.action["velocity"], first.plan.commands[1][:2], rtol=1e-6)
 
@@ -195,7 +196,7 @@ def test_the_scenario_3_and_4_placement_sweep_is_reproducible():
     assert not on_start.valid  # its margin covers the start
 
 
-def test_a_seeded_solve_out_of_time_is_retried_on_the_reachable_model_in_the_same_limit(
+def test_a_seeded_solve_without_a_plan_is_retried_on_the_reachable_model_in_the_same_budget(
         monkeypatch):
     import ltima.experts.policy as policy_module
     from ltima.experts.policy import SEEDED_SHARE
@@ -205,28 +206,29 @@ def test_a_seeded_solve_out_of_time_is_retried_on_the_reachable_model_in_the_sam
     calls = []
 
     def spy(vehicle, world, state, previous_velocity, config, warm=None, rows=()):
-        calls.append((config.time_limit, bool(rows), config.obstacle_rows))
+        calls.append((config.node_limit, config.time_limit, bool(rows), config.obstacle_rows))
         plan = receding_horizon_plan(vehicle, world, state, previous_velocity, config, warm, rows)
-        if rows and sum(seeded for _, seeded, _ in calls) == 1:  # the first seeded one fails
-            plan.status, plan.states, plan.solve_time = "no_solution", None, 0.3
+        if rows and sum(c[2] for c in calls) == 1:  # the first seeded one fails
+            plan.status, plan.states, plan.solve_time, plan.nodes = "no_solution", None, 0.3, 7
         return plan
 
     monkeypatch.setattr(policy_module, "receding_horizon_plan", spy)
     env = LTIMAEnv(hard_scenarios()["slalom-3"])
     env.reset(seed=0)
     expert = MILPExpert(XCELL)
-    limit = expert.config.time_limit
+    nodes, limit = expert.config.node_limit, expert.config.time_limit
     for _ in range(10):
         decision = expert.decide(env.state, env.previous_velocity, env.world)
-        if any(seeded for _, seeded, _ in calls):
+        if any(c[2] for c in calls):
             break
         env.step(decision.action)
-    assert calls[0] == (limit, False, "lazy")  # no previous plan: one lazy solve, whole limit
-    k = next(i for i, (_, seeded, _) in enumerate(calls) if seeded)
-    assert calls[k] == (limit * SEEDED_SHARE, True, "lazy")
-    retry_limit, retry_seeded, retry_rows = calls[k + 1]
+    assert calls[0] == (nodes, limit, False, "lazy")  # no previous plan: one lazy solve, all
+    k = next(i for i, c in enumerate(calls) if c[2])
+    assert calls[k] == (int(nodes * SEEDED_SHARE), limit, True, "lazy")
+    retry_nodes, retry_limit, retry_seeded, retry_rows = calls[k + 1]
     assert (retry_seeded, retry_rows) == (False, "reachable")
-    assert retry_limit <= limit - 0.3 + 1e-9  # within what the seeded solve left
+    assert retry_nodes == nodes - 7  # what the seeded solve left of the budget
+    assert retry_limit <= limit - 0.3 + 1e-9  # ... and of the backstop
     assert decision.fallback is None and decision.plan.ok
     assert decision.plan.message.startswith("seeded solve: no_solution")
 

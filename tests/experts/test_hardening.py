@@ -64,7 +64,8 @@ def test_a_time_limited_cbc_never_calls_a_feasible_state_infeasible():
 
     sc = hard_scenarios()["slalom-4"]
     x = np.array(sc.start_state)
-    highs = receding_horizon_plan(XCELL, sc.world, x, x[3:], PlannerConfig(horizon=10, time_limit=30.0))
+    highs = receding_horizon_plan(XCELL, sc.world, x, x[3:],
+                                  PlannerConfig(horizon=10, time_limit=30.0, node_limit=None))
     assert highs.status == "optimal"  # the state is feasible
     # CBC 2.10.3 cut off after 10 ms by its time limit answered "Integer infeasible" here
     cbc = receding_horizon_plan(XCELL, sc.world, x, x[3:],

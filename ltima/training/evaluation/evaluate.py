@@ -76,6 +76,9 @@ class EpisodeResult:
     """Kept for the expert only: its states, to measure the learners' agreement on them."""
     expert_steps: int = 0
     """Steps a shielded policy handed to the MILP expert."""
+    backstops: int = 0
+    """Decisions of the MILP expert that the wall-clock backstop cut short (the work budget
+    did not): where a flight may differ on another machine or under another load."""
 
     @property
     def success(self) -> bool:
@@ -94,7 +97,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
     if callable(getattr(policy, "reset", None)):  # optional in the policy protocol
         policy.reset()
     latencies, choices, observations, masks = [], [], [], []
-    total, cost_steps, fallbacks, expert_steps = 0.0, 0, 0, 0
+    total, cost_steps, fallbacks, expert_steps, backstops = 0.0, 0, 0, 0, 0
     t_start = time.perf_counter()
     terminated = truncated = False
     with torch.inference_mode():
@@ -106,6 +109,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
             action = policy.act(obs, env)
             latencies.append(time.perf_counter() - t0)
             fallbacks += bool(getattr(policy, "fell_back", False))
+            backstops += bool(getattr(policy, "hit_backstop", False))
             expert_steps += bool(getattr(policy, "by_expert", False))
             choices.append(int(action["maneuver"]))
             obs, reward, terminated, truncated, info = env.step(action)
@@ -119,7 +123,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
         arrival_time=traj.arrival_time, episode_return=float(total), steps=len(traj.steps),
         cost_steps=cost_steps, fallbacks=fallbacks, latencies=latencies, choices=choices,
         path=np.round(traj.path()[:, :2], 3).tolist(), wall_time=time.perf_counter() - t_start,
-        observations=observations, masks=masks, expert_steps=expert_steps)
+        observations=observations, masks=masks, expert_steps=expert_steps, backstops=backstops)
 
 
 # -- the cache ---------------------------------------------------------------------------------
@@ -302,6 +306,7 @@ def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
                        for q, p in (("p50", 50), ("p95", 95), ("p99", 99))},
         "decisions": int(len(lat)),
         "fallback_rate": sum(r.fallbacks for r in results) / max(len(lat), 1),
+        "backstops": sum(r.backstops for r in results),
         "expert_rate": sum(r.expert_steps for r in results) / max(len(lat), 1),
         "wall_time_s": float(sum(r.wall_time for r in results)),
     }

@@ -92,8 +92,8 @@ def solve_case(key: str, horizon: int, incumbent: list[int | None], time_limit: 
     solve_time = time.perf_counter() - t0
     length, route_time = route_bound(key)
     bound = route_time
-    if plan.ok and plan.objective is not None and plan.gap is not None:
-        bound = max(bound, plan.objective * (1.0 - plan.gap))  # the solver's proven bound
+    if plan.bound is not None:  # the solver's proven bound, also where it found no plan
+        bound = max(bound, plan.bound)
     if plan.arrival_time is not None:
         bound = min(bound, plan.arrival_time)
     return {"case": key, "status": plan.status, "arrival_time": plan.arrival_time,

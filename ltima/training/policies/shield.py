@@ -215,6 +215,11 @@ class ShieldedPolicy:
                 return {"maneuver": 0, "velocity": commands[i]}
         return self._expert_step(env)
 
+    @property
+    def hit_backstop(self) -> bool:
+        """Whether the last step was the expert's and its clock backstop cut it short."""
+        return self.by_expert and self.expert.hit_backstop
+
     def _expert_step(self, env: LTIMAEnv) -> dict[str, Any]:
         """The expert's action from the current state, counted as an expert step."""
         self.by_expert = True

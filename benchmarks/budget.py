@@ -1,0 +1,140 @@
+"""The expert's work budget: how many branch-and-bound nodes its decisions take, how long they
+last, and whether a flight is the same on a quiet and on a loaded machine.
+
+Flies the hard set, the two lee streets and (``--heldout N``) the first N held-out hard streets
+with the default expert, whose decisions end on a node budget (``PlannerConfig.node_limit``)
+with the wall clock only as a backstop. Per decision it records the nodes spent, the wall time
+and whether the backstop fired; it prints their distribution and how many decisions a smaller
+budget would have cut. ``--load K`` flies everything again with K busy processes on the
+machine's cores and compares every decision (maneuver and command to 1e-6) with the quiet run's.
+``--node-limit none`` sizes the budget: the clock alone ends the solves.
+
+    python benchmarks/budget.py [--heldout 50] [--load 2] [--node-limit 200]
+        [--out runs/budget.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ltima.experts.policy import MILPExpert, fly
+from ltima.experts.strategies import PlannerConfig
+from ltima_gym import XCELL, LTIMAEnv, load_scenario
+from ltima_gym.hard_set import hard_scenarios
+
+LEE_FILES = [Path(__file__).parents[1] / "tests" / "data" / f"lee-{side}.json"
+             for side in ("middle", "north")]
+
+
+def _hog(stop) -> None:  # a busy process: the load
+    while not stop.is_set():
+        sum(i * i for i in range(10_000))
+
+
+def scenarios(heldout: int) -> dict:
+    from ltima.training.common.suites import HARD_SEEDS_START, SuiteCase
+
+    cases = dict(hard_scenarios())
+    for p in LEE_FILES:
+        sc = load_scenario(p)
+        cases[sc.name] = sc
+    for seed in range(HARD_SEEDS_START, HARD_SEEDS_START + heldout):
+        cases[f"hard:{seed}"] = SuiteCase(f"hard:{seed}").scenario()
+    return cases
+
+
+def fly_all(cases: dict, config: PlannerConfig) -> dict:
+    """Per case: the decisions (maneuver and command), the nodes, wall times and backstops."""
+    out = {}
+    for name, sc in cases.items():
+        traj = fly(LTIMAEnv(sc, max_time=60.0), MILPExpert(XCELL, config))
+        steps = traj.steps
+        out[name] = {
+            "arrival_time": traj.arrival_time if traj.arrived and not traj.collided else None,
+            "decisions": [[s.maneuver or "", *([] if s.command is None else np.round(
+                np.asarray(s.command, float), 6).tolist())] for s in steps],
+            "nodes": [int(s.extra["nodes"]) for s in steps],
+            "wall": [float(s.extra["solve_time"] + s.extra["build_time"]) for s in steps],
+            "backstop": [bool(s.extra["backstop"]) for s in steps],
+        }
+    return out
+
+
+def summary(run: dict, label: str) -> None:
+    nodes = np.concatenate([r["nodes"] for r in run.values()])
+    wall = np.concatenate([r["wall"] for r in run.values()]) * 1e3
+    backstops = sum(sum(r["backstop"]) for r in run.values())
+    print(f"{label}: {len(nodes)} decisions over {len(run)} cases; arrived "
+          f"{sum(r['arrival_time'] is not None for r in run.values())}; backstops {backstops}")
+    print(f"  nodes per decision: median {np.median(nodes):.0f}, p99 "
+          f"{np.percentile(nodes, 99):.0f}, max {nodes.max()}")
+    print(f"  wall per decision [ms]: median {np.median(wall):.0f}, p95 "
+          f"{np.percentile(wall, 95):.0f}, p99 {np.percentile(wall, 99):.0f}, max {wall.max():.0f}")
+    for cut in (25, 50, 100, 200, 400):
+        print(f"  decisions over {cut} nodes: {(nodes > cut).sum()}")
+
+
+def compare(quiet: dict, loaded: dict) -> int:
+    """Cases whose flights differ; prints where each parts."""
+    differ = 0
+    for name, q in quiet.items():
+        lo = loaded[name]
+        first = next((i for i, (a, b) in enumerate(zip(q["decisions"], lo["decisions"]))
+                      if a != b), None)
+        if first is None and len(q["decisions"]) == len(lo["decisions"]):
+            continue
+        differ += 1
+        print(f"  {name}: parts at step {first} (quiet {q['arrival_time']} s, loaded "
+              f"{lo['arrival_time']} s; backstops {sum(q['backstop'])} / {sum(lo['backstop'])})")
+    return differ
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--heldout", type=int, default=0, help="first N held-out hard streets")
+    p.add_argument("--load", type=int, default=0, help="busy processes for a second, loaded run")
+    p.add_argument("--node-limit", default="default",
+                   help="nodes per decision, 'none' (the clock only) or 'default'")
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args()
+    config = PlannerConfig()
+    if args.node_limit != "default":
+        config = dataclasses.replace(config, node_limit=None if args.node_limit == "none"
+                                     else int(args.node_limit))
+    cases = scenarios(args.heldout)
+    t0 = time.perf_counter()
+    quiet = fly_all(cases, config)
+    print(f"node limit {config.node_limit}, backstop {config.time_limit} s "
+          f"({time.perf_counter() - t0:.0f} s)")
+    summary(quiet, "quiet")
+    result = {"node_limit": config.node_limit, "time_limit": config.time_limit, "quiet": quiet}
+    if args.load:
+        stop = mp.Event()
+        hogs = [mp.Process(target=_hog, args=(stop,), daemon=True) for _ in range(args.load)]
+        for h in hogs:
+            h.start()
+        try:
+            loaded = fly_all(cases, config)
+        finally:
+            stop.set()
+            for h in hogs:
+                h.join()
+        summary(loaded, f"loaded ({args.load} busy processes)")
+        differ = compare(quiet, loaded)
+        print(f"flights that differ under load: {differ} of {len(cases)}")
+        result["loaded"], result["differ"] = loaded, differ
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
