@@ -18,8 +18,9 @@ The run resumes: every solved case is appended to ``FILE.partial.jsonl`` at once
 started again solves only the cases not there yet; the reference file is written when every
 case is in. ``--second-pass S`` then solves the cases left ``feasible`` again with an ``S``
 second limit (the hard streets' long flights: 60 s leaves gaps of 58 % or more that 300 s
-closes on some), recorded per case in its ``limit``. Only proven optima serve as the regret's
-reference (:func:`ltima.training.evaluation.reference.load_exact`).
+closes on some), recorded per case in its ``limit``; ``--redo feasible no_solution`` takes the
+cases without a plan too, and a larger ``S`` solves again what a smaller one did not prove.
+Only proven optima serve as the regret's reference (:func:`ltima.training.evaluation.reference.load_exact`).
 """
 
 from __future__ import annotations
@@ -99,8 +100,8 @@ def solve_case(key: str, horizon: int, incumbent: list[int | None], time_limit: 
     return {"case": key, "status": plan.status, "arrival_time": plan.arrival_time,
             "lower_bound": bound, "gap": plan.gap, "route_length": length, "horizon": horizon,
             "solver": f"highs {version('highspy')}", "limit": {"kind": "time", "value": time_limit},
-            "solve_time": solve_time, "incumbent_time": plan.incumbent_time,
-            "message": plan.message}
+            "solve_time": solve_time, "incumbent_time": plan.incumbent_time, "nodes": plan.nodes,
+            "message": plan.message, "commit": _commit()}
 
 
 def _flight(r: EpisodeResult) -> dict[str, Any]:
@@ -129,12 +130,26 @@ def _read(partial: Path) -> dict[str, dict]:
     return done
 
 
+def proves_more(new: dict[str, Any], old: dict[str, Any]) -> bool:
+    """Whether record ``new`` of a case says more than ``old``: a proof, or a plan no slower
+    with a higher bound, or a faster plan with a bound no lower."""
+    if old["status"] == "optimal":
+        return False
+    if new["status"] == "optimal":
+        return True
+    t_new, t_old = new["arrival_time"] or math.inf, old["arrival_time"] or math.inf
+    b_new, b_old = new["lower_bound"], old["lower_bound"]
+    return (t_new <= t_old and b_new > b_old) or (t_new < t_old and b_new >= b_old)
+
+
 def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
-                    second_pass: float | None = None) -> dict:
+                    second_pass: float | None = None,
+                    redo: Sequence[str] = ("feasible",)) -> dict:
     """Solve (or resume) the reference of ``suite_name``; returns the file's content. With
-    ``second_pass`` [s], the cases left ``feasible`` (a plan, no proof) are solved again under
-    that limit (resumable too, in ``FILE.pass2.jsonl``), and its record replaces the first
-    one's when it proves more (a better bound or a faster plan)."""
+    ``second_pass`` [s], the cases left with a status in ``redo`` (default ``feasible``: a
+    plan, no proof) are solved again under that limit (resumable too, in
+    ``FILE.pass2.jsonl``, where a case solved under a smaller limit is solved again), and the
+    best record of a case is kept (:func:`proves_more`)."""
     from ltima_gym.vehicle import XCELL
 
     cases = suite(suite_name)
@@ -154,15 +169,20 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
                partial, workers, done)
     if second_pass is not None:
         partial2 = out.with_name(out.name + ".pass2.jsonl")
-        again = _read(partial2)
+        lines = [json.loads(line) for line in partial2.read_text().splitlines()] \
+            if partial2.is_file() else []
+        solved = {(r["case"], r["limit"]["value"]) for r in lines}
+        for rec in lines:  # the best of every pass
+            first = done.get(rec["case"])  # None only if the first pass's file was removed
+            if first is None or proves_more(rec, first):
+                done[rec["case"]] = rec
+        again: dict[str, dict] = {}
         _solve_all([task(c.key, second_pass) for c in cases if c.key in done
-                    and done[c.key]["status"] == "feasible" and c.key not in again],
+                    and done[c.key]["status"] in redo and (c.key, second_pass) not in solved
+                    and done[c.key].get("limit", {}).get("value", 0) < second_pass],
                    partial2, workers, again)
         for key, rec in again.items():
-            first = done.get(key)  # None only if the first pass's file was removed since
-            if first is None or rec["status"] == "optimal" or (
-                    rec["lower_bound"] > first["lower_bound"] and rec["arrival_time"] is not None
-                    and rec["arrival_time"] <= (first["arrival_time"] or math.inf)):
+            if proves_more(rec, done[key]):
                 done[key] = rec
     records = {}
     for c in cases:
@@ -175,9 +195,10 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
             "commit": _commit(), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "cases": records}
     if second_pass is not None:
-        data["second_pass"] = {"time_limit": second_pass, "of": "the cases left feasible",
+        data["second_pass"] = {"time_limit": second_pass, "of": f"the cases left {', '.join(redo)}",
                                "cases": sorted(k for k, v in records.items()
-                                               if v.get("limit", {}).get("value") == second_pass)}
+                                               if v.get("limit", {}).get("value", time_limit)
+                                               != time_limit)}
     return data
 
 
@@ -190,13 +211,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", type=Path, default=EXACT_FILE)
     p.add_argument("--second-pass", type=float, default=None, metavar="SECONDS",
-                   help="solve the cases left feasible again with this limit [s]")
+                   help="solve the cases left feasible (or --redo) again with this limit [s]")
+    p.add_argument("--redo", nargs="+", default=["feasible"],
+                   choices=["feasible", "no_solution"],
+                   help="the statuses the second pass solves again (default: feasible)")
     args = p.parse_args(argv)
     if args.second_pass is not None and not (math.isfinite(args.second_pass)
                                              and args.second_pass > 0):
         p.error(f"--second-pass must be a number of seconds > 0, got {args.second_pass}")
     data = build_reference(args.suite, args.time_limit, args.workers, args.out,
-                           args.second_pass)
+                           args.second_pass, args.redo)
     args.out.write_text(json.dumps(data, indent=1) + "\n")
     statuses = [v["status"] for v in data["cases"].values()]
     proven = statuses.count("optimal")

@@ -19,7 +19,7 @@ def _fake(monkeypatch, calls):
         slow = limit > 100 and key.endswith("2")    # and finds a worse plan for paper2
         status = "optimal" if proven or (limit < 100 and key.endswith("3")) else "feasible"
         return {"case": key, "status": status, "arrival_time": 12.0 if slow else 10.0,
-                "lower_bound": 10.0 if status == "optimal" else 8.0 + (limit > 100),
+                "lower_bound": 10.0 if status == "optimal" else 8.0 + limit / 300,
                 "gap": 0.0, "horizon": horizon, "limit": {"kind": "time", "value": limit},
                 "solve_time": 1.0, "message": ""}
 
@@ -48,3 +48,30 @@ def test_the_second_pass_re_solves_only_the_feasible_cases_and_keeps_what_proves
     calls.clear()
     exact.build_reference("paper", 60.0, 1, out, second_pass=300.0)  # resumes: nothing to do
     assert calls == []
+
+
+def test_a_larger_second_limit_solves_again_what_a_smaller_did_not_prove_and_redo_takes_more(
+        tmp_path, monkeypatch):
+    calls: list = []
+    _fake(monkeypatch, calls)
+    out = tmp_path / "exact.json"
+    exact.build_reference("paper", 60.0, 1, out, second_pass=300.0)
+    calls.clear()
+    data = exact.build_reference("paper", 60.0, 1, out, second_pass=600.0)
+    keys = [c.key for c in suite("paper")]
+    # paper1 proven at 300 s and paper3 at 60 s are not solved again; the rest are
+    assert sorted(k for k, _ in calls) == sorted(k for k in keys if not k.endswith(("1", "3")))
+    assert data["cases"]["paper:paper4"]["limit"]["value"] == 600.0  # the best of all passes
+    assert data["cases"]["paper:paper1"]["limit"]["value"] == 300.0
+
+
+def test_proves_more_counts_a_proof_a_higher_bound_and_a_faster_plan():
+    def rec(status, t, b):
+        return {"status": status, "arrival_time": t, "lower_bound": b}
+
+    assert exact.proves_more(rec("optimal", 12.0, 12.0), rec("feasible", 12.0, 9.0))
+    assert not exact.proves_more(rec("feasible", 11.0, 11.0), rec("optimal", 12.0, 12.0))
+    assert exact.proves_more(rec("no_solution", None, 15.0), rec("no_solution", None, 11.0))
+    assert exact.proves_more(rec("feasible", 30.0, 11.0), rec("no_solution", None, 11.0))
+    assert not exact.proves_more(rec("feasible", 30.0, 10.0), rec("no_solution", None, 11.0))
+    assert not exact.proves_more(rec("feasible", 13.0, 10.0), rec("feasible", 12.0, 9.0))
