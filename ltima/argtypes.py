@@ -6,7 +6,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["positive", "seed", "number", "fraction"]
+__all__ = ["positive", "seed", "number", "fraction", "node_limit"]
 
 
 def number(kind: type, what: str, low: float | None = None, high: float | None = None,
@@ -54,3 +54,10 @@ def seed(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"--seed must be >= 0, got {text!r}")
     return value
+
+
+def node_limit(text: str) -> int | None:
+    """An argparse type: a work budget, an integer >= 2 (nodes), or ``none`` (no budget)."""
+    if text.strip().lower() == "none":
+        return None
+    return int(number(int, "--node-limit", 2)(text))

@@ -28,10 +28,11 @@ __all__ = ["main", "build_parser"]
 
 def build_parser() -> argparse.ArgumentParser:
     from ltima import __version__
-    from ltima.argtypes import positive, seed
+    from ltima.argtypes import node_limit, positive, seed
     from ltima.cli import flights, learning
     from ltima.experts.milp import MAX_HORIZON
-    from ltima.experts.strategies import TERMINALS
+    from ltima.experts.solvers import BACKENDS
+    from ltima.experts.strategies import NODE_LIMIT, TERMINALS
 
     parser = argparse.ArgumentParser(prog="ltima", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -40,13 +41,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     def planner_args(p: argparse.ArgumentParser, horizon: int | None = 5,
                      limit: float = 1.0) -> None:
-        p.add_argument("--solver", choices=("highs", "cbc"), default="highs")
+        p.add_argument("--solver", choices=BACKENDS, default="highs",
+                       help="highs: HiGHS through highspy (default: the fastest here, see "
+                            "benchmarks/solvers.py); cbc: the CBC 2.10.3 binary PuLP bundles; "
+                            "cbc-current: a current CBC from the cbcbox wheel (pip install "
+                            "'ltima-gym[cbc]')")
+        p.add_argument("--node-limit", type=node_limit, default=NODE_LIMIT,
+                       help=f"work budget of one decision [branch-and-bound nodes over all "
+                            f"its solves] (default {NODE_LIMIT}; 'none': the clock alone)")
         p.add_argument("--horizon", type=positive(int, "--horizon", MAX_HORIZON), default=horizon,
                        help="decision steps T" + ("" if horizon else " (default: the receding-"
                                                   "horizon flight's arrival time in steps, "
                                                   "which holds every faster plan)"))
         p.add_argument("--time-limit", type=positive(float, "--time-limit"), default=limit,
-                       help="per solve [s]")
+                       help="wall-clock backstop per decision [s]: the node budget ends a "
+                            "solve the same way under any load, the clock only where it cannot")
         p.add_argument("--terminal", choices=TERMINALS, default="cost_to_go",
                        help="terminal cost of the receding-horizon plan (default cost_to_go)")
         p.add_argument("--no-safe-terminal", action="store_true",

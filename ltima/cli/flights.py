@@ -57,6 +57,7 @@ def config_from_args(args: argparse.Namespace):
     from ltima.experts.strategies import PlannerConfig
 
     return PlannerConfig(horizon=args.horizon, backend=args.solver, time_limit=args.time_limit,
+                         node_limit=args.node_limit,
                          terminal=args.terminal, safe_terminal=not args.no_safe_terminal)
 
 

@@ -1,4 +1,5 @@
-"""Solver backends for PuLP models: HiGHS (through highspy) and CBC (PuLP's bundled binary).
+"""Solver backends for PuLP models: HiGHS (through highspy) and CBC (PuLP's bundled binary or
+a current build, :mod:`ltima.experts.cbc`).
 
 ``solve`` never raises for a solver failure: every outcome comes back as a :class:`SolveResult`
 whose ``status`` is one of
@@ -16,20 +17,24 @@ passed with the sparse ``setSolution``, and the MIP gap is read back.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
 import time
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import pulp
 
-__all__ = ["SolveResult", "solve", "BACKENDS"]
+from ltima.experts.cbc import CBC_BACKENDS, cbc_binary, run_cbc
 
-BACKENDS = ("highs", "cbc")
+__all__ = ["SolveResult", "solve", "require_backend", "BACKENDS"]
+
+BACKENDS = ("highs", *CBC_BACKENDS)
+"""``highs`` (highspy, the default), ``cbc`` (PuLP's bundled CBC 2.10.3), ``cbc-current`` (the
+``cbcbox`` wheel's current CBC, ``pip install 'ltima-gym[cbc]'``); :mod:`ltima.experts.cbc`."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,20 @@ class SolveResult:
     @property
     def has_solution(self) -> bool:
         return self.status in ("optimal", "feasible")
+
+
+@functools.cache
+def _installed(backend: str) -> bool:
+    if backend in CBC_BACKENDS:
+        cbc_binary(backend)  # raises, naming what to install
+    return True
+
+
+def require_backend(backend: str) -> None:
+    """Raise ``ValueError`` (naming what to install) unless ``backend`` can run here."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown solver backend {backend!r}; choose one of {BACKENDS}")
+    _installed(backend)
 
 
 @dataclass(frozen=True)
@@ -92,7 +111,8 @@ def solve(
         if backend == "highs":
             out = _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit)
         else:
-            out = _solve_cbc(prob, time_limit, mip_gap, warm_start, threads, node_limit)
+            out = _solve_cbc(prob, backend, time_limit, mip_gap, warm_start, threads,
+                             node_limit)
     except Exception as err:  # a solver crash must not take the caller down
         out = _Outcome("error", message=f"{type(err).__name__}: {err}")
     return SolveResult(out.status, out.objective, out.gap, time.perf_counter() - t0, backend,
@@ -265,44 +285,8 @@ def _violation(h, lp, integer: np.ndarray) -> float:
     return worst
 
 
-def _solve_cbc(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> _Outcome:
-    if warm_start:
-        by_name = prob.variablesDict()
-        for k, v in warm_start.items():
-            if k in by_name:
-                by_name[k].setInitialValue(v)
-    with warnings.catch_warnings():  # PuLP 3.3 deprecates its bundled CBC 2.10.3 (see FACTS)
-        warnings.simplefilter("ignore", DeprecationWarning)
-        solver = pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit, gapRel=mip_gap,
-                                   warmStart=bool(warm_start), threads=threads,
-                                   options=[] if node_limit is None
-                                   else [f"maxNodes {int(node_limit)}"])
-    t0 = time.perf_counter()
-    prob.solve(solver)
-    elapsed = time.perf_counter() - t0
-    sol = prob.sol_status
-    if sol == pulp.LpSolutionOptimal:
-        status = "optimal"
-    elif sol == pulp.LpSolutionIntegerFeasible:
-        status = "feasible"
-    elif sol == pulp.LpSolutionInfeasible or prob.status == pulp.LpStatusInfeasible:
-        status = "infeasible"
-    elif sol == pulp.LpSolutionNoSolutionFound:
-        status = "no_solution"
-    else:
-        return _Outcome("error", message=f"CBC status {pulp.LpStatus[prob.status]}, "
-                                         f"solution {sol}")
-    timed_out = time_limit is not None and elapsed >= time_limit
-    if status == "infeasible" and timed_out:
-        # CBC cut short by its time limit can say "Integer infeasible" of a feasible model
-        # (its preprocessing's cut generators stopped early): that is no proof
-        return _Outcome("no_solution", message=f"CBC stopped at its {time_limit:g} s time limit "
-                        f"(it said 'infeasible', which a time-limited CBC also says of feasible "
-                        f"models)", stopped_by="time")
-    stopped_by = None
-    if status in ("feasible", "no_solution"):  # PuLP does not say which limit: the clock tells
-        stopped_by = "time" if timed_out else ("nodes" if node_limit is not None else None)
-    if status in ("optimal", "feasible"):
-        return _Outcome(status, float(pulp.value(prob.objective)), None,
-                        pulp.LpStatus[prob.status], stopped_by=stopped_by)
-    return _Outcome(status, message=pulp.LpStatus[prob.status], stopped_by=stopped_by)
+def _solve_cbc(prob, backend, time_limit, mip_gap, warm_start, threads, node_limit
+               ) -> _Outcome:
+    out = run_cbc(prob, backend, time_limit, mip_gap, warm_start, threads, node_limit)
+    return _Outcome(out.status, out.objective, out.gap, out.message, out.bound, out.nodes,
+                    out.stopped_by)

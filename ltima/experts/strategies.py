@@ -24,7 +24,7 @@ from ltima.experts.milp import (
     is_constant,
     lin,
 )
-from ltima.experts.solvers import BACKENDS, SolveResult, solve
+from ltima.experts.solvers import BACKENDS, SolveResult, require_backend, solve
 from ltima.experts.terminal import cost_to_go_objective, safe_stop
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
@@ -110,6 +110,7 @@ class PlannerConfig:
             raise ValueError(f"n_sides must be an integer >= 4, got {self.n_sides!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        require_backend(self.backend)
         if self.terminal not in TERMINALS:
             raise ValueError(f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
         for name in ("q", "r"):

@@ -9,7 +9,7 @@ import pulp
 
 import ltima.experts.milp as milp
 from ltima.experts.policy import MILPExpert
-from ltima.experts.solvers import solve
+from ltima.experts.solvers import BACKENDS, require_backend, solve
 from ltima.experts.strategies import (
     PlannerConfig,
     receding_horizon_plan,
@@ -119,16 +119,30 @@ def test_sector_codes_that_name_no_sector_are_infeasible():
         assert _feasible(f, {z: (g >> k) & 1 for k, z in enumerate(bits)}) == (g in gray), g
 
 
+def installed_backends() -> list[str]:
+    """HiGHS, the bundled CBC, and the current CBC where the cbc extra is installed."""
+    out = []
+    for b in BACKENDS:
+        try:
+            require_backend(b)
+        except ValueError:
+            continue
+        out.append(b)
+    assert out[:2] == ["highs", "cbc"]  # the two that come with the project
+    return out
+
+
 def test_equally_fast_plans_give_the_same_commands():
     # eq. (16) mid-flight in paper 2: many plans arrive equally fast; without the smoothness
     # tie-break HiGHS and CBC return different zig-zags of the lateral velocity
     world = paper_scenario("paper2").world
     x = np.array([-45.506, -6.742, 0.0, -16.108, 0.056, 0.0])
     plans = [shortest_time_plan(XCELL, world, x, x[3:], 5, PlannerConfig(backend=b))
-             for b in ("highs", "cbc")]
+             for b in installed_backends()]
     assert all(p.status == "optimal" for p in plans)
-    assert plans[0].arrival_time == plans[1].arrival_time
-    np.testing.assert_allclose(plans[0].commands, plans[1].commands, atol=0.05)
+    for other in plans[1:]:  # every backend installed here, the same commands
+        assert other.arrival_time == plans[0].arrival_time
+        np.testing.assert_allclose(other.commands, plans[0].commands, atol=0.05)
     lateral = np.abs(np.diff(plans[0].states[:, 4]))
     assert lateral[1:].max() < 0.1  # one lateral correction, then no wiggle
     cfg = dataclasses.replace(PlannerConfig(), obstacle_rows="all")
