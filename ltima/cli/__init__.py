@@ -45,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="highs: HiGHS through highspy (default: the fastest here, see "
                             "benchmarks/solvers.py); cbc: the CBC 2.10.3 binary PuLP bundles; "
                             "cbc-current: a current CBC from the cbcbox wheel (pip install "
-                            "'ltima-gym[cbc]')")
+                            "'ltima-gym[cbc]'); scip: SCIP through pyscipopt (pip install "
+                            "'ltima-gym[scip]')")
         p.add_argument("--node-limit", type=node_limit, default=NODE_LIMIT,
                        help=f"work budget of one decision [branch-and-bound nodes over all "
                             f"its solves] (default {NODE_LIMIT}; 'none': the clock alone)")

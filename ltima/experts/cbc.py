@@ -30,7 +30,10 @@ from pathlib import Path
 
 import pulp
 
-__all__ = ["CBC_BACKENDS", "KILL_FACTOR", "CbcOutcome", "cbc_binary", "cbc_version", "run_cbc"]
+from ltima.experts.checks import model_violation
+
+__all__ = ["CBC_BACKENDS", "KILL_FACTOR", "CbcOutcome", "cbc_binary", "cbc_version", "run_cbc",
+           "which"]
 
 CBC_BACKENDS = ("cbc", "cbc-current")
 KILL_FACTOR = 1.2
@@ -184,30 +187,6 @@ def _outcome(prob: pulp.LpProblem, log: str, time_limit: float | None,
         bound = None
     return CbcOutcome(status, objective, gap, bound if bound is None or math.isfinite(bound)
                       else None, nodes, stopped_by, said)
-
-
-def model_violation(prob: pulp.LpProblem) -> float:
-    """Largest bound, row or integrality violation of the values PuLP holds for ``prob``."""
-    worst = 0.0
-    for v in prob.variables():
-        x = v.varValue
-        if x is None:
-            return math.inf
-        if v.lowBound is not None:
-            worst = max(worst, v.lowBound - x)
-        if v.upBound is not None:
-            worst = max(worst, x - v.upBound)
-        if v.cat == pulp.LpInteger:
-            worst = max(worst, abs(x - round(x)))
-    for con in prob.constraints():
-        lhs = sum(c * (v.varValue or 0.0) for v, c in con.items()) + con.constant
-        if con.sense == pulp.LpConstraintLE:
-            worst = max(worst, lhs)
-        elif con.sense == pulp.LpConstraintGE:
-            worst = max(worst, -lhs)
-        else:
-            worst = max(worst, abs(lhs))
-    return worst
 
 
 def which(backend: str) -> str:

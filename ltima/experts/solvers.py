@@ -29,12 +29,14 @@ import numpy as np
 import pulp
 
 from ltima.experts.cbc import CBC_BACKENDS, cbc_binary, run_cbc
+from ltima.experts.scip import run_scip, scip_version
 
 __all__ = ["SolveResult", "solve", "require_backend", "BACKENDS"]
 
-BACKENDS = ("highs", *CBC_BACKENDS)
+BACKENDS = ("highs", *CBC_BACKENDS, "scip")
 """``highs`` (highspy, the default), ``cbc`` (PuLP's bundled CBC 2.10.3), ``cbc-current`` (the
-``cbcbox`` wheel's current CBC, ``pip install 'ltima-gym[cbc]'``); :mod:`ltima.experts.cbc`."""
+``cbcbox`` wheel's current CBC, ``pip install 'ltima-gym[cbc]'``; :mod:`ltima.experts.cbc`),
+``scip`` (pyscipopt, ``pip install 'ltima-gym[scip]'``; :mod:`ltima.experts.scip`)."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,8 @@ class SolveResult:
 def _installed(backend: str) -> bool:
     if backend in CBC_BACKENDS:
         cbc_binary(backend)  # raises, naming what to install
+    elif backend == "scip":
+        scip_version()
     return True
 
 
@@ -98,7 +102,7 @@ def solve(
     """Solve ``prob`` in place (variable values are set when a solution exists).
 
     ``node_limit``: the most branch-and-bound nodes (HiGHS ``mip_max_nodes``, CBC
-    ``maxNodes``), a limit on work that ends a solve at the same point on any machine and
+    ``maxNodes``, SCIP ``limits/nodes``), a limit on work that ends a solve at the same point on any machine and
     under any load; ``time_limit`` [s] is the wall clock's."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown solver backend {backend!r}; choose one of {BACKENDS}")
@@ -110,6 +114,10 @@ def solve(
     try:
         if backend == "highs":
             out = _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit)
+        elif backend == "scip":
+            got = run_scip(prob, time_limit, mip_gap, warm_start, node_limit)
+            out = _Outcome(got.status, got.objective, got.gap, got.message, got.bound,
+                           got.nodes, got.stopped_by)
         else:
             out = _solve_cbc(prob, backend, time_limit, mip_gap, warm_start, threads,
                              node_limit)

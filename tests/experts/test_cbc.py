@@ -1,5 +1,6 @@
-"""CBC as a first-class backend: both builds, a hard time limit, the solution checked against
-the model, the bound and gap read back, and a clear error where a build is not installed."""
+"""CBC as a first-class backend (both builds) and SCIP beside it: a hard time limit, the
+solution checked against the model, the bound and gap read back, and a clear error where a
+backend is not installed."""
 
 from __future__ import annotations
 
@@ -26,10 +27,13 @@ def _knapsack(n: int = 40, seed: int = 0) -> pulp.LpProblem:
     return prob
 
 
-@pytest.mark.parametrize("backend", ["cbc", "cbc-current"])
-def test_cbc_proves_the_optimum_highs_proves_with_its_bound_and_gap(backend):
-    if backend == "cbc-current":
-        pytest.importorskip("cbcbox", reason="the cbc extra is not installed")
+EXTRAS = {"cbc-current": "cbcbox", "scip": "pyscipopt"}
+
+
+@pytest.mark.parametrize("backend", ["cbc", "cbc-current", "scip"])
+def test_every_backend_proves_the_optimum_highs_proves_with_its_bound_and_gap(backend):
+    if backend in EXTRAS:
+        pytest.importorskip(EXTRAS[backend], reason=f"the extra for {backend} is not installed")
     ref = solve(_knapsack(), "highs", time_limit=60)
     got = solve(_knapsack(), backend, time_limit=60)
     assert ref.status == got.status == "optimal"
@@ -79,20 +83,23 @@ def test_a_cbc_point_that_violates_the_model_is_an_error_never_a_plan(monkeypatc
 
 def test_a_backend_that_is_not_installed_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "cbcbox", None)  # import cbcbox fails
+    monkeypatch.setitem(sys.modules, "pyscipopt", None)
     solvers._installed.cache_clear()
     try:
         with pytest.raises(ValueError, match=r"pip install 'ltima-gym\[cbc\]'"):
             PlannerConfig(backend="cbc-current")
+        with pytest.raises(ValueError, match=r"pip install 'ltima-gym\[scip\]'"):
+            PlannerConfig(backend="scip")
         with pytest.raises(ValueError, match="unknown solver backend 'gurobi'"):
             require_backend("gurobi")
     finally:
         solvers._installed.cache_clear()
 
 
-@pytest.mark.parametrize("backend", ["cbc", "cbc-current"])
+@pytest.mark.parametrize("backend", ["cbc", "cbc-current", "scip"])
 def test_the_paper_scenarios_first_decision_is_the_same_with_every_backend(backend):
-    if backend == "cbc-current":
-        pytest.importorskip("cbcbox", reason="the cbc extra is not installed")
+    if backend in EXTRAS:
+        pytest.importorskip(EXTRAS[backend], reason=f"the extra for {backend} is not installed")
     sc = paper_scenario("paper5")
     x = np.asarray(sc.start_state, float)
     ref = receding_horizon_plan(XCELL, sc.world, x, x[3:], PlannerConfig(time_limit=30))

@@ -1,0 +1,79 @@
+"""SCIP through ``pyscipopt`` and PuLP's ``SCIP_PY`` (``pip install 'ltima-gym[scip]'``), as a
+backend of :func:`ltima.experts.solvers.solve`: node and time limits, the dual bound, the gap
+and the nodes read back from the SCIP model, the point checked against the model."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import pulp
+
+from ltima.experts.checks import model_violation
+
+__all__ = ["ScipOutcome", "run_scip", "scip_version"]
+
+
+@dataclass(frozen=True)
+class ScipOutcome:
+    status: str
+    objective: float | None = None
+    gap: float | None = None
+    bound: float | None = None
+    nodes: int = 0
+    stopped_by: str | None = None
+    message: str = ""
+
+
+def scip_version() -> str:
+    """``"9.2.1"``: the SCIP ``pyscipopt`` runs; a clear error where it is not installed."""
+    try:
+        import pyscipopt
+    except ImportError:
+        raise ValueError("solver backend 'scip' needs pyscipopt: pip install "
+                         "'ltima-gym[scip]'") from None
+    return str(pyscipopt.Model().version())
+
+
+def run_scip(prob: pulp.LpProblem, time_limit: float | None, mip_gap: float,
+             warm_start: Mapping[str, float] | None, node_limit: int | None) -> ScipOutcome:
+    """Solve ``prob`` (a minimisation) with SCIP; variable values are set where a solution
+    exists."""
+    scip_version()  # installed, or a clear error
+    if warm_start:
+        by_name = prob.variablesDict()
+        for k, v in warm_start.items():
+            if k in by_name:
+                by_name[k].setInitialValue(v)
+    solver = pulp.SCIP_PY(msg=False, timeLimit=time_limit, gapRel=mip_gap,
+                          maxNodes=node_limit, warmStart=bool(warm_start))
+    prob.solve(solver)
+    model = prob.solverModel
+    said = str(model.getStatus())
+    nodes = int(model.getNTotalNodes())
+    stopped_by = ("time" if said == "timelimit" else
+                  "nodes" if said in ("nodelimit", "totalnodelimit") else None)
+    sol = prob.sol_status
+    if said in ("optimal", "gaplimit"):  # gaplimit: proven within mip_gap
+        status = "optimal"
+    elif said == "infeasible":
+        status = "infeasible"
+    elif sol in (pulp.LpSolutionIntegerFeasible, pulp.LpSolutionOptimal):
+        status = "feasible"
+    elif stopped_by is not None:
+        status = "no_solution"
+    else:
+        return ScipOutcome("error", nodes=nodes, message=f"SCIP status {said}")
+    if status in ("optimal", "feasible") and model_violation(prob) > 1e-5:
+        return ScipOutcome("error", nodes=nodes, message=f"SCIP returned a point that violates "
+                                                         f"the model by {model_violation(prob):.1e}")
+    constant = float(prob.objective.constant)  # (PuLP passes the objective without it)
+    bound = float(model.getDualbound()) + constant if prob.sense == pulp.LpMinimize else None
+    if bound is not None and not math.isfinite(bound):
+        bound = None
+    objective = float(pulp.value(prob.objective)) if status in ("optimal", "feasible") else None
+    gap = None
+    if objective is not None and bound is not None:
+        gap = max(0.0, (objective - bound) / max(abs(objective), 1e-10))
+    return ScipOutcome(status, objective, gap, bound, nodes, stopped_by, said)
