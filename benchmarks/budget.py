@@ -2,14 +2,15 @@
 last, and whether a flight is the same on a quiet and on a loaded machine.
 
 Flies the hard set, the two lee streets and (``--heldout N``) the first N held-out hard streets
-with the default expert, whose decisions end on a node budget (``PlannerConfig.node_limit``)
-with the wall clock only as a backstop. Per decision it records the nodes spent, the wall time
-and whether the backstop fired; it prints their distribution and how many decisions a smaller
-budget would have cut. ``--load K`` flies everything again with K busy processes on the
-machine's cores and compares every decision (maneuver and command to 1e-6) with the quiet run's.
-``--node-limit none`` sizes the budget: the clock alone ends the solves.
+(``--suite heldout``: the whole held-out suite) with the default expert, whose decisions end on
+a node budget (``PlannerConfig.node_limit``) with the wall clock only as a backstop. Per
+decision it records the nodes spent, the wall time and whether the backstop fired; it prints
+their distribution and how many decisions a smaller budget would have cut. ``--load K`` flies
+everything again with K busy processes on the machine's cores and compares every decision
+(maneuver and command to 1e-6) with the quiet run's. ``--node-limit none`` sizes the budget:
+the clock alone ends the solves.
 
-    python benchmarks/budget.py [--heldout 50] [--load 2] [--node-limit 200]
+    python benchmarks/budget.py [--heldout 50 | --suite heldout] [--load 2] [--node-limit 200]
         [--out runs/budget.json]
 """
 
@@ -38,15 +39,19 @@ def _hog(stop) -> None:  # a busy process: the load
         sum(i * i for i in range(10_000))
 
 
-def scenarios(heldout: int) -> dict:
-    from ltima.training.common.suites import HARD_SEEDS_START, SuiteCase
+def scenarios(heldout: int, suite_name: str | None = None) -> dict:
+    """The hard set, the lee streets, and the first ``heldout`` held-out hard streets or every
+    case of suite ``suite_name``."""
+    from ltima.training.common.suites import HARD_SEEDS_START, SuiteCase, suite
 
     cases = dict(hard_scenarios())
     for p in LEE_FILES:
         sc = load_scenario(p)
         cases[sc.name] = sc
-    for seed in range(HARD_SEEDS_START, HARD_SEEDS_START + heldout):
-        cases[f"hard:{seed}"] = SuiteCase(f"hard:{seed}").scenario()
+    keys = ([c.key for c in suite(suite_name)] if suite_name else
+            [f"hard:{s}" for s in range(HARD_SEEDS_START, HARD_SEEDS_START + heldout)])
+    for key in keys:
+        cases[key] = SuiteCase(key).scenario()
     return cases
 
 
@@ -100,6 +105,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--heldout", type=int, default=0, help="first N held-out hard streets")
+    p.add_argument("--suite", default=None, help="every case of this suite instead (heldout)")
     p.add_argument("--load", type=int, default=0, help="busy processes for a second, loaded run")
     p.add_argument("--node-limit", default="default",
                    help="nodes per decision, 'none' (the clock only) or 'default'")
@@ -109,7 +115,7 @@ def main() -> None:
     if args.node_limit != "default":
         config = dataclasses.replace(config, node_limit=None if args.node_limit == "none"
                                      else int(args.node_limit))
-    cases = scenarios(args.heldout)
+    cases = scenarios(args.heldout, args.suite)
     t0 = time.perf_counter()
     quiet = fly_all(cases, config)
     print(f"node limit {config.node_limit}, backstop {config.time_limit} s "

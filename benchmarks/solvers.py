@@ -11,8 +11,8 @@ formulation: decisions, solve time per decision (median / p95 / max, model build
 included), clock backstops, fallbacks, arrivals, the paper outcomes reproduced, arrivals equal
 to HiGHS's, and the gap to the proven eq. (16) optimum of the reference file where it has one.
 
-    python benchmarks/solvers.py [--heldout 20] [--backends highs cbc] [--out FILE.json]
-        [--markdown FILE.md]
+    python benchmarks/solvers.py [--heldout 20 | --suite heldout] [--backends highs cbc]
+        [--backstop 10] [--workers 1] [--out FILE.json] [--markdown FILE.md]
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -36,31 +37,47 @@ LEE_FILES = [Path(__file__).parents[1] / "tests" / "data" / f"lee-{side}.json"
              for side in ("middle", "north")]
 
 
-def cases(heldout: int) -> dict:
-    """Case key -> scenario (or preset name): the reference file's keys where it has them."""
-    from ltima.training.common.suites import HARD_SEEDS_START, SuiteCase
+def case_keys(heldout: int, suite_name: str | None) -> list[str]:
+    """The paper's scenarios, the hard set, the lee streets, then the first ``heldout`` held-out
+    hard streets, or every case of suite ``suite_name``."""
+    if suite_name is not None:
+        from ltima.training.common.suites import suite
 
-    out: dict = {f"paper:paper{k}": f"paper{k}" for k in range(1, 7)}
-    out.update({f"hard-set:{name}": sc for name, sc in hard_scenarios().items()})
-    out.update({f"file:{p.stem}": load_scenario(p) for p in LEE_FILES})
-    for seed in range(HARD_SEEDS_START, HARD_SEEDS_START + heldout):
-        out[f"hard:{seed}"] = SuiteCase(f"hard:{seed}").scenario()
-    return out
+        return [c.key for c in suite(suite_name)]
+    from ltima.training.common.suites import HARD_SEEDS_START
+
+    return ([f"paper:paper{k}" for k in range(1, 7)]
+            + [f"hard-set:{name}" for name in hard_scenarios()]
+            + [f"lee:{p.stem}" for p in LEE_FILES]
+            + [f"hard:{s}" for s in range(HARD_SEEDS_START, HARD_SEEDS_START + heldout)])
 
 
-def fly(all_cases: dict, config: PlannerConfig) -> dict:
-    out = {}
-    for key, sc in all_cases.items():
-        r = run_scenario(sc, config)
-        t = r.trajectory
-        out[key] = {
-            "arrival_time": t.arrival_time if t.arrived and not t.collided else None,
+def scenario_of(key: str):
+    from ltima.training.common.suites import SuiteCase
+
+    kind, _, name = key.partition(":")
+    if kind == "hard-set":
+        return hard_scenarios()[name]
+    if kind == "lee":
+        return load_scenario(Path(__file__).parents[1] / "tests" / "data" / f"{name}.json")
+    return SuiteCase(key).scenario()
+
+
+def fly_one(key: str, config: PlannerConfig) -> dict:
+    r = run_scenario(scenario_of(key), config)
+    t = r.trajectory
+    return {"case": key, "arrival_time": t.arrival_time if t.arrived and not t.collided else None,
             "collided": t.collided, "reproduced": r.reproduced,
             "solve": [s.extra["solve_time"] + s.extra["build_time"] for s in t.steps],
             "backstops": sum(bool(s.extra.get("backstop")) for s in t.steps),
-            "fallbacks": sum(bool(s.extra.get("fallback")) for s in t.steps),
-        }
-    return out
+            "fallbacks": sum(bool(s.extra.get("fallback")) for s in t.steps)}
+
+
+def fly(keys: list[str], config: PlannerConfig, workers: int) -> dict:
+    from ltima.training.common.parallel import run_tasks
+
+    out = {r["case"]: r for r in run_tasks(fly_one, [(k, config) for k in keys], workers)}
+    return {k: out[k] for k in keys}
 
 
 def table(rows: dict, exact: dict) -> str:
@@ -91,7 +108,12 @@ def main() -> None:
 
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--heldout", type=int, default=20)
+    p.add_argument("--heldout", type=int, default=20, help="first N held-out hard streets")
+    p.add_argument("--suite", default=None, help="fly this suite's cases instead (e.g. heldout)")
+    p.add_argument("--workers", type=int, default=1, help="processes (timings: use 1)")
+    p.add_argument("--backstop", type=float, default=None,
+                   help="wall-clock backstop per decision [s] for the backends other than "
+                        "HiGHS (default: the expert's 1 s); their times are reported, not bound")
     p.add_argument("--backends", nargs="+", choices=BACKENDS, default=None,
                    help="default: every backend installed here")
     p.add_argument("--formulations", nargs="+", choices=list(FORMULATIONS),
@@ -107,20 +129,22 @@ def main() -> None:
                 backends.append(b)
             except ValueError as err:
                 print(f"skipping {b}: {err}")
-    all_cases = cases(args.heldout)
+    keys = case_keys(args.heldout, args.suite)
     exact = load_exact()
     rows = {}
     for form in args.formulations:
         for backend in backends:
             t0 = time.perf_counter()
             config = dataclasses.replace(FORMULATIONS[form], backend=backend)
-            rows[(backend, form)] = fly(all_cases, config)
+            if backend != "highs" and args.backstop is not None:
+                config = dataclasses.replace(config, time_limit=args.backstop)
+            rows[(backend, form)] = fly(keys, config, args.workers)
             print(f"{backend} / {form}: {time.perf_counter() - t0:.0f} s", flush=True)
     text = table(rows, exact)
     print(text)
     if args.markdown:
-        args.markdown.write_text(f"Command: `python benchmarks/solvers.py --heldout "
-                                 f"{args.heldout}`\n\n{text}\n")
+        args.markdown.write_text(f"Command: `python benchmarks/solvers.py "
+                                 f"{' '.join(sys.argv[1:])}`\n\n{text}\n")
     if args.out:
         args.out.write_text(json.dumps({f"{b}/{f}": run for (b, f), run in rows.items()}))
 
