@@ -60,6 +60,16 @@ MUTANTS = [
   "tests/training/evaluation/test_reference.py"),
  ("registry: class import path not instantiated", "ltima/training/policies/registry.py", "    if isinstance(obj, type) or (not hasattr(obj, \"act\") and callable(obj)):", "    if not hasattr(obj, \"act\") and callable(obj):",
   "tests/training/policies/test_registry.py"),
+ ("budget: node limit not passed to HiGHS", "ltima/experts/solvers.py", "        h.setOptionValue(\"mip_max_nodes\", int(node_limit))", "        pass",
+  "tests/experts/test_budget.py"),
+ ("budget: lazy rounds' bound not kept", "ltima/experts/strategies.py", "            bound = result.bound if bound is None else max(bound, result.bound)", "            bound = None",
+  "tests/experts/test_budget.py"),
+ ("CBC: never killed", "ltima/experts/cbc.py", "        kill = None if time_limit is None else KILL_FACTOR * time_limit + 0.05", "        kill = None",
+  "tests/experts/test_cbc.py"),
+ ("CBC: bound without the objective's constant", "ltima/experts/cbc.py", "        bound += float(prob.objective.constant)", "        bound += 0.0",
+  "tests/experts/test_cbc.py"),
+ ("CBC: answer not checked", "ltima/experts/cbc.py", "    if violation > 1e-5:  # never a wrong plan", "    if violation > 1e9:  # never a wrong plan",
+  "tests/experts/test_cbc.py"),
 ]
 only = sys.argv[1:]
 rows = []
