@@ -73,7 +73,9 @@ def _summary_line(result) -> str:
     return (f"{s['scenario']}: {s['decisions']} | arrived {s['arrived']} at "
             f"{_fmt(s['arrival_time'])} s | min clearance {_fmt(s['min_clearance'], '.2f')} m | "
             f"solve median {1000 * s['solve_median']:.0f} ms, max {1000 * s['solve_max']:.0f} ms"
-            f" | fallbacks {s['fallbacks']} | paper: {repro} ({result.detail})")
+            f" | fallbacks {s['fallbacks']}"
+            + (f" | clock backstops {s['backstops']}" if s.get("backstops") else "")
+            + f" | paper: {repro} ({result.detail})")
 
 
 def cmd_scenario(args: argparse.Namespace) -> int:
