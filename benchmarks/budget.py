@@ -11,7 +11,7 @@ everything again with K busy processes on the machine's cores and compares every
 the clock alone ends the solves.
 
     python benchmarks/budget.py [--heldout 50 | --suite heldout] [--load 2] [--node-limit 200]
-        [--out runs/budget.json]
+        [--out runs/budget.json] [--compare runs/budget-quiet.json]
 """
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ def summary(run: dict, label: str) -> None:
 
 
 def compare(quiet: dict, loaded: dict) -> int:
-    """Cases whose flights differ; prints where each parts."""
+    """Cases whose flights differ (``loaded`` against ``quiet``); prints where each parts."""
     differ = 0
     for name, q in quiet.items():
         lo = loaded[name]
@@ -110,6 +110,9 @@ def main() -> None:
     p.add_argument("--node-limit", default="default",
                    help="nodes per decision, 'none' (the clock only) or 'default'")
     p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--compare", type=Path, default=None,
+                   help="compare every decision with the quiet run of an earlier --out file "
+                        "(e.g. this run flown while other jobs keep the cores busy)")
     args = p.parse_args()
     config = PlannerConfig()
     if args.node_limit != "default":
@@ -122,6 +125,11 @@ def main() -> None:
           f"({time.perf_counter() - t0:.0f} s)")
     summary(quiet, "quiet")
     result = {"node_limit": config.node_limit, "time_limit": config.time_limit, "quiet": quiet}
+    if args.compare:
+        earlier = json.loads(args.compare.read_text())["quiet"]
+        differ = compare(earlier, quiet)
+        print(f"flights that differ from {args.compare}: {differ} of {len(cases)}")
+        result["differ_from_earlier"] = differ
     if args.load:
         stop = mp.Event()
         hogs = [mp.Process(target=_hog, args=(stop,), daemon=True) for _ in range(args.load)]
