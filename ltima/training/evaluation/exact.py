@@ -195,7 +195,9 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
             "commit": _commit(), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "cases": records}
     if second_pass is not None:
-        data["second_pass"] = {"time_limit": second_pass, "of": f"the cases left {', '.join(redo)}",
+        data["second_pass"] = {"time_limit": second_pass,
+                               "of": "cases the first pass left unproven, solved again under a "
+                                     "larger limit (each record's limit and commit say which)",
                                "cases": sorted(k for k, v in records.items()
                                                if v.get("limit", {}).get("value", time_limit)
                                                != time_limit)}

@@ -52,7 +52,7 @@ def test_the_files_optima_and_bounds_are_consistent_with_its_flights():
             assert v["expert"]["arrival_time"] >= v["arrival_time"] - 1.0 - 1e-9, key
             early += [key] * (v["expert"]["arrival_time"] < v["arrival_time"])
     assert len(early) <= 5, early  # 4 of the first pass, hard:2500022 of the second
-    assert sum(v["status"] == "optimal" for v in data["cases"].values()) >= 249
+    assert sum(v["status"] == "optimal" for v in data["cases"].values()) >= 250
 
 
 def test_the_proven_optimum_is_never_above_the_experts_arrival():
