@@ -13,6 +13,7 @@ to HiGHS's, and the gap to the proven eq. (16) optimum of the reference file whe
 
     python benchmarks/solvers.py [--heldout 20 | --suite heldout] [--backends highs cbc]
         [--backstop 10] [--workers 1] [--out FILE.json] [--markdown FILE.md]
+    python benchmarks/solvers.py --table FILE.json    # the table of a saved run
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ def fly(keys: list[str], config: PlannerConfig, workers: int) -> dict:
 
 
 def table(rows: dict, exact: dict) -> str:
-    lines = ["| backend | formulation | decisions | solve median / p95 / max [ms] | "
+    lines = ["| backend | formulation | decisions | decision median / p95 / max [ms] | "
              "backstops | fallbacks | arrived | paper reproduced | = HiGHS's arrival | "
              "vs eq. 16: within 1 s (n) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -120,7 +121,13 @@ def main() -> None:
                    default=list(FORMULATIONS))
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--markdown", type=Path, default=None)
+    p.add_argument("--table", type=Path, default=None, metavar="JSON",
+                   help="print the table of an earlier run's --out file and stop")
     args = p.parse_args()
+    if args.table:
+        saved = json.loads(args.table.read_text())
+        print(table({tuple(k.split("/")): v for k, v in saved.items()}, load_exact()))
+        return
     backends = args.backends or []
     if not backends:
         for b in BACKENDS:
