@@ -25,30 +25,18 @@ import tempfile
 import time
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
 import pulp
 
-from ltima.experts.checks import model_violation
+from ltima.experts.outcome import Outcome, model_violation
 
-__all__ = ["CBC_BACKENDS", "KILL_FACTOR", "CbcOutcome", "cbc_binary", "cbc_version", "run_cbc",
+__all__ = ["CBC_BACKENDS", "KILL_FACTOR", "cbc_binary", "cbc_version", "run_cbc",
            "which"]
 
 CBC_BACKENDS = ("cbc", "cbc-current")
 KILL_FACTOR = 1.2
 """A CBC process still running at this multiple of its time limit is killed."""
-
-
-@dataclass(frozen=True)
-class CbcOutcome:
-    status: str
-    objective: float | None = None
-    gap: float | None = None
-    bound: float | None = None
-    nodes: int = 0
-    stopped_by: str | None = None
-    message: str = ""
 
 
 def cbc_binary(backend: str) -> str:
@@ -97,7 +85,7 @@ def _report(log: str) -> dict[str, float]:
 
 def run_cbc(prob: pulp.LpProblem, backend: str, time_limit: float | None, mip_gap: float,
             warm_start: Mapping[str, float] | None, threads: int, node_limit: int | None
-            ) -> CbcOutcome:
+            ) -> Outcome:
     """Solve ``prob`` (a minimisation) with CBC ``backend``; variable values are set where a
     solution exists. Never runs past :data:`KILL_FACTOR` times ``time_limit``."""
     path = cbc_binary(backend)
@@ -127,11 +115,11 @@ def run_cbc(prob: pulp.LpProblem, backend: str, time_limit: float | None, mip_ga
             done = subprocess.run(args, capture_output=True, text=True, timeout=kill,
                                   stdin=subprocess.DEVNULL)
         except subprocess.TimeoutExpired:
-            return CbcOutcome("no_solution", stopped_by="time",
+            return Outcome("no_solution", stopped_by="time",
                               message=f"CBC killed at {kill:.2f} s, {KILL_FACTOR:g}x its "
                                       f"{time_limit:g} s limit (it did not stop by itself)")
         if done.returncode != 0 or not Path(sol).is_file():
-            return CbcOutcome("error", message=f"CBC exited with {done.returncode} and no "
+            return Outcome("error", message=f"CBC exited with {done.returncode} and no "
                                                f"solution file: {done.stdout[-300:]!r}")
         status, values, _, _, _, sol_status = helper.readsol_MPS(sol, prob, vs, vnames, cnames)
     elapsed = time.perf_counter() - t0
@@ -142,7 +130,7 @@ def run_cbc(prob: pulp.LpProblem, backend: str, time_limit: float | None, mip_ga
 
 
 def _outcome(prob: pulp.LpProblem, log: str, time_limit: float | None,
-             node_limit: int | None, timed_out: bool) -> CbcOutcome:
+             node_limit: int | None, timed_out: bool) -> Outcome:
     report = _report(log)
     nodes = int(report.get("nodes", 0))
     sol = prob.sol_status
@@ -164,7 +152,7 @@ def _outcome(prob: pulp.LpProblem, log: str, time_limit: float | None,
     if status == "infeasible" and stopped_by == "time":
         # CBC cut short by its time limit can say "Integer infeasible" of a feasible model
         # (its preprocessing's cut generators stopped early): that is no proof
-        return CbcOutcome("no_solution", nodes=nodes, stopped_by="time",
+        return Outcome("no_solution", nodes=nodes, stopped_by="time",
                           message=f"CBC stopped at its {time_limit:g} s time limit (it said "
                                   f"'infeasible', which a time-limited CBC also says of "
                                   f"feasible models)")
@@ -172,7 +160,7 @@ def _outcome(prob: pulp.LpProblem, log: str, time_limit: float | None,
         status = "no_solution"
     violation = model_violation(prob) if status in ("optimal", "feasible") else 0.0
     if violation > 1e-5:  # never a wrong plan (the bundled CBC has returned wrong "optimal"s)
-        return CbcOutcome("error", nodes=nodes, message=f"CBC returned a point that violates "
+        return Outcome("error", nodes=nodes, message=f"CBC returned a point that violates "
                                                         f"the model by {violation:.1e}")
     bound = report.get("bound")
     if status == "optimal" and bound is None:
@@ -185,8 +173,8 @@ def _outcome(prob: pulp.LpProblem, log: str, time_limit: float | None,
         gap = max(0.0, (objective - bound) / max(abs(objective), 1e-10))
     if prob.sense == pulp.LpMaximize:
         bound = None
-    return CbcOutcome(status, objective, gap, bound if bound is None or math.isfinite(bound)
-                      else None, nodes, stopped_by, said)
+    return Outcome(status, objective, gap, said,
+                   bound if bound is None or math.isfinite(bound) else None, nodes, stopped_by)
 
 
 def which(backend: str) -> str:

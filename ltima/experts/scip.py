@@ -6,24 +6,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 import pulp
 
-from ltima.experts.checks import model_violation
+from ltima.experts.outcome import Outcome, model_violation
 
-__all__ = ["ScipOutcome", "run_scip", "scip_version"]
-
-
-@dataclass(frozen=True)
-class ScipOutcome:
-    status: str
-    objective: float | None = None
-    gap: float | None = None
-    bound: float | None = None
-    nodes: int = 0
-    stopped_by: str | None = None
-    message: str = ""
+__all__ = ["run_scip", "scip_version"]
 
 
 def scip_version() -> str:
@@ -37,7 +25,7 @@ def scip_version() -> str:
 
 
 def run_scip(prob: pulp.LpProblem, time_limit: float | None, mip_gap: float,
-             warm_start: Mapping[str, float] | None, node_limit: int | None) -> ScipOutcome:
+             warm_start: Mapping[str, float] | None, node_limit: int | None) -> Outcome:
     """Solve ``prob`` (a minimisation) with SCIP; variable values are set where a solution
     exists."""
     scip_version()  # installed, or a clear error
@@ -64,9 +52,9 @@ def run_scip(prob: pulp.LpProblem, time_limit: float | None, mip_gap: float,
     elif stopped_by is not None:
         status = "no_solution"
     else:
-        return ScipOutcome("error", nodes=nodes, message=f"SCIP status {said}")
+        return Outcome("error", nodes=nodes, message=f"SCIP status {said}")
     if status in ("optimal", "feasible") and model_violation(prob) > 1e-5:
-        return ScipOutcome("error", nodes=nodes, message=f"SCIP returned a point that violates "
+        return Outcome("error", nodes=nodes, message=f"SCIP returned a point that violates "
                                                          f"the model by {model_violation(prob):.1e}")
     constant = float(prob.objective.constant)  # (PuLP passes the objective without it)
     bound = float(model.getDualbound()) + constant if prob.sense == pulp.LpMinimize else None
@@ -76,4 +64,4 @@ def run_scip(prob: pulp.LpProblem, time_limit: float | None, mip_gap: float,
     gap = None
     if objective is not None and bound is not None:
         gap = max(0.0, (objective - bound) / max(abs(objective), 1e-10))
-    return ScipOutcome(status, objective, gap, bound, nodes, stopped_by, said)
+    return Outcome(status, objective, gap, said, bound, nodes, stopped_by)

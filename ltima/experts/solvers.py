@@ -29,6 +29,7 @@ import numpy as np
 import pulp
 
 from ltima.experts.cbc import CBC_BACKENDS, cbc_binary, run_cbc
+from ltima.experts.outcome import Outcome
 from ltima.experts.scip import run_scip, scip_version
 
 __all__ = ["SolveResult", "solve", "require_backend", "BACKENDS"]
@@ -79,17 +80,6 @@ def require_backend(backend: str) -> None:
     _installed(backend)
 
 
-@dataclass(frozen=True)
-class _Outcome:
-    status: str
-    objective: float | None = None
-    gap: float | None = None
-    message: str = ""
-    bound: float | None = None
-    nodes: int = 0
-    stopped_by: str | None = None
-
-
 def solve(
     prob: pulp.LpProblem,
     backend: str = "highs",
@@ -115,14 +105,11 @@ def solve(
         if backend == "highs":
             out = _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit)
         elif backend == "scip":
-            got = run_scip(prob, time_limit, mip_gap, warm_start, node_limit)
-            out = _Outcome(got.status, got.objective, got.gap, got.message, got.bound,
-                           got.nodes, got.stopped_by)
+            out = run_scip(prob, time_limit, mip_gap, warm_start, node_limit)
         else:
-            out = _solve_cbc(prob, backend, time_limit, mip_gap, warm_start, threads,
-                             node_limit)
+            out = run_cbc(prob, backend, time_limit, mip_gap, warm_start, threads, node_limit)
     except Exception as err:  # a solver crash must not take the caller down
-        out = _Outcome("error", message=f"{type(err).__name__}: {err}")
+        out = Outcome("error", message=f"{type(err).__name__}: {err}")
     return SolveResult(out.status, out.objective, out.gap, time.perf_counter() - t0, backend,
                        out.message, out.bound, out.nodes, out.stopped_by)
 
@@ -154,7 +141,7 @@ def _new_highs(highspy):
     return h
 
 
-def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> _Outcome:
+def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> Outcome:
     import highspy
 
     variables = prob.variables()
@@ -246,11 +233,11 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> 
         stopped_by = "time" if model_status == S.kTimeLimit else (
             "nodes" if model_status == S.kSolutionLimit else None)
     else:
-        return _Outcome("error", message=f"HiGHS model status "
+        return Outcome("error", message=f"HiGHS model status "
                                          f"{h.modelStatusToString(model_status)}", nodes=nodes)
     violation = _violation(h, lp, np.array(integer, dtype=bool))
     if status in ("optimal", "feasible") and violation > 1e-5:  # never a wrong plan
-        return _Outcome("error", message=f"HiGHS returned a point that violates the model by "
+        return Outcome("error", message=f"HiGHS returned a point that violates the model by "
                                          f"{violation:.1e}", nodes=nodes)
     bound = _dual_bound(info, sense, any(integer), status)
     message = h.modelStatusToString(model_status)
@@ -262,8 +249,8 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> 
             v.varValue = values[j]
         obj = sense * info.objective_function_value
         gap = float(info.mip_gap) if any(integer) and math.isfinite(info.mip_gap) else 0.0
-        return _Outcome(status, obj, gap, message, bound, nodes, stopped_by)
-    return _Outcome(status, None, None, message, bound, nodes, stopped_by)
+        return Outcome(status, obj, gap, message, bound, nodes, stopped_by)
+    return Outcome(status, None, None, message, bound, nodes, stopped_by)
 
 
 def _dual_bound(info, sense: float, mip: bool, status: str) -> float | None:
@@ -291,10 +278,3 @@ def _violation(h, lp, integer: np.ndarray) -> float:
     if integer.any():
         worst = max(worst, float(np.max(np.abs(x[integer] - np.round(x[integer])))))
     return worst
-
-
-def _solve_cbc(prob, backend, time_limit, mip_gap, warm_start, threads, node_limit
-               ) -> _Outcome:
-    out = run_cbc(prob, backend, time_limit, mip_gap, warm_start, threads, node_limit)
-    return _Outcome(out.status, out.objective, out.gap, out.message, out.bound, out.nodes,
-                    out.stopped_by)

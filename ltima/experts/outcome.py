@@ -1,13 +1,28 @@
-"""A solver's answer checked against the model it was given: a plan that breaks a row, a bound
-or integrality is never flown (the bundled CBC has returned wrong "optimal" answers)."""
+"""What a solver backend returns (:class:`Outcome`), and its point checked against the model it
+was given: a plan that breaks a row, a bound or integrality is never flown (the bundled CBC has
+returned wrong "optimal" answers)."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import pulp
 
-__all__ = ["model_violation"]
+__all__ = ["Outcome", "model_violation"]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One backend's answer, before :func:`ltima.experts.solvers.solve` times it."""
+
+    status: str
+    objective: float | None = None
+    gap: float | None = None
+    message: str = ""
+    bound: float | None = None
+    nodes: int = 0
+    stopped_by: str | None = None
 
 
 def model_violation(prob: pulp.LpProblem) -> float:
