@@ -17,7 +17,6 @@ the clock alone ends the solves.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import multiprocessing as mp
 import time
@@ -25,8 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ltima.argtypes import node_limit
 from ltima.experts.policy import MILPExpert, fly
-from ltima.experts.strategies import PlannerConfig
+from ltima.experts.strategies import NODE_LIMIT, PlannerConfig
 from ltima_gym import XCELL, LTIMAEnv, load_scenario
 from ltima_gym.hard_set import hard_scenarios
 
@@ -107,17 +107,14 @@ def main() -> None:
     p.add_argument("--heldout", type=int, default=0, help="first N held-out hard streets")
     p.add_argument("--suite", default=None, help="every case of this suite instead (heldout)")
     p.add_argument("--load", type=int, default=0, help="busy processes for a second, loaded run")
-    p.add_argument("--node-limit", default="default",
-                   help="nodes per decision, 'none' (the clock only) or 'default'")
+    p.add_argument("--node-limit", type=node_limit, default=NODE_LIMIT,
+                   help=f"nodes per decision (default {NODE_LIMIT}) or 'none' (the clock only)")
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--compare", type=Path, default=None,
                    help="compare every decision with the quiet run of an earlier --out file "
                         "(e.g. this run flown while other jobs keep the cores busy)")
     args = p.parse_args()
-    config = PlannerConfig()
-    if args.node_limit != "default":
-        config = dataclasses.replace(config, node_limit=None if args.node_limit == "none"
-                                     else int(args.node_limit))
+    config = PlannerConfig(node_limit=args.node_limit)
     cases = scenarios(args.heldout, args.suite)
     t0 = time.perf_counter()
     quiet = fly_all(cases, config)

@@ -19,7 +19,6 @@ import contextlib
 import functools
 import math
 import re
-import shutil
 import subprocess
 import tempfile
 import time
@@ -29,10 +28,9 @@ from pathlib import Path
 
 import pulp
 
-from ltima.experts.outcome import Outcome, model_violation
+from ltima.experts.outcome import Outcome, model_violation, relative_gap, set_warm_start
 
-__all__ = ["CBC_BACKENDS", "KILL_FACTOR", "cbc_binary", "cbc_version", "run_cbc",
-           "which"]
+__all__ = ["CBC_BACKENDS", "KILL_FACTOR", "cbc_binary", "cbc_version", "run_cbc"]
 
 CBC_BACKENDS = ("cbc", "cbc-current")
 KILL_FACTOR = 1.2
@@ -48,7 +46,7 @@ def cbc_binary(backend: str) -> str:
             found = path().path if path is not None else None
         if not found or not Path(found).is_file():
             raise ValueError("solver backend 'cbc' is PuLP's bundled CBC, which this PuLP does "
-                             "not ship (PuLP 4 dropped it); install 'pulp>=2.8,<4' or use "
+                             "not ship (PuLP 4 dropped it); install 'pulp>=3.3.1,<4' or use "
                              "'cbc-current' (pip install 'ltima-gym[cbc]')")
         return str(found)
     if backend == "cbc-current":
@@ -97,10 +95,7 @@ def run_cbc(prob: pulp.LpProblem, backend: str, time_limit: float | None, mip_ga
         if prob.sense == pulp.LpMaximize:
             args.append("-max")
         if warm_start:
-            by_name = prob.variablesDict()
-            for k, v in warm_start.items():
-                if k in by_name:
-                    by_name[k].setInitialValue(v)
+            set_warm_start(prob, warm_start)
             helper.writesol(mst, prob, vs, vnames, cnames)
             args += ["-mips", mst]
         if time_limit is not None:
@@ -116,11 +111,11 @@ def run_cbc(prob: pulp.LpProblem, backend: str, time_limit: float | None, mip_ga
                                   stdin=subprocess.DEVNULL)
         except subprocess.TimeoutExpired:
             return Outcome("no_solution", stopped_by="time",
-                              message=f"CBC killed at {kill:.2f} s, {KILL_FACTOR:g}x its "
-                                      f"{time_limit:g} s limit (it did not stop by itself)")
+                           message=f"CBC killed at {kill:.2f} s, {KILL_FACTOR:g}x its "
+                                   f"{time_limit:g} s limit (it did not stop by itself)")
         if done.returncode != 0 or not Path(sol).is_file():
             return Outcome("error", message=f"CBC exited with {done.returncode} and no "
-                                               f"solution file: {done.stdout[-300:]!r}")
+                                            f"solution file: {done.stdout[-300:]!r}")
         status, values, _, _, _, sol_status = helper.readsol_MPS(sol, prob, vs, vnames, cnames)
     elapsed = time.perf_counter() - t0
     prob.assignVarsVals(values)
@@ -153,34 +148,24 @@ def _outcome(prob: pulp.LpProblem, log: str, time_limit: float | None,
         # CBC cut short by its time limit can say "Integer infeasible" of a feasible model
         # (its preprocessing's cut generators stopped early): that is no proof
         return Outcome("no_solution", nodes=nodes, stopped_by="time",
-                          message=f"CBC stopped at its {time_limit:g} s time limit (it said "
-                                  f"'infeasible', which a time-limited CBC also says of "
-                                  f"feasible models)")
+                       message=f"CBC stopped at its {time_limit:g} s time limit (it said "
+                               f"'infeasible', which a time-limited CBC also says of "
+                               f"feasible models)")
     if status == "infeasible" and stopped_by is not None:
         status = "no_solution"
     violation = model_violation(prob) if status in ("optimal", "feasible") else 0.0
     if violation > 1e-5:  # never a wrong plan (the bundled CBC has returned wrong "optimal"s)
         return Outcome("error", nodes=nodes, message=f"CBC returned a point that violates "
-                                                        f"the model by {violation:.1e}")
+                                                     f"the model by {violation:.1e}")
     bound = report.get("bound")
     if status == "optimal" and bound is None:
         bound = report.get("objective")
     if bound is not None:  # CBC reports the objective without its constant (MPS has none)
         bound += float(prob.objective.constant)
+    if bound is not None and not math.isfinite(bound):
+        bound = None
     objective = float(pulp.value(prob.objective)) if status in ("optimal", "feasible") else None
-    gap = None
-    if objective is not None and bound is not None and math.isfinite(bound):
-        gap = max(0.0, (objective - bound) / max(abs(objective), 1e-10))
+    gap = relative_gap(objective, bound)
     if prob.sense == pulp.LpMaximize:
         bound = None
-    return Outcome(status, objective, gap, said,
-                   bound if bound is None or math.isfinite(bound) else None, nodes, stopped_by)
-
-
-def which(backend: str) -> str:
-    """``"CBC 2.10.3 (/path/to/cbc)"``: the binary a backend runs, for ``--help`` texts."""
-    try:
-        path = cbc_binary(backend)
-    except ValueError as err:
-        return f"not installed: {err}"
-    return f"CBC {cbc_version(backend)} ({shutil.which(path) or path})"
+    return Outcome(status, objective, gap, said, bound, nodes, stopped_by)

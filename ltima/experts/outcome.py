@@ -5,11 +5,12 @@ returned wrong "optimal" answers)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import pulp
 
-__all__ = ["Outcome", "model_violation"]
+__all__ = ["Outcome", "model_violation", "set_warm_start", "relative_gap"]
 
 
 @dataclass(frozen=True)
@@ -23,6 +24,22 @@ class Outcome:
     bound: float | None = None
     nodes: int = 0
     stopped_by: str | None = None
+
+
+def set_warm_start(prob: pulp.LpProblem, warm_start: Mapping[str, float] | None) -> None:
+    """Give the named variables of ``prob`` their warm-start values (PuLP's initial values)."""
+    if warm_start:
+        by_name = prob.variablesDict()
+        for k, v in warm_start.items():
+            if k in by_name:
+                by_name[k].setInitialValue(v)
+
+
+def relative_gap(objective: float | None, bound: float | None) -> float | None:
+    """``(objective - bound) / |objective|``, at least 0; None without both."""
+    if objective is None or bound is None:
+        return None
+    return max(0.0, (objective - bound) / max(abs(objective), 1e-10))
 
 
 def model_violation(prob: pulp.LpProblem) -> float:

@@ -137,12 +137,11 @@ class MILPExpert:
             cfg, node_limit=max(int(cfg.node_limit * SEEDED_SHARE), 2))
         plan = receding_horizon_plan(self.vehicle, world, state, previous_velocity, seeded_cfg,
                                      warm, rows)
-        rest = spend(cfg, plan)
         if plan.ok or plan.status not in ("no_solution", "error") or (
                 plan.backstop and plan.build_time + plan.solve_time >= cfg.time_limit):
             return plan
-        full = receding_horizon_plan(self.vehicle, world, state, previous_velocity,
-                                     dataclasses.replace(rest, obstacle_rows="reachable"), warm)
+        rest = dataclasses.replace(spend(cfg, plan), obstacle_rows="reachable")
+        full = receding_horizon_plan(self.vehicle, world, state, previous_velocity, rest, warm)
         full.build_time += plan.build_time
         full.solve_time += plan.solve_time
         full.nodes += plan.nodes

@@ -9,13 +9,13 @@ from collections.abc import Mapping
 
 import pulp
 
-from ltima.experts.outcome import Outcome, model_violation
+from ltima.experts.outcome import Outcome, model_violation, relative_gap, set_warm_start
 
 __all__ = ["run_scip", "scip_version"]
 
 
 def scip_version() -> str:
-    """``"9.2.1"``: the SCIP ``pyscipopt`` runs; a clear error where it is not installed."""
+    """``"10.0"``: the SCIP ``pyscipopt`` runs; a clear error where it is not installed."""
     try:
         import pyscipopt
     except ImportError:
@@ -29,11 +29,7 @@ def run_scip(prob: pulp.LpProblem, time_limit: float | None, mip_gap: float,
     """Solve ``prob`` (a minimisation) with SCIP; variable values are set where a solution
     exists."""
     scip_version()  # installed, or a clear error
-    if warm_start:
-        by_name = prob.variablesDict()
-        for k, v in warm_start.items():
-            if k in by_name:
-                by_name[k].setInitialValue(v)
+    set_warm_start(prob, warm_start)
     solver = pulp.SCIP_PY(msg=False, timeLimit=time_limit, gapRel=mip_gap,
                           maxNodes=node_limit, warmStart=bool(warm_start))
     prob.solve(solver)
@@ -53,15 +49,14 @@ def run_scip(prob: pulp.LpProblem, time_limit: float | None, mip_gap: float,
         status = "no_solution"
     else:
         return Outcome("error", nodes=nodes, message=f"SCIP status {said}")
-    if status in ("optimal", "feasible") and model_violation(prob) > 1e-5:
+    violation = model_violation(prob) if status in ("optimal", "feasible") else 0.0
+    if violation > 1e-5:
         return Outcome("error", nodes=nodes, message=f"SCIP returned a point that violates "
-                                                         f"the model by {model_violation(prob):.1e}")
+                                                     f"the model by {violation:.1e}")
     constant = float(prob.objective.constant)  # (PuLP passes the objective without it)
     bound = float(model.getDualbound()) + constant if prob.sense == pulp.LpMinimize else None
     if bound is not None and not math.isfinite(bound):
         bound = None
     objective = float(pulp.value(prob.objective)) if status in ("optimal", "feasible") else None
-    gap = None
-    if objective is not None and bound is not None:
-        gap = max(0.0, (objective - bound) / max(abs(objective), 1e-10))
-    return Outcome(status, objective, gap, said, bound, nodes, stopped_by)
+    return Outcome(status, objective, relative_gap(objective, bound), said, bound, nodes,
+                   stopped_by)

@@ -1,5 +1,5 @@
-"""Solver backends for PuLP models: HiGHS (through highspy) and CBC (PuLP's bundled binary or
-a current build, :mod:`ltima.experts.cbc`).
+"""Solver backends for PuLP models: HiGHS (through highspy), CBC (PuLP's bundled binary or a
+current build, :mod:`ltima.experts.cbc`) and SCIP (:mod:`ltima.experts.scip`).
 
 ``solve`` never raises for a solver failure: every outcome comes back as a :class:`SolveResult`
 whose ``status`` is one of
@@ -51,10 +51,10 @@ class SolveResult:
     backend: str
     message: str = ""
     bound: float | None = None
-    """The solver's proven lower bound on the objective (a minimisation), where it reports one:
-    HiGHS's dual bound, also when no incumbent was found; None for CBC."""
+    """The solver's proven lower bound on the objective (a minimisation), where it reports one
+    (HiGHS's and SCIP's dual bound, also when no incumbent was found; CBC's reported bound)."""
     nodes: int = 0
-    """Branch-and-bound nodes the solve took (HiGHS; 0 where the backend does not report it)."""
+    """Branch-and-bound nodes the solve took (0 where the backend does not report it)."""
     stopped_by: str | None = None
     """What ended an unfinished solve: ``"nodes"`` (the work budget), ``"time"`` (the wall
     clock), or None (it finished: optimal, infeasible, or an error)."""
@@ -92,8 +92,8 @@ def solve(
     """Solve ``prob`` in place (variable values are set when a solution exists).
 
     ``node_limit``: the most branch-and-bound nodes (HiGHS ``mip_max_nodes``, CBC
-    ``maxNodes``, SCIP ``limits/nodes``), a limit on work that ends a solve at the same point on any machine and
-    under any load; ``time_limit`` [s] is the wall clock's."""
+    ``maxNodes``, SCIP ``limits/nodes``), a limit on work that ends a solve at the same point
+    on any machine and under any load; ``time_limit`` [s] is the wall clock's."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown solver backend {backend!r}; choose one of {BACKENDS}")
     if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):

@@ -24,7 +24,7 @@ from ltima.experts.milp import (
     is_constant,
     lin,
 )
-from ltima.experts.solvers import BACKENDS, SolveResult, require_backend, solve
+from ltima.experts.solvers import SolveResult, require_backend, solve
 from ltima.experts.terminal import cost_to_go_objective, safe_stop
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
@@ -72,14 +72,16 @@ class PlannerConfig:
     """Use the unit vector toward the goal in eq. (39); the paper's raw ``p_f - p_0`` makes the
     velocity term outweigh the position term by the distance to the goal."""
     backend: str = "highs"
-    """``"highs"`` (default, fast and correct in ``benchmarks/milp_rh.py``) or ``"cbc"``."""
+    """One of :data:`ltima.experts.solvers.BACKENDS`: ``"highs"`` (default, the fastest in
+    ``benchmarks/solvers.py``), ``"cbc"``, ``"cbc-current"`` or ``"scip"``."""
     time_limit: float = 1.0
     """Wall-clock backstop of one decision [s], model building included (the paper's real-time
     budget). The work budget below is what ends a solve, so that a decision is the same on any
     machine and under any load; a decision the clock cuts short says so (``Plan.backstop``)."""
     node_limit: int | None = NODE_LIMIT
     """Branch-and-bound nodes one decision may spend over all its solves (HiGHS
-    ``mip_max_nodes``, CBC ``maxNodes``): the deterministic work budget. None: the clock only."""
+    ``mip_max_nodes``, CBC ``maxNodes``, SCIP ``limits/nodes``): the deterministic work budget.
+    None: the clock only."""
     lazy_rounds: int = LAZY_ROUNDS
     """Most solves of the lazy-row loop in one decision."""
     mip_gap: float = 1e-4
@@ -108,9 +110,7 @@ class PlannerConfig:
                              f"{self.horizon!r}")
         if not (isinstance(self.n_sides, int) and self.n_sides >= 4):
             raise ValueError(f"n_sides must be an integer >= 4, got {self.n_sides!r}")
-        if self.backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
-        require_backend(self.backend)
+        require_backend(self.backend)  # one of BACKENDS, and installed here
         if self.terminal not in TERMINALS:
             raise ValueError(f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
         for name in ("q", "r"):
@@ -239,7 +239,7 @@ def arrival_binaries(f: Formulation, radius: float) -> dict[int, pulp.LpVariable
 def _solve_formulation(
     f: Formulation, strategy: str, config: PlannerConfig, t_start: float,
     warm: Mapping[str, float] | None = None, time_limit: float | None = None,
-    rows: Iterable[tuple[str, int, int]] = (), node_limit: int | None | str = "config",
+    rows: Iterable[tuple[str, int, int]] = (), *, node_limit: int | None,
 ) -> Plan:
     """Solve ``f``; under lazy obstacle rows, start from the obstacle-steps ``rows``, add those
     the solution violates and re-solve until it violates none (its optimum is then that of the
@@ -247,7 +247,7 @@ def _solve_formulation(
     optimum).
 
     The budget is work: at most ``node_limit`` branch-and-bound nodes over all the solves
-    (``config.node_limit`` unless given; None: no limit) and ``config.lazy_rounds`` solves, so
+    (None: no limit) and ``config.lazy_rounds`` solves, so
     that the same model ends at the same point on any machine. The wall clock
     (``time_limit``, from ``t_start``: model building counts) is a backstop; a solve it ends
     sets ``plan.backstop``."""
@@ -255,8 +255,7 @@ def _solve_formulation(
         f.seed(rows)
     build_time = time.perf_counter() - t_start
     limit = time_limit or config.time_limit
-    nodes_left = config.node_limit if node_limit == "config" else node_limit
-    assert nodes_left is None or isinstance(nodes_left, int)
+    nodes_left = node_limit
     solve_time, added, iterations, nodes = 0.0, 0.0, 0, 0
     bound: float | None = None
     backstop = False
@@ -445,7 +444,8 @@ def receding_horizon_plan(
         smoothing_tie_break(f)
     except Infeasible as err:
         return _failed("receding_horizon", config, t0, f"row {err} cannot hold")
-    plan = _solve_formulation(f, "receding_horizon", config, t0, warm, rows=rows)
+    plan = _solve_formulation(f, "receding_horizon", config, t0, warm, rows=rows,
+                              node_limit=config.node_limit)
     if plan.ok and r:
         plan.arrival_step = next((i for i, ri in r.items() if (ri.varValue or 0) > 0.5), None)
     return plan
@@ -519,7 +519,8 @@ def fixed_horizon_plan(
         return _failed("fixed_horizon", config, t0, f"row {err} cannot hold")
     f.prob += elapsed_time(f)
     smoothing_tie_break(f)
-    plan = _solve_formulation(f, "fixed_horizon", config, t0, time_limit=time_limit)
+    plan = _solve_formulation(f, "fixed_horizon", config, t0, time_limit=time_limit,
+                              node_limit=config.node_limit)
     if plan.ok:
         plan.arrival_step = horizon
     return plan

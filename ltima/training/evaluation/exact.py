@@ -1,7 +1,7 @@
 """The exact reference of a suite: eq. (16) solved for every case, from the expert's flight.
 
     python -m ltima.training.evaluation.exact [--suite all] [--time-limit 60] [--workers 2]
-                                              [--second-pass 300] [--out FILE]
+        [--second-pass 600 [--redo feasible no_solution]] [--out FILE]
 
 For every case the expert (the default receding-horizon MILP) flies, eq. (16) is solved with
 the horizon the flight's arrival allows (its step count plus one: the flight bounds the
@@ -20,7 +20,8 @@ case is in. ``--second-pass S`` then solves the cases left ``feasible`` again wi
 second limit (the hard streets' long flights: 60 s leaves gaps of 58 % or more that 300 s
 closes on some), recorded per case in its ``limit``; ``--redo feasible no_solution`` takes the
 cases without a plan too, and a larger ``S`` solves again what a smaller one did not prove.
-Only proven optima serve as the regret's reference (:func:`ltima.training.evaluation.reference.load_exact`).
+Only proven optima serve as the regret's reference
+(:func:`ltima.training.evaluation.reference.load_exact`).
 """
 
 from __future__ import annotations
