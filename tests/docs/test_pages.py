@@ -1,0 +1,67 @@
+"""The documentation: generated pages current, every registered id with its page, the snippets
+of the README and the pages run as printed."""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _pages():
+    spec = importlib.util.spec_from_file_location("ltima_docs_pages", ROOT / "docs" / "pages.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_committed_pages_are_what_their_files_generate(capsys):
+    assert _pages().main(["--check"]) == 0, capsys.readouterr().out
+
+
+def test_every_registered_id_has_its_page():
+    import gymnasium as gym
+
+    import ltima_gym  # noqa: F401
+
+    pages = _pages().env_pages()
+    for env_id in (k for k in gym.registry if k.startswith("ltima/")):
+        text = pages[ROOT / "docs" / "envs" / f"{env_id.replace('/', '-')}.md"]
+        assert f"# {env_id}" in text
+        for section in ("Action Space", "Observation Space", "Rewards", "Episode End",
+                        "Arguments", "Version History"):
+            assert f"## {section}" in text, (env_id, section)
+
+
+def test_a_stale_block_is_regenerated_and_an_unknown_one_refused():
+    pages = _pages()
+    stale = "before\n<!-- generated:heldout -->\n| old | table |\n<!-- end:heldout -->\nafter"
+    fresh = pages.fill(stale, "x.md")
+    assert "| old | table |" not in fresh and "`milp`" in fresh and fresh.endswith("after")
+    assert pages.fill(fresh, "x.md") == fresh
+    with pytest.raises(ValueError, match="unknown generated block 'nope'"):
+        pages.fill("<!-- generated:nope -->\n<!-- end:nope -->", "x.md")
+
+
+def _python_blocks() -> list[tuple[str, str]]:
+    """Every ```python block of the README and the docs' pages, by where it is; a block the
+    line ``<!-- not run: REASON -->`` precedes is left out, and so is the own-agent example
+    (``tests/training/evaluation/test_entry.py`` runs it on two cases)."""
+    out = []
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = path.read_text()
+        for m in re.finditer(r"(<!-- not run: [^>]+-->\n)?```python\n(.*?)```", text, re.S):
+            if m.group(1) is None and "class Cautious" not in m.group(2):
+                out.append((f"{path.name}:{text[:m.start()].count(chr(10)) + 1}", m.group(2)))
+    return out
+
+
+@pytest.mark.parametrize("where,code", _python_blocks(), ids=lambda v: v if ":" in v else "")
+def test_python_snippet_runs_as_printed(where, code, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # what a snippet writes stays out of the tree
+    exec(compile(code, where, "exec"), {"__name__": "__snippet__"})
