@@ -146,7 +146,59 @@ def expert_gap_table() -> str:
     return "\n".join(rows) + "\n"
 
 
+EQUATION_MODULES = ("ltima_gym/modes.py", "ltima_gym/maneuvers.py", "ltima_gym/vehicle.py",
+                    "ltima_gym/kernel.py", "ltima/experts/milp.py", "ltima/experts/obstacles.py",
+                    "ltima/experts/strategies.py", "ltima/experts/terminal.py")
+"""The modules whose functions and classes implement the paper's equations."""
+
+
+def _equations(name: str, doc: str) -> list[int]:
+    """The paper's equation numbers a definition implements: from its name (``eq31_32_...``)
+    or its docstring's first paragraph (``eq. (24)-(25)``, ``eq. (24) and (32)``)."""
+    m = re.match(r"eq((?:\d+_)*\d+)_", name + "_")
+    if m:
+        return [int(n) for n in m.group(1).split("_")]
+    first = doc.split("\n\n", 1)[0]
+    found: list[int] = []
+    for m2 in re.finditer(r"eq\. ?\((\d+)\)(?:\w?)(?:-\((\d+)\))?((?: and \(\d+\))*)", first, re.I):
+        a = int(m2.group(1))
+        b = int(m2.group(2)) if m2.group(2) else a
+        found += list(range(a, b + 1)) + [int(x) for x in re.findall(r"\d+", m2.group(3) or "")]
+    return found
+
+
+def equation_table() -> str:
+    """The paper's equations and the code that implements each, from the definitions' names and
+    docstrings in :data:`EQUATION_MODULES`."""
+    import ast
+
+    where: dict[int, list[tuple[str, str]]] = {}
+    for rel in EQUATION_MODULES:
+        tree = ast.parse((ROOT / rel).read_text())
+        module = rel.removesuffix(".py").replace("/", ".")
+        stack = [(node, "") for node in tree.body]
+        while stack:
+            node, prefix = stack.pop(0)
+            if not isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+                continue
+            qual = f"{prefix}{node.name}"
+            doc = ast.get_docstring(node) or ""
+            for eq in ([] if node.name.startswith("_") else _equations(node.name, doc)):
+                first = " ".join(doc.split("\n\n", 1)[0].split())
+                first = re.split(r"(?<![Ee]q)\\.\\s", first + " ", maxsplit=1)[0]
+                first = first.replace("|", "\\|")
+                where.setdefault(eq, []).append((f"`{module}.{qual}`", first))
+            if isinstance(node, ast.ClassDef):
+                stack += [(child, f"{qual}.") for child in node.body]
+    rows = ["| eq. | where | what |", "|---|---|---|"]
+    for eq in sorted(where):
+        for i, (name, first) in enumerate(where[eq]):
+            rows.append(f"| {eq if i == 0 else ''} | {name} | {first} |")
+    return "\n".join(rows) + "\n"
+
+
 GENERATED: dict[str, tuple[str, Callable[[], str]]] = {
+    "equations": ("the docstrings of the model's and the MILP's modules", equation_table),
     "heldout": ("docs/evaluation/evaluation.json", heldout_table),
     "expert-vs-exact": ("docs/evaluation/expert_vs_exact.json", expert_gap_table),
 }
