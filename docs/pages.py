@@ -131,6 +131,46 @@ def heldout_table() -> str:
     return "\n".join(rows) + "\n"
 
 
+def _card_title(name: str) -> str:
+    """What a shipped checkpoint's card calls it (its title after the colon), else ""."""
+    bare = name.split(":")[-1]
+    card = ROOT / "ltima" / "training" / "checkpoints" / f"{bare}.md"
+    if not card.is_file():
+        return ""
+    title = card.read_text().splitlines()[0].lstrip("# ")
+    return title.split(": ", 1)[1] if ": " in title else ""
+
+
+def heldout_full_table() -> str:
+    """Every column of the held-out evaluation, from ``docs/evaluation/evaluation.json``: rates
+    with their intervals, regret against the expert, certified gap, score, latency, the expert's
+    share of a wrapped policy's steps and the arrivals per kind of case."""
+    data = json.loads((EVALUATION / "evaluation.json").read_text())
+    rows = ["| policy | success % | collision % | timeout % | regret vs expert median / p95 % | "
+            "certified gap median % (n) | score | act p50 / p99 [ms] | expert's steps % | "
+            "random / hard / files arrived |", "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def rate(r: dict) -> str:
+        lo, hi = r["ci95"]
+        return f"{_pct(r['value'])} [{_pct(lo)}, {_pct(hi)}]"
+
+    for name, s in sorted(data["policies"].items(), key=lambda kv: -kv[1]["success"]["value"]):
+        reg, gap, lat = s.get("regret_vs_expert") or {}, s.get("certified_gap") or {}, s["latency_ms"]
+        regret = "-" if reg.get("median") is None else f"{_pct(reg['median'])} / {_pct(reg['p95'])}"
+        certified = "-" if gap.get("median") is None else f"{_pct(gap['median'])} ({gap['n']})"
+        kinds = {"street": 0, "hard": 0, "file": 0}
+        for r in data["per_case"].get(name, []):
+            if r["arrived"] and not r["collided"]:
+                kinds[r["case"].split(":")[0]] = kinds.get(r["case"].split(":")[0], 0) + 1
+        what = _card_title(name)
+        rows.append(f"| `{name}`{f' ({what})' if what else ''} | {rate(s['success'])} | "
+                    f"{rate(s['collision'])} | {_pct(s['timeout']['value'])} | {regret} | "
+                    f"{certified} | {s['score']['value']:.1f} | {lat['p50']:.3g} / {lat['p99']:.3g} | "
+                    f"{_pct(s.get('expert_rate', 0.0))} | "
+                    f"{kinds['street']}, {kinds['hard']}, {kinds['file']} |")
+    return "\n".join(rows) + "\n"
+
+
 def expert_gap_table() -> str:
     """The expert's arrival against eq. (16)'s proven optimum, from ``expert_vs_exact.json``."""
     data = json.loads((EVALUATION / "expert_vs_exact.json").read_text())
@@ -200,6 +240,7 @@ def equation_table() -> str:
 GENERATED: dict[str, tuple[str, Callable[[], str]]] = {
     "equations": ("the docstrings of the model's and the MILP's modules", equation_table),
     "heldout": ("docs/evaluation/evaluation.json", heldout_table),
+    "heldout-full": ("docs/evaluation/evaluation.json", heldout_full_table),
     "expert-vs-exact": ("docs/evaluation/expert_vs_exact.json", expert_gap_table),
 }
 """The generated blocks: name -> (source file, generator)."""
