@@ -65,3 +65,40 @@ def _python_blocks() -> list[tuple[str, str]]:
 def test_python_snippet_runs_as_printed(where, code, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # what a snippet writes stays out of the tree
     exec(compile(code, where, "exec"), {"__name__": "__snippet__"})
+
+
+def _shell_blocks() -> list[tuple[str, list[str]]]:
+    """The ```bash blocks that the line ``<!-- run ... -->`` precedes (commands that finish in
+    seconds; training and long commands are left unmarked), as their command lines."""
+    out = []
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = path.read_text()
+        for m in re.finditer(r"<!-- run[ (][^>]*-->\n```bash\n(.*?)```", text, re.S):
+            lines = [ln.split("  #")[0].strip() for ln in m.group(1).splitlines()]
+            out.append((f"{path.name}:{text[:m.start()].count(chr(10)) + 1}",
+                        [ln for ln in lines if ln]))
+    return out
+
+
+def test_some_shell_snippets_are_marked_to_run():
+    assert _shell_blocks(), "the README's quick commands carry the <!-- run --> marker"
+
+
+@pytest.mark.parametrize("where,lines", _shell_blocks(), ids=lambda v: v if isinstance(v, str) else "")
+def test_shell_snippet_runs_as_printed(where, lines, tmp_path):
+    """Each line exits 0, run where ``my_street.json`` is a scenario file (the held-out
+    chicane), with the ``ltima`` this interpreter installed."""
+    import shlex
+    import shutil
+    import subprocess
+    import sys
+
+    shutil.copy(ROOT / "ltima" / "training" / "suites" / "heldout" / "chicane.json",
+                tmp_path / "my_street.json")
+    ltima = str(Path(sys.executable).parent / "ltima")
+    for line in lines:
+        argv = shlex.split(line)
+        assert argv[0] == "ltima", f"{where}: only ltima commands are run, not {line!r}"
+        done = subprocess.run([ltima, *argv[1:]], cwd=tmp_path, capture_output=True, text=True,
+                              timeout=300)
+        assert done.returncode == 0, f"{where}: {line!r} exited {done.returncode}: {done.stderr}"
