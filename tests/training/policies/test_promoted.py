@@ -8,7 +8,7 @@ import pytest
 from ltima.training.common.suites import suite
 from ltima.training.evaluation.evaluate import fly_suite
 
-PAPER_FLOOR = {"filter:dagger": 6, "hppo-dagger": 6, "dagger": 6, "hppo-reverse": 6}
+PAPER_FLOOR = {"filter:dagger": 6, "hppo-dagger": 6, "dagger": 6, "hppo-reverse": 6, "hsac": 6}
 """Paper scenarios each promoted policy arrives in without collision (of 6: bare, the networks
 fly scenario 6's zero-width corridor through the exact corridor head,
 :mod:`ltima.training.policies.corridor`)."""
