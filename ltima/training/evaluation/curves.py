@@ -86,7 +86,8 @@ def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Pat
             n = min(len(cv[x_key]) for cv in curves)
             x = np.mean([cv[x_key][:n] for cv in curves], axis=0) / scale
             y = 100 * np.array([cv["val_success"][:n] for cv in curves])
-            _band(ax, x, y, f"C{c}", f"{name} ({len(curves)} seeds)")
+            seeds = f"{len(curves)} seed{'s' if len(curves) > 1 else ''}"
+            _band(ax, x, y, f"C{c}", f"{name} ({seeds})")
     for ax in axes:
         ax.axhline(100 * expert_success, color="k", ls="--", lw=0.8, label="MILP expert")
         ax.set_ylim(0, 105)
@@ -96,7 +97,8 @@ def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Pat
     axes[1].set_xlabel("wall time [minutes, one core, log scale]")
     axes[0].set_ylabel("validation success [%] (60 streets: 30 random, 30 hard)")
     axes[1].legend(fontsize=8, loc="lower right")
-    fig.suptitle("RL on RandomStreet-v0: validation success during training (mean, range over seeds)")
+    fig.suptitle("RL: validation success during training (mean, range over seeds; on "
+                 "RandomStreet-v0 unless the legend names another env)")
     return _save(fig, out)
 
 
@@ -200,7 +202,8 @@ def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1,
             x = np.mean([cv[x_key][:n] for cv in curves], axis=0) / scale
             for row, y_key in ((0, "success"), (1, "regret_median")):
                 y = 100 * np.array([cv[y_key][:n] for cv in curves])
-                _band(axes[row, col], x, y, f"C{c}", f"{name} ({len(curves)} seeds)")
+                seeds = f"{len(curves)} seed{'s' if len(curves) > 1 else ''}"
+                _band(axes[row, col], x, y, f"C{c}", f"{name} ({seeds})")
     for col in (0, 1):
         axes[0, col].axhline(100.0, color="k", ls="--", lw=0.8, label="MILP expert")
         axes[1, col].axhline(0.0, color="k", ls="--", lw=0.8, label="MILP expert")
