@@ -67,11 +67,6 @@ __all__ = ["Formulation", "build_core", "polygon_normals", "OBSTACLE_ROWS", "lin
            "beyond_selected_face", "eq36_obstacles", "eq37_38_maneuver_paths"]
 
 
-CONSTANT_BINARIES = ("f_", "g_", "safe_face_", "safe_band_", "ctg_cell_", "ctg_node_",
-                     "ctg_reach_")
-"""Binaries a fixed strategy turns into constants at build time: the faces, the safe
-terminal's band, the cost-to-go's cell, node and reach count."""
-
 MAX_HORIZON = 120
 """Most decision steps a formulation takes: twice the suites' longest flight (60 s at 1 s a
 step); the model grows linearly with it, and 10,000 steps would need gigabytes."""
@@ -96,10 +91,11 @@ class Formulation(ObstacleRows):
     """Which obstacle-steps get rows up front: ``"all"``, ``"reachable"`` or ``"lazy"`` (module
     docstring)."""
     fixed: Mapping[str, int] | None = None
-    """A strategy (:mod:`ltima.experts.binaries`): the binaries named in
-    :data:`CONSTANT_BINARIES` are its constants instead of variables, so the rows they switch
-    off are never built (the others, which prune the model's structure, stay variables for
-    :func:`~ltima.experts.binaries.fix` to fix)."""
+    """A strategy (:mod:`ltima.experts.binaries`): every binary is its constant instead of a
+    variable (modes, maneuvers, sectors, arrival, faces, the terminal's choices), so the rows
+    they switch off are never built and what is built is the LP the strategy leaves: a third of
+    the rows of the model with binaries (473 against 1,406 on a slalom state, the same optimum).
+    A binary the strategy does not name is an error."""
 
     def __post_init__(self) -> None:
         veh, T, N = self.vehicle, self.horizon, self.n_sides
@@ -286,7 +282,7 @@ class Formulation(ObstacleRows):
         return self.prob.add_variable(name, low, up)
 
     def binary(self, name: str) -> Expr:
-        if self.fixed is not None and name.startswith(CONSTANT_BINARIES):
+        if self.fixed is not None:
             if name not in self.fixed:
                 raise ValueError(f"the strategy has no value for the binary {name!r}")
             return float(self.fixed[name])

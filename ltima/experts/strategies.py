@@ -460,7 +460,7 @@ def receding_horizon_model(vehicle: Vehicle, world: World, state: np.ndarray,
     """The model :func:`receding_horizon_plan` solves (unsolved), and eq. (16)'s arrival
     binaries where ``arrival`` (the goal within the horizon's reach under a route terminal;
     None: decided as :func:`receding_horizon_plan` decides it);
-    with ``fixed``, a strategy's faces and terminal choices built in as constants
+    with ``fixed``, a strategy's every binary built in as a constant: the LP it leaves
     (:attr:`~ltima.experts.milp.Formulation.fixed`). Raises
     :class:`~ltima.experts.rows.Infeasible` where a row on known values cannot hold."""
     if arrival is None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pulp
 import pytest
 
 from ltima.experts.binaries import canonical, complete, decode, fix, solve_fixed, strategy_of
@@ -84,11 +85,15 @@ def test_a_strategy_built_in_as_constants_is_the_same_lp_with_fewer_columns(solv
     plan, f, _, fresh, config = solved
     strategy = strategy_of(f)
     lp = solve_fixed(fresh(), strategy, config)
-    built = fresh(strategy)  # the faces and the terminal's choices as constants
+    built = fresh(strategy)  # every binary a constant: the LP itself
+    assert not [v for v in built.prob.variables() if v.cat == pulp.LpInteger]
     small = solve_fixed(built, strategy, config)
     assert small.objective == pytest.approx(lp.objective, rel=1e-9, abs=1e-9)
     np.testing.assert_allclose(small.commands[0], lp.commands[0], atol=1e-6)
-    assert len(built.prob.variables()) < len(fresh().prob.variables())
+    assert small.maneuvers == lp.maneuvers
+    full = fresh()
+    assert len(built.prob.variables()) < len(full.prob.variables())
+    assert len(built.prob.constraints) < 0.6 * len(full.prob.constraints)
 
 
 def test_a_canonical_key_is_free_of_the_worlds_indices_and_decodes_back(solved):
