@@ -9,15 +9,22 @@ Generated here, each from its source and nothing else:
   point, arguments, step limit), the spaces of the made environment, the preset's or generator's
   description, and the ``LTIMAEnv`` docstring's card (Description ... Version History);
 * ``docs/envs/index.md``: the table of ids;
-* ``docs/results.md``: the results pages' tables, from ``docs/evaluation/evaluation.json``
-  (the held-out suite), ``docs/evaluation/expert_vs_exact.json`` (the expert against eq. 16)
-  and the leaderboard's ``docs/evaluation/runs.json`` (rendered by ``ltima leaderboard``);
-* the README's results at a glance, between its ``<!-- generated:NAME -->`` markers.
+* every ``<!-- generated:NAME -->`` ... ``<!-- end:NAME -->`` block of the README and of the
+  pages in ``docs/`` (:data:`GENERATED`): the held-out tables from
+  ``docs/evaluation/evaluation.json``, the expert against eq. (16) from
+  ``docs/evaluation/expert_vs_exact.json``, and the paper's equations mapped to the code from
+  the docstrings of :data:`EQUATION_MODULES`.
+
+The leaderboard (``ltima leaderboard``), the scenarios' tables (``ltima scenarios``) and the
+solver table (``benchmarks/solvers.py``) are written by their own commands and included as
+they are.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import functools
 import inspect
 import json
 import re
@@ -105,6 +112,12 @@ def env_pages() -> dict[Path, str]:
     return pages
 
 
+@functools.cache
+def _evaluation() -> dict:
+    """``docs/evaluation/evaluation.json``, read once for every block made from it."""
+    return json.loads((EVALUATION / "evaluation.json").read_text())
+
+
 def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
@@ -113,8 +126,7 @@ def heldout_table() -> str:
     """The policies on the held-out suite, from ``docs/evaluation/evaluation.json``: success
     with its 95 % interval, collisions, timeouts, the regret against the proven optimum and the
     decision latency, best first."""
-    data = json.loads((EVALUATION / "evaluation.json").read_text())
-    policies = data["policies"]
+    policies = _evaluation()["policies"]
     expert = policies.get("milp", {}).get("latency_ms", {}).get("p50")
     rows = ["| policy | success % [95 % CI] | collisions % | timeouts % | regret vs eq. 16 "
             "(median, p95) | decision p50 | vs the expert |", "|---|---|---|---|---|---|---|"]
@@ -133,8 +145,9 @@ def heldout_table() -> str:
 
 def _card_title(name: str) -> str:
     """What a shipped checkpoint's card calls it (its title after the colon), else ""."""
-    bare = name.split(":")[-1]
-    card = ROOT / "ltima" / "training" / "checkpoints" / f"{bare}.md"
+    from ltima.training.common.paths import CHECKPOINTS_DIR
+
+    card = CHECKPOINTS_DIR / f"{name.split(':')[-1]}.md"
     if not card.is_file():
         return ""
     title = card.read_text().splitlines()[0].lstrip("# ")
@@ -145,7 +158,7 @@ def heldout_full_table() -> str:
     """Every column of the held-out evaluation, from ``docs/evaluation/evaluation.json``: rates
     with their intervals, regret against the expert, certified gap, score, latency, the expert's
     share of a wrapped policy's steps and the arrivals per kind of case."""
-    data = json.loads((EVALUATION / "evaluation.json").read_text())
+    data = _evaluation()
     rows = ["| policy | success % | collision % | timeout % | regret vs expert median / p95 % | "
             "certified gap median % (n) | score | act p50 / p99 [ms] | expert's steps % | "
             "random / hard / files arrived |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -158,10 +171,8 @@ def heldout_full_table() -> str:
         reg, gap, lat = s.get("regret_vs_expert") or {}, s.get("certified_gap") or {}, s["latency_ms"]
         regret = "-" if reg.get("median") is None else f"{_pct(reg['median'])} / {_pct(reg['p95'])}"
         certified = "-" if gap.get("median") is None else f"{_pct(gap['median'])} ({gap['n']})"
-        kinds = {"street": 0, "hard": 0, "file": 0}
-        for r in data["per_case"].get(name, []):
-            if r["arrived"] and not r["collided"]:
-                kinds[r["case"].split(":")[0]] = kinds.get(r["case"].split(":")[0], 0) + 1
+        kinds = collections.Counter(r["case"].split(":")[0] for r in data["per_case"].get(name, [])
+                                    if r["arrived"] and not r["collided"])
         what = _card_title(name)
         rows.append(f"| `{name}`{f' ({what})' if what else ''} | {rate(s['success'])} | "
                     f"{rate(s['collision'])} | {_pct(s['timeout']['value'])} | {regret} | "
@@ -225,7 +236,8 @@ def equation_table() -> str:
             doc = ast.get_docstring(node) or ""
             for eq in ([] if node.name.startswith("_") else _equations(node.name, doc)):
                 first = " ".join(doc.split("\n\n", 1)[0].split())
-                first = re.split(r"(?<![Ee]q)\\.\\s", first + " ", maxsplit=1)[0]
+                # its first sentence: a full stop before a capital (not "eq." nor "v . n")
+                first = re.split(r"(?<![Ee]q)\.(?:\s+(?=[A-Z`])|\s*$)", first, maxsplit=1)[0]
                 first = first.replace("|", "\\|")
                 where.setdefault(eq, []).append((f"`{module}.{qual}`", first))
             if isinstance(node, ast.ClassDef):

@@ -145,11 +145,11 @@ class Formulation(ObstacleRows):
         self._copies: dict[int, tuple] = {}
         self._families: dict[str, tuple[Callable, Callable, Sequence[int], float]] = {}
         self.constrained: set[tuple[str, int, int]] = set()
+        """``(family, k, i)``: obstacle-steps whose rows are in the model."""
         self.terminal_cells: list[Any] = []
         """The cost-to-go cells and nodes the terminal's binaries choose among, in their
         order (:func:`ltima.experts.terminal.cost_to_go_objective` sets them)."""
         self.terminal_nodes: list[int] = []
-        """``(family, k, i)``: obstacle-steps whose rows are in the model."""
         self.arrived: dict[int, Expr] = {}
         """Step ``i`` -> an expression in binaries that is 1 when the plan has arrived at or
         before ``p_i`` (eq. 16's ``sum_{k <= i} r_k``); set before the constraint families."""

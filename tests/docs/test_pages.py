@@ -48,13 +48,17 @@ def test_a_stale_block_is_regenerated_and_an_unknown_one_refused():
         pages.fill("<!-- generated:nope -->\n<!-- end:nope -->", "x.md")
 
 
+def _markdown() -> list[tuple[Path, str]]:
+    """The README and the docs' pages, with their text: where the snippets are."""
+    return [(p, p.read_text()) for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]]
+
+
 def _python_blocks() -> list[tuple[str, str]]:
     """Every ```python block of the README and the docs' pages, by where it is; a block the
     line ``<!-- not run: REASON -->`` precedes is left out, and so is the own-agent example
     (``tests/training/evaluation/test_entry.py`` runs it on two cases)."""
     out = []
-    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
-        text = path.read_text()
+    for path, text in _markdown():
         for m in re.finditer(r"(<!-- not run: [^>]+-->\n)?```python\n(.*?)```", text, re.S):
             if m.group(1) is None and "class Cautious" not in m.group(2):
                 out.append((f"{path.name}:{text[:m.start()].count(chr(10)) + 1}", m.group(2)))
@@ -71,8 +75,7 @@ def _shell_blocks() -> list[tuple[str, list[str]]]:
     """The ```bash blocks that the line ``<!-- run ... -->`` precedes (commands that finish in
     seconds; training and long commands are left unmarked), as their command lines."""
     out = []
-    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
-        text = path.read_text()
+    for path, text in _markdown():
         for m in re.finditer(r"<!-- run[ (][^>]*-->\n```bash\n(.*?)```", text, re.S):
             lines = [ln.split("  #")[0].strip() for ln in m.group(1).splitlines()]
             out.append((f"{path.name}:{text[:m.start()].count(chr(10)) + 1}",

@@ -36,6 +36,11 @@ HELDOUT_HEADER = "global_step,wall_s,success,collision,regret_median,regret_n"
 
 
 
+def _seeds(n: int) -> str:
+    """A legend's seed count: "1 seed", "3 seeds"."""
+    return f"{n} seed{'s' if n > 1 else ''}"
+
+
 def agent_name(run: Path) -> str:
     """The legend entry of a run: its algorithm, its start (``after dagger.pt``), the hybrid
     PPO's shaping, reverse curriculum and demonstration term where used and, when not
@@ -86,8 +91,7 @@ def plot_curves(runs: list[Path], out: Path, expert_success: float = 1.0) -> Pat
             n = min(len(cv[x_key]) for cv in curves)
             x = np.mean([cv[x_key][:n] for cv in curves], axis=0) / scale
             y = 100 * np.array([cv["val_success"][:n] for cv in curves])
-            seeds = f"{len(curves)} seed{'s' if len(curves) > 1 else ''}"
-            _band(ax, x, y, f"C{c}", f"{name} ({seeds})")
+            _band(ax, x, y, f"C{c}", f"{name} ({_seeds(len(curves))})")
     for ax in axes:
         ax.axhline(100 * expert_success, color="k", ls="--", lw=0.8, label="MILP expert")
         ax.set_ylim(0, 105)
@@ -202,8 +206,7 @@ def plot_heldout_curves(runs: list[Path], out: Path, workers: int = 1,
             x = np.mean([cv[x_key][:n] for cv in curves], axis=0) / scale
             for row, y_key in ((0, "success"), (1, "regret_median")):
                 y = 100 * np.array([cv[y_key][:n] for cv in curves])
-                seeds = f"{len(curves)} seed{'s' if len(curves) > 1 else ''}"
-                _band(axes[row, col], x, y, f"C{c}", f"{name} ({seeds})")
+                _band(axes[row, col], x, y, f"C{c}", f"{name} ({_seeds(len(curves))})")
     for col in (0, 1):
         axes[0, col].axhline(100.0, color="k", ls="--", lw=0.8, label="MILP expert")
         axes[1, col].axhline(0.0, color="k", ls="--", lw=0.8, label="MILP expert")
