@@ -12,7 +12,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ltima_gym.env import LTIMAEnv, unwrapped
+from ltima_gym.env import LTIMAEnv, RewardWeights, unwrapped
 from ltima_gym.vector import LTIMAVectorEnv
 
 __all__ = ["env_spec", "require_same_env", "observation_masks", "registered_spec",
@@ -93,12 +93,15 @@ def registered_spec(env_id: str) -> gym.envs.registration.EnvSpec:
     return gym.spec(env_id)
 
 
-def make_vector_env(env_id: str, num_envs: int, scenario: Any = None) -> LTIMAVectorEnv:
+def make_vector_env(env_id: str, num_envs: int, scenario: Any = None,
+                    reward: RewardWeights | None = None) -> LTIMAVectorEnv:
     """The compiled vector env of a registered ``ltima/`` id, through ``gymnasium.make_vec``
-    (its ``vector_entry_point``, kwargs and step limit; ``scenario``, if given, replaces the
-    id's)."""
+    (its ``vector_entry_point``, kwargs and step limit; ``scenario`` and ``reward``, if given,
+    replace the id's)."""
     registered_spec(env_id)
-    kwargs = {} if scenario is None else {"scenario": scenario}
+    kwargs: dict[str, Any] = {} if scenario is None else {"scenario": scenario}
+    if reward is not None:
+        kwargs["reward"] = reward
     vec = gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point", **kwargs)
     assert isinstance(vec, LTIMAVectorEnv)
     return vec

@@ -64,6 +64,7 @@ from ltima.training.policies.learned import LearnedPolicy, save_policy
 from ltima.training.policies.net import HybridPolicyNet
 from ltima.training.rl.rollout import policy_inputs, random_rollout_stats
 from ltima.training.rl.shaping import ReverseStarts, route_potential, shaping_reward
+from ltima_gym.env import RewardWeights
 
 __all__ = ["HSACArgs", "train_hsac", "Replay", "Agent", "sample_commands", "critic_target",
            "critic_loss", "actor_losses", "update"]
@@ -97,6 +98,8 @@ class HSACArgs:
     """Target entropy of the choice, as a fraction of ``log`` of the allowed choices' count."""
     shaping: float = 0.0
     reverse_curriculum: float = 0.0
+    collision_penalty: float = 100.0
+    """The env's penalty on a collision (``RewardWeights.collision``), in reward units."""
     eval_every: int = 50_000
     """Environment steps between validations (and checkpoints)."""
     eval_episodes: int = 60
@@ -284,7 +287,7 @@ def _check_args(args: HSACArgs) -> None:
         if not 0.0 <= getattr(args, name) <= 1.0:
             raise ValueError(f"{name} must be in [0, 1], got {getattr(args, name)}")
     for name in ("reward_scale", "shaping", "choice_entropy", "actor_lr", "critic_lr",
-                 "alpha_lr"):
+                 "alpha_lr", "collision_penalty"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value >= 0):
             raise ValueError(f"{name} must be a finite number >= 0, got {value}")
@@ -354,7 +357,8 @@ def train_hsac(args: HSACArgs) -> Path:
     if args.reverse_curriculum > 0:
         kwargs = registered_spec(args.env).kwargs
         starts = ReverseStarts(str(kwargs.get("scenario")), kwargs.get("random_options"))
-    vec = make_vector_env(args.env, args.num_envs, starts)
+    vec = make_vector_env(args.env, args.num_envs, starts,
+                          RewardWeights(collision=args.collision_penalty))
     spec = env_spec(vec.single_env)
     features = check_features(args.features)
     n_choices, dim, v_max = len(spec["choices"]), spec["velocity_dim"], spec["v_max"]

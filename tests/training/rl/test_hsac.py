@@ -125,3 +125,18 @@ def test_bad_settings_are_refused(tmp_path):
         train_hsac(HSACArgs(seed=2_000_000, out=str(tmp_path)))
     with pytest.raises(ValueError, match="tau must be in"):
         train_hsac(HSACArgs(tau=2.0, out=str(tmp_path)))
+
+
+def test_the_collision_penalty_reaches_the_training_env():
+    # paper 6's 10 m street leaves only its centre line free: a lateral command collides at once
+    from ltima.training.common.envs import make_vector_env
+    from ltima_gym.env import RewardWeights
+
+    vec = make_vector_env("ltima/PaperScenario6-v0", 2, reward=RewardWeights(collision=300.0))
+    vec.reset(seed=0)
+    _, reward, terminated, _, _ = vec.step(
+        {"maneuver": np.zeros(2, int), "velocity": np.array([[10, 8], [10, 0]], np.float32)})
+    assert terminated.tolist() == [True, False]
+    assert reward.tolist() == [-301.0, -1.0]  # -300 on the collision, -1 s of time each
+    with pytest.raises(ValueError, match="collision_penalty"):
+        train_hsac(HSACArgs(collision_penalty=-1.0, out="unused"))
