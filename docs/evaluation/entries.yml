@@ -40,10 +40,10 @@ hppo-reverse:
   seeds: [0, 1, 2, 3, 4]
 hsac:
   runs: [runs/seeds/hsac]
-  kind: RL from reward (hybrid SAC, shaped, reverse curriculum; seeds 0, 1, 4 of five, 2 and 3 under way)
+  kind: RL from reward (hybrid SAC, shaped, reverse curriculum)
   train: ltima train hsac --env ltima/MixedStreet-v0 --steps 1000000 --features route --seed {seed}
   budget: 1 M env steps
-  seeds: [0, 1, 4]
+  seeds: [0, 1, 2, 3, 4]
 route-follower:
   runs: [route-follower]
   kind: heuristic (the cost-to-go's route, braking for corners)
