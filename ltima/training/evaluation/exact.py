@@ -2,6 +2,7 @@
 
     python -m ltima.training.evaluation.exact [--suite all] [--time-limit 60] [--workers 2]
         [--second-pass 600 [--redo feasible no_solution]] [--out FILE]
+    python -m ltima.training.evaluation.exact --reach [--workers 1] [--out FILE]
 
 For every case the expert (the default receding-horizon MILP) flies, eq. (16) is solved with
 the horizon the flight's arrival allows (its step count plus one: the flight bounds the
@@ -22,6 +23,13 @@ closes on some), recorded per case in its ``limit``; ``--redo feasible no_soluti
 cases without a plan too, and a larger ``S`` solves again what a smaller one did not prove.
 Only proven optima serve as the regret's reference
 (:func:`ltima.training.evaluation.reference.load_exact`).
+
+``--reach`` then tightens the file's lower bounds where branch and bound left a case unproven
+(the long slaloms, whose MILP bound stays near the route's time at top speed): the first second
+at which a reachability over-approximation of the model can arrive
+(:mod:`ltima.experts.bound`), kept per case in ``reach_bound`` and as the ``lower_bound`` where
+higher (``"bound_by": "reachability"``); a bound that meets the case's arrival time proves it
+(``"proof": "reachability"``). Up to a gigabyte per worker on the longest streets.
 """
 
 from __future__ import annotations
@@ -43,7 +51,7 @@ from ltima.training.common.suites import SUITE_VERSION, SUITES, SuiteCase, suite
 from ltima.training.evaluation.evaluate import EpisodeResult, fly_suite
 from ltima.training.evaluation.reference import EXACT_FILE
 
-__all__ = ["solve_case", "build_reference", "main"]
+__all__ = ["solve_case", "build_reference", "reach_case", "tighten", "main"]
 
 
 def _commit() -> str:
@@ -205,6 +213,57 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
     return data
 
 
+def reach_case(key: str, t_cap: float) -> dict[str, Any]:
+    """The reachability bound of case ``key`` (:func:`ltima.experts.bound.reach_bound`) up to
+    ``t_cap`` [s]: one line of the tightening pass."""
+    from ltima.experts.bound import reach_bound
+    from ltima_gym.vehicle import XCELL
+
+    sc = SuiteCase(key).scenario()
+    b = reach_bound(XCELL, sc.world, np.asarray(sc.start_state, dtype=float), t_cap)
+    return {"case": key, "bound": b.bound, "arrived": b.arrived, "t_cap": t_cap,
+            "cells": list(b.cells), "seconds": b.seconds, "commit": _commit()}
+
+
+def _reachable(key: str) -> bool:
+    band = SuiteCase(key).scenario().world.geometry.band
+    return bool(math.isfinite(band[0]) and math.isfinite(band[1]))
+
+
+def tighten(data: dict, workers: int, partial: Path) -> int:
+    """Raise the lower bound of every case of reference ``data`` left unproven by reachability
+    (:func:`reach_case`, up to its arrival time, else the expert's), in place; resumable (every
+    bound appended to ``partial`` at once). A bound that meets the arrival time proves it
+    optimal (``"proof": "reachability"``). Returns how many bounds rose."""
+    done = _read(partial)
+    todo = []
+    for key, rec in data["cases"].items():
+        cap = rec.get("arrival_time") or rec.get("expert", {}).get("arrival_time")
+        if rec["status"] != "optimal" and key not in done and cap and _reachable(key):
+            todo.append((key, float(cap)))
+    with partial.open("a") as fh:
+        for i, line in enumerate(run_tasks(reach_case, todo, workers), 1):
+            fh.write(json.dumps(line) + "\n")
+            fh.flush()
+            done[line["case"]] = line
+            print(f"[{i}/{len(todo)}] {line['case']}: no arrival before {line['bound']:g} s "
+                  f"({line['seconds']:.0f} s)", flush=True)
+    raised = 0
+    for key, line in done.items():
+        rec = data["cases"].get(key)
+        if rec is None or rec["status"] == "optimal":
+            continue
+        rec["reach_bound"] = {k: line[k] for k in ("bound", "arrived", "t_cap", "cells",
+                                                   "seconds", "commit")}
+        if line["bound"] > rec["lower_bound"]:
+            rec["lower_bound"], rec["bound_by"] = line["bound"], "reachability"
+            raised += 1
+        t = rec.get("arrival_time")
+        if t is not None and rec["lower_bound"] >= t - 1e-9:
+            rec["status"], rec["proof"] = "optimal", "reachability"
+    return raised
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m ltima.training.evaluation.exact",
                                 description=__doc__,
@@ -218,7 +277,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--redo", nargs="+", default=["feasible"],
                    choices=["feasible", "no_solution"],
                    help="the statuses the second pass solves again (default: feasible)")
+    p.add_argument("--reach", action="store_true",
+                   help="tighten the lower bounds of the reference FILE (--out) left unproven "
+                        "by reachability (ltima.experts.bound), resumable in FILE.reach.jsonl")
     args = p.parse_args(argv)
+    if args.reach:
+        if not args.out.is_file():
+            p.error(f"--reach tightens an existing reference; {args.out} is not a file")
+        data = json.loads(args.out.read_text())
+        raised = tighten(data, args.workers, args.out.with_name(args.out.name + ".reach.jsonl"))
+        args.out.write_text(json.dumps(data, indent=1) + "\n")
+        proven = sum(v["status"] == "optimal" for v in data["cases"].values())
+        print(f"wrote {args.out}: {raised} bounds raised, {proven}/{len(data['cases'])} proven")
+        return 0
     if args.second_pass is not None and not (math.isfinite(args.second_pass)
                                              and args.second_pass > 0):
         p.error(f"--second-pass must be a number of seconds > 0, got {args.second_pass}")

@@ -75,3 +75,35 @@ def test_proves_more_counts_a_proof_a_higher_bound_and_a_faster_plan():
     assert exact.proves_more(rec("feasible", 30.0, 11.0), rec("no_solution", None, 11.0))
     assert not exact.proves_more(rec("feasible", 30.0, 10.0), rec("no_solution", None, 11.0))
     assert not exact.proves_more(rec("feasible", 13.0, 10.0), rec("feasible", 12.0, 9.0))
+
+
+def test_the_reach_pass_raises_bounds_proves_where_it_meets_the_arrival_and_resumes(
+        monkeypatch, tmp_path):
+    computed = []
+
+    def reach_case(key, t_cap):
+        computed.append(key)
+        return {"case": key, "bound": {"paper:paper1": 10.0, "paper:paper2": 9.0,
+                                       "paper:paper3": 5.0}[key], "arrived": True,
+                "t_cap": t_cap, "cells": [1, 1, 1, 1], "seconds": 1.0, "commit": "x"}
+
+    monkeypatch.setattr(exact, "reach_case", reach_case)
+    rec = {"status": "feasible", "arrival_time": 10.0, "lower_bound": 7.0,
+           "expert": {"arrival_time": 11.0}}
+    data = {"cases": {"paper:paper1": dict(rec), "paper:paper2": dict(rec),
+                      "paper:paper3": dict(rec), "paper:paper4": {**rec, "status": "optimal"}}}
+    partial = tmp_path / "ref.json.reach.jsonl"
+    assert exact.tighten(data, 1, partial) == 2  # paper3's 5 s is below its MILP bound
+    cases = data["cases"]
+    assert cases["paper:paper1"]["status"] == "optimal"  # the bound meets the arrival
+    assert cases["paper:paper1"]["proof"] == "reachability"
+    assert cases["paper:paper2"]["status"] == "feasible"
+    assert cases["paper:paper2"]["lower_bound"] == 9.0
+    assert cases["paper:paper2"]["bound_by"] == "reachability"
+    assert cases["paper:paper3"]["lower_bound"] == 7.0 and "bound_by" not in cases["paper:paper3"]
+    assert cases["paper:paper3"]["reach_bound"]["bound"] == 5.0
+    assert sorted(computed) == ["paper:paper1", "paper:paper2", "paper:paper3"]  # not the proven
+    again = {"cases": {k: dict(rec) for k in ("paper:paper1", "paper:paper2")}}
+    computed.clear()
+    exact.tighten(again, 1, partial)  # resumed from the file: nothing computed twice
+    assert computed == [] and again["cases"]["paper:paper1"]["status"] == "optimal"

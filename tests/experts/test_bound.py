@@ -1,0 +1,57 @@
+"""The reachability lower bound on eq. (16)'s arrival time (ltima.experts.bound)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ltima.experts.bound import reach_bound
+from ltima.experts.strategies import PlannerConfig, shortest_time_plan
+from ltima_gym.scenarios import load_scenario
+from ltima_gym.vehicle import XCELL
+from ltima_gym.world import Street, World
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+EMPTY = World(goal=(100.0, 0.0, 0.0), street=Street(width=40.0))
+
+
+def test_an_empty_street_from_rest_against_the_hand_computed_optimum():
+    # eq. (16) by hand: from rest the disc (3 m/s^2 per step) gives v_k = 3k up to 20 m/s and
+    # p_k = 1.5, 6, 13.5, 24, 37.5, 54, 73, 93, 113 m: the goal disc (95 m) at 9 s, as the MILP
+    # proves. The relaxation may be faster, by its cells (at most one velocity cell, 0.5 m/s,
+    # and one position cell, 0.25 m, per half-step: even at 5 m/s per step it covers only
+    # 2.5, 10, 22.5, 40, 60.25, 80.75 m plus 3 m by 6 s), so it arrives at 7 or 8 s.
+    x = np.zeros(6)
+    plan = shortest_time_plan(XCELL, EMPTY, x, x[3:], 12, PlannerConfig(node_limit=None),
+                              time_limit=60)
+    assert plan.status == "optimal" and plan.arrival_time == 9.0
+    b = reach_bound(XCELL, EMPTY, x, 10.0)
+    assert b.arrived and 7.0 <= b.bound <= plan.arrival_time
+
+
+def test_the_bound_sees_the_building_and_stays_below_the_proven_optimum():
+    # lee-middle: eq. (16) proves 9 s (tests/experts/test_lee.py); without its building the
+    # goal 92 m ahead is 87 m away at 16-20 m/s
+    sc = load_scenario(DATA / "lee-middle.json")
+    x = np.asarray(sc.start_state, dtype=float)
+    walled = reach_bound(XCELL, sc.world, x, 10.0)
+    open_street = reach_bound(XCELL, dataclasses.replace(sc.world, obstacles=()), x, 10.0)
+    assert walled.arrived and open_street.arrived
+    assert open_street.bound < walled.bound <= 9.0
+
+
+def test_no_arrival_before_the_cap_returns_the_cap():
+    b = reach_bound(XCELL, EMPTY, np.zeros(6), 6.0)
+    assert not b.arrived and b.bound == 6.0
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ValueError, match="street"):
+        reach_bound(XCELL, World(goal=(100.0, 0.0, 0.0)), np.zeros(6), 10.0)
+    with pytest.raises(ValueError, match="t_cap"):
+        reach_bound(XCELL, EMPTY, np.zeros(6), 0.0)
+    with pytest.raises(ValueError, match="planar"):
+        reach_bound(dataclasses.replace(XCELL, planar=False), EMPTY, np.zeros(6), 10.0)
