@@ -197,6 +197,26 @@ def expert_gap_table() -> str:
     return "\n".join(rows) + "\n"
 
 
+def unproven_table() -> str:
+    """The reference's cases left without a proof: arrival, bounds and the certified gap, from
+    ``ltima/training/suites/exact.json``."""
+    data = json.loads((ROOT / "ltima/training/suites/exact.json").read_text())
+    rows = ["| case | status | arrival | branch-and-bound bound | reachability bound | "
+            "certified gap |", "|---|---|---|---|---|---|"]
+    for key, rec in sorted(data["cases"].items()):
+        if rec["status"] == "optimal" and rec.get("proof") != "reachability":
+            continue
+        t = rec.get("arrival_time") or rec["expert"]["arrival_time"]
+        solver = rec.get("solver_bound", rec["lower_bound"])
+        reach = rec.get("reach_bound", {}).get("bound")
+        gap = t / rec["lower_bound"] - 1 if t else None
+        own = "" if rec.get("arrival_time") else " (the expert's)"
+        rows.append(f"| `{key}` | {rec['status']} | {t:g} s{own} | {solver:.1f} s | "
+                    f"{'-' if reach is None else f'{reach:g} s'} | "
+                    f"{'-' if gap is None else f'{100 * gap:.0f} %'} |")
+    return "\n".join(rows) + "\n"
+
+
 EQUATION_MODULES = ("ltima_gym/modes.py", "ltima_gym/maneuvers.py", "ltima_gym/vehicle.py",
                     "ltima_gym/kernel.py", "ltima/experts/milp.py", "ltima/experts/obstacles.py",
                     "ltima/experts/strategies.py", "ltima/experts/terminal.py")
@@ -254,6 +274,7 @@ GENERATED: dict[str, tuple[str, Callable[[], str]]] = {
     "heldout": ("docs/evaluation/evaluation.json", heldout_table),
     "heldout-full": ("docs/evaluation/evaluation.json", heldout_full_table),
     "expert-vs-exact": ("docs/evaluation/expert_vs_exact.json", expert_gap_table),
+    "unproven": ("ltima/training/suites/exact.json", unproven_table),
 }
 """The generated blocks: name -> (source file, generator)."""
 

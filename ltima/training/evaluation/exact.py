@@ -28,8 +28,9 @@ Only proven optima serve as the regret's reference
 (the long slaloms, whose MILP bound stays near the route's time at top speed): the first second
 at which a reachability over-approximation of the model can arrive
 (:mod:`ltima.experts.bound`), kept per case in ``reach_bound`` and as the ``lower_bound`` where
-higher (``"bound_by": "reachability"``); a bound that meets the case's arrival time proves it
-(``"proof": "reachability"``). Up to a gigabyte per worker on the longest streets.
+higher (``"bound_by": "reachability"``, the solver's in ``solver_bound``); a bound that meets
+the case's arrival time proves it (``"proof": "reachability"``). Up to a gigabyte per worker
+on the longest streets.
 """
 
 from __future__ import annotations
@@ -256,6 +257,7 @@ def tighten(data: dict, workers: int, partial: Path) -> int:
         rec["reach_bound"] = {k: line[k] for k in ("bound", "arrived", "t_cap", "cells",
                                                    "seconds", "commit")}
         if line["bound"] > rec["lower_bound"]:
+            rec.setdefault("solver_bound", rec["lower_bound"])  # what branch and bound proved
             rec["lower_bound"], rec["bound_by"] = line["bound"], "reachability"
             raised += 1
         t = rec.get("arrival_time")

@@ -100,6 +100,7 @@ def test_the_reach_pass_raises_bounds_proves_where_it_meets_the_arrival_and_resu
     assert cases["paper:paper2"]["status"] == "feasible"
     assert cases["paper:paper2"]["lower_bound"] == 9.0
     assert cases["paper:paper2"]["bound_by"] == "reachability"
+    assert cases["paper:paper2"]["solver_bound"] == 7.0
     assert cases["paper:paper3"]["lower_bound"] == 7.0 and "bound_by" not in cases["paper:paper3"]
     assert cases["paper:paper3"]["reach_bound"]["bound"] == 5.0
     assert sorted(computed) == ["paper:paper1", "paper:paper2", "paper:paper3"]  # not the proven
