@@ -231,16 +231,17 @@ def _reachable(key: str) -> bool:
     return bool(math.isfinite(band[0]) and math.isfinite(band[1]))
 
 
-def tighten(data: dict, workers: int, partial: Path) -> int:
+def tighten(data: dict, workers: int, partial: Path, compute: bool = True) -> int:
     """Raise the lower bound of every case of reference ``data`` left unproven by reachability
     (:func:`reach_case`, up to its arrival time, else the expert's), in place; resumable (every
     bound appended to ``partial`` at once). A bound that meets the arrival time proves it
-    optimal (``"proof": "reachability"``). Returns how many bounds rose."""
+    optimal (``"proof": "reachability"``); ``compute=False`` applies only the bounds already in
+    ``partial``. Returns how many bounds rose."""
     done = _read(partial)
     todo = []
     for key, rec in data["cases"].items():
         cap = rec.get("arrival_time") or rec.get("expert", {}).get("arrival_time")
-        if rec["status"] != "optimal" and key not in done and cap and _reachable(key):
+        if compute and rec["status"] != "optimal" and key not in done and cap and _reachable(key):
             todo.append((key, float(cap)))
     with partial.open("a") as fh:
         for i, line in enumerate(run_tasks(reach_case, todo, workers), 1):

@@ -104,6 +104,9 @@ def test_the_reach_pass_raises_bounds_proves_where_it_meets_the_arrival_and_resu
     assert cases["paper:paper3"]["lower_bound"] == 7.0 and "bound_by" not in cases["paper:paper3"]
     assert cases["paper:paper3"]["reach_bound"]["bound"] == 5.0
     assert sorted(computed) == ["paper:paper1", "paper:paper2", "paper:paper3"]  # not the proven
+    fresh = {"cases": {"paper:paper5": dict(rec)}}
+    exact.tighten(fresh, 1, partial, compute=False)  # only what the file holds: nothing
+    assert "reach_bound" not in fresh["cases"]["paper:paper5"]
     again = {"cases": {k: dict(rec) for k in ("paper:paper1", "paper:paper2")}}
     computed.clear()
     exact.tighten(again, 1, partial)  # resumed from the file: nothing computed twice
