@@ -200,7 +200,9 @@ def expert_gap_table() -> str:
 def unproven_table() -> str:
     """The reference's cases left without a proof: arrival, bounds and the certified gap, from
     ``ltima/training/suites/exact.json``."""
-    data = json.loads((ROOT / "ltima/training/suites/exact.json").read_text())
+    from ltima.training.common.paths import EXACT_FILE
+
+    data = json.loads(EXACT_FILE.read_text())
     rows = ["| case | status | arrival | branch-and-bound bound | reachability bound | "
             "certified gap |", "|---|---|---|---|---|---|"]
     for key, rec in sorted(data["cases"].items()):

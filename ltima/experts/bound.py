@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ltima.experts.cost_to_go import planar_obstacles
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
@@ -81,30 +82,28 @@ class ReachBound:
 
 
 @numba.njit(cache=True)
-def _spread_vx(src, dst, k, live):
-    """``dst[j] = OR_{|i - j| <= k} src[i]`` along axis 0 (velocity x)."""
-    nvx, nvy, nx, nw = src.shape
+def _spread_v(src, dst, k, live):
+    """``dst[j] = OR_{|i - j| <= k} src[i]`` along axis 0 (a velocity axis; the other one is
+    spread through transposed views, :func:`_spread`)."""
+    n0, n1, nx, nw = src.shape
     dst[:] = 0
-    for j in range(nvx):
-        for i in range(max(0, j - k), min(nvx, j + k + 1)):
-            for jy in range(nvy):
-                if live[i, jy]:
+    for j in range(n0):
+        for i in range(max(0, j - k), min(n0, j + k + 1)):
+            for j1 in range(n1):
+                if live[i, j1]:
                     for x in range(nx):
                         for w in range(nw):
-                            dst[j, jy, x, w] |= src[i, jy, x, w]
+                            dst[j, j1, x, w] |= src[i, j1, x, w]
 
 
-@numba.njit(cache=True)
-def _spread_vy(src, dst, k, live):
-    nvx, nvy, nx, nw = src.shape
-    dst[:] = 0
-    for jx in range(nvx):
-        for j in range(nvy):
-            for i in range(max(0, j - k), min(nvy, j + k + 1)):
-                if live[jx, i]:
-                    for x in range(nx):
-                        for w in range(nw):
-                            dst[jx, j, x, w] |= src[jx, i, x, w]
+def _spread(src: np.ndarray, dst: np.ndarray, k: int, live: np.ndarray, axis: int) -> np.ndarray:
+    """Spread ``src`` into ``dst`` by ``k`` cells along velocity ``axis``; returns the slices
+    that may now hold states."""
+    if axis == 0:
+        _spread_v(src, dst, k, live)
+    else:
+        _spread_v(src.transpose(1, 0, 2, 3), dst.transpose(1, 0, 2, 3), k, live.T)
+    return _dilate(live, k, axis)
 
 
 @numba.njit(cache=True)
@@ -248,104 +247,89 @@ class _Grid:
         self.a = min(m.a_min for m in vehicle.modes)
         self.a0 = max(m.a_max for m in vehicle.modes)
         self.dt = vehicle.dt
-        self.kx = self.ky = SPREAD_CELLS
-        self.hvx = self.a * self.dt / (2 * self.kx)
-        self.hvy = self.a * self.dt / (2 * self.ky)
-        self.hpx, self.hpy = self.hvx * self.dt / 2, self.hvy * self.dt / 2
-        self.j0 = int(math.ceil(vehicle.v_max / self.hvx - 1e-9))
-        self.j0y = int(math.ceil(vehicle.v_max / self.hvy - 1e-9))
+        self.h_v = self.a * self.dt / (2 * SPREAD_CELLS)
+        self.h_p = self.h_v * self.dt / 2
+        self.j0 = int(math.ceil(vehicle.v_max / self.h_v - 1e-9))
         self.nv = 2 * self.j0 + 1
-        self.nvy = 2 * self.j0y + 1
         band = world.geometry.band
         goal = np.asarray(world.goal, float)
         x0, xg = float(start[0]), float(goal[0])
         # beyond [x_lo, x_hi] a flight covers 2 reach + |xg - x0| - R along x: t_cap at v_max
         reach = (vehicle.v_max * t_cap - abs(xg - x0) + world.goal_radius) / 2.0
-        self.x_lo = min(x0, xg) - max(reach, 0.0) - self.hpx
+        self.x_lo = min(x0, xg) - max(reach, 0.0) - self.h_p
         self.y_lo = float(band[0])
-        self.nx = int(math.ceil((abs(xg - x0) + 2 * max(reach, 0.0)) / self.hpx)) + 3
-        self.ny = int(math.floor((band[1] - band[0]) / self.hpy)) + 1
+        self.nx = int(math.ceil((abs(xg - x0) + 2 * max(reach, 0.0)) / self.h_p)) + 3
+        self.ny = int(math.floor((band[1] - band[0]) / self.h_p)) + 1
         self.nw = (self.ny + 63) // 64
 
     def v_cell(self, v: float) -> int:
-        return int(math.floor(v / self.hvx)) + self.j0
-
-    def vy_cell(self, v: float) -> int:
-        return int(math.floor(v / self.hvy)) + self.j0y
+        return int(math.floor(v / self.h_v)) + self.j0
 
     def x_cell(self, x: float) -> int:
-        return int(math.floor((x - self.x_lo) / self.hpx))
+        return int(math.floor((x - self.x_lo) / self.h_p))
 
     def y_cell(self, y: float) -> int:
-        return int(math.floor((y - self.y_lo) / self.hpy))
+        return int(math.floor((y - self.y_lo) / self.h_p))
 
     def free(self, world: World) -> np.ndarray:
         """Cells not wholly inside an enlarged box's interior (packed)."""
-        x = self.x_lo + self.hpx * np.arange(self.nx)
-        y = self.y_lo + self.hpy * np.arange(self.ny)
+        x = self.x_lo + self.h_p * np.arange(self.nx)
+        y = self.y_lo + self.h_p * np.arange(self.ny)
         blocked = np.zeros((self.nx, self.ny), bool)
         geo = world.geometry
-        from ltima.experts.cost_to_go import planar_obstacles
-
         keep = planar_obstacles(world) if geo.n else np.zeros(0, bool)
         for lo, hi in zip(geo.lo[keep], geo.hi[keep]):
-            bx = (x > lo[0]) & (x + self.hpx <= hi[0])
-            by = (y > lo[1]) & (y + self.hpy <= hi[1])
+            bx = (x > lo[0]) & (x + self.h_p <= hi[0])
+            by = (y > lo[1]) & (y + self.h_p <= hi[1])
             blocked |= bx[:, None] & by[None, :]
         return _pack(~blocked)
 
     def goal(self, world: World) -> np.ndarray:
         """Cells that meet the goal's closed disc (packed)."""
         g = np.asarray(world.goal, float)
-        x = self.x_lo + self.hpx * np.arange(self.nx)
-        y = self.y_lo + self.hpy * np.arange(self.ny)
-        dx = np.maximum(np.maximum(x - g[0], g[0] - (x + self.hpx)), 0.0)
-        dy = np.maximum(np.maximum(y - g[1], g[1] - (y + self.hpy)), 0.0)
+        x = self.x_lo + self.h_p * np.arange(self.nx)
+        y = self.y_lo + self.h_p * np.arange(self.ny)
+        dx = np.maximum(np.maximum(x - g[0], g[0] - (x + self.h_p)), 0.0)
+        dy = np.maximum(np.maximum(y - g[1], g[1] - (y + self.h_p)), 0.0)
         return _pack(dx[:, None] ** 2 + dy[None, :] ** 2 <= world.goal_radius ** 2 + 1e-9)
 
 
 def _maneuver_exits(grid: _Grid, vehicle: Vehicle, state: np.ndarray, live: np.ndarray,
                     pending: dict, t: int) -> None:
     """Add the exit states of every maneuver a live cell may enter to ``pending[t + dT]``."""
-    h, j0, hy, j0y = grid.hvx, grid.j0, grid.hvy, grid.j0y
+    h, j0 = grid.h_v, grid.j0
     corners = np.array([[0, 0], [1, 0], [0, 1], [1, 1], [0.5, 0.5]])
+    lo_v = (np.arange(grid.nv) - j0) * h  # per axis: each cell's lowest velocity,
+    near1 = np.maximum(np.maximum(lo_v, -(lo_v + h)), 0.0)  # its smallest |v|
+    far1 = np.maximum(np.abs(lo_v), np.abs(lo_v + h))  # and its largest
+    near2 = np.hypot(near1[:, None], near1[None, :])
+    far2 = np.hypot(far1[:, None], far1[None, :])
     for man in vehicle.maneuvers:
         lo_s, hi_s = man.v_in * (1 - man.speed_tolerance), man.v_in * (1 + man.speed_tolerance)
         arrive = t + int(round(man.duration / vehicle.dt))
-        lo_v = (np.arange(grid.nv) - j0) * h
-        lo_w = (np.arange(grid.nvy) - j0y) * hy
-        near1 = np.maximum(np.maximum(lo_v, -(lo_v + h)), 0.0)
-        far1 = np.maximum(np.abs(lo_v), np.abs(lo_v + h))
-        near1y = np.maximum(np.maximum(lo_w, -(lo_w + hy)), 0.0)
-        far1y = np.maximum(np.abs(lo_w), np.abs(lo_w + hy))
-        near2 = np.hypot(near1[:, None], near1y[None, :])
-        far2 = np.hypot(far1[:, None], far1y[None, :])
+        psi = np.deg2rad(man.dpsi_deg)
+        c, s = math.cos(-psi), math.sin(-psi)  # heading change to the right
+        reach = math.hypot(man.dx_h, man.dy_h)
         for jx, jy in zip(*np.nonzero(live & (near2 <= hi_s) & (far2 >= lo_s))):
-            v_lo = np.array([(jx - j0) * h, (jy - j0y) * hy])
-            near = np.array([near1[jx], near1y[jy]])
-            vs = v_lo + np.array([h, hy]) * corners
+            vs = np.array([lo_v[jx], lo_v[jy]]) + h * corners
             vs = vs[np.hypot(vs[:, 0], vs[:, 1]) > 1e-9]
             e = vs / np.hypot(vs[:, 0], vs[:, 1])[:, None]
             right = np.stack([e[:, 1], -e[:, 0]], axis=1)
             disp = man.dx_h * right + man.dy_h * e
-            psi = np.deg2rad(man.dpsi_deg)
-            c, s = math.cos(-psi), math.sin(-psi)  # heading change to the right
             out = man.v_ex * np.stack([c * e[:, 0] - s * e[:, 1], s * e[:, 0] + c * e[:, 1]], 1)
-            spread = max(h, hy) * math.sqrt(2.0) / max(float(np.hypot(*near)), h)  # heading range [rad]
-            d_lo = disp.min(0) - np.hypot(man.dx_h, man.dy_h) * spread
-            d_hi = disp.max(0) + np.hypot(man.dx_h, man.dy_h) * spread
-            o_lo = out.min(0) - man.v_ex * spread
-            o_hi = out.max(0) + man.v_ex * spread
-            dx0, dx1 = int(math.floor(d_lo[0] / grid.hpx)), int(math.floor(d_hi[0] / grid.hpx)) + 1
-            dy0, dy1 = int(math.floor(d_lo[1] / grid.hpy)), int(math.floor(d_hi[1] / grid.hpy)) + 1
+            spread = h * math.sqrt(2.0) / max(float(near2[jx, jy]), h)  # heading range [rad]
+            d_lo, d_hi = disp.min(0) - reach * spread, disp.max(0) + reach * spread
+            o_lo, o_hi = out.min(0) - man.v_ex * spread, out.max(0) + man.v_ex * spread
+            dx0, dx1 = int(math.floor(d_lo[0] / grid.h_p)), int(math.floor(d_hi[0] / grid.h_p)) + 1
+            dy0, dy1 = int(math.floor(d_lo[1] / grid.h_p)), int(math.floor(d_hi[1] / grid.h_p)) + 1
             moved = np.zeros_like(state[jx, jy])
             _shift_box(state[jx, jy], moved, dx0, dx1, dy0, dy1, grid.ny)
             if not moved.any():
                 continue
             box = pending.setdefault(arrive, {})
             for ox in range(grid.v_cell(o_lo[0]), grid.v_cell(o_hi[0]) + 1):
-                for oy in range(grid.vy_cell(o_lo[1]), grid.vy_cell(o_hi[1]) + 1):
-                    if 0 <= ox < grid.nv and 0 <= oy < grid.nvy:
+                for oy in range(grid.v_cell(o_lo[1]), grid.v_cell(o_hi[1]) + 1):
+                    if 0 <= ox < grid.nv and 0 <= oy < grid.nv:
                         key = (ox, oy)
                         box[key] = box[key] | moved if key in box else moved.copy()
 
@@ -364,40 +348,34 @@ def reach_bound(vehicle: Vehicle, world: World, state: np.ndarray, t_cap: float,
     t_start = time.perf_counter()
     x = np.asarray(state, float).reshape(-1)
     grid = _Grid(vehicle, world, x, t_cap)
-    shape = (grid.nv, grid.nvy, grid.nx, grid.nw)
+    shape = (grid.nv, grid.nv, grid.nx, grid.nw)
     if int(np.prod(shape)) > max_words:
         raise ValueError(f"the grid {shape} has more than {max_words} words; lower t_cap")
     free, goal = grid.free(world), grid.goal(world)
     cur = np.zeros(shape, np.uint64)
     tmp = np.zeros(shape, np.uint64)
     live = np.zeros(shape[:2], np.bool_)
-    jx, jy = grid.v_cell(x[3]), grid.vy_cell(x[4])
+    jx, jy = grid.v_cell(x[3]), grid.v_cell(x[4])
     px, py = grid.x_cell(x[0]), grid.y_cell(x[1])
     cur[jx, jy, px, py // 64] = np.uint64(1) << np.uint64(py % 64)
     live[jx, jy] = True
     pending: dict[int, dict] = {}
     steps = int(math.floor(t_cap / vehicle.dt + 1e-9))
-    firstx = int(math.ceil(0.5 * grid.a0 * grid.dt / grid.hvx - 1e-9))
-    firsty = int(math.ceil(0.5 * grid.a0 * grid.dt / grid.hvy - 1e-9))
+    first = int(math.ceil(0.5 * grid.a0 * grid.dt / grid.h_v - 1e-9))
     for t in range(steps):
         _maneuver_exits(grid, vehicle, cur, live, pending, t)
-        kx = firstx if t == 0 else grid.kx
-        ky = firsty if t == 0 else grid.ky
+        k = first if t == 0 else SPREAD_CELLS
         # half-step A: the velocity spreads, then the position moves by the new velocity
-        _spread_vx(cur, tmp, kx, live)
-        live = _dilate(live, kx, 0)
-        _spread_vy(tmp, cur, ky, live)
-        live = _dilate(live, ky, 1)
+        live = _spread(cur, tmp, k, live, 0)
+        live = _spread(tmp, cur, k, live, 1)
         _shift_x(cur, tmp, grid.j0, live)
-        _shift_y(tmp, cur, grid.j0y, grid.ny, live)
+        _shift_y(tmp, cur, grid.j0, grid.ny, live)
         _mask(cur, free, live)
         # half-step B: the position moves by the midpoint's velocity, then the velocity spreads
         _shift_x(cur, tmp, grid.j0, live)
-        _shift_y(tmp, cur, grid.j0y, grid.ny, live)
-        _spread_vx(cur, tmp, kx, live)
-        live = _dilate(live, kx, 0)
-        _spread_vy(tmp, cur, ky, live)
-        live = _dilate(live, ky, 1)
+        _shift_y(tmp, cur, grid.j0, grid.ny, live)
+        live = _spread(cur, tmp, k, live, 0)
+        live = _spread(tmp, cur, k, live, 1)
         for (ox, oy), moved in pending.pop(t + 1, {}).items():
             cur[ox, oy] |= moved
             live[ox, oy] = True

@@ -40,7 +40,7 @@ import json
 import math
 import subprocess
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -119,16 +119,23 @@ def _flight(r: EpisodeResult) -> dict[str, Any]:
             "return": r.episode_return, "success": r.success}
 
 
-def _solve_all(tasks: list[tuple], partial: Path, workers: int, done: dict[str, dict]) -> None:
-    """Solve ``tasks`` (:func:`solve_case`'s arguments) in ``workers`` processes, appending each
-    record to ``partial`` at once and to ``done``."""
+def _run_appending(fn: Callable[..., dict[str, Any]], tasks: list[tuple], partial: Path,
+                   workers: int, done: dict[str, dict], say: Callable[[dict], str]) -> None:
+    """Run ``fn`` on ``tasks`` in ``workers`` processes, appending each record to ``partial`` at
+    once (the resume file) and to ``done``, and printing ``say(record)``."""
     with partial.open("a") as fh:
-        for i, rec in enumerate(run_tasks(solve_case, tasks, workers), 1):
+        for i, rec in enumerate(run_tasks(fn, tasks, workers), 1):
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
             done[rec["case"]] = rec
-            print(f"[{i}/{len(tasks)}] {rec['case']}: {rec['status']} {rec['arrival_time']} s "
-                  f"(bound {rec['lower_bound']:.2f} s, {rec['solve_time']:.1f} s)", flush=True)
+            print(f"[{i}/{len(tasks)}] {rec['case']}: {say(rec)}", flush=True)
+
+
+def _solve_all(tasks: list[tuple], partial: Path, workers: int, done: dict[str, dict]) -> None:
+    """Solve ``tasks`` (:func:`solve_case`'s arguments), resumably (:func:`_run_appending`)."""
+    _run_appending(solve_case, tasks, partial, workers, done,
+                   lambda r: f"{r['status']} {r['arrival_time']} s (bound "
+                             f"{r['lower_bound']:.2f} s, {r['solve_time']:.1f} s)")
 
 
 def _read(partial: Path) -> dict[str, dict]:
@@ -243,13 +250,8 @@ def tighten(data: dict, workers: int, partial: Path, compute: bool = True) -> in
         cap = rec.get("arrival_time") or rec.get("expert", {}).get("arrival_time")
         if compute and rec["status"] != "optimal" and key not in done and cap and _reachable(key):
             todo.append((key, float(cap)))
-    with partial.open("a") as fh:
-        for i, line in enumerate(run_tasks(reach_case, todo, workers), 1):
-            fh.write(json.dumps(line) + "\n")
-            fh.flush()
-            done[line["case"]] = line
-            print(f"[{i}/{len(todo)}] {line['case']}: no arrival before {line['bound']:g} s "
-                  f"({line['seconds']:.0f} s)", flush=True)
+    _run_appending(reach_case, todo, partial, workers, done,
+                   lambda r: f"no arrival before {r['bound']:g} s ({r['seconds']:.0f} s)")
     raised = 0
     for key, line in done.items():
         rec = data["cases"].get(key)
