@@ -13,10 +13,14 @@ and faces, the cost-to-go's cell and node and its reach count, eq. (16)'s arriva
   included, and the MILP's safety argument carries over to the LP.
 - :func:`fix` fixes every integer variable at its value (a binary the strategy does not name is
   an error: nothing is left to the solver), and :func:`solve_fixed` solves the LP that is left.
+- :func:`canonical` names a strategy without the world's indices (boxes, cells and nodes by
+  their distance rank), so that one learned from one street applies to another;
+  :func:`solve_key` solves the LP such a key leaves at any state (:class:`KeyValues`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import time
 from collections import defaultdict
@@ -26,11 +30,18 @@ import numpy as np
 import pulp
 
 from ltima.experts.milp import Formulation
-from ltima.experts.rows import row_slack
-from ltima.experts.strategies import Plan, PlannerConfig, solve_formulation
+from ltima.experts.rows import Infeasible, row_slack
+from ltima.experts.strategies import (
+    Plan,
+    PlannerConfig,
+    receding_horizon_model,
+    solve_formulation,
+)
+from ltima_gym.vehicle import Vehicle
+from ltima_gym.world import World
 
 __all__ = ["strategy_of", "complete", "fix", "solve_fixed", "canonical", "decode",
-           "FEASIBILITY_TOL"]
+           "KeyValues", "solve_key", "FEASIBILITY_TOL"]
 
 FEASIBILITY_TOL = 1e-6
 """A row holds at the solution if it is violated by no more than this (HiGHS's own primal
@@ -232,3 +243,111 @@ def _fill_faces(f: Formulation, strategy: dict[str, int]) -> None:
         faces = [(a, s) for a in f.axes for s in (-1.0, 1.0)]
         beyond = [s * (p0[a] - (geo.lo[k][a] if s < 0 else geo.hi[k][a])) for a, s in faces]
         strategy[by_face[int(np.argmax(beyond))].name] = 1
+
+
+# -- the LP a key leaves, at any state ----------------------------------------------------------
+_FAMILY = {"f": "eq36", "g": "eq38", "safe_face": "safe"}
+
+
+class KeyValues:
+    """A :func:`canonical` key as :attr:`~ltima.experts.milp.Formulation.fixed`: each binary's
+    value in the terms of the model being built (its boxes, cells and nodes by rank).
+
+    The key names the faces something presses on; :meth:`rows` are those obstacle-steps, the
+    ones a lazy model starts from. The face of any other obstacle-step (one that lazy
+    constraint generation adds because the solution so far breaks it) is the face that solution
+    lies farthest beyond, so the LP keeps the plan where it was; every other binary is 1 if the
+    key names it, else 0. One instance serves one model (it caches the model's ranks)."""
+
+    def __init__(self, key: Sequence[str]) -> None:
+        self.key = tuple(key)
+        self.faces: dict[tuple[str, int, int, int], int] = {}
+        """``(family, step, segment, box rank) -> face``."""
+        self.cell: int | None = None
+        self.node: int | None = None
+        self.literal: set[str] = set()
+        for item in self.key:
+            m = _KEY.fullmatch(item)
+            if m is None:
+                self.literal.add(item)
+            elif m.group(1):
+                prefix = m.group(1)[:-1]
+                idx = [int(x) for x in re.findall(r"\d+", prefix)]
+                step, seg = (idx + [-1, -1])[:2]
+                self.faces[(_FAMILY[prefix.rstrip("_0123456789")], step, seg,
+                            int(m.group(2)))] = int(re.findall(r"\d+", m.group(3))[0])
+            elif m.group(4) == "cell":
+                self.cell = int(m.group(5))
+            else:
+                self.node = int(m.group(5))
+        self._model: Formulation | None = None
+        self._ranks: dict[int, int] = {}
+        self._terminal: tuple[dict[int, int], dict[int, int]] | None = None
+        self._chosen: dict[tuple[str, int, int, int], int] = {}
+
+    def _bind(self, f: Formulation) -> None:
+        if self._model is not f:
+            self._model, self._ranks, self._terminal = f, f.box_ranks(), None
+            self._chosen.clear()
+
+    def rows(self, f: Formulation) -> set[tuple[str, int, int]]:
+        """The obstacle-steps ``(family, box, step)`` the key names a face of, in ``f``'s
+        boxes (a rank ``f`` does not have is left out)."""
+        self._bind(f)
+        box = {r: k for k, r in self._ranks.items()}
+        return {(family, box[rank], f.horizon if family == "safe" else step)
+                for family, step, _, rank in self.faces if rank in box}
+
+    def __call__(self, f: Formulation, name: str) -> int:
+        self._bind(f)
+        m = _FACE.fullmatch(name)
+        if m is None:
+            if name.startswith(("ctg_cell_k", "ctg_node_j")):
+                if self._terminal is None:
+                    self._terminal = _terminal_ranks(f)
+                cells, nodes = self._terminal
+                if name.startswith("ctg_cell_k"):
+                    return int(cells[int(name[10:])] == self.cell)
+                return int(nodes[int(name[10:])] == self.node)
+            return int(name in self.literal)
+        if m.group(1) is not None:
+            family, (i, k, face), seg = "eq36", map(int, m.group(1, 2, 3)), -1
+        elif m.group(4) is not None:
+            i, seg, k, face = map(int, m.group(4, 5, 6, 7))
+            family = "eq38"
+        else:
+            family, i, seg, (k, face) = "safe", -1, -1, map(int, m.group(8, 9))
+        step = (family, i, seg, self._ranks[k])
+        if step in self.faces:
+            return int(self.faces[step] == face)
+        if step not in self._chosen:
+            self._chosen[step] = self._farthest_face(f, family, k, i, seg)
+        return int(self._chosen[step] == face)
+
+    @staticmethod
+    def _farthest_face(f: Formulation, family: str, k: int, i: int, seg: int) -> int:
+        """The face the current solution's segment lies farthest beyond (-1: none asked for)."""
+        slacks = f.face_slacks(family, k, f.horizon if family == "safe" else i)
+        if not slacks:
+            return -1
+        return int(np.argmax(slacks[max(seg, 0)]))
+
+
+def solve_key(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
+              config: PlannerConfig, key: Sequence[str]) -> Plan:
+    """The LP a :func:`canonical` key leaves at this state, solved with lazy obstacle rows
+    (:class:`KeyValues`): ``plan.ok`` means the LP is optimal and its plan keeps every
+    reachable obstacle-step's rows (the certificate the expert's own lazy solves give), so it
+    satisfies every row of the receding-horizon MILP, the safe terminal included, with some
+    value of its binaries. ``plan.status`` is ``"infeasible"`` where the key's binaries cannot
+    hold at this state, ``"no_solution"`` where the lazy rounds ran out."""
+    t0 = time.perf_counter()
+    values = KeyValues(key)
+    lazy = dataclasses.replace(config, obstacle_rows="lazy")
+    try:
+        f, _ = receding_horizon_model(vehicle, world, state, previous_velocity, lazy,
+                                      fixed=values)
+    except Infeasible as err:
+        return Plan("strategy", "infeasible", None, None, time.perf_counter() - t0, 0.0,
+                    config.backend, f"row {err} cannot hold")
+    return solve_formulation(f, "strategy", lazy, t0, rows=values.rows(f), node_limit=None)

@@ -63,9 +63,13 @@ from ltima.experts.rows import (
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
-__all__ = ["Formulation", "build_core", "polygon_normals", "OBSTACLE_ROWS", "lin",
+__all__ = ["Formulation", "Fixed", "build_core", "polygon_normals", "OBSTACLE_ROWS", "lin",
            "beyond_selected_face", "eq36_obstacles", "eq37_38_maneuver_paths"]
 
+
+Fixed = Mapping[str, int] | Callable[["Formulation", str], int]
+"""What :attr:`Formulation.fixed` takes: every binary's value by name, or a function of the
+model being built and the binary's name."""
 
 MAX_HORIZON = 120
 """Most decision steps a formulation takes: twice the suites' longest flight (60 s at 1 s a
@@ -90,12 +94,14 @@ class Formulation(ObstacleRows):
     obstacle_rows: str = "reachable"
     """Which obstacle-steps get rows up front: ``"all"``, ``"reachable"`` or ``"lazy"`` (module
     docstring)."""
-    fixed: Mapping[str, int] | None = None
+    fixed: Fixed | None = None
     """A strategy (:mod:`ltima.experts.binaries`): every binary is its constant instead of a
     variable (modes, maneuvers, sectors, arrival, faces, the terminal's choices), so the rows
     they switch off are never built and what is built is the LP the strategy leaves: a third of
     the rows of the model with binaries (473 against 1,406 on a slalom state, the same optimum).
-    A binary the strategy does not name is an error."""
+    A mapping must name every binary (one it does not name is an error); a callable
+    ``fixed(f, name)`` gives each binary's value as the model asks for it (a strategy in the
+    world's own terms, :class:`ltima.experts.binaries.KeyValues`)."""
 
     def __post_init__(self) -> None:
         veh, T, N = self.vehicle, self.horizon, self.n_sides
@@ -282,6 +288,8 @@ class Formulation(ObstacleRows):
         return self.prob.add_variable(name, low, up)
 
     def binary(self, name: str) -> Expr:
+        if callable(self.fixed):
+            return float(self.fixed(self, name))
         if self.fixed is not None:
             if name not in self.fixed:
                 raise ValueError(f"the strategy has no value for the binary {name!r}")

@@ -154,6 +154,21 @@ class ObstacleRows:
                 out += [(family, k, i) for k, b in zip(ks, bad) if b]
         return out
 
+    def face_slacks(self, family: str, k: int, i: int) -> list[np.ndarray]:
+        """Per segment of obstacle-step ``(family, k, i)`` in the current solution, how far its
+        two ends lie beyond each face of box k (``(axis, sign)`` in :func:`_faces`' order;
+        negative: on the box's side of it). Empty where the step has nothing to keep clear
+        (a maneuver, or the plan has arrived)."""
+        geo = self.world.geometry
+        faces = [(a, s) for a in self.axes for s in (-1.0, 1.0)]
+        out = []
+        for a_pt, b_pt in self._families[family][1](i):
+            pts = np.array([a_pt, b_pt], dtype=float)
+            out.append(np.array([float((s * (pts[:, a] - (geo.lo[k][a] if s < 0
+                                                        else geo.hi[k][a]))).min())
+                                 for a, s in faces]))
+        return out
+
     def point(self, exprs: Sequence[Expr]) -> np.ndarray:
         """Value of a point's expressions in the current solution."""
         return np.array([expr_value(e) for e in exprs])

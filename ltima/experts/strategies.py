@@ -17,6 +17,7 @@ from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.milp import (
     MAX_HORIZON,
     OBSTACLE_ROWS,
+    Fixed,
     Formulation,
     Infeasible,
     build_core,
@@ -200,7 +201,7 @@ class Plan:
 
 def _formulate(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
                horizon: int, config: PlannerConfig, name: str, arrival: float | None = None,
-               fixed: Mapping[str, int] | None = None
+               fixed: Fixed | None = None
                ) -> tuple[Formulation, dict[int, pulp.LpVariable]]:
     """The core model; with ``arrival`` (a radius [m]), eq. (16)'s arrival binaries too, made
     before the obstacle rows so that those after the arrival are relaxed
@@ -455,7 +456,7 @@ def solve_receding_horizon(
 
 def receding_horizon_model(vehicle: Vehicle, world: World, state: np.ndarray,
                            previous_velocity: np.ndarray, config: PlannerConfig,
-                           arrival: bool | None = None, fixed: Mapping[str, int] | None = None
+                           arrival: bool | None = None, fixed: Fixed | None = None
                            ) -> tuple[Formulation, dict[int, pulp.LpVariable]]:
     """The model :func:`receding_horizon_plan` solves (unsolved), and eq. (16)'s arrival
     binaries where ``arrival`` (the goal within the horizon's reach under a route terminal;

@@ -126,7 +126,7 @@ def safe_stop(f: Formulation, arrived: Expr = 0.0) -> None:
                   f"safe_band_j{j}_row_n{n}")
         copies.append(y)
     free: list[Expr] = [0.0, 0.0]
-    if not is_constant(arrived):
+    if not (is_constant(arrived) and expr_value(arrived) < 0.5):  # (a fixed strategy: 1)
         free = [f.var(f"safe_free_{'xy'[a]}", -veh.v_max, veh.v_max) for a in planar]
         for n, (sx, cy) in enumerate(f.normals):
             f.add(lin([(float(sx), free[0]), (float(cy), free[1])])

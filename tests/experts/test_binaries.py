@@ -10,7 +10,15 @@ import numpy as np
 import pulp
 import pytest
 
-from ltima.experts.binaries import canonical, complete, decode, fix, solve_fixed, strategy_of
+from ltima.experts.binaries import (
+    canonical,
+    complete,
+    decode,
+    fix,
+    solve_fixed,
+    solve_key,
+    strategy_of,
+)
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import receding_horizon_model, solve_receding_horizon
 from ltima.training.common.suites import SuiteCase
@@ -93,7 +101,7 @@ def test_a_strategy_built_in_as_constants_is_the_same_lp_with_fewer_columns(solv
     assert small.maneuvers == lp.maneuvers
     full = fresh()
     assert len(built.prob.variables()) < len(full.prob.variables())
-    assert len(built.prob.constraints) < 0.6 * len(full.prob.constraints)
+    assert len(built.prob.constraints()) < 0.6 * len(full.prob.constraints())
 
 
 def test_a_canonical_key_is_free_of_the_worlds_indices_and_decodes_back(solved):
@@ -143,3 +151,43 @@ def test_near_the_goal_the_model_holds_the_arrival_and_the_round_trip_still_hold
     assert arrival  # decided as the expert decides it: eq. (16)'s arrival binaries are in
     lp = solve_fixed(model, strategy_of(f), reachable)
     assert lp.objective == pytest.approx(plan.objective, rel=1e-6)
+    for tight_only in (False, True):  # the binaries built in as constants, the arrival's too
+        key = canonical(f, strategy_of(f), tight_only)
+        assert any(item.startswith("r_") for item in key)
+        by_key = solve_key(env.vehicle, env.world, state, prev, config, key)
+        assert by_key.ok and by_key.n_binaries == 0
+        assert by_key.objective == pytest.approx(plan.objective, rel=1e-6)
+
+
+def test_a_merged_key_solves_to_the_milps_plan_with_the_faces_it_left_out_found_lazily(solved):
+    plan, f, _, fresh, config = solved
+    strategy = strategy_of(f)
+    merged = canonical(f, strategy)
+    full = canonical(f, strategy, tight_only=False)
+    assert len(merged) < len(full)  # faces nothing presses on were left out of the key
+    env_state = f.x_init
+    lp = solve_key(f.vehicle, f.world, env_state, f.previous_velocity, config, merged)
+    assert lp.ok and lp.n_binaries == 0
+    assert lp.objective == pytest.approx(plan.objective, rel=1e-6)
+    np.testing.assert_allclose(lp.commands[0], plan.commands[0], atol=1e-4)
+    # the plan keeps every reachable obstacle-step's rows, those it was not built with too
+    model = fresh()
+    assert lp.constrained < {key for key in _reachable(model)}
+
+
+def _reachable(model):
+    out = set()
+    for family, (_, _, steps, extra) in model._families.items():
+        out |= {(family, k, i) for k, i in model.reachable_steps(steps, extra)}
+    return out
+
+
+def test_a_key_that_cannot_hold_at_a_state_gives_no_plan():
+    env, config = _state("paper:paper3", 0)  # far from the goal: no arrival within the horizon
+    plan = solve_key(env.vehicle, env.world, env.state, env.previous_velocity, config,
+                     ("r_1",))
+    assert not plan.ok
+    bad_face = ("f_0_s0_0", "f_0_s0_1")  # two faces of one obstacle-step
+    plan = solve_key(env.vehicle, env.world, env.state, env.previous_velocity, config,
+                     bad_face + ("safe_band_j0",))
+    assert not plan.ok
