@@ -101,7 +101,8 @@ def cmd_demos(args: argparse.Namespace) -> int:
         return 0
     counts = generate(args.out, train_cases(args.episodes, args.first_seed, args.kind),
                       workers=args.workers, ray_address=args.ray, progress=not args.quiet,
-                      env_kwargs=env_kwargs, label_margin=args.label_margin)
+                      env_kwargs=env_kwargs, label_margin=args.label_margin,
+                      strategies=args.strategies)
     print(f"{args.out}: {counts['written']} episodes written ({counts['steps']} labels, "
           f"{counts['failed_labels']} flagged as failed solves), {counts['skipped']} already there")
     if args.minari:
@@ -265,6 +266,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--label-margin", type=number(float, "--label-margin", 0.0, 5.0), default=0.0,
                    help="robust demonstrator: the expert plans with every safety margin widened "
                         "by this [m] (the env still judges the true margin)")
+    p.add_argument("--strategies", action="store_true",
+                   help="record each label's strategy (the canonical key of its solve: what "
+                        "ltima train strategy learns from)")
     p.add_argument("--reobserve", metavar="DATASET",
                    help="replay DATASET's episodes into --out with this observation (no solves)")
     p.add_argument("--minari", metavar="DATASET_ID",

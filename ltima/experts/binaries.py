@@ -41,7 +41,7 @@ from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
 __all__ = ["strategy_of", "complete", "fix", "solve_fixed", "canonical", "decode",
-           "KeyValues", "solve_key", "FEASIBILITY_TOL"]
+           "KeyValues", "solve_key", "strategy_key", "FEASIBILITY_TOL"]
 
 FEASIBILITY_TOL = 1e-6
 """A row holds at the solution if it is violated by no more than this (HiGHS's own primal
@@ -193,6 +193,13 @@ def canonical(f: Formulation, strategy: Mapping[str, int], tight_only: bool = Tr
         if not tight_only or any(t.startswith(prefix) for t in tight):
             out.append(key)
     return tuple(sorted(out))
+
+
+def strategy_key(f: Formulation) -> tuple[str, ...]:
+    """The merged :func:`canonical` key of the solved model ``f`` (completed first: the rows
+    lazy generation left out are added to ``f``)."""
+    complete(f)
+    return canonical(f, strategy_of(f))
 
 
 def decode(key: Sequence[str], f: Formulation) -> dict[str, int]:

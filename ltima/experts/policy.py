@@ -16,12 +16,13 @@ from typing import Any, Protocol
 import numpy as np
 
 from ltima.experts.cost_to_go import require_plannable
+from ltima.experts.milp import Formulation
 from ltima.experts.strategies import (
     Plan,
     PlannerConfig,
-    receding_horizon_plan,
     shifted_binaries,
     shifted_rows,
+    solve_receding_horizon,
     spend,
 )
 from ltima_gym.env import LTIMAEnv, unwrapped
@@ -60,6 +61,8 @@ class ExpertDecision:
     plan: Plan
     fallback: str | None = None
     """None when the action is the first step of a fresh plan; else which fallback and why."""
+    model: Formulation | None = None
+    """The solved model the plan came from, where the expert keeps them (``keep_models``)."""
 
 
 @dataclass
@@ -74,6 +77,9 @@ class MILPExpert:
 
     vehicle: Vehicle
     config: PlannerConfig = field(default_factory=PlannerConfig)
+    keep_models: bool = False
+    """Keep each decision's solved model in ``last.model`` (its strategy is read from it,
+    :mod:`ltima.experts.binaries`); off, the model is dropped after the solve."""
     last: ExpertDecision | None = field(default=None, init=False)
     _previous: Plan | None = field(default=None, init=False, repr=False)
     _offset: int = field(default=0, init=False, repr=False)
@@ -111,44 +117,48 @@ class MILPExpert:
             rows = shifted_rows(self._previous.constrained, cfg.horizon)
             if cfg.warm_start:
                 warm = shifted_binaries(self._previous.binaries, cfg.horizon)
+        model = None
         try:
-            plan = self._plan(state, previous_velocity, world, warm, rows)
+            plan, model = self._plan(state, previous_velocity, world, warm, rows)
         except Exception as err:  # never into the caller's control loop
             plan = Plan("receding_horizon", "error", None, None, 0.0, 0.0, cfg.backend,
                         f"{type(err).__name__}: {err}")
         if plan.ok:
             self._previous, self._offset = plan, 0
-            decision = ExpertDecision(plan.action(0, self.vehicle.planar), plan)
+            decision = ExpertDecision(plan.action(0, self.vehicle.planar), plan,
+                                      model=model if self.keep_models else None)
         else:
             decision = self._fallback(state, previous_velocity, plan)
         self.last = decision
         return decision
 
     def _plan(self, state: np.ndarray, previous_velocity: np.ndarray, world: World,
-              warm: dict[str, float] | None, rows: set) -> Plan:
+              warm: dict[str, float] | None, rows: set) -> tuple[Plan, Formulation | None]:
         """The seeded lazy solve within :data:`SEEDED_SHARE` of the node budget, then, if it
         spent that without a plan, the reachable model within the rest of the budget (an
-        infeasible seeded model proves the full one infeasible: its rows are a subset)."""
+        infeasible seeded model proves the full one infeasible: its rows are a subset).
+        Returns the plan and the model it was solved in."""
         cfg = self.config
         if not rows:
-            return receding_horizon_plan(self.vehicle, world, state, previous_velocity, cfg,
-                                         warm)
+            return solve_receding_horizon(self.vehicle, world, state, previous_velocity, cfg,
+                                          warm)
         seeded_cfg = cfg if cfg.node_limit is None else dataclasses.replace(
             cfg, node_limit=max(int(cfg.node_limit * SEEDED_SHARE), 2))
-        plan = receding_horizon_plan(self.vehicle, world, state, previous_velocity, seeded_cfg,
-                                     warm, rows)
+        plan, model = solve_receding_horizon(self.vehicle, world, state, previous_velocity,
+                                             seeded_cfg, warm, rows)
         if plan.ok or plan.status not in ("no_solution", "error") or (
                 plan.backstop and plan.build_time + plan.solve_time >= cfg.time_limit):
-            return plan
+            return plan, model
         rest = dataclasses.replace(spend(cfg, plan), obstacle_rows="reachable")
-        full = receding_horizon_plan(self.vehicle, world, state, previous_velocity, rest, warm)
+        full, model = solve_receding_horizon(self.vehicle, world, state, previous_velocity,
+                                             rest, warm)
         full.build_time += plan.build_time
         full.solve_time += plan.solve_time
         full.nodes += plan.nodes
         full.backstop |= plan.backstop
         full.message = (f"seeded solve: {plan.status} ({plan.message}); reachable model: "
                         f"{full.message}")
-        return full
+        return full, model
 
     def _fallback(self, state: np.ndarray, previous_velocity: np.ndarray,
                   plan: Plan) -> ExpertDecision:

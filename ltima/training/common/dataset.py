@@ -1,6 +1,7 @@
 """Demonstration datasets: one file per episode, a manifest, exact reload, safe resume.
 
-Layout of a dataset folder (format ``ltima-demos/1``)::
+Layout of a dataset folder (format ``ltima-demos/2``; ``/1``, without ``strategies``, still
+reads)::
 
     manifest.json          format, env_spec (what observations and actions mean), expert
                            config, package versions, created, and the fields below
@@ -29,6 +30,10 @@ rewards             (T,)       env reward of the flown step
 terminated          ()         episode ended by arrival or collision
 truncated           ()         episode cut by max_time
 arrived, collided   ()
+strategies          (T,)       the label's strategy: the canonical key of its solve
+                               (:func:`ltima.experts.binaries.canonical`, items joined by
+                               spaces; ``""`` where none was recorded: ``ltima demos`` without
+                               ``--strategies``, a fallback, a ``/1`` file)
 case                ()         suite case key (``street:123``), its seed inside
 source              ()         ``expert`` or ``dagger-r<k>`` (the learner that flew)
 beta                ()         probability that the expert's label was flown at each step
@@ -53,10 +58,12 @@ __all__ = ["DATASET_FORMAT", "FIELDS", "write_episode", "read_episode", "episode
            "init_dataset", "load_dataset", "read_manifest", "Dataset", "episode_id", "inputs",
            "check_episodes"]
 
-DATASET_FORMAT = "ltima-demos/1"
+DATASET_FORMAT = "ltima-demos/2"
+READS = ("ltima-demos/1", DATASET_FORMAT)
+"""Formats this version reads: ``/1`` lacks ``strategies`` (read as none recorded)."""
 FIELDS = ("obs", "masks", "states", "prev_velocities", "choices", "velocities", "label_ok",
-          "label_status", "solve_time", "flown_choices", "flown_velocities", "rewards",
-          "terminated", "truncated", "arrived", "collided", "case", "source", "beta")
+          "label_status", "solve_time", "strategies", "flown_choices", "flown_velocities",
+          "rewards", "terminated", "truncated", "arrived", "collided", "case", "source", "beta")
 
 
 def episode_id(source: str, case: str) -> str:
@@ -110,11 +117,12 @@ def read_episode(path: str | Path) -> dict[str, np.ndarray]:
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
-            data = {f: z[f] for f in FIELDS}
+            data = {f: z[f] for f in FIELDS if f != "strategies" or f in z.files}
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as err:
         raise ValueError(f"episode file {path} is truncated or not an ltima episode "
                          f"({type(err).__name__}: {err}); delete it and re-run to regenerate") from None
     t = len(data["choices"])
+    data.setdefault("strategies", np.full(t, "", dtype="U1"))
     if data["obs"].shape[0] != t + 1 or data["masks"].shape[0] != t + 1:
         raise ValueError(f"episode file {path}: {t} actions but {data['obs'].shape[0]} observations")
     return data
@@ -157,8 +165,10 @@ def _manifest_file(path: Path) -> dict[str, Any]:
     from ltima.training.common.envs import check_env_spec
 
     m = read_json(path, "dataset manifest")
-    if not isinstance(m, dict) or m.get("format") != DATASET_FORMAT:
-        raise ValueError(f"{path} is not the manifest of a {DATASET_FORMAT} dataset")
+    if not isinstance(m, dict) or m.get("format") not in READS:
+        found = m.get("format") if isinstance(m, dict) else type(m).__name__
+        raise ValueError(f"{path} is not the manifest of an ltima demonstrations dataset "
+                         f"(formats {', '.join(READS)}): found {found!r}")
     check_env_spec(m.get("env_spec"), str(path))
     return m
 

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ltima.experts.binaries import strategy_key
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import PlannerConfig
 from ltima.training.common.dataset import (
@@ -63,8 +64,8 @@ def state_key(state: np.ndarray, previous_velocity: np.ndarray) -> str:
 def rollout(case_key: str, source: str = "expert", learner: str | None = None,
             beta: float = 1.0, seed: int = 0, config: dict[str, Any] | None = None,
             known_labels: dict[str, tuple] | None = None,
-            env_kwargs: dict[str, Any] | None = None, label_margin: float = 0.0
-            ) -> dict[str, Any]:
+            env_kwargs: dict[str, Any] | None = None, label_margin: float = 0.0,
+            strategies: bool = False) -> dict[str, Any]:
     """Fly one episode of ``case_key``, labelling every state with the expert.
 
     At each step the expert's label is flown with probability ``beta``, else the ``learner``
@@ -75,7 +76,9 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     widened by it (the env still judges the true margin), so a learner's small imitation errors
     stay outside the margin. A state closer than that to the margin is labelled with the
     widening it leaves room for (graded, in 0.25 m steps); where the widened problem has no plan
-    (a passage it closes) the label comes from the true margin.
+    (a passage it closes) the label comes from the true margin. ``strategies`` records each
+    label's strategy (its solve's :func:`~ltima.experts.binaries.canonical` key; a robust
+    label's is that of the widened world).
     Returns the episode's fields (:data:`ltima.training.common.dataset.FIELDS`).
     """
     import torch
@@ -84,7 +87,7 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
         torch.set_num_threads(1)
     case = SuiteCase(case_key)
     env = LTIMAEnv(case.scenario(), max_time=MAX_TIME, **(env_kwargs or {}))
-    expert = MILPExpert(XCELL, PlannerConfig(**(config or {})))
+    expert = MILPExpert(XCELL, PlannerConfig(**(config or {})), keep_models=strategies)
     policy = None
     if learner is not None:
         from ltima.training.policies.learned import load_policy
@@ -96,11 +99,11 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     assert env.scenario is not None  # (reset drew it)
     world = env.scenario.world
     widened: dict[float, Any] = {}  # extra margin -> the widened world (None: it swallows the goal)
-    robust = MILPExpert(XCELL, expert.config)
+    robust = MILPExpert(XCELL, expert.config, keep_models=strategies)
     rec: dict[str, list] = {k: [] for k in ("obs", "masks", "states", "prev_velocities",
                                             "choices", "velocities", "label_ok", "label_status",
-                                            "solve_time", "flown_choices", "flown_velocities",
-                                            "rewards")}
+                                            "solve_time", "strategies", "flown_choices",
+                                            "flown_velocities", "rewards")}
     terminated = truncated = False
     while not (terminated or truncated):
         rec["obs"].append(obs)
@@ -109,8 +112,9 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
         rec["states"].append(state)
         rec["prev_velocities"].append(prev)
         key = state_key(state, prev)
+        strategy = ""
         if key in known:
-            choice, velocity, ok, status = known[key]
+            choice, velocity, ok, status, strategy = known[key]
             solve_time = 0.0
         else:
             decision = None
@@ -132,12 +136,15 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
             velocity = np.asarray(decision.action["velocity"], dtype=np.float32)
             ok = decision.fallback is None and decision.plan.status == "optimal"
             status, solve_time = decision.plan.status, decision.plan.solve_time
+            if ok and decision.model is not None:
+                strategy = " ".join(strategy_key(decision.model))
         label = {"maneuver": choice, "velocity": np.asarray(velocity, dtype=np.float32)}
         rec["choices"].append(choice)
         rec["velocities"].append(label["velocity"])
         rec["label_ok"].append(bool(ok))
         rec["label_status"].append(str(status))
         rec["solve_time"].append(float(solve_time))
+        rec["strategies"].append(strategy)
         action = label if (policy is None or rng.random() < beta) else policy.act(obs, env)
         rec["flown_choices"].append(int(action["maneuver"]))
         rec["flown_velocities"].append(np.asarray(action["velocity"], dtype=np.float32))
@@ -147,6 +154,7 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     rec["masks"].append(env.action_masks())
     out: dict[str, Any] = {k: np.asarray(v) for k, v in rec.items()}
     out["label_status"] = np.asarray(rec["label_status"], dtype="U16")
+    out["strategies"] = np.asarray(rec["strategies"], dtype=str)
     traj = env.trajectory
     assert traj is not None
     out.update(terminated=terminated, truncated=truncated, arrived=traj.arrived,
@@ -203,7 +211,7 @@ def known_labels(root: str | Path, case_key: str,
         for i in range(len(ep["choices"])):
             out[state_key(ep["states"][i], ep["prev_velocities"][i])] = (
                 int(ep["choices"][i]), ep["velocities"][i], bool(ep["label_ok"][i]),
-                str(ep["label_status"][i]))
+                str(ep["label_status"][i]), str(ep["strategies"][i]))
     return out
 
 
@@ -211,11 +219,12 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
              learner: str | None = None, beta: float = 1.0, workers: int = 1,
              config: PlannerConfig | None = None, ray_address: str | None = None,
              progress: bool = True, label_roots: Sequence[str | Path] = (),
-             env_kwargs: dict[str, Any] | None = None, label_margin: float = 0.0
-             ) -> dict[str, int]:
+             env_kwargs: dict[str, Any] | None = None, label_margin: float = 0.0,
+             strategies: bool = False) -> dict[str, int]:
     """Fly ``cases`` into the dataset at ``out``, skipping episodes it already holds (resume);
     ``env_kwargs`` (``n_rays``, ``ray_range``) set the observation recorded; ``label_margin``
-    widens the expert's margins (see :func:`rollout`).
+    widens the expert's margins, ``strategies`` records each label's strategy (see
+    :func:`rollout`).
 
     Returns counts: ``written``, ``skipped``, ``steps``, ``failed_labels``."""
     from tqdm import tqdm
@@ -236,7 +245,8 @@ def generate(out: str | Path, cases: Sequence[SuiteCase], source: str = "expert"
         for r, stems in listed.items():
             labels.update(known_labels(r, c.key, stems))
         seed = int(c.key.split(":")[1]) * 1000 + len(source)
-        tasks.append((c.key, source, learner, beta, seed, cfg, labels, env_kwargs, label_margin))
+        tasks.append((c.key, source, learner, beta, seed, cfg, labels, env_kwargs, label_margin,
+                      strategies))
     counts = {"written": 0, "skipped": len(cases) - len(todo), "steps": 0, "failed_labels": 0}
     bar = tqdm(total=len(cases), initial=counts["skipped"], desc=source, unit="ep",
                disable=not progress, leave=False)

@@ -1,11 +1,13 @@
-"""Demonstrations: re-observation, the robust demonstrator's widened margins."""
+"""Demonstrations: re-observation, the robust demonstrator's widened margins, the labels'
+strategies and the format they are recorded in."""
 
 import numpy as np
+import pytest
 
-from ltima.training.common.dataset import load_dataset
+from ltima.training.common.dataset import load_dataset, read_episode
 from ltima.training.common.suites import SuiteCase
 from ltima.training.imitation.demos import rollout
-from ltima_gym import World
+from ltima_gym import XCELL, World
 
 
 def test_reobserve_replays_the_states_with_another_observation(demos, tmp_path):
@@ -44,3 +46,42 @@ def test_label_widening_is_graded_by_the_room_a_state_leaves():
     assert _widening(world, at(-4.4), 1.5) == 0.5          # 0.6 m beyond the 5 m margin
     assert _widening(world, at(-4.9), 1.5) == 0.0          # 0.1 m: no widening, the true margin
     assert _widening(world, at(0.0), 0.0) == 0.0
+
+
+def test_recorded_strategies_solve_back_to_the_labels():
+    from ltima.experts.binaries import solve_key
+    from ltima.experts.strategies import PlannerConfig
+    from ltima.training.common.suites import SuiteCase
+
+    ep = rollout("hard:4", strategies=True)
+    assert ep["label_ok"].all() and all(ep["strategies"])  # every label has its key
+    world = SuiteCase("hard:4").scenario().world
+    for i in range(0, len(ep["choices"]), 4):
+        plan = solve_key(XCELL, world, ep["states"][i], ep["prev_velocities"][i],
+                         PlannerConfig(), ep["strategies"][i].split())
+        assert plan.ok, plan.message
+        label = plan.action(0, XCELL.planar)
+        assert label["maneuver"] == ep["choices"][i]
+        np.testing.assert_allclose(label["velocity"], ep["velocities"][i], atol=1e-3)
+    assert not any(rollout("street:5")["strategies"])  # not asked: none recorded
+
+
+def test_a_dataset_of_format_1_reads_with_no_strategies(demos, tmp_path):
+    import json
+    import shutil
+
+    old = shutil.copytree(demos, tmp_path / "v1")
+    manifest = json.loads((old / "manifest.json").read_text())
+    manifest["format"] = "ltima-demos/1"
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    path = sorted((old / "episodes").glob("*.npz"))[0]
+    with np.load(path) as z:
+        fields = {k: z[k] for k in z.files if k != "strategies"}
+    np.savez_compressed(path, **fields)
+    assert len(load_dataset(old).episodes) == len(list((old / "episodes").glob("*.npz")))
+    ep = read_episode(path)
+    assert not any(ep["strategies"]) and len(ep["strategies"]) == len(ep["choices"])
+    manifest["format"] = "ltima-demos/9"
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match="formats ltima-demos/1, ltima-demos/2"):
+        load_dataset(old)
