@@ -123,8 +123,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         return _train_hsac(args)
     if args.algo in ("ppo", "sac", "maskppo"):
         return _train_sb3(args)
+    if args.algo == "strategy":
+        return _train_strategy(args)
     data = tuple(args.data or ["data/demos"])
-    bc = BCArgs(data=data, out=args.out, seed=args.seed, epochs=args.epochs,
+    bc = BCArgs(data=data, out=args.out, seed=args.seed, epochs=args.epochs or BCArgs.epochs,
                 features=tuple(args.features or ()), learner_weight=args.learner_weight,
                 maneuver_weight=args.maneuver_weight, mirror=args.mirror,
                 hidden=tuple(args.hidden or BCArgs.hidden))
@@ -138,6 +140,19 @@ def cmd_train(args: argparse.Namespace) -> int:
             workers=args.workers, ray=args.ray, bc=bc))
     else:  # argparse's choices make this unreachable
         raise ValueError(f"unknown algorithm {args.algo!r}")
+    print(f"wrote {path}")
+    return 0
+
+
+def _train_strategy(args: argparse.Namespace) -> int:
+    from ltima.training.imitation.strategy import StrategyArgs, train_strategy
+
+    defaults = StrategyArgs()
+    path = train_strategy(StrategyArgs(
+        data=tuple(args.data or defaults.data), out=args.out, seed=args.seed,
+        epochs=args.epochs if args.epochs is not None else defaults.epochs,
+        hidden=tuple(args.hidden or defaults.hidden), workers=args.workers,
+        top_k=args.top_k))
     print(f"wrote {path}")
     return 0
 
@@ -280,22 +295,28 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a policy: bc or dagger from the expert, hppo "
                                       "(hybrid-action PPO), hsac (hybrid SAC), ppo or sac "
                                       "(SB3), maskppo "
-                                      "(sb3-contrib's MaskablePPO) from reward")
-    p.add_argument("algo", choices=("bc", "dagger", "hppo", "hsac", "ppo", "sac", "maskppo"))
+                                      "(sb3-contrib's MaskablePPO) from reward; strategy (the "
+                                      "learned strategy planner) from the expert's strategies")
+    p.add_argument("algo", choices=("bc", "dagger", "hppo", "hsac", "ppo", "sac", "maskppo",
+                                    "strategy"))
     p.add_argument("--data", action="append", default=None,
                    help="dataset folder(s) of expert demonstrations: bc and dagger train on "
                    "them (default data/demos); hppo's behaviour-cloning term (bc_coef in "
-                   "--hyperparams) reads them")
+                   "--hyperparams) reads them; strategy trains on those made with ltima demos "
+                   "--strategies (default data/strategies)")
     p.add_argument("--out", default="runs", help="parent of the run folder")
     p.add_argument("--run", help="dagger and the RL algorithms: an existing run folder to "
                    "resume")
     p.add_argument("--seed", type=seed, default=0)
-    p.add_argument("--epochs", type=positive(int, "--epochs"), default=60)
+    p.add_argument("--epochs", type=positive(int, "--epochs"), default=None,
+                   help="bc, dagger (default 60), strategy (default 80): training epochs")
+    p.add_argument("--top-k", type=positive(int, "--top-k"), default=8,
+                   help="strategy: candidates the planner tries before the MILP decides")
     p.add_argument("--features", action="append", choices=("route", "local"),
                    help="bc, dagger, hppo: extra inputs (repeatable): route = the cost-to-go's "
                    "next waypoints, local = the nearest enlarged obstacles and walls")
     p.add_argument("--hidden", type=positive(int, "--hidden"), nargs="+", metavar="UNITS",
-                   help="bc, dagger: the MLP trunk's layer widths (default 256 256)")
+                   help="bc, dagger, strategy: the MLP trunk's layer widths (default 256 256)")
     p.add_argument("--mirror", action="store_true",
                    help="bc, dagger: also train on every row mirrored in y = 0")
     p.add_argument("--maneuver-weight", type=number(float, "--maneuver-weight", 0.0), default=1.0,

@@ -25,12 +25,13 @@ import re
 import time
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pulp
 
 from ltima.experts.milp import Formulation
-from ltima.experts.rows import Infeasible, row_slack
+from ltima.experts.rows import Infeasible, expr_value, row_slack
 from ltima.experts.strategies import (
     Plan,
     PlannerConfig,
@@ -41,7 +42,8 @@ from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
 __all__ = ["strategy_of", "complete", "fix", "solve_fixed", "canonical", "decode",
-           "KeyValues", "solve_key", "strategy_key", "FEASIBILITY_TOL"]
+           "KeyValues", "solve_key", "strategy_key", "terminal_ranks", "TERMINAL", "shift_key",
+           "FEASIBILITY_TOL"]
 
 FEASIBILITY_TOL = 1e-6
 """A row holds at the solution if it is violated by no more than this (HiGHS's own primal
@@ -139,20 +141,25 @@ def _rank(points: np.ndarray, origin: np.ndarray) -> np.ndarray:
     return ranks
 
 
-def _terminal_ranks(f: Formulation) -> tuple[dict[int, int], dict[int, int]]:
+def terminal_ranks(f: Formulation, cells: Sequence[Any] | None = None,
+                   nodes: Sequence[int] | None = None) -> tuple[dict[int, int], dict[int, int]]:
     """Cell position -> rank and node id -> rank, by distance from ``p_0`` (the goal node
-    ranks as itself, -1)."""
+    ranks as itself, -1), over the terminal's cells and nodes (``f``'s own where not given:
+    :func:`ltima.experts.terminal.terminal_choices`)."""
     from ltima.experts.cost_to_go import cost_to_go
 
+    cells = f.terminal_cells if cells is None else cells
+    nodes = f.terminal_nodes if nodes is None else nodes
     p0 = f.x_init[:2]
     centres = np.array([[(c.lo[0] + c.hi[0]) / 2, (c.lo[1] + c.hi[1]) / 2]
-                        for c in f.terminal_cells]).reshape(-1, 2)
-    cells = dict(enumerate(_rank(centres, p0).tolist()))
-    others = [j for j in f.terminal_nodes if j != 0]
-    nodes = dict(zip(others, _rank(cost_to_go(f.world).nodes[others].reshape(-1, 2), p0).tolist()))
-    if 0 in f.terminal_nodes:
-        nodes[0] = -1
-    return cells, nodes
+                        for c in cells]).reshape(-1, 2)
+    cell_rank = dict(enumerate(_rank(centres, p0).tolist()))
+    others = [j for j in nodes if j != 0]
+    node_rank = dict(zip(others, _rank(cost_to_go(f.world).nodes[others].reshape(-1, 2),
+                                       p0).tolist()))
+    if 0 in nodes:
+        node_rank[0] = -1
+    return cell_rank, node_rank
 
 
 def canonical(f: Formulation, strategy: Mapping[str, int], tight_only: bool = True,
@@ -163,7 +170,7 @@ def canonical(f: Formulation, strategy: Mapping[str, int], tight_only: bool = Tr
     ``r-1``). ``tight_only`` keeps a face only where one of its rows is tight at the solution
     ``f`` holds (CoCo's merge of strategies that differ in faces nothing presses on)."""
     boxes = f.box_ranks()
-    cells, nodes = _terminal_ranks(f)
+    cells, nodes = terminal_ranks(f)
     tight = {c.name for c in f.prob.constraints()
              if tight_only and c.name.startswith(("eq36_avoid", "eq38_avoid", "safe_avoid"))
              and abs(row_slack(c)) <= tol}
@@ -209,7 +216,7 @@ def decode(key: Sequence[str], f: Formulation) -> dict[str, int]:
     the key does not name (a merged one, or a box it did not know) set to the face that looks
     at ``p_0``, wherever the model's one-face rows ask for one."""
     boxes = {r: k for k, r in f.box_ranks().items()}
-    cell_rank, node_rank = _terminal_ranks(f)
+    cell_rank, node_rank = terminal_ranks(f)
     cells = {r: k for k, r in cell_rank.items()}
     nodes = {r: j for j, r in node_rank.items()}
     out = {v.name: 0 for v in f.prob.variables() if v.cat == pulp.LpInteger}
@@ -266,8 +273,10 @@ class KeyValues:
     lies farthest beyond, so the LP keeps the plan where it was; every other binary is 1 if the
     key names it, else 0. One instance serves one model (it caches the model's ranks)."""
 
-    def __init__(self, key: Sequence[str]) -> None:
+    def __init__(self, key: Sequence[str], relax: Sequence[str] = ()) -> None:
         self.key = tuple(key)
+        self.relax = tuple(relax)
+        """Prefixes of binaries left to the LP, relaxed to ``[0, 1]`` (:func:`solve_key`)."""
         self.faces: dict[tuple[str, int, int, int], int] = {}
         """``(family, step, segment, box rank) -> face``."""
         self.cell: int | None = None
@@ -305,13 +314,15 @@ class KeyValues:
         return {(family, box[rank], f.horizon if family == "safe" else step)
                 for family, step, _, rank in self.faces if rank in box}
 
-    def __call__(self, f: Formulation, name: str) -> int:
+    def __call__(self, f: Formulation, name: str) -> int | None:
         self._bind(f)
+        if self.relax and name.startswith(self.relax):
+            return None
         m = _FACE.fullmatch(name)
         if m is None:
             if name.startswith(("ctg_cell_k", "ctg_node_j")):
                 if self._terminal is None:
-                    self._terminal = _terminal_ranks(f)
+                    self._terminal = terminal_ranks(f)
                 cells, nodes = self._terminal
                 if name.startswith("ctg_cell_k"):
                     return int(cells[int(name[10:])] == self.cell)
@@ -333,28 +344,123 @@ class KeyValues:
 
     @staticmethod
     def _farthest_face(f: Formulation, family: str, k: int, i: int, seg: int) -> int:
-        """The face the current solution's segment lies farthest beyond (-1: none asked for)."""
+        """The face the current solution's segment lies farthest beyond (-1: none asked for),
+        among those its known end ``p_0`` lies beyond (an LTI step from the current state)."""
         slacks = f.face_slacks(family, k, f.horizon if family == "safe" else i)
-        if not slacks:
+        if not len(slacks):
             return -1
-        return int(np.argmax(slacks[max(seg, 0)]))
+        ends = slacks[max(seg, 0)]
+        score = ends.min(axis=0)
+        if family == "eq36" and i == 0:
+            score = np.where(ends[0] >= -FEASIBILITY_TOL, score, -np.inf)
+        return int(np.argmax(score))
+
+
+def shift_key(key: Sequence[str], before: Formulation, after: Formulation) -> tuple[str, ...]:
+    """A key of the state of ``before`` one step on, in the ranks of ``after`` (any models,
+    built or not, of the two states): its faces, maneuvers and arrival step move a step
+    earlier (those of step 0 are gone), the safe terminal's faces and the terminal's choices
+    are dropped (the new horizon's end is elsewhere), boxes are named by their new ranks
+    (one ``after`` cannot meet is dropped)."""
+    box = {r: k for k, r in before.box_ranks().items()}
+    rank = after.box_ranks()
+    out = []
+    for item in key:
+        m = _KEY.fullmatch(item)
+        nums = [int(x) for x in re.findall(r"\d+", item)]
+        if item.startswith("r_") and nums[0] > 1:
+            out.append(f"r_{nums[0] - 1}")
+        elif item.startswith("d_") and nums[0] >= 1:
+            out.append(f"d_{nums[0] - 1}_{nums[1]}")
+        elif m is not None and m.group(1) and m.group(1)[0] in "fg":
+            i, k = nums[0], box.get(int(m.group(2)))
+            if i < 1 or k is None or k not in rank:
+                continue
+            head = f"f_{i - 1}_" if m.group(1)[0] == "f" else f"g_{i - 1}_{nums[1]}_"
+            out.append(f"{head}s{rank[k]}{m.group(3)}")
+    return tuple(sorted(out))
+
+
+TERMINAL = ("ctg_cell_", "ctg_node_", "ctg_reach_", "safe_band_")
+"""The terminal's choices (cost-to-go cell, node and reach count, the safe terminal's speed
+band): what :func:`solve_key` can leave to the LP and round."""
 
 
 def solve_key(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
-              config: PlannerConfig, key: Sequence[str]) -> Plan:
+              config: PlannerConfig, key: Sequence[str], round_terminal: bool = False) -> Plan:
     """The LP a :func:`canonical` key leaves at this state, solved with lazy obstacle rows
     (:class:`KeyValues`): ``plan.ok`` means the LP is optimal and its plan keeps every
     reachable obstacle-step's rows (the certificate the expert's own lazy solves give), so it
     satisfies every row of the receding-horizon MILP, the safe terminal included, with some
     value of its binaries. ``plan.status`` is ``"infeasible"`` where the key's binaries cannot
-    hold at this state, ``"no_solution"`` where the lazy rounds ran out."""
+    hold at this state, ``"no_solution"`` where the lazy rounds ran out.
+
+    ``round_terminal``: the key's :data:`TERMINAL` choices are not used; a first LP leaves
+    them relaxed, they are rounded from its plan (the cell ``p_T`` lies in, the likeliest
+    node that cell sees, the likeliest reach count, the slowest band that holds ``v_T``) and
+    the LP of the rounded key is solved: the plan flown is always that of a key with every
+    binary fixed."""
+    if round_terminal:
+        loose = [item for item in key if not item.startswith(_TERMINAL_KEY)]
+        first = _solve_values(vehicle, world, state, previous_velocity, config,
+                              KeyValues(loose, TERMINAL))
+        if not first[0].ok or first[1] is None:
+            return first[0]
+        plan = solve_key(vehicle, world, state, previous_velocity, config,
+                         loose + _rounded_terminal(first[1]))
+        plan.build_time += first[0].build_time
+        plan.solve_time += first[0].solve_time
+        plan.iterations += first[0].iterations
+        return plan
+    return _solve_values(vehicle, world, state, previous_velocity, config, KeyValues(key))[0]
+
+
+_TERMINAL_KEY = ("ctg_cell_r", "ctg_node_r", "ctg_reach_t", "safe_band_j")
+
+
+def _solve_values(vehicle: Vehicle, world: World, state: np.ndarray,
+                  previous_velocity: np.ndarray, config: PlannerConfig, values: KeyValues
+                  ) -> tuple[Plan, Formulation | None]:
     t0 = time.perf_counter()
-    values = KeyValues(key)
     lazy = dataclasses.replace(config, obstacle_rows="lazy")
-    try:
+    try:  # (a row on known values, at the build or in a lazy round, cannot hold)
         f, _ = receding_horizon_model(vehicle, world, state, previous_velocity, lazy,
                                       fixed=values)
+        return solve_formulation(f, "strategy", lazy, t0, rows=values.rows(f),
+                                 node_limit=None), f
     except Infeasible as err:
         return Plan("strategy", "infeasible", None, None, time.perf_counter() - t0, 0.0,
-                    config.backend, f"row {err} cannot hold")
-    return solve_formulation(f, "strategy", lazy, t0, rows=values.rows(f), node_limit=None)
+                    config.backend, f"row {err} cannot hold"), None
+
+
+def _rounded_terminal(f: Formulation) -> list[str]:
+    """The terminal's choices rounded from ``f``'s solution (terminal relaxed), as key items."""
+    from ltima.experts.terminal import braking_bands
+
+    values = {v.name: v.varValue or 0.0 for v in f.prob.variables()
+              if v.name.startswith(TERMINAL)}
+    if not values:  # the plan arrives: nothing to choose
+        return []
+    out = []
+    p_t = np.array([expr_value(f.p[f.horizon][a]) for a in (0, 1)])
+    v_t = np.array([expr_value(f.v[f.horizon][a]) for a in (0, 1)])
+    cell_rank, node_rank = terminal_ranks(f)
+    inside = [k for k, c in enumerate(f.terminal_cells)
+              if np.all(p_t >= np.asarray(c.lo[:2]) - 1e-6)
+              and np.all(p_t <= np.asarray(c.hi[:2]) + 1e-6)]
+    if inside:
+        cell = max(inside, key=lambda k: values.get(f"ctg_cell_k{k}", 0.0))
+        out.append(f"ctg_cell_r{cell_rank[cell]}")
+        seen = f.terminal_cells[cell].candidates
+        node = max((j for j in f.terminal_nodes if j in seen),
+                   key=lambda j: values.get(f"ctg_node_j{j}", 0.0))
+        out.append(f"ctg_node_r{node_rank[node]}")
+        if 0 in seen:
+            reach = [n for n in values if n.startswith("ctg_reach_t")]
+            if reach:
+                out.append(max(reach, key=lambda n: values[n]))
+    speed = float(np.max(f.normals @ v_t)) if len(v_t) else 0.0
+    bands = braking_bands(f.vehicle, f.n_sides)
+    band = next((j for j, (top, _) in enumerate(bands) if speed <= top + 1e-6), len(bands) - 1)
+    out.append(f"safe_band_j{band}")
+    return out

@@ -67,9 +67,10 @@ __all__ = ["Formulation", "Fixed", "build_core", "polygon_normals", "OBSTACLE_RO
            "beyond_selected_face", "eq36_obstacles", "eq37_38_maneuver_paths"]
 
 
-Fixed = Mapping[str, int] | Callable[["Formulation", str], int]
+Fixed = Mapping[str, int] | Callable[["Formulation", str], "int | None"]
 """What :attr:`Formulation.fixed` takes: every binary's value by name, or a function of the
-model being built and the binary's name."""
+model being built and the binary's name (None: the binary is relaxed to a variable in
+``[0, 1]``)."""
 
 MAX_HORIZON = 120
 """Most decision steps a formulation takes: twice the suites' longest flight (60 s at 1 s a
@@ -101,7 +102,7 @@ class Formulation(ObstacleRows):
     the rows of the model with binaries (473 against 1,406 on a slalom state, the same optimum).
     A mapping must name every binary (one it does not name is an error); a callable
     ``fixed(f, name)`` gives each binary's value as the model asks for it (a strategy in the
-    world's own terms, :class:`ltima.experts.binaries.KeyValues`)."""
+    world's own terms, :class:`ltima.experts.binaries.KeyValues`), or None to relax it."""
 
     def __post_init__(self) -> None:
         veh, T, N = self.vehicle, self.horizon, self.n_sides
@@ -289,7 +290,10 @@ class Formulation(ObstacleRows):
 
     def binary(self, name: str) -> Expr:
         if callable(self.fixed):
-            return float(self.fixed(self, name))
+            value = self.fixed(self, name)
+            if value is None:  # left to the LP: relaxed to [0, 1]
+                return self.prob.add_variable(name, 0, 1)
+            return float(value)
         if self.fixed is not None:
             if name not in self.fixed:
                 raise ValueError(f"the strategy has no value for the binary {name!r}")

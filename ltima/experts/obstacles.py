@@ -67,6 +67,11 @@ class ObstacleRows:
         keep = planar_obstacles(self.world) if self.vehicle.planar else np.ones(geo.n, bool)
         return [(int(k), float(dist[k])) for k in np.flatnonzero(keep)]
 
+    def box_gaps(self) -> dict[int, float]:
+        """Box index -> distance from ``p_0`` to the enlarged box, over the boxes the vehicle
+        can meet."""
+        return dict(self._gaps)
+
     def box_ranks(self) -> dict[int, int]:
         """Box index -> its rank by distance from ``p_0`` (nearest 0; ties by index), over the
         boxes the vehicle can meet: the world-free name of a box in a strategy
@@ -154,20 +159,20 @@ class ObstacleRows:
                 out += [(family, k, i) for k, b in zip(ks, bad) if b]
         return out
 
-    def face_slacks(self, family: str, k: int, i: int) -> list[np.ndarray]:
-        """Per segment of obstacle-step ``(family, k, i)`` in the current solution, how far its
-        two ends lie beyond each face of box k (``(axis, sign)`` in :func:`_faces`' order;
-        negative: on the box's side of it). Empty where the step has nothing to keep clear
-        (a maneuver, or the plan has arrived)."""
+    def face_slacks(self, family: str, k: int, i: int) -> np.ndarray:
+        """How far each end of each segment of obstacle-step ``(family, k, i)`` lies beyond
+        each face of box k in the current solution, shape ``(segments, 2, faces)`` (faces in
+        :func:`_faces`' order; negative: on the box's side of it). No segments where the step
+        has nothing to keep clear (a maneuver, or the plan has arrived)."""
         geo = self.world.geometry
         faces = [(a, s) for a in self.axes for s in (-1.0, 1.0)]
-        out = []
-        for a_pt, b_pt in self._families[family][1](i):
-            pts = np.array([a_pt, b_pt], dtype=float)
-            out.append(np.array([float((s * (pts[:, a] - (geo.lo[k][a] if s < 0
-                                                        else geo.hi[k][a]))).min())
-                                 for a, s in faces]))
-        return out
+        bounds = np.array([geo.lo[k][a] if s < 0 else geo.hi[k][a] for a, s in faces])
+        signs = np.array([s for _, s in faces])
+        pairs = self._families[family][1](i)
+        pts = np.array([[np.asarray(a_pt, float), np.asarray(b_pt, float)]
+                        for a_pt, b_pt in pairs]).reshape(len(pairs), 2, -1)
+        axes = [a for a, _ in faces]
+        return signs * (pts[:, :, axes] - bounds)
 
     def point(self, exprs: Sequence[Expr]) -> np.ndarray:
         """Value of a point's expressions in the current solution."""

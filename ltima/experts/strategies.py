@@ -33,7 +33,7 @@ from ltima_gym.world import World
 __all__ = ["PlannerConfig", "Plan", "receding_horizon_plan", "solve_receding_horizon",
            "receding_horizon_model", "solve_formulation", "fixed_horizon_plan",
            "shortest_time_plan", "arrival_rows", "shifted_rows", "spend", "TERMINALS",
-           "ARRIVAL_INSET", "NODE_LIMIT", "LAZY_ROUNDS"]
+           "ARRIVAL_INSET", "NODE_LIMIT", "LAZY_ROUNDS", "arrival_steps"]
 
 TERMINALS = ("cost_to_go", "route", "eq39", "time_to_go")
 ROUTE_TERMINALS = ("cost_to_go", "route")
@@ -219,13 +219,8 @@ def arrival_binaries(f: Formulation, radius: float) -> dict[int, pulp.LpVariable
     most one arrival. ``f.arrived`` then frees the steps after the arrival of the obstacle rows
     (the episode ends on arrival, so rows there could only forbid a plan that arrives), and
     no maneuver is flown after it (it would only add time). Call before the constraint families."""
-    goal = f.world.goal
-    reach = f.move_reach if f.vehicle.planar else f.step_reach
-    dist0 = float(np.linalg.norm(np.asarray(goal)[list(f.axes)] - f.x_init[list(f.axes)]))
     r = {}
-    for i in range(1, f.horizon + 1):
-        if dist0 - i * reach > radius:
-            continue
+    for i in _steps_that_may_arrive(f, radius):
         r[i] = f.binary(f"r_{i}")
         arrival_rows(f, i, 1 - r[i], radius, "eq16_arrive")
     if r:
@@ -490,6 +485,25 @@ def spend(config: PlannerConfig, plan: Plan) -> PlannerConfig:
     nodes = None if config.node_limit is None else max(config.node_limit - plan.nodes, 2)
     seconds = max(config.time_limit - plan.build_time - plan.solve_time, 1e-3)
     return dataclasses.replace(config, node_limit=nodes, time_limit=seconds)
+
+
+def arrival_steps(f: Formulation, world: World, config: PlannerConfig) -> list[int]:
+    """The steps ``i`` at which the receding-horizon model from ``f``'s state (``f`` built or
+    not) holds eq. (16)'s arrival binary ``r_i`` (none where it holds no arrival): what a
+    strategy's arrival step may be."""
+    if not (config.terminal in ROUTE_TERMINALS and config.arrival_switch
+            and _goal_within_reach(f.vehicle, world, f.x_init, config)):
+        return []
+    return _steps_that_may_arrive(f, _arrival_radius(world, None))
+
+
+def _steps_that_may_arrive(f: Formulation, radius: float) -> list[int]:
+    """Steps ``i`` whose ``i`` move reaches from ``p_0`` can cover the distance to within
+    ``radius`` of the goal."""
+    reach = f.move_reach if f.vehicle.planar else f.step_reach
+    gap = np.asarray(f.world.goal)[list(f.axes)] - f.x_init[list(f.axes)]
+    dist0 = float(np.linalg.norm(gap))
+    return [i for i in range(1, f.horizon + 1) if dist0 - i * reach <= radius]
 
 
 def _goal_within_reach(vehicle: Vehicle, world: World, state: np.ndarray,

@@ -59,6 +59,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 import numpy as np
 import pulp
@@ -68,7 +69,7 @@ from ltima.experts.milp import Formulation, Infeasible, beyond_selected_face, di
 from ltima.experts.rows import Expr, expr_value, is_constant, polygon_normals
 from ltima_gym.vehicle import Vehicle
 
-__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "reach_steps", "reach_radius",
+__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "terminal_choices", "reach_steps", "reach_radius",
            "stop_reach", "TIE_BREAK", "REACH_STEPS"]
 
 TIE_BREAK = 1e-3
@@ -168,6 +169,21 @@ def _region(f: Formulation) -> tuple[float, float, float, float]:
     return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
 
+def terminal_choices(f: Formulation) -> tuple[list[Any], list[int]]:
+    """The cost-to-go cells ``p_T`` may end in (those within the horizon's reach of ``p_0``)
+    and the nodes they see: what the terminal's one-hot binaries choose among. Raises
+    :class:`~ltima.experts.rows.Infeasible` where no free cell is in reach."""
+    ctg = cost_to_go(f.world)
+    reach = f.move_reach * f.horizon
+    x0 = f.x_init[:2]
+    cells = [cell for cell in ctg.cells(_region(f))
+             if not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
+                     or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach)]
+    if not cells:
+        raise Infeasible("ctg_no_free_cell_in_reach")
+    return cells, sorted({j for c in cells for j in c.candidates})
+
+
 def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
                          dynamic: bool = True) -> None:
     """Set the objective ``elapsed + theta + tie-break`` (module docstring); ``elapsed`` is the
@@ -177,13 +193,8 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
     :func:`reach_steps`'s time (else it prices the route alone)."""
     veh, T = f.vehicle, f.horizon
     ctg = cost_to_go(f.world)
-    reach = f.move_reach * T
     x0 = f.x_init[:2]
-    cells = [cell for cell in ctg.cells(_region(f))
-             if not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
-                     or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach)]
-    if not cells:
-        raise Infeasible("ctg_no_free_cell_in_reach")
+    cells, node_ids = terminal_choices(f)
     # theta's bound: the farthest cell corner from a node it sees, plus that node's cost
     top = max(float(np.linalg.norm(np.array(corner) - ctg.nodes[j])) + float(ctg.cost[j])
               for c in cells for j in c.candidates
@@ -194,7 +205,6 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
     theta = f.var("ctg_time", 0.0, top)
     # one cell and one node, each one-hot; the node must be one the cell sees (fewer binaries
     # than one per cell-node pair: 35 instead of 69 in a 16-building street)
-    node_ids = sorted({j for c in cells for j in c.candidates})
     f.terminal_cells, f.terminal_nodes = cells, node_ids
     wc = [f.binary(f"ctg_cell_k{k}") for k in range(len(cells))]
     u = {j: f.binary(f"ctg_node_j{j}") for j in node_ids}

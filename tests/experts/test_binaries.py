@@ -191,3 +191,44 @@ def test_a_key_that_cannot_hold_at_a_state_gives_no_plan():
     plan = solve_key(env.vehicle, env.world, env.state, env.previous_velocity, config,
                      bad_face + ("safe_band_j0",))
     assert not plan.ok
+
+
+def test_the_terminal_left_to_the_lp_and_rounded_gives_a_certified_plan_no_better_than_milp(
+        solved):
+    plan, f, _, _, config = solved
+    key = canonical(f, strategy_of(f))
+    wrong = tuple(i for i in key if not i.startswith(("ctg_", "safe_band"))) + (
+        "ctg_cell_r7", "safe_band_j0")  # a terminal the plan does not end in
+    rounded = solve_key(f.vehicle, f.world, f.x_init, f.previous_velocity, config, wrong,
+                        round_terminal=True)
+    assert rounded.ok and rounded.n_binaries == 0
+    assert rounded.objective >= plan.objective * (1 - 1e-6) - 1e-9  # a point of the MILP
+    assert rounded.objective == pytest.approx(plan.objective, rel=0.05)
+
+
+def test_a_key_shifted_a_step_names_the_same_boxes_at_the_next_state():
+    from ltima.experts.binaries import shift_key
+    from ltima.experts.milp import Formulation
+
+    env, config = _state("hard:2500003", 3)
+    state, prev = env.state.copy(), env.previous_velocity.copy()
+    plan, f = solve_receding_horizon(env.vehicle, env.world, state, prev, config)
+    complete(f)
+    key = canonical(f, strategy_of(f), tight_only=False)
+    env.step(plan.action())
+    after = Formulation(env.vehicle, env.world, env.state, env.previous_velocity,
+                        config.horizon)
+    shifted = shift_key(key, f, after)
+    before_box = {r: k for k, r in f.box_ranks().items()}
+    after_box = {r: k for k, r in after.box_ranks().items()}
+    moved = {(int(i.split("_")[1]), before_box[int(i.split("_s")[1].split("_")[0])],
+              i.rsplit("_", 1)[1]) for i in key if i.startswith("f_")}
+    for item in shifted:
+        assert item.startswith(("f_", "g_", "d_", "r_")), item  # no terminal choice is kept
+        if item.startswith("f_"):
+            i, rank, face = item.split("_")[1], item.split("_s")[1].split("_")[0], item[-1]
+            assert (int(i) + 1, after_box[int(rank)], face) in moved
+    assert any(i.startswith("f_") for i in shifted)
+    lp = solve_key(env.vehicle, env.world, env.state, env.previous_velocity, config, shifted,
+                   round_terminal=True)
+    assert lp.ok  # the rest of the last plan still flies from where it led

@@ -6,7 +6,9 @@ A spec is resolved in this order:
 1. ``shield:INNER`` and ``filter:INNER`` wrap the learned policy ``INNER`` (a short name or a
    checkpoint path) in the safety shield, with the expert as the fallback: ``shield:`` with the
    stall watchdog, ``filter:`` with fixed commands checked first and no watchdog
-   (:mod:`ltima.training.policies.shield`).
+   (:mod:`ltima.training.policies.shield`). ``strategy:INNER`` is the learned strategy planner
+   (:mod:`ltima.training.policies.strategy`) of the strategy checkpoint ``INNER`` (a short
+   name or a path); ``strategy:INNER@K`` tries ``K`` candidates before the MILP decides.
 2. The built-ins: ``milp`` (the receding-horizon expert, default config), ``random``,
    ``goal-seeker`` (:class:`~ltima.training.policies.baselines.GoalSeeker`) and
    ``route-follower`` (:class:`~ltima.training.policies.baselines.RouteFollower`).
@@ -15,13 +17,14 @@ A spec is resolved in this order:
    ...), the same from any folder.
 4. ``package.module:attr``: an importable policy object, or a class or factory called with no
    arguments that returns one (anything with ``act(observation, env)``).
-5. Anything else is a checkpoint path: ``.pt``
-   (:func:`~ltima.training.policies.learned.load_policy`), an SB3 ``.zip`` with its ``.json``
+5. Anything else is a checkpoint path: ``.pt`` (a policy,
+   :func:`~ltima.training.policies.learned.load_policy`, or a strategy predictor, flown by
+   its planner as under 1), an SB3 ``.zip`` with its ``.json``
    sidecar, or an RL Zoo run folder (``logs/ppo/ltima-RandomStreet-v0_1``:
    :func:`~ltima.training.policies.sb3.load_zoo_run`).
 
 Ambiguity: the earlier rule wins. A short name never names a file in the current folder (a path
-needs its suffix: ``./dagger.pt``); an import path whose module is ``shield`` or ``filter`` reads
+needs its suffix: ``./dagger.pt``); an import path whose module is ``shield``, ``filter`` or ``strategy`` reads
 as a wrapper (name the module by a dotted path instead); a spec with a path separator or a
 ``.pt``/``.zip`` suffix is never an import path.
 """
@@ -52,8 +55,10 @@ _IMPORT_PATH = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z
 SPEC_HELP = ("a policy spec: shield:SPEC or filter:SPEC around a learned one; milp, random, "
              "goal-seeker, route-follower; a shipped checkpoint's short name (dagger, hppo-dagger, ppo, ...); "
              "an import path package.module:attr (a policy object, or a class or factory "
-             "returning one); or a checkpoint path (.pt, an SB3 .zip, or an RL Zoo run folder); "
+             "returning one); strategy:CHECKPOINT[@K] (the learned strategy planner, K "
+             "candidates); or a checkpoint path (.pt, an SB3 .zip, or an RL Zoo run folder); "
              "resolved in that order")
+STRATEGY = "strategy:"
 
 
 def split_wrapper(spec: str) -> tuple[str, str]:
@@ -84,10 +89,12 @@ def is_import_path(spec: str) -> bool:
 
 
 def checkpoint_path(spec: str) -> Path | None:
-    """The checkpoint file a learned policy's spec names (a short name or a path; wrappers
-    stripped), or None for a built-in or an import path."""
+    """The checkpoint file a learned policy's spec names (a short name or a path; wrappers and
+    ``strategy:``'s ``@K`` stripped), or None for a built-in or an import path."""
     inner = split_wrapper(spec)[1]
-    if inner in POLICY_NAMES or is_import_path(inner):
+    if inner.startswith(STRATEGY):
+        inner = inner[len(STRATEGY):].partition("@")[0]
+    elif inner in POLICY_NAMES or is_import_path(inner):
         return None
     for suffix in CHECKPOINT_SUFFIXES:
         shipped = CHECKPOINTS_DIR / f"{inner}{suffix}"
@@ -150,6 +157,8 @@ def make_policy(spec: str, vehicle: Vehicle | None = None, seed: int = 0) -> Any
         from ltima.training.policies.baselines import RouteFollower
 
         return RouteFollower()
+    if spec.startswith(STRATEGY):
+        return _strategy_planner(spec, vehicle)
     if is_import_path(spec):
         return _imported(spec)
     path = checkpoint_path(spec)
@@ -165,6 +174,32 @@ def make_policy(spec: str, vehicle: Vehicle | None = None, seed: int = 0) -> Any
     if not path.is_file() and path.suffix not in CHECKPOINT_SUFFIXES:
         raise ValueError(f"unknown policy {spec!r}: not a built-in {POLICY_NAMES}, not a shipped "
                          f"checkpoint {shipped_names()} and no checkpoint file; {SPEC_HELP}")
+    from ltima.training.policies.strategy import is_strategy_checkpoint, load_strategy
+
+    if path.suffix == ".pt" and path.is_file() and is_strategy_checkpoint(path):
+        return load_strategy(path, vehicle=vehicle)
     from ltima.training.policies.learned import load_policy
 
     return load_policy(path)
+
+
+def _strategy_planner(spec: str, vehicle: Vehicle) -> Any:
+    """``strategy:INNER[@K]``: the strategy planner of checkpoint ``INNER``."""
+    from ltima.training.policies.strategy import load_strategy
+
+    inner, _, k = spec[len(STRATEGY):].partition("@")
+    if not inner:
+        raise ValueError(f"{spec!r}: name a strategy checkpoint, e.g. strategy:strategy or "
+                         f"strategy:runs/strategy__0__.../policy.pt")
+    top_k = None
+    if k:
+        if not k.isdigit() or int(k) < 1:
+            raise ValueError(f"{spec!r}: the number of candidates after @ must be an integer "
+                             f">= 1, got {k!r}")
+        top_k = int(k)
+    path = checkpoint_path(inner)
+    assert path is not None
+    if not path.is_file():
+        raise ValueError(f"{spec!r}: no strategy checkpoint {inner!r} (not a shipped name "
+                         f"{shipped_names()} nor a file)")
+    return load_strategy(path, top_k, vehicle)

@@ -1,0 +1,176 @@
+"""The learned strategy planner: candidates in order of probability, keys through the heads and
+back, a small run that learns, and a planner that flies only what an LP certified, moves on
+from a candidate that cannot hold and counts every fallback to the MILP."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+
+from ltima.experts.binaries import solve_key, strategy_key
+from ltima.experts.policy import MILPExpert
+from ltima.experts.strategies import PlannerConfig
+from ltima.training.common.suites import SuiteCase
+from ltima.training.imitation.demos import generate, train_cases
+from ltima.training.imitation.strategy import StrategyArgs, fit_strategy, strategy_rows
+from ltima.training.policies.registry import make_policy
+from ltima.training.policies.strategy import (
+    Heads,
+    StrategyPlanner,
+    heads_for,
+    k_best,
+    load_strategy,
+    save_strategy,
+    strategy_features,
+)
+from ltima_gym import XCELL, LTIMAEnv
+
+
+def test_k_best_gives_the_most_probable_combinations_in_order():
+    rng = np.random.default_rng(0)
+    heads = [np.log(rng.dirichlet(np.ones(n))) for n in (3, 2, 4, 3)]
+    got = k_best(heads, 10, per_head=4, floor=np.inf)
+    every = sorted(itertools.product(*(range(len(h)) for h in heads)),
+                   key=lambda c: -sum(h[i] for h, i in zip(heads, c)))
+    assert got == [tuple(c) for c in every[:10]]
+    assert len(set(got)) == len(got)
+
+
+def _expert_states(case: str, steps: int = 40):
+    env = LTIMAEnv(SuiteCase(case).scenario())
+    env.reset(seed=0)
+    expert = MILPExpert(XCELL, keep_models=True)
+    out = []
+    for _ in range(steps):
+        state, prev = env.state.copy(), env.previous_velocity.copy()
+        d = expert.decide(state, prev, env.world)
+        out.append((env.world, state, prev, strategy_key(d.model), d))
+        _, _, term, trunc, _ = env.step(d.action)
+        if term or trunc:
+            break
+    return out
+
+
+@pytest.fixture(scope="module")
+def states():
+    return _expert_states("hard:7")
+
+
+def test_a_key_goes_through_the_heads_and_back(states):
+    heads = heads_for(XCELL, PlannerConfig())
+    whole = 0
+    for _, _, _, key, _ in states:
+        classes, ok = heads.encode(key)
+        whole += ok
+        if ok:
+            assert heads.decode(classes) == tuple(k for k in key if not k.startswith("g_"))
+    assert whole >= 0.8 * len(states)
+    arrive = heads.decode(heads.encode(("r_2", "safe_band_j1", "ctg_cell_r0", "f_0_s0_1",
+                                        "f_3_s1_2"))[0])
+    assert arrive == ("f_0_s0_1", "r_2")  # arriving at step 2: no terminal, no later faces
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("strategies") / "d"
+    generate(root, train_cases(6, kind="hard"), progress=False, strategies=True)
+    x, keys, episodes, config = strategy_rows([root])
+    heads = heads_for(XCELL, config)
+    args = StrategyArgs(epochs=60, batch_size=32, val_fraction=0.0, seed=0)
+    net, mean, std, info = fit_strategy(x, keys, episodes, heads, args)
+    untrained, *_ = fit_strategy(x, keys, episodes, heads, dataclasses.replace(args, epochs=1,
+                                                                                  lr=1e-9))
+    return net, untrained, mean, std, heads, config, info
+
+
+def test_a_small_run_learns_the_experts_strategies(trained, tmp_path):
+    net, untrained, mean, std, heads, config, info = trained
+    first, last = info["history"][0], info["history"][-1]  # on its training rows
+    assert last["val_all_heads_right"] > first["val_all_heads_right"] + 0.1
+    assert info["history"][0]["train_loss"] > 2 * info["history"][-1]["train_loss"]
+    learned = StrategyPlanner(net, heads, mean, std, config, top_k=4, vehicle=XCELL)
+    blank = StrategyPlanner(untrained, heads, mean, std, config, top_k=4, vehicle=XCELL)
+    states = _expert_states("hard:2", 12)  # a training street it was trained on
+
+    def feasible_top1(planner):
+        return np.mean([solve_key(XCELL, w, s, p, config,
+                                  planner.candidates(XCELL, w, s, p, 1)[0]).ok
+                        for w, s, p, _, _ in states])
+
+    assert feasible_top1(learned) >= 0.5 > feasible_top1(blank) + 0.2
+    path = save_strategy(tmp_path / "s.pt", net, heads, mean, std, config, {"top_k": 3})
+    planner = make_policy(f"strategy:{path}@2")
+    assert planner.top_k == 2 and load_strategy(path).top_k == 3
+    assert make_policy(str(path)).top_k == 3  # a strategy checkpoint by its path
+    w, s, p, _, _ = states[0]
+    np.testing.assert_allclose(planner.log_probs(strategy_features(XCELL, w, s, p, config))[0],
+                               learned.log_probs(strategy_features(XCELL, w, s, p, config))[0],
+                               atol=1e-5)
+
+
+class _Fixed(StrategyPlanner):
+    """A planner whose candidates are given."""
+
+    def __init__(self, keys, config):
+        heads = Heads()
+        from ltima.training.policies.strategy import StrategyNet
+
+        net = StrategyNet(1, [s for _, s in heads.sizes()], (2,))
+        super().__init__(net, heads, np.zeros(1), np.ones(1), config, top_k=len(keys),
+                         vehicle=XCELL)
+        self.keys = keys
+
+    def candidates(self, vehicle, world, state, previous_velocity, k=None):
+        return list(self.keys)
+
+
+def test_the_planner_moves_on_from_a_key_that_cannot_hold_and_counts_its_fallbacks(states):
+    world, state, prev, key, decision = states[3]
+    env = LTIMAEnv(SuiteCase("hard:7").scenario())
+    env.reset(seed=0)
+    env.state, env.previous_velocity = state.copy(), prev.copy()
+    config = PlannerConfig()
+    bad = ("r_1",)  # no arrival within one step from here
+    assert not solve_key(XCELL, world, state, prev, config, bad).ok
+    planner = _Fixed([bad, key], config)
+    action = planner.act(None, env)
+    assert planner.last_rank == 1 and not planner.fell_back
+    np.testing.assert_allclose(action["velocity"], decision.action["velocity"], atol=1e-3)
+    stuck = _Fixed([bad, bad], config)
+    action = stuck.act(None, env)
+    assert stuck.fell_back and stuck.by_expert and stuck.stats["fallbacks"] == 1
+    assert stuck.stats["lp_solves"] == 2 and stuck.last_rank is None
+    np.testing.assert_allclose(action["velocity"], decision.action["velocity"], atol=1e-3)
+
+
+def test_the_planner_never_flies_a_plan_the_lp_did_not_certify(states, monkeypatch):
+    import ltima.training.policies.strategy as module
+
+    world, state, prev, key, _ = states[2]
+    env = LTIMAEnv(SuiteCase("hard:7").scenario())
+    env.reset(seed=0)
+    env.state, env.previous_velocity = state.copy(), prev.copy()
+    config = PlannerConfig()
+
+    def uncertified(*args, **kwargs):  # optimal LP, but the lazy rounds ran out
+        plan = solve_key(*args, **kwargs)
+        return dataclasses.replace(plan, status="no_solution")
+
+    monkeypatch.setattr(module, "solve_key", uncertified)
+    planner = _Fixed([key], config)
+    planner.act(None, env)
+    assert planner.fell_back and planner.stats["fallbacks"] == 1
+
+
+def test_bad_strategy_specs_are_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="name a strategy checkpoint"):
+        make_policy("strategy:")
+    with pytest.raises(ValueError, match="no strategy checkpoint"):
+        make_policy("strategy:nothing-here.pt")
+    with pytest.raises(ValueError, match="integer >= 1"):
+        make_policy("strategy:dagger@0")
+    with pytest.raises(ValueError, match="not a strategy checkpoint"):
+        make_policy("strategy:dagger")
