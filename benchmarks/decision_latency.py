@@ -13,11 +13,12 @@ builds its route graph, is left out as warm-up); also the policy's ``predict``
 on all states in one batch (route features, where the policy takes them, computed inside the
 timing). Prints medians, p95, p99 and the ratio of medians.
 
-``--wrapped shield:PATH`` or ``filter:PATH`` (repeatable) also flies those cases with the
-policy behind the shield (:mod:`ltima.training.policies.shield`) and times every ``act`` in flight
-(the
-checks, the fixed commands and any call to the expert included): its decisions depend on the
-state it is really in, so it is timed on its own flights, not on the expert's states.
+``--wrapped SPEC`` (repeatable: ``shield:PATH``, ``filter:PATH``, ``strategy:PATH``) also flies
+those cases with a policy whose decisions depend on the state it is really in (the policy
+behind the shield, :mod:`ltima.training.policies.shield`; the learned strategy planner,
+:mod:`ltima.training.policies.strategy`) and times every ``act`` on its own flights (the
+checks, the LPs, the fixed commands and any call to the expert included), over all decisions
+and over its own (those that did not fall back).
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ def main() -> None:
     p.add_argument("--cases", type=int, default=20)
     p.add_argument("--policy", action="append")
     p.add_argument("--wrapped", action="append", default=[], metavar="SPEC",
-                   help="shield:PATH or filter:PATH, timed on its own flights")
+                   help="shield:PATH, filter:PATH or strategy:PATH, timed on its own flights")
     args = p.parse_args()
     torch.set_num_threads(1)
     paths = args.policy or [s for s in shipped_policies() if not split_wrapper(s)[0]]
@@ -116,20 +117,35 @@ def main() -> None:
         print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
         print(f"{'':28s} batch of {len(obs_all)}: {1e6 * batch / len(obs_all):.2f} us per decision")
     for spec in args.wrapped:
-        from ltima.training.evaluation.evaluate import run_episode
-
         policy = make_policy(spec)
-        ms, fallbacks, expert = [], 0, 0
-        for case in suite("heldout", args.cases):
-            r = run_episode(policy, case, spec)
-            ms += [1e3 * x for x in r.latencies]
-            fallbacks, expert = fallbacks + r.fallbacks, expert + r.expert_steps
-        ms = np.array(ms)
+        ms, own = _time_flights(policy, suite("heldout", args.cases))
         prefix, inner = split_wrapper(spec)
-        name = f"{prefix}{Path(inner).name} act"
+        name = f"{prefix}{Path(inner).name} act" if prefix else f"{Path(spec).name} act"
         print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
-        print(f"{'':28s} {len(ms)} decisions in flight, {100 * fallbacks / len(ms):.1f} % not "
-              f"the learner's own, {100 * expert / len(ms):.1f} % the expert's")
+        print(f"{'':28s} {len(ms)} decisions in flight, {100 * (~own).mean():.1f} % not "
+              f"the policy's own (a fallback: the expert or fixed commands)")
+        if own.any() and not own.all():
+            print(f"{'  its own decisions':28s} {_q(ms[own])}")
+
+
+def _time_flights(policy, cases) -> tuple[np.ndarray, np.ndarray]:
+    """Milliseconds of every ``act`` of ``policy`` flying ``cases`` itself, and whether each
+    was its own decision (not ``fell_back``)."""
+    ms, own = [], []
+    for case in cases:
+        env = LTIMAEnv(case.scenario())
+        obs, _ = env.reset(seed=0)
+        if hasattr(policy, "reset"):
+            policy.reset()
+        done = False
+        while not done:
+            t0 = time.perf_counter()
+            action = policy.act(obs, env)
+            ms.append(1e3 * (time.perf_counter() - t0))
+            own.append(not getattr(policy, "fell_back", False))
+            obs, _, term, trunc, _ = env.step(action)
+            done = term or trunc
+    return np.array(ms), np.array(own, dtype=bool)
 
 
 if __name__ == "__main__":

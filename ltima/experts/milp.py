@@ -370,6 +370,9 @@ class Formulation(ObstacleRows):
         when it may be dropped. ``M`` is the interval bound of ``expr`` over the variable bounds,
         or ``bound`` where the caller knows a tighter valid one.
         """
+        switched_off = is_constant(off) and expr_value(off) >= 1.0 - 1e-9
+        if switched_off:  # (before the bounds: a fixed strategy switches most rows off)
+            return
         lo, hi = expr_bounds(expr)
         if bound is not None:
             hi = min(hi, bound)
@@ -378,9 +381,6 @@ class Formulation(ObstacleRows):
         if hi <= (CONSTANT_ROW_TOL if is_constant(expr) else 1e-12):
             return  # holds for every value in the bounds
         if is_constant(off):
-            off_val = expr_value(off)
-            if off_val >= 1.0 - 1e-9:
-                return
             if is_constant(expr):
                 raise Infeasible(name)
             self.prob.addConstraint(pulp.LpConstraint(lin([(1.0, expr)]), pulp.LpConstraintLE,
