@@ -24,6 +24,7 @@ MILP expert decides (``fell_back``, counted).
 from __future__ import annotations
 
 import heapq
+import json
 import math
 import re
 import time
@@ -426,23 +427,31 @@ def save_strategy(path: str | Path, net: StrategyNet, heads: Heads, mean: np.nda
     torch.save({"format": CHECKPOINT_FORMAT, "state_dict": net.state_dict(),
                 "net": {"n_in": net.n_in, "sizes": net.sizes,
                         "hidden": net.hidden},
-                "heads": asdict(heads), "mean": np.asarray(mean, np.float32),
-                "std": np.asarray(std, np.float32), "config": asdict(config),
-                "meta": meta, "saved": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())},
-               path)
+                "heads": asdict(heads), "mean": torch.as_tensor(np.asarray(mean, np.float32)),
+                "std": torch.as_tensor(np.asarray(std, np.float32)),
+                "config": json.loads(json.dumps(asdict(config))),
+                "meta": json.loads(json.dumps(meta)),
+                "saved": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}, path)
     return path
 
 
 def _read(path: str | Path) -> dict[str, Any]:
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
+    try:  # (tensors and plain data only: no pickled code runs)
+        data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:
         raise ValueError(f"{path} is not a readable checkpoint ({type(err).__name__}: "
                          f"{err})") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a strategy checkpoint ({CHECKPOINT_FORMAT}): train "
                          f"one with ltima train strategy")
+    missing = [k for k in _KEYS if k not in data]
+    if missing:
+        raise ValueError(f"strategy checkpoint {path} lacks {missing}: it was not written by "
+                         f"save_strategy")
     return data
+
+
+_KEYS = ("state_dict", "net", "heads", "mean", "std", "config")
 
 
 def is_strategy_checkpoint(path: str | Path) -> bool:
@@ -461,10 +470,17 @@ def load_strategy(path: str | Path, top_k: int | None = None,
     data = _read(path)
     meta = data.get("meta") or {}
     top_k = int(meta.get("top_k", TOP_K)) if top_k is None else top_k
-    net = StrategyNet(**data["net"])
-    net.load_state_dict(data["state_dict"])
+    heads = Heads(**data["heads"])
+    try:
+        net = StrategyNet(**data["net"])
+        net.load_state_dict(data["state_dict"])
+    except (TypeError, RuntimeError) as err:
+        raise ValueError(f"strategy checkpoint {path}: its weights do not fit its net "
+                         f"({type(err).__name__}: {str(err).splitlines()[0]})") from None
+    if net.sizes != [n for _, n in heads.sizes()]:
+        raise ValueError(f"strategy checkpoint {path}: its net's outputs do not fit its heads")
     cfg = dict(data["config"])
     fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}
     config = PlannerConfig(**fields)
-    return StrategyPlanner(net, Heads(**data["heads"]), data["mean"], data["std"], config,
-                           top_k, vehicle, meta, str(path))
+    return StrategyPlanner(net, heads, data["mean"].numpy(),
+                           data["std"].numpy(), config, top_k, vehicle, meta, str(path))

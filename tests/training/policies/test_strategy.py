@@ -174,3 +174,22 @@ def test_bad_strategy_specs_are_clear_errors(tmp_path):
         make_policy("strategy:dagger@0")
     with pytest.raises(ValueError, match="not a strategy checkpoint"):
         make_policy("strategy:dagger")
+
+
+def test_a_damaged_strategy_checkpoint_is_a_clear_error(trained, tmp_path):
+    import torch
+
+    net, _, mean, std, heads, config, _ = trained
+    path = save_strategy(tmp_path / "s.pt", net, heads, mean, std, config, {})
+    good = torch.load(path, weights_only=True)
+    for mutate, match in ((lambda d: d.pop("heads"), "lacks \\['heads'\\]"),
+                          (lambda d: d["net"].update(hidden=[7]), "weights do not fit"),
+                          (lambda d: d["heads"].update(horizon=4), "do not fit its heads")):
+        data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in good.items()}
+        mutate(data)
+        torch.save(data, tmp_path / "bad.pt")
+        with pytest.raises(ValueError, match=match):
+            load_strategy(tmp_path / "bad.pt")
+    (tmp_path / "cut.pt").write_bytes(path.read_bytes()[:300])
+    with pytest.raises(ValueError, match="not a readable checkpoint"):
+        load_strategy(tmp_path / "cut.pt")
