@@ -118,8 +118,11 @@ def safe_stop(f: Formulation, arrived: Expr = 0.0) -> None:
     planar = (0, 1)
     w = [f.binary(f"safe_band_j{j}") for j in range(len(bands))]
     f.add(pulp.lpSum(w) == 1 - arrived, "safe_one_band")  # not indexed by step: never shifted
-    copies = []
+    copies: list[list[Expr]] = []
     for j, (top, _) in enumerate(bands):
+        if is_constant(w[j]) and expr_value(w[j]) < 0.5:  # a fixed strategy's other bands
+            copies.append([0.0, 0.0])
+            continue
         vmax = top / f.shrink
         y = [f.var(f"safe_y_j{j}_{'xy'[a]}", -vmax, vmax) for a in planar]
         for n, (sx, cy) in enumerate(f.normals):
