@@ -99,7 +99,11 @@ def cmd_demos(args: argparse.Namespace) -> int:
         n = reobserve(args.reobserve, args.out, env_kwargs, args.workers)
         print(f"{args.out}: {n} episodes of {args.reobserve} replayed with {args.rays} rays")
         return 0
+    if args.beta < 1.0 and args.learner is None:
+        raise ValueError("--beta below 1 flies a learner's actions: name it with --learner")
+    source = "expert" if args.learner is None else f"learner-b{args.beta:g}"
     counts = generate(args.out, train_cases(args.episodes, args.first_seed, args.kind),
+                      source=source, learner=args.learner, beta=args.beta,
                       workers=args.workers, ray_address=args.ray, progress=not args.quiet,
                       env_kwargs=env_kwargs, label_margin=args.label_margin,
                       strategies=args.strategies)
@@ -281,6 +285,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--label-margin", type=number(float, "--label-margin", 0.0, 5.0), default=0.0,
                    help="robust demonstrator: the expert plans with every safety margin widened "
                         "by this [m] (the env still judges the true margin)")
+    p.add_argument("--learner", metavar="SPEC",
+                   help="fly this policy (a checkpoint or any policy spec, e.g. "
+                        "strategy:strategy) and label the states it visits (DAgger's data)")
+    p.add_argument("--beta", type=fraction("--beta"), default=1.0,
+                   help="with --learner: probability of flying the expert's label at each "
+                        "step (default 1: the expert flies)")
     p.add_argument("--strategies", action="store_true",
                    help="record each label's strategy (the canonical key of its solve: what "
                         "ltima train strategy learns from)")

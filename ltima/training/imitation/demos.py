@@ -68,8 +68,9 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
             strategies: bool = False) -> dict[str, Any]:
     """Fly one episode of ``case_key``, labelling every state with the expert.
 
-    At each step the expert's label is flown with probability ``beta``, else the ``learner``
-    checkpoint's action (DAgger's mixture; ``learner=None`` means the expert flies throughout).
+    At each step the expert's label is flown with probability ``beta``, else the ``learner``'s
+    action (a checkpoint or any policy spec; DAgger's mixture; ``learner=None`` means the
+    expert flies throughout).
     ``known_labels`` (``state_key -> (choice, velocity, ok, status)``) skips solves for states
     labelled before. ``env_kwargs`` (``n_rays``, ``ray_range``) set the observation recorded.
     ``label_margin`` > 0 makes a robust demonstrator: the expert plans with every safety margin
@@ -89,10 +90,12 @@ def rollout(case_key: str, source: str = "expert", learner: str | None = None,
     env = LTIMAEnv(case.scenario(), max_time=MAX_TIME, **(env_kwargs or {}))
     expert = MILPExpert(XCELL, PlannerConfig(**(config or {})), keep_models=strategies)
     policy = None
-    if learner is not None:
-        from ltima.training.policies.learned import load_policy
+    if learner is not None:  # a checkpoint, or any policy spec (strategy:PATH ...)
+        from ltima.training.policies.registry import make_policy
 
-        policy = load_policy(learner)
+        policy = make_policy(learner)
+        if hasattr(policy, "reset"):
+            policy.reset()
     rng = np.random.default_rng(seed)
     known = known_labels or {}
     obs, _ = env.reset(seed=0)

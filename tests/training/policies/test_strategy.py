@@ -193,3 +193,22 @@ def test_a_damaged_strategy_checkpoint_is_a_clear_error(trained, tmp_path):
     (tmp_path / "cut.pt").write_bytes(path.read_bytes()[:300])
     with pytest.raises(ValueError, match="not a readable checkpoint"):
         load_strategy(tmp_path / "cut.pt")
+
+
+def test_dagger_data_the_planner_flies_and_the_expert_labels(trained, tmp_path):
+    from ltima.training.imitation.demos import rollout
+
+    net, _, mean, std, heads, config, _ = trained
+    path = save_strategy(tmp_path / "s.pt", net, heads, mean, std, config, {"top_k": 4})
+    ep = rollout("hard:3", source="learner-b0", learner=f"strategy:{path}", beta=0.0,
+                 strategies=True)
+    assert ep["label_ok"].all() and all(ep["strategies"])  # the expert's key at each state
+    assert ep["source"] == "learner-b0" and len(ep["choices"]) > 5
+    assert float(ep["beta"]) == 0.0
+    planner = load_strategy(path, vehicle=XCELL)  # what was flown is the planner's own action
+    env = LTIMAEnv(SuiteCase("hard:3").scenario())
+    obs, _ = env.reset(seed=0)
+    for i in range(3):
+        action = planner.act(obs, env)
+        np.testing.assert_allclose(action["velocity"], ep["flown_velocities"][i], atol=1e-6)
+        obs, *_ = env.step(action)
