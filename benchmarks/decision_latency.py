@@ -33,10 +33,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ltima.cli.learning import shipped_policies
 from ltima.experts.policy import MILPExpert
 from ltima.training.common.suites import suite
-from ltima.training.policies.registry import make_policy, split_wrapper
+from ltima.training.policies.registry import make_policy, shipped_policies, split_wrapper
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import XCELL
 

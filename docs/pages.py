@@ -219,6 +219,22 @@ def unproven_table() -> str:
     return "\n".join(rows) + "\n"
 
 
+def strategy_accuracy_table() -> str:
+    """The strategy predictor's candidates against k on the expert's held-out states, from
+    ``docs/benchmarks/strategy_accuracy.json`` (``benchmarks/strategy_accuracy.py --out``)."""
+    data = json.loads((DOCS / "benchmarks" / "strategy_accuracy.json").read_text())
+    rows = ["| k | a feasible LP within k | the expert's key within k |", "|---|---|---|"]
+    for k, (f, e) in enumerate(zip(data["feasible_within"], data["exact_within"]), start=1):
+        rows.append(f"| {k} | {_pct(f)} % | {_pct(e)} % |")
+    g = data["objective_gap"]
+    rows.append("")
+    rows.append(f"{data['states']} expert states of the {data['cases']} held-out cases; the first "
+                f"feasible candidate's objective equals the MILP's on {_pct(g['zero'])} % of "
+                f"them (median gap {g['median']:.3f}, p95 {g['p95']:.2f}, max {g['max']:.1f} "
+                f"in the objective's seconds).")
+    return "\n".join(rows) + "\n"
+
+
 EQUATION_MODULES = ("ltima_gym/modes.py", "ltima_gym/maneuvers.py", "ltima_gym/vehicle.py",
                     "ltima_gym/kernel.py", "ltima/experts/milp.py", "ltima/experts/obstacles.py",
                     "ltima/experts/strategies.py", "ltima/experts/terminal.py")
@@ -277,6 +293,7 @@ GENERATED: dict[str, tuple[str, Callable[[], str]]] = {
     "heldout-full": ("docs/evaluation/evaluation.json", heldout_full_table),
     "expert-vs-exact": ("docs/evaluation/expert_vs_exact.json", expert_gap_table),
     "unproven": ("ltima/training/suites/exact.json", unproven_table),
+    "strategy-accuracy": ("docs/benchmarks/strategy_accuracy.json", strategy_accuracy_table),
 }
 """The generated blocks: name -> (source file, generator)."""
 
