@@ -200,19 +200,20 @@ def test_a_seeded_solve_without_a_plan_is_retried_on_the_reachable_model_in_the_
         monkeypatch):
     import ltima.experts.policy as policy_module
     from ltima.experts.policy import SEEDED_SHARE
-    from ltima.experts.strategies import receding_horizon_plan
+    from ltima.experts.strategies import solve_receding_horizon
     from ltima_gym.hard_set import hard_scenarios
 
     calls = []
 
     def spy(vehicle, world, state, previous_velocity, config, warm=None, rows=()):
         calls.append((config.node_limit, config.time_limit, bool(rows), config.obstacle_rows))
-        plan = receding_horizon_plan(vehicle, world, state, previous_velocity, config, warm, rows)
+        plan, model = solve_receding_horizon(vehicle, world, state, previous_velocity, config,
+                                             warm, rows)
         if rows and sum(c[2] for c in calls) == 1:  # the first seeded one fails
             plan.status, plan.states, plan.solve_time, plan.nodes = "no_solution", None, 0.3, 7
-        return plan
+        return plan, model
 
-    monkeypatch.setattr(policy_module, "receding_horizon_plan", spy)
+    monkeypatch.setattr(policy_module, "solve_receding_horizon", spy)
     env = LTIMAEnv(hard_scenarios()["slalom-3"])
     env.reset(seed=0)
     expert = MILPExpert(XCELL)
