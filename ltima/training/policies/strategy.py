@@ -38,12 +38,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from ltima.experts.binaries import shift_key, solve_key, terminal_ranks
+from ltima.experts.binaries import shift_key, solve_key, strategy_key, terminal_ranks
 from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.milp import Formulation
 from ltima.experts.policy import MILPExpert
 from ltima.experts.rows import Infeasible
-from ltima.experts.strategies import PlannerConfig, arrival_steps
+from ltima.experts.strategies import Plan, PlannerConfig, arrival_steps
 from ltima.experts.terminal import REACH_STEPS, braking_bands, terminal_choices
 from ltima.training.policies.inference import dense
 from ltima_gym.env import LTIMAEnv, unwrapped
@@ -64,6 +64,10 @@ K_NODES = 8
 TOP_K = 8
 """Candidates tried before the MILP decides."""
 _TERMINAL_ITEMS = ("ctg_cell_r", "ctg_node_r", "ctg_reach_t", "safe_band_j", "safe_face_")
+PROGRESS = 0.1
+"""Least drop of the objective [s] from the last plan flown that counts as progress; below it
+the last plan's continuation (the shifted key, the terminal rounded) is solved too and flown if
+it costs less (the expert's own objective falls by less on about 7 % of its steps)."""
 SCALE = 50.0
 """Lengths in the inputs are in units of this [m]."""
 _CLIP = 4.0
@@ -319,13 +323,16 @@ class StrategyPlanner:
         self.net, self.heads = net.eval(), heads
         self.mean, self.std = np.asarray(mean, np.float32), np.asarray(std, np.float32)
         self.config, self.top_k, self.meta, self.path = config, top_k, dict(meta or {}), path
-        self._expert = MILPExpert(vehicle, config) if vehicle is not None else None
+        self._expert = (MILPExpert(vehicle, config, keep_models=True) if vehicle is not None
+                        else None)
         self.fell_back = self.by_expert = False
         self.last_rank: int | None = None
         self.stats: Counter[str] = Counter()
         self._last: tuple[tuple[str, ...], Formulation] | None = None
         """The key flown last and its state's model: shifted a step, the second candidate."""
         self._context: Context | None = None
+        self._shifted: tuple[str, ...] | None = None
+        self._last_objective: float | None = None
         self.face_width = 1
         """Classes of each face head the candidates vary over (1: the likeliest only, so the
         candidates differ in the terminal's choices and the maneuvers, which decide whether
@@ -350,7 +357,7 @@ class StrategyPlanner:
         return heads
 
     def reset(self) -> None:
-        self._last = None
+        self._last, self._last_objective = None, None
         if self._expert is not None:
             self._expert.reset()
 
@@ -387,6 +394,7 @@ class StrategyPlanner:
             if not any(item.startswith("r_") for item in shifted):
                 shifted += tuple(item for item in keys[0] if item.startswith(_TERMINAL_ITEMS))
             shifted = tuple(sorted(shifted))
+            self._shifted = shifted
             if shifted not in keys:
                 keys.insert(min(1, len(keys)), shifted)
                 keys = keys[:k]
@@ -398,25 +406,52 @@ class StrategyPlanner:
         vehicle, world = env.vehicle, env.world
         state, prev = env.state.copy(), env.previous_velocity.copy()
         self.stats["decisions"] += 1
-        self._context = None  # (candidates sets it)
-        for rank, key in enumerate(self.candidates(vehicle, world, state, prev)):
+        self._context, self._shifted = None, None  # (candidates sets them)
+        keys = self.candidates(vehicle, world, state, prev)
+        chosen = None
+        for rank, key in enumerate(keys):
             self.stats["lp_solves"] += 1
             plan = solve_key(vehicle, world, state, prev, self.config, key)
             if plan.ok:
-                self.fell_back = self.by_expert = False
-                self.last_rank = rank
-                self.stats[f"rank{rank}"] += 1
-                model = None if self._context is None else self._context.model
-                self._last = None if model is None else (key, model)
-                return plan.action(0, vehicle.planar)
+                chosen = (rank, key, plan)
+                break
+        shifted = self._shifted
+        if (chosen is not None and self._no_progress(chosen[2]) and shifted is not None
+                and shifted not in keys[:chosen[0] + 1]):
+            self.stats["lp_solves"] += 1
+            alt = solve_key(vehicle, world, state, prev, self.config, shifted,
+                            round_terminal=True)
+            if alt.ok and alt.objective < chosen[2].objective - 1e-9:
+                chosen = (keys.index(shifted) if shifted in keys else len(keys), shifted, alt)
+                self.stats["progress_repairs"] += 1
+        model = None if self._context is None else self._context.model
+        if chosen is not None:
+            rank, key, plan = chosen
+            self.fell_back = self.by_expert = False
+            self.last_rank = rank
+            self.stats[f"rank{rank}"] += 1
+            self._last = None if model is None else (key, model)
+            self._last_objective = plan.objective
+            return plan.action(0, vehicle.planar)
         self.fell_back = self.by_expert = True
         self.last_rank = None
-        self._last = None
         self.stats["fallbacks"] += 1
         if self._expert is None or self._expert.vehicle is not vehicle:
-            self._expert = MILPExpert(vehicle, self.config)
+            self._expert = MILPExpert(vehicle, self.config, keep_models=True)
         self._expert.reset()  # its last plan is not what was flown since
-        return self._expert.decide(state, prev, world).action
+        decision = self._expert.decide(state, prev, world)
+        self._last, self._last_objective = None, None
+        if decision.fallback is None and decision.model is not None and model is not None:
+            self._last = (strategy_key(decision.model), model)  # shifted next: the MILP's plan
+            self._last_objective = decision.plan.objective
+        return decision.action
+
+    def _no_progress(self, plan: Plan) -> bool:
+        """Whether ``plan`` costs no less than the last plan flown, less :data:`PROGRESS`: a
+        plan that does not bring the arrival nearer (a stall) is checked against the last
+        plan's continuation."""
+        return (self._last_objective is not None and plan.objective is not None
+                and plan.objective > self._last_objective - PROGRESS)
 
 
 def save_strategy(path: str | Path, net: StrategyNet, heads: Heads, mean: np.ndarray,

@@ -212,3 +212,20 @@ def test_dagger_data_the_planner_flies_and_the_expert_labels(trained, tmp_path):
         action = planner.act(obs, env)
         np.testing.assert_allclose(action["velocity"], ep["flown_velocities"][i], atol=1e-6)
         obs, *_ = env.step(action)
+
+
+@pytest.mark.parametrize("name", ["pop-out", "slalom-3", "reversal-18ms-30m"])
+def test_the_shipped_planner_flies_the_hard_set_without_stalling(name):
+    """pop-out stalled (hover to the time limit) before a plan that does not bring the
+    arrival nearer was checked against the last plan's continuation."""
+    from ltima_gym.hard_set import hard_scenarios
+
+    planner = make_policy("strategy:strategy")
+    env = LTIMAEnv(hard_scenarios()[name], max_time=60)
+    obs, _ = env.reset(seed=0)
+    done = False
+    while not done:
+        obs, _, term, trunc, _ = env.step(planner.act(obs, env))
+        done = term or trunc
+    assert env.trajectory.arrived and not env.trajectory.collided
+    assert planner.stats["fallbacks"] <= 0.2 * planner.stats["decisions"]
