@@ -103,6 +103,11 @@ def main() -> None:
         policy = make_policy(path)  # a .pt checkpoint or an SB3 baseline's .zip
         with torch.inference_mode():
             ms = _time_acts(policy, states)
+        name = f"{Path(path).name} act (batch 1)"
+        if not hasattr(policy, "predict"):  # (the strategy planner: no batch of decisions)
+            print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
+            continue
+        with torch.inference_mode():
             t0 = time.perf_counter()
             extra = None
             if getattr(policy, "features", ()):
@@ -112,7 +117,6 @@ def main() -> None:
                                         for s in states])
             policy.predict(obs_all, masks_all, extra)
             batch = time.perf_counter() - t0
-        name = f"{Path(path).name} act (batch 1)"
         print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
         print(f"{'':28s} batch of {len(obs_all)}: {1e6 * batch / len(obs_all):.2f} us per decision")
     for spec in args.wrapped:
