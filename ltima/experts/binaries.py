@@ -42,7 +42,8 @@ from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
 __all__ = ["strategy_of", "complete", "fix", "solve_fixed", "canonical", "decode",
-           "KeyValues", "solve_key", "strategy_key", "terminal_ranks", "TERMINAL", "shift_key",
+           "KeyValues", "solve_key", "strategy_key", "terminal_ranks", "TERMINAL",
+           "TERMINAL_ITEMS", "shift_key",
            "FEASIBILITY_TOL"]
 
 FEASIBILITY_TOL = 1e-6
@@ -384,6 +385,8 @@ def shift_key(key: Sequence[str], before: Formulation, after: Formulation) -> tu
 TERMINAL = ("ctg_cell_", "ctg_node_", "ctg_reach_", "safe_band_")
 """The terminal's choices (cost-to-go cell, node and reach count, the safe terminal's speed
 band): what :func:`solve_key` can leave to the LP and round."""
+TERMINAL_ITEMS = ("ctg_cell_r", "ctg_node_r", "ctg_reach_t", "safe_band_j")
+"""The same choices as items of a :func:`canonical` key."""
 
 
 def solve_key(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
@@ -401,7 +404,7 @@ def solve_key(vehicle: Vehicle, world: World, state: np.ndarray, previous_veloci
     the LP of the rounded key is solved: the plan flown is always that of a key with every
     binary fixed."""
     if round_terminal:
-        loose = [item for item in key if not item.startswith(_TERMINAL_KEY)]
+        loose = [item for item in key if not item.startswith(TERMINAL_ITEMS)]
         first = _solve_values(vehicle, world, state, previous_velocity, config,
                               KeyValues(loose, TERMINAL))
         if not first[0].ok or first[1] is None:
@@ -413,9 +416,6 @@ def solve_key(vehicle: Vehicle, world: World, state: np.ndarray, previous_veloci
         plan.iterations += first[0].iterations
         return plan
     return _solve_values(vehicle, world, state, previous_velocity, config, KeyValues(key))[0]
-
-
-_TERMINAL_KEY = ("ctg_cell_r", "ctg_node_r", "ctg_reach_t", "safe_band_j")
 
 
 def _solve_values(vehicle: Vehicle, world: World, state: np.ndarray,

@@ -165,7 +165,7 @@ class ObstacleRows:
         :func:`_faces`' order; negative: on the box's side of it). No segments where the step
         has nothing to keep clear (a maneuver, or the plan has arrived)."""
         geo = self.world.geometry
-        faces = [(a, s) for a in self.axes for s in (-1.0, 1.0)]
+        faces = _faces(self)  # type: ignore[arg-type]  # (mixed into the Formulation)
         bounds = np.array([geo.lo[k][a] if s < 0 else geo.hi[k][a] for a, s in faces])
         signs = np.array([s for _, s in faces])
         pairs = self._families[family][1](i)

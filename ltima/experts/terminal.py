@@ -69,8 +69,8 @@ from ltima.experts.milp import Formulation, Infeasible, beyond_selected_face, di
 from ltima.experts.rows import Expr, expr_value, is_constant, polygon_normals
 from ltima_gym.vehicle import Vehicle
 
-__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "terminal_choices", "reach_steps", "reach_radius",
-           "stop_reach", "TIE_BREAK", "REACH_STEPS"]
+__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "terminal_choices",
+           "reach_steps", "reach_radius", "stop_reach", "TIE_BREAK", "REACH_STEPS"]
 
 TIE_BREAK = 1e-3
 """Weight of the earlier-progress tie-break [s per m of lag, summed over the horizon]."""

@@ -12,7 +12,7 @@ likely component's mean.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
@@ -20,7 +20,7 @@ from numba import njit
 if TYPE_CHECKING:
     from ltima.training.policies.net import HybridPolicyNet
 
-__all__ = ["dense", "decide", "forward", "forward_decide", "CompiledNet"]
+__all__ = ["dense", "decide", "forward", "forward_decide", "CompiledNet", "linear_weights"]
 
 
 @njit(cache=True, nogil=True)
@@ -93,6 +93,13 @@ def forward_decide(x: np.ndarray, weights: tuple, biases: tuple, buffers: tuple,
                   mean_b, components, dim, mean)
 
 
+def linear_weights(m: Any) -> tuple[np.ndarray, np.ndarray]:
+    """A torch ``nn.Linear``'s weight, transposed to ``(in, out)``, and bias as contiguous
+    float32 arrays (what :func:`dense` takes)."""
+    return (np.ascontiguousarray(m.weight.detach().numpy().T, dtype=np.float32),
+            np.ascontiguousarray(m.bias.detach().numpy(), dtype=np.float32))
+
+
 class CompiledNet:
     """The weights of a :class:`ltima.training.policies.net.HybridPolicyNet` as float32 arrays, with
     the
@@ -101,10 +108,7 @@ class CompiledNet:
     def __init__(self, net: HybridPolicyNet) -> None:
         from torch import nn
 
-        def grab(m: nn.Linear) -> tuple[np.ndarray, np.ndarray]:
-            return (np.ascontiguousarray(m.weight.detach().numpy().T, dtype=np.float32),
-                    np.ascontiguousarray(m.bias.detach().numpy(), dtype=np.float32))
-
+        grab = linear_weights
         layers = [grab(m) for m in net.trunk if isinstance(m, nn.Linear)]
         if not layers:
             raise ValueError("a compiled policy network needs at least one hidden layer")

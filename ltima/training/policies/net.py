@@ -9,11 +9,24 @@ its most likely component.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["HybridPolicyNet"]
+__all__ = ["HybridPolicyNet", "relu_trunk"]
+
+
+def relu_trunk(n_in: int, hidden: Sequence[int]) -> tuple[nn.Sequential, int]:
+    """Linear layers of the ``hidden`` widths, each followed by a ReLU, and the width of its
+    output (``n_in`` without layers)."""
+    layers: list[nn.Module] = []
+    width = int(n_in)
+    for h in hidden:
+        layers += [nn.Linear(width, int(h)), nn.ReLU()]
+        width = int(h)
+    return nn.Sequential(*layers), width
 
 
 class HybridPolicyNet(nn.Module):
@@ -22,12 +35,7 @@ class HybridPolicyNet(nn.Module):
     def __init__(self, obs_size: int, n_choices: int, velocity_dim: int,
                  hidden: tuple[int, ...] = (256, 256), components: int = 4) -> None:
         super().__init__()
-        layers: list[nn.Module] = []
-        size = obs_size
-        for h in hidden:
-            layers += [nn.Linear(size, h), nn.ReLU()]
-            size = h
-        self.trunk = nn.Sequential(*layers)
+        self.trunk, size = relu_trunk(obs_size, hidden)
         self.n_choices, self.dim, self.components = n_choices, velocity_dim, components
         self.choice = nn.Linear(size, n_choices)
         self.mixture = nn.Linear(size, n_choices * components)

@@ -38,14 +38,21 @@ import numpy as np
 import torch
 from torch import nn
 
-from ltima.experts.binaries import shift_key, solve_key, strategy_key, terminal_ranks
+from ltima.experts.binaries import (
+    TERMINAL_ITEMS,
+    shift_key,
+    solve_key,
+    strategy_key,
+    terminal_ranks,
+)
 from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.milp import Formulation
 from ltima.experts.policy import MILPExpert
 from ltima.experts.rows import Infeasible
 from ltima.experts.strategies import Plan, PlannerConfig, arrival_steps
 from ltima.experts.terminal import REACH_STEPS, braking_bands, terminal_choices
-from ltima.training.policies.inference import dense
+from ltima.training.policies.inference import dense, forward, linear_weights
+from ltima.training.policies.net import relu_trunk
 from ltima_gym.env import LTIMAEnv, unwrapped
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
@@ -63,7 +70,6 @@ K_NODES = 8
 """Route nodes (besides the goal) it sees and chooses among, nearest first."""
 TOP_K = 8
 """Candidates tried before the MILP decides."""
-_TERMINAL_ITEMS = ("ctg_cell_r", "ctg_node_r", "ctg_reach_t", "safe_band_j", "safe_face_")
 PROGRESS = 0.1
 """Least drop of the objective [s] from the last plan flown that counts as progress; below it
 the last plan's continuation (the shifted key, the terminal rounded) is solved too and flown if
@@ -239,12 +245,7 @@ class StrategyNet(nn.Module):
     def __init__(self, n_in: int, sizes: Sequence[int], hidden: Sequence[int] = (256, 256)
                  ) -> None:
         super().__init__()
-        layers: list[nn.Module] = []
-        width = n_in
-        for h in hidden:
-            layers += [nn.Linear(width, h), nn.ReLU()]
-            width = h
-        self.trunk = nn.Sequential(*layers)
+        self.trunk, width = relu_trunk(n_in, hidden)
         self.out = nn.Linear(width, int(sum(sizes)))
         self.n_in = int(n_in)
         self.sizes = [int(s) for s in sizes]
@@ -337,21 +338,24 @@ class StrategyPlanner:
         """Classes of each face head the candidates vary over (1: the likeliest only, so the
         candidates differ in the terminal's choices and the maneuvers, which decide whether
         an LP is feasible; a face nothing presses on is the LP's own choice anyway)."""
-        linears = [m for m in net.trunk if isinstance(m, nn.Linear)] + [net.out]
-        self._layers = [(m.weight.detach().numpy().T.astype(np.float32).copy(),
-                         m.bias.detach().numpy().astype(np.float32).copy(),
-                         np.zeros(m.out_features, np.float32)) for m in linears]
+        trunk = [linear_weights(m) for m in net.trunk if isinstance(m, nn.Linear)]
+        self._weights = tuple(w for w, _ in trunk)
+        self._biases = tuple(b for _, b in trunk)
+        self._buffers = tuple(np.empty(b.size, np.float32) for b in self._biases)
+        self._out = linear_weights(net.out)
+        self._logits = np.empty(self._out[1].size, np.float32)
         self._splits = np.cumsum(net.sizes)[:-1]
 
     def log_probs(self, x: np.ndarray) -> list[np.ndarray]:
         """Every head's log-probabilities at the features ``x`` (the compiled forward pass,
         :func:`ltima.training.policies.inference.dense`)."""
         h = ((x - self.mean) / self.std).astype(np.float32)
-        for n, (w, b, buffer) in enumerate(self._layers):
-            dense(h, w, b, buffer, n < len(self._layers) - 1)
-            h = buffer
+        if self._weights:
+            forward(h, self._weights, self._biases, self._buffers)
+            h = self._buffers[-1]
+        dense(h, *self._out, self._logits, False)
         heads: list[np.ndarray] = []
-        for z in np.split(h.astype(np.float64), self._splits):
+        for z in np.split(self._logits.astype(np.float64), self._splits):
             z = z - z.max()
             heads.append(z - math.log(np.exp(z).sum()))
         return heads
@@ -392,7 +396,7 @@ class StrategyPlanner:
         if self._last is not None and context.model is not None and keys:
             shifted = shift_key(self._last[0], self._last[1], context.model)
             if not any(item.startswith("r_") for item in shifted):
-                shifted += tuple(item for item in keys[0] if item.startswith(_TERMINAL_ITEMS))
+                shifted += tuple(item for item in keys[0] if item.startswith((*TERMINAL_ITEMS, "safe_face_")))
             shifted = tuple(sorted(shifted))
             self._shifted = shifted
             if shifted not in keys:
