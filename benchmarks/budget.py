@@ -12,6 +12,9 @@ the clock alone ends the solves.
 
     python benchmarks/budget.py [--heldout 50 | --suite heldout] [--load 2] [--node-limit 200]
         [--out runs/budget.json] [--compare runs/budget-quiet.json]
+
+``--out`` writes a result file (:mod:`ltima.training.common.provenance`) with every decision
+(what ``--compare`` reads) and the summary the benchmarks page's table is generated from.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 from ltima.argtypes import node_limit
 from ltima.experts.policy import MILPExpert, fly
 from ltima.experts.strategies import NODE_LIMIT, PlannerConfig
+from ltima.training.common.provenance import write_result
 from ltima_gym import XCELL, LTIMAEnv, load_scenario
 from ltima_gym.hard_set import hard_scenarios
 
@@ -72,7 +76,8 @@ def fly_all(cases: dict, config: PlannerConfig) -> dict:
     return out
 
 
-def summary(run: dict, label: str) -> None:
+def summary(run: dict, label: str) -> dict:
+    """Prints and returns the nodes and wall times per decision of ``run``."""
     nodes = np.concatenate([r["nodes"] for r in run.values()])
     wall = np.concatenate([r["wall"] for r in run.values()]) * 1e3
     backstops = sum(sum(r["backstop"]) for r in run.values())
@@ -82,8 +87,15 @@ def summary(run: dict, label: str) -> None:
           f"{np.percentile(nodes, 99):.0f}, max {nodes.max()}")
     print(f"  wall per decision [ms]: median {np.median(wall):.0f}, p95 "
           f"{np.percentile(wall, 95):.0f}, p99 {np.percentile(wall, 99):.0f}, max {wall.max():.0f}")
-    for cut in (25, 50, 100, 200, 400):
-        print(f"  decisions over {cut} nodes: {(nodes > cut).sum()}")
+    over = {cut: int((nodes > cut).sum()) for cut in (25, 50, 100, 200, 400)}
+    for cut, n in over.items():
+        print(f"  decisions over {cut} nodes: {n}")
+    return {"cases": len(run), "decisions": len(nodes), "backstops": int(backstops),
+            "arrived": sum(r["arrival_time"] is not None for r in run.values()),
+            "nodes_median": float(np.median(nodes)), "nodes_p99": float(np.percentile(nodes, 99)),
+            "nodes_max": int(nodes.max()), "decisions_over_nodes": over,
+            **{f"wall_{q}_ms": float(np.percentile(wall, v))
+               for q, v in (("median", 50), ("p95", 95), ("p99", 99), ("max", 100))}}
 
 
 def compare(quiet: dict, loaded: dict) -> int:
@@ -120,10 +132,11 @@ def main() -> None:
     quiet = fly_all(cases, config)
     print(f"node limit {config.node_limit}, backstop {config.time_limit} s "
           f"({time.perf_counter() - t0:.0f} s)")
-    summary(quiet, "quiet")
-    result = {"node_limit": config.node_limit, "time_limit": config.time_limit, "quiet": quiet}
+    result = {"node_limit": config.node_limit, "time_limit": config.time_limit,
+              "summary": {"quiet": summary(quiet, "quiet")}, "quiet": quiet}
     if args.compare:
-        earlier = json.loads(args.compare.read_text())["quiet"]
+        earlier = json.loads(args.compare.read_text())
+        earlier = earlier.get("results", earlier)["quiet"]
         differ = compare(earlier, quiet)
         print(f"flights that differ from {args.compare}: {differ} of {len(cases)}")
         result["differ_from_earlier"] = differ
@@ -138,13 +151,12 @@ def main() -> None:
             stop.set()
             for h in hogs:
                 h.join()
-        summary(loaded, f"loaded ({args.load} busy processes)")
+        result["summary"]["loaded"] = summary(loaded, f"loaded ({args.load} busy processes)")
         differ = compare(quiet, loaded)
         print(f"flights that differ under load: {differ} of {len(cases)}")
         result["loaded"], result["differ"] = loaded, differ
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(result))
+        write_result(args.out, "budget", result, indent=None)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ start) and an open-space grid (10 m buildings every 30 m, every corner free: the
 graph's worst case). Per count: the first decision, the median of the next ones, and the peak
 memory of the process (its maximum resident set so far).
 
-    python benchmarks/crowded.py [--counts 100 300 1000] [--decisions 6]
+    python benchmarks/crowded.py [--counts 100 300 1000] [--decisions 6] [--out JSON]
 """
 
 from __future__ import annotations
@@ -15,11 +15,13 @@ import argparse
 import resource
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
 from ltima.experts.cost_to_go import MAX_OBSTACLES
 from ltima.experts.policy import MILPExpert
+from ltima.training.common.provenance import write_result
 from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World
 
 
@@ -62,7 +64,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--counts", type=int, nargs="+", default=[100, 300, 1000])
     parser.add_argument("--decisions", type=int, default=6)
+    parser.add_argument("--out", type=Path, default=None, help="write the rows here (JSON)")
     args = parser.parse_args()
+    rows = []
     print(f"expert obstacle limit: {MAX_OBSTACLES}")
     print("| layout | buildings | first decision [s] | later decisions median [ms] | status | "
           "peak RSS [MB] |")
@@ -73,6 +77,11 @@ def main() -> None:
             rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
             print(f"| {layout} | {n} | {first:.2f} | {1000 * later:.0f} | {status} | {rss:.0f} |",
                   flush=True)
+            rows.append({"layout": layout, "buildings": n, "first_s": first,
+                         "later_median_ms": 1000 * later, "status": status, "peak_rss_mb": rss})
+    if args.out:
+        write_result(args.out, "crowded", {"obstacle_limit": MAX_OBSTACLES,
+                                           "decisions": args.decisions, "rows": rows})
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Cost per decision: the MILP expert against the learned policies, on the same states, one run.
 
-    python benchmarks/decision_latency.py [--cases 20] [--policy PATH ...]
+    python benchmarks/decision_latency.py [--cases 20] [--policy PATH ...] [--wrapped SPEC ...]
+        [--out JSON]
 
 The states are those the expert visits flying the first ``--cases`` cases of the held-out
 suite (hand-made files, then random streets). For each state: the expert's ``decide`` (model
@@ -34,6 +35,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ltima.experts.policy import MILPExpert
+from ltima.training.common.provenance import write_result
 from ltima.training.common.suites import suite
 from ltima.training.policies.registry import make_policy, shipped_policies, split_wrapper
 from ltima_gym.env import LTIMAEnv
@@ -74,6 +76,11 @@ def _time_acts(policy, states) -> np.ndarray:
     return np.array(ms)
 
 
+def _summary(ms: np.ndarray) -> dict[str, float | int]:
+    return {"n": len(ms), "median_ms": float(np.median(ms)),
+            "p95_ms": float(np.percentile(ms, 95)), "p99_ms": float(np.percentile(ms, 99))}
+
+
 def _q(ms: np.ndarray) -> str:
     return (f"median {np.median(ms):8.3f}  p95 {np.percentile(ms, 95):8.3f}  "
             f"p99 {np.percentile(ms, 99):8.3f} ms")
@@ -85,6 +92,7 @@ def main() -> None:
     p.add_argument("--policy", action="append")
     p.add_argument("--wrapped", action="append", default=[], metavar="SPEC",
                    help="shield:PATH, filter:PATH or strategy:PATH, timed on its own flights")
+    p.add_argument("--out", type=Path, default=None, help="write the latencies here (JSON)")
     args = p.parse_args()
     torch.set_num_threads(1)
     paths = args.policy or [s for s in shipped_policies() if not split_wrapper(s)[0]]
@@ -97,6 +105,8 @@ def main() -> None:
         expert_ms.append(1e3 * (time.perf_counter() - t0))
     expert_ms = np.array(expert_ms)
     print(f"{'MILP expert decide':28s} {_q(expert_ms)}")
+    out = {"cases": args.cases, "states": len(states), "expert": _summary(expert_ms),
+           "policies": {}, "wrapped": {}}
     obs_all = np.array([s[3] for s in states])
     masks_all = np.array([s[4] for s in states])
     for path in paths:
@@ -104,6 +114,7 @@ def main() -> None:
         with torch.inference_mode():
             ms = _time_acts(policy, states)
         name = f"{Path(path).name} act (batch 1)"
+        out["policies"][Path(path).name] = _summary(ms)
         if not hasattr(policy, "predict"):  # (the strategy planner: no batch of decisions)
             print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
             continue
@@ -119,6 +130,7 @@ def main() -> None:
             batch = time.perf_counter() - t0
         print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
         print(f"{'':28s} batch of {len(obs_all)}: {1e6 * batch / len(obs_all):.2f} us per decision")
+        out["policies"][Path(path).name]["batch_us"] = 1e6 * batch / len(obs_all)
     for spec in args.wrapped:
         policy = make_policy(spec)
         ms, own = _time_flights(policy, suite("heldout", args.cases))
@@ -129,6 +141,11 @@ def main() -> None:
               f"the policy's own (a fallback: the expert or fixed commands)")
         if own.any() and not own.all():
             print(f"{'  its own decisions':28s} {_q(ms[own])}")
+        out["wrapped"][name.removesuffix(" act")] = _summary(ms) | {
+            "fallback_share": float((~own).mean()),
+            "own": _summary(ms[own]) if own.any() else None}
+    if args.out:
+        write_result(args.out, "decision_latency", out)
 
 
 def _time_flights(policy, cases) -> tuple[np.ndarray, np.ndarray]:

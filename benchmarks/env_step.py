@@ -6,7 +6,10 @@ Also the procedural RandomStreet-v0 under uniformly random actions (what an untr
 sends): a new street is drawn at every reset, episodes last ~10 steps, and street generation
 (Python, ~0.13 ms) is then a large part of the time.
 Actions: pre-drawn velocity commands with occasional maneuver requests. Prints medians over
-repeats. Run: python benchmarks/env_step.py [--steps N] [--repeats R]
+repeats. Run: python benchmarks/env_step.py [--steps N] [--repeats R] [--out JSON]
+
+``--out`` writes the rates as a result file (:mod:`ltima.training.common.provenance`); the
+benchmarks page's table is generated from ``docs/benchmarks/env_step.json``.
 """
 
 from __future__ import annotations
@@ -14,11 +17,13 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import ltima_gym
+from ltima.training.common.provenance import write_result
 from ltima_gym import LTIMAEnv, LTIMAVectorEnv, random_street
 
 
@@ -86,6 +91,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=None, help="write the rates here (JSON)")
     args = parser.parse_args()
     scenario = make_scenario()
     print(f"world: {len(scenario.world.obstacles)} obstacles, street "
@@ -119,6 +125,14 @@ def main() -> None:
     for name, values in rates.items():
         med = statistics.median(values)
         print(f"{name:28s} median {med:10.0f} env-steps/s   (x{med / base:.2f} of raw env)")
+    if args.out:
+        write_result(args.out, "env_step", {
+            "steps": args.steps, "repeats": args.repeats,
+            "world": {"obstacles": len(scenario.world.obstacles),
+                      "street_width": scenario.world.street.width},
+            "resets": resets, "random_resets": random_resets,
+            "rates": {name: {"median": statistics.median(v), "runs": v}
+                      for name, v in rates.items()}})
 
 
 if __name__ == "__main__":

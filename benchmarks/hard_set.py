@@ -17,7 +17,7 @@ With ``--generated N``, also flies N streets of the hard generator
 seed) with every configuration and counts arrivals, collisions, stalls and fallbacks.
 
     python benchmarks/hard_set.py [--terminals cost_to_go eq39] [--exact] [--cases NAME ...]
-        [--files FILE ...] [--generated 200 [--first-seed 3000000]]
+        [--files FILE ...] [--generated 200 [--first-seed 3000000]] [--out JSON]
 
 ``--files`` adds scenario files after the hard set (default the two lee streets of ``tests/data``).
 """
@@ -28,12 +28,14 @@ import argparse
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ltima.experts.paper import PAPER_CONFIG
 from ltima.experts.policy import MILPExpert, fly, maneuver_sequence, summarize
 from ltima.experts.strategies import PlannerConfig, shortest_time_plan
+from ltima.training.common.provenance import write_result
 from ltima_gym import XCELL, LTIMAEnv, load_scenario
 from ltima_gym.hard_set import hard_scenarios
 
@@ -66,9 +68,12 @@ def main() -> None:
     parser.add_argument("--max-time", type=float, default=120.0, help="flight limit [s]")
     parser.add_argument("--generated", type=int, default=0, help="also fly N generated streets")
     parser.add_argument("--first-seed", type=int, default=3_000_000)
+    parser.add_argument("--out", type=Path, default=None, help="write the results here (JSON)")
     args = parser.parse_args()
+    out: dict[str, Any] = {"terminals": args.terminals, "max_time": args.max_time,
+                           "cases": {}, "summary": {}}
     if args.generated:
-        generated(args)
+        out["generated"] = generated(args)
     cases = hard_scenarios()
     for path in args.files:
         sc = load_scenario(path)
@@ -90,6 +95,11 @@ def main() -> None:
                 sequences[name] = maneuver_sequence(traj, XCELL)
             state = ("COLLIDED" if s["collided"] else
                      f"{s['arrival_time']:5.1f} s" if s["arrived"] else "STALLED ")
+            out["cases"].setdefault(name, {})[t] = {
+                "arrived": bool(s["arrived"]), "collided": bool(s["collided"]),
+                "arrival_time": s["arrival_time"] if s["arrived"] else None,
+                "fallbacks": int(s["fallbacks"]), "solve_median_ms": 1000 * s["solve_median"],
+                "solve_max_ms": 1000 * s["solve_max"]}
             cells.append(f"{state} fb {s['fallbacks']:2d} solve {1000 * s['solve_median']:4.0f}/"
                          f"{1000 * s['solve_max']:4.0f} ms")
         print(f"{name:20s} " + " | ".join(f"{c:>38s}" for c in cells), flush=True)
@@ -98,20 +108,32 @@ def main() -> None:
         ok = sum(v is not None for v in arrivals[t].values())
         print(f"{t}: arrived {ok}/{len(names)}; solve median {np.median(a):.0f} ms, p95 "
               f"{np.percentile(a, 95):.0f} ms, max {a.max():.0f} ms over {len(a)} solves")
-    if not args.exact:
-        return
+        out["summary"][t] = {"arrived": ok, "cases": len(names), "solves": len(a),
+                             "solve_median_ms": float(np.median(a)),
+                             "solve_p95_ms": float(np.percentile(a, 95)),
+                             "solve_max_ms": float(a.max())}
+    if args.exact:
+        out["exact"] = exact(args, names, cases, arrivals, sequences)
+    if args.out:
+        write_result(args.out, "hard_set", out)
+
+
+def exact(args, names: list[str], cases: dict, arrivals: dict, sequences: dict) -> dict:
+    """Eq. (16) from each start, against the first configuration's arrival."""
     ref = args.terminals[0]
     source = "no incumbent" if args.no_incumbent else f"{ref}'s flight as incumbent"
     print(f"\neq. (16) from each start (T = {ref} arrival time in steps + 1, at most "
           f"{args.max_horizon}; {source}; {args.st_time_limit:g} s limit), gap of {ref}'s "
           f"arrival:")
     gaps, proven, tried = [], 0, 0
+    rows: dict[str, dict] = {}
     for name in names:
         rh = arrivals[ref][name]
         sc = cases[name]
         if rh is None or math.ceil(rh - 1e-9) + 1 > args.max_horizon:
             print(f"{name:20s} left out: {ref} {'did not arrive' if rh is None else f'{rh:.0f} s'}"
                   f" (more than {args.max_horizon} steps)")
+            rows[name] = {"left_out": True, "receding_horizon": rh}
             continue
         tried += 1
         horizon = int(math.ceil(rh - 1e-9)) + 1
@@ -121,28 +143,35 @@ def main() -> None:
                                   time_limit=args.st_time_limit,
                                   incumbent=None if args.no_incumbent else sequences[name])
         wall = time.perf_counter() - t0
-        exact = plan.arrival_time if plan.ok else None
-        gap = None if exact is None else rh - exact
+        best = plan.arrival_time if plan.ok else None
+        gap = None if best is None else rh - best
         if plan.status == "optimal":
             proven += 1
             gaps.append(gap)
         mip_gap = "" if plan.gap is None or plan.status == "optimal" else f" mip gap {plan.gap:.0%}"
         print(f"{name:20s} T={horizon:2d} {plan.status:11s} exact "
-              f"{'-' if exact is None else f'{exact:5.1f}'} s  rh {rh:5.1f} s  gap "
+              f"{'-' if best is None else f'{best:5.1f}'} s  rh {rh:5.1f} s  gap "
               f"{'-' if gap is None else f'{gap:+.1f}'} s{mip_gap}  ({wall:.1f} s)", flush=True)
+        rows[name] = {"left_out": False, "horizon": horizon, "status": plan.status,
+                      "exact": best, "receding_horizon": rh, "gap_s": gap,
+                      "mip_gap": plan.gap, "solve_s": wall}
     print(f"proven optimal: {proven}/{tried} within {args.st_time_limit:g} s")
     if gaps:
         g = np.asarray(gaps)
         print(f"gap over {len(g)} proven cases: median {np.median(g):.1f} s, max {g.max():.1f} s,"
               f" within 1 s: {(g <= 1.0 + 1e-9).sum()}/{len(g)}")
+    return {"reference": ref, "incumbent": not args.no_incumbent,
+            "time_limit": args.st_time_limit, "max_horizon": args.max_horizon,
+            "proven": proven, "tried": tried, "cases": rows}
 
 
-def generated(args) -> None:
+def generated(args) -> dict:
     """Fly ``args.generated`` hard generated streets with every configuration."""
     from ltima_gym.hard_set import hard_street
 
     seeds = range(args.first_seed, args.first_seed + args.generated)
     t0 = time.perf_counter()
+    out = {"first_seed": seeds.start, "streets": args.generated, "terminals": {}}
     for t in args.terminals:
         counts = {"arrived": 0, "collided": 0, "stalled": 0, "fallbacks": 0}
         solves, failed = [], []
@@ -164,6 +193,10 @@ def generated(args) -> None:
               f"{a.max():.0f} ms over {len(a)} solves ({time.perf_counter() - t0:.0f} s)")
         if failed:
             print("  not clean: " + ", ".join(failed))
+        out["terminals"][t] = counts | {"solves": len(a), "solve_median_ms": float(np.median(a)),
+                                        "solve_p95_ms": float(np.percentile(a, 95)),
+                                        "solve_max_ms": float(a.max()), "not_clean": failed}
+    return out
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ decision time (build + solve) against the buildings, one line per horizon and va
 
     python benchmarks/milp_scaling.py [--buildings 0 4 8 16 32] [--horizons 5 8 12]
         [--seeds 5] [--decisions 8] [--time-limit 5] [--variants all reachable lazy]
-        [--figure docs/milp_scaling.png]
+        [--figure docs/milp_scaling.png] [--out JSON]
 """
 
 from __future__ import annotations
@@ -28,12 +28,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from pathlib import Path
 
 import numpy as np
 
 from ltima.experts.milp import OBSTACLE_ROWS
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import PlannerConfig, receding_horizon_plan
+from ltima.training.common.provenance import write_result
 from ltima_gym import XCELL, LTIMAEnv
 from ltima_gym.scenarios import random_street
 
@@ -81,7 +83,9 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", default=list(OBSTACLE_ROWS),
                         choices=OBSTACLE_ROWS)
     parser.add_argument("--figure", default=None, help="write the figure here (PNG)")
+    parser.add_argument("--out", type=Path, default=None, help="write the rows here (JSON)")
     args = parser.parse_args()
+    rows = []
     print(f"random streets, min_gap 6 m, seeds 0..{args.seeds - 1}, up to {args.decisions} "
           f"decisions each, HiGHS, time limit {args.time_limit:g} s; times in ms")
     header = (f"{'K':>3} {'T':>3} {'variant':9} {'reach':>5} | {'solve med':>9} {'p95':>7} "
@@ -126,12 +130,28 @@ def main() -> None:
                       f"{np.median([p.iterations for p in ps]):4.0f} | {dobj:8.1e} "
                       + " ".join(f"{k}:{v}" for k, v in sorted(status.items())), flush=True)
                 medians.setdefault((variant, T), []).append((K, pct(total, 50)))
+                rows.append({"buildings": K, "horizon": T, "variant": variant,
+                             "in_reach": float(np.median(reach)), "states": len(ps),
+                             **{f"solve_{q}_ms": pct(solve, v) for q, v in
+                                (("median", 50), ("p95", 95), ("max", 100))},
+                             "build_median_ms": pct(build, 50),
+                             **{f"total_{q}_ms": pct(total, v) for q, v in
+                                (("median", 50), ("p95", 95), ("max", 100))},
+                             "binaries": float(np.median([p.n_binaries for p in ps])),
+                             "rows": float(np.median([p.n_rows for p in ps])),
+                             "iterations": float(np.median([p.iterations for p in ps])),
+                             "max_objective_difference": None if np.isnan(dobj) else dobj,
+                             "status": status})
             if "all" in plans and "lazy" in plans:
                 ratio = np.median([a.solve_time + a.build_time for a in plans["all"]]) / \
                     np.median([b.solve_time + b.build_time for b in plans["lazy"]])
                 print(f"{'':17}all / lazy median decision time: x{ratio:.1f} "
                       f"({len(states)} states)")
     print(f"({time.perf_counter() - t_run:.0f} s)")
+    if args.out:
+        write_result(args.out, "milp_scaling", {
+            "seeds": args.seeds, "decisions": args.decisions, "time_limit": args.time_limit,
+            "seconds": time.perf_counter() - t_run, "rows": rows})
     if args.figure:
         import matplotlib
 

@@ -4,6 +4,7 @@ The paper reports 310 s and 471 s with CPLEX 9.0 (Pentium 4); the target here is
 Prints wall time (build + solve), status and arrival per backend, median over repeats.
 
     python benchmarks/milp_shortest_time.py [--repeats 3] [--backends highs] [--time-limit 600]
+        [--out JSON]
 """
 
 from __future__ import annotations
@@ -11,10 +12,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import statistics
+from pathlib import Path
 
 import numpy as np
 
 from ltima.experts.strategies import PlannerConfig, shortest_time_plan
+from ltima.training.common.provenance import write_result
 from ltima_gym import XCELL, paper_scenario
 
 
@@ -24,7 +27,9 @@ def main() -> None:
     parser.add_argument("--backends", nargs="+", default=["highs"])
     parser.add_argument("--time-limit", type=float, default=600.0)
     parser.add_argument("--horizon", type=int, default=14)
+    parser.add_argument("--out", type=Path, default=None, help="write the results here (JSON)")
     args = parser.parse_args()
+    rows = []
     for backend in args.backends:
         cfg = dataclasses.replace(PlannerConfig(), backend=backend)
         for name in ("paper1", "paper2"):
@@ -39,6 +44,13 @@ def main() -> None:
                   f"(min {min(times):.2f}, max {max(times):.2f}) status {plan.status}, "
                   f"arrival {plan.arrival_time} s, maneuvers "
                   f"{[m for m in plan.maneuvers if m is not None]}")
+            rows.append({"backend": backend, "scenario": name, "horizon": args.horizon,
+                         "median_s": statistics.median(times), "runs_s": times,
+                         "status": plan.status, "arrival": plan.arrival_time,
+                         "maneuvers": [m for m in plan.maneuvers if m is not None]})
+    if args.out:
+        write_result(args.out, "milp_shortest_time", {"time_limit": args.time_limit,
+                                                      "rows": rows})
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """SB3 PPO's training throughput on RandomStreet: DummyVecEnv against the compiled vector env.
 
-    python benchmarks/sb3_throughput.py [--steps 40000] [--envs 8 [32 ...]]
+    python benchmarks/sb3_throughput.py [--steps 40000] [--envs 8 [32 ...]] [--out JSON]
 
 Both sides train the same PPO (MlpPolicy, n_steps 256, batch 256, one torch thread) on the
 same MDP: ``FlatBoxAction(LTIMAEnv("random"))`` under a 100-step time limit in SB3's
@@ -30,6 +30,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
 
 import ltima_gym  # noqa: F401
+from ltima.training.common.provenance import write_result
 from ltima.training.rl.sb3_vec import LTIMAVecEnv
 from ltima_gym.wrappers import FlatBoxAction
 
@@ -88,8 +89,10 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=40_000)
     p.add_argument("--envs", type=int, nargs="+", default=[8])
+    p.add_argument("--out", type=Path, default=None, help="write the rates here (JSON)")
     args = p.parse_args()
     torch.set_num_threads(1)
+    rows = []
     for n in args.envs:
         sides = {"DummyVecEnv(FlatBoxAction(LTIMAEnv))": dummy(n),
                  "LTIMAVecEnv (compiled)": LTIMAVecEnv(n, {"scenario": "random"})}
@@ -98,12 +101,16 @@ def main() -> None:
             c = float(np.median([collect(env, 20_000) for _ in range(3)]))
             t, share = train(env, args.steps)
             rates[name] = (c, t, share)
+            rows.append({"envs": n, "side": name, "collection_steps_s": c,
+                         "training_steps_s": t, "env_share": share})
             print(f"{n:4d} envs  {name:38s} collection {c:10,.0f} steps/s   PPO training "
                   f"{t:8,.0f} steps/s, {100 * share:4.1f} % of it in the env")
         (c0, t0, s0), (c1, t1, _) = rates.values()
         print(f"{n:4d} envs  compiled / dummy: collection x{c1 / c0:.1f}, PPO training "
               f"x{t1 / t0:.2f} (ceiling for any vector env x{1 / (1 - s0):.2f}; "
               f"{args.steps} PPO steps each)")
+    if args.out:
+        write_result(args.out, "sb3_throughput", {"ppo_steps": args.steps, "rows": rows})
 
 
 if __name__ == "__main__":

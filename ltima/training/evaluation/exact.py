@@ -38,7 +38,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -47,22 +46,12 @@ from typing import Any
 import numpy as np
 
 from ltima.training.common.parallel import run_tasks
-from ltima.training.common.paths import PACKAGE_DIR
+from ltima.training.common.provenance import commit
 from ltima.training.common.suites import SUITE_VERSION, SUITES, SuiteCase, suite
 from ltima.training.evaluation.evaluate import EpisodeResult, fly_suite
 from ltima.training.evaluation.reference import EXACT_FILE
 
 __all__ = ["solve_case", "build_reference", "reach_case", "tighten", "main"]
-
-
-def _commit() -> str:
-    """The source's git commit, or ``"unknown"`` outside a checkout."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PACKAGE_DIR, text=True,
-                             capture_output=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip() if out.returncode == 0 else "unknown"
 
 
 def route_bound(key: str) -> tuple[float, float]:
@@ -111,7 +100,7 @@ def solve_case(key: str, horizon: int, incumbent: list[int | None], time_limit: 
             "lower_bound": bound, "gap": plan.gap, "route_length": length, "horizon": horizon,
             "solver": f"highs {version('highspy')}", "limit": {"kind": "time", "value": time_limit},
             "solve_time": solve_time, "incumbent_time": plan.incumbent_time, "nodes": plan.nodes,
-            "message": plan.message, "commit": _commit()}
+            "message": plan.message, "commit": commit()}
 
 
 def _flight(r: EpisodeResult) -> dict[str, Any]:
@@ -209,7 +198,7 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
         rec["expert"], rec["random"] = _flight(expert[c.key]), _flight(rand[c.key])
         records[c.key] = rec
     data = {"suite_version": SUITE_VERSION, "suite": suite_name, "time_limit": time_limit,
-            "commit": _commit(), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "commit": commit(), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "cases": records}
     if second_pass is not None:
         data["second_pass"] = {"time_limit": second_pass,
@@ -230,7 +219,7 @@ def reach_case(key: str, t_cap: float) -> dict[str, Any]:
     sc = SuiteCase(key).scenario()
     b = reach_bound(XCELL, sc.world, np.asarray(sc.start_state, dtype=float), t_cap)
     return {"case": key, "bound": b.bound, "arrived": b.arrived, "t_cap": t_cap,
-            "cells": list(b.cells), "seconds": b.seconds, "commit": _commit()}
+            "cells": list(b.cells), "seconds": b.seconds, "commit": commit()}
 
 
 def _reachable(key: str) -> bool:
