@@ -106,6 +106,9 @@ def main() -> None:
              "LTIMAVectorEnv x64": [], "LTIMAVectorEnv x1024": [],
              "random streets, raw env": [], "random streets, vector x256": []}
     resets = 0
+    # warm-up, untimed: numba compiles (or loads from its cache) the kernels on first use
+    run_single(raw, acts[:200])
+    run_vector(LTIMAVectorEnv(64, scenario=scenario, max_time=1e9), 5, 3)
     for _ in range(args.repeats):
         rate, resets = run_single(raw, acts)
         rates["raw env"].append(rate)

@@ -42,6 +42,9 @@ def main() -> None:
     args = parser.parse_args()
     config = PlannerConfig()
     states, closed = [], {"build": [], "solve": []}
+    warm_up = LTIMAEnv(args.scenarios[0])  # untimed: numba compiles its kernels on first use
+    warm_up.reset(seed=0)
+    MILPExpert(XCELL, config).decide(warm_up.state, warm_up.previous_velocity, warm_up.world)
     t0 = time.perf_counter()
     for name in args.scenarios:
         env = LTIMAEnv(name)
