@@ -12,16 +12,19 @@ included), clock backstops, fallbacks, arrivals, the paper outcomes reproduced, 
 to HiGHS's, and the gap to the proven eq. (16) optimum of the reference file where it has one.
 
     python benchmarks/solvers.py [--heldout 20 | --suite heldout] [--backends highs cbc]
-        [--backstop 10] [--workers 1] [--out FILE.json] [--markdown FILE.md]
+        [--backstop 10] [--workers 1] [--out FILE.json]
     python benchmarks/solvers.py --table FILE.json    # the table of a saved run
+
+``--out`` writes a result file (:mod:`ltima.training.common.provenance`) with every flight; the
+solver page's tables are generated from ``docs/benchmarks/solvers.json`` (the paper scenarios,
+the hard set and the lee streets) and ``docs/benchmarks/solvers_heldout.json`` (the held-out
+suite) by ``docs/pages.py``, against the reference file as it is then.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import sys
 import time
 from pathlib import Path
 
@@ -30,6 +33,7 @@ import numpy as np
 from ltima.experts.paper import PAPER_CONFIG, run_scenario
 from ltima.experts.solvers import BACKENDS, require_backend
 from ltima.experts.strategies import PlannerConfig
+from ltima.training.common.provenance import read_result, write_result
 from ltima_gym import load_scenario
 from ltima_gym.hard_set import hard_scenarios
 
@@ -81,6 +85,12 @@ def fly(keys: list[str], config: PlannerConfig, workers: int) -> dict:
     return {k: out[k] for k in keys}
 
 
+def load_runs(path: Path) -> dict[tuple[str, str], dict]:
+    """``(backend, formulation) -> flights`` of a file ``--out`` wrote."""
+    runs = read_result(path, "solvers")["results"]["runs"]
+    return {tuple(k.split("/")): v for k, v in runs.items()}  # type: ignore[misc]
+
+
 def table(rows: dict, exact: dict) -> str:
     lines = ["| backend | formulation | decisions | decision median / p95 / max [ms] | "
              "backstops | fallbacks | arrived | paper reproduced | = HiGHS's arrival | "
@@ -119,14 +129,12 @@ def main() -> None:
                    help="default: every backend installed here")
     p.add_argument("--formulations", nargs="+", choices=list(FORMULATIONS),
                    default=list(FORMULATIONS))
-    p.add_argument("--out", type=Path, default=None)
-    p.add_argument("--markdown", type=Path, default=None)
+    p.add_argument("--out", type=Path, default=None, help="write every flight here (JSON)")
     p.add_argument("--table", type=Path, default=None, metavar="JSON",
                    help="print the table of an earlier run's --out file and stop")
     args = p.parse_args()
     if args.table:
-        saved = json.loads(args.table.read_text())
-        print(table({tuple(k.split("/")): v for k, v in saved.items()}, load_exact()))
+        print(table(load_runs(args.table), load_exact()))
         return
     backends = args.backends or []
     if not backends:
@@ -149,11 +157,9 @@ def main() -> None:
             print(f"{backend} / {form}: {time.perf_counter() - t0:.0f} s", flush=True)
     text = table(rows, exact)
     print(text)
-    if args.markdown:
-        args.markdown.write_text(f"Command: `python benchmarks/solvers.py "
-                                 f"{' '.join(sys.argv[1:])}`\n\n{text}\n")
     if args.out:
-        args.out.write_text(json.dumps({f"{b}/{f}": run for (b, f), run in rows.items()}))
+        write_result(args.out, "solvers", {"runs": {f"{b}/{f}": run for (b, f), run in
+                                                    rows.items()}}, indent=None)
 
 
 if __name__ == "__main__":

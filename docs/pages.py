@@ -13,7 +13,8 @@ Generated here, each from its source and nothing else:
   pages in ``docs/`` (:data:`GENERATED`): the held-out tables from
   ``docs/evaluation/evaluation.json``, the expert against eq. (16) from
   ``docs/evaluation/expert_vs_exact.json``, and the paper's equations mapped to the code from
-  the docstrings of :data:`EQUATION_MODULES`.
+  the docstrings of :data:`EQUATION_MODULES`, and the benchmarks' tables from their result
+  files in ``docs/benchmarks/`` (``docs/benchmark_tables.py``).
 
 The leaderboard (``ltima leaderboard``), the scenarios' tables (``ltima scenarios``) and the
 solver table (``benchmarks/solvers.py``) are written by their own commands and included as
@@ -31,6 +32,9 @@ import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import benchmark_tables  # (docs/benchmark_tables.py: the benchmarks' tables)
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
@@ -219,22 +223,6 @@ def unproven_table() -> str:
     return "\n".join(rows) + "\n"
 
 
-def strategy_accuracy_table() -> str:
-    """The strategy predictor's candidates against k on the expert's held-out states, from
-    ``docs/benchmarks/strategy_accuracy.json`` (``benchmarks/strategy_accuracy.py --out``)."""
-    data = json.loads((DOCS / "benchmarks" / "strategy_accuracy.json").read_text())
-    rows = ["| k | a feasible LP within k | the expert's key within k |", "|---|---|---|"]
-    for k, (f, e) in enumerate(zip(data["feasible_within"], data["exact_within"]), start=1):
-        rows.append(f"| {k} | {_pct(f)} % | {_pct(e)} % |")
-    g = data["objective_gap"]
-    rows.append("")
-    rows.append(f"{data['states']} expert states of the {data['cases']} held-out cases; the first "
-                f"feasible candidate's objective equals the MILP's on {_pct(g['zero'])} % of "
-                f"them (median gap {g['median']:.3f}, p95 {g['p95']:.2f}, max {g['max']:.1f} "
-                f"in the objective's seconds).")
-    return "\n".join(rows) + "\n"
-
-
 EQUATION_MODULES = ("ltima_gym/modes.py", "ltima_gym/maneuvers.py", "ltima_gym/vehicle.py",
                     "ltima_gym/kernel.py", "ltima/experts/milp.py", "ltima/experts/obstacles.py",
                     "ltima/experts/strategies.py", "ltima/experts/terminal.py")
@@ -293,7 +281,9 @@ GENERATED: dict[str, tuple[str, Callable[[], str]]] = {
     "heldout-full": ("docs/evaluation/evaluation.json", heldout_full_table),
     "expert-vs-exact": ("docs/evaluation/expert_vs_exact.json", expert_gap_table),
     "unproven": ("ltima/training/suites/exact.json", unproven_table),
-    "strategy-accuracy": ("docs/benchmarks/strategy_accuracy.json", strategy_accuracy_table),
+    "strategy-accuracy": ("docs/benchmarks/strategy_accuracy.json",
+                          benchmark_tables.strategy_accuracy),
+    **benchmark_tables.TABLES,
 }
 """The generated blocks: name -> (source file, generator)."""
 
@@ -327,7 +317,11 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--check", action="store_true", help="only say which pages are stale")
     args = p.parse_args(argv)
-    pages = {**env_pages(), **filled_pages()}
+    try:
+        pages = {**env_pages(), **filled_pages()}
+    except (FileNotFoundError, ValueError) as err:  # a missing or foreign result file
+        print(f"docs/pages.py: {err}", file=sys.stderr)
+        return 2
     stale = [path for path, text in pages.items()
              if not path.is_file() or path.read_text() != text]
     if args.check:
