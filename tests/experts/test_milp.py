@@ -183,10 +183,12 @@ def test_backends_agree_on_small_instances():
     assert a.status == b.status == "optimal"
     assert a.objective == pytest.approx(b.objective, rel=1e-5, abs=1e-5)
     world = World(goal=(40.0, 0.0, 0.0), street=Street(30))
+    # (the 1 s default backstop once cut CBC short on a busy machine: agreement, not real
+    # time, is what this test checks)
     f_a = fixed_horizon_plan(Vehicle(), world, np.array([0, 0, 0, 6.0, 0, 0]), np.array(
-        [6.0, 0, 0]), 5, PlannerConfig(backend="highs"))
+        [6.0, 0, 0]), 5, PlannerConfig(backend="highs", time_limit=60))
     f_b = fixed_horizon_plan(Vehicle(), world, np.array([0, 0, 0, 6.0, 0, 0]), np.array(
-        [6.0, 0, 0]), 5, PlannerConfig(backend="cbc"))
+        [6.0, 0, 0]), 5, PlannerConfig(backend="cbc", time_limit=60))
     assert f_a.status == f_b.status == "optimal"
     assert f_a.objective == pytest.approx(f_b.objective, abs=1e-6)
 
