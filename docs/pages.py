@@ -16,9 +16,10 @@ Generated here, each from its source and nothing else:
   the docstrings of :data:`EQUATION_MODULES`, and the benchmarks' tables from their result
   files in ``docs/benchmarks/`` (``docs/benchmark_tables.py``).
 
-The leaderboard (``ltima leaderboard``), the scenarios' tables (``ltima scenarios``) and the
-solver table (``benchmarks/solvers.py``) are written by their own commands and included as
-they are.
+The leaderboard (``ltima leaderboard``) and the scenarios' tables (``ltima scenarios``) are
+written by their own commands and included as they are; ``--scenarios FILE`` checks the
+committed scenario table against a fresh run's outside its timing columns (``.ci/run`` does,
+after the README's first command).
 """
 
 from __future__ import annotations
@@ -312,11 +313,45 @@ def filled_pages() -> dict[Path, str]:
     return out
 
 
+def _untimed(table: str) -> list[list[str]]:
+    """The cells of every markdown table in ``table`` without its timing columns (a header
+    with ``[ms]`` or ``solve [s]``): what a fresh run must reproduce exactly."""
+    out, keep = [], None
+    for line in table.splitlines():
+        if not line.startswith("|"):
+            keep = None
+            continue
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if keep is None:
+            keep = [k for k, c in enumerate(cells) if "[ms]" not in c and "solve [s]" not in c]
+        out.append([cells[k] for k in keep if k < len(cells)])
+    return out
+
+
+def check_scenarios(fresh: Path) -> list[str]:
+    """Where ``fresh`` (the table a new ``ltima scenarios`` run wrote) differs from the
+    committed ``docs/scenarios/scenarios.md`` outside the timing columns."""
+    committed = _untimed((DOCS / "scenarios" / "scenarios.md").read_text())
+    new = _untimed(fresh.read_text())
+    if len(committed) != len(new):
+        return [f"{len(new)} table rows against the committed {len(committed)}"]
+    return [f"committed {a} | fresh {b}" for a, b in zip(committed, new) if a != b]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--check", action="store_true", help="only say which pages are stale")
+    p.add_argument("--scenarios", type=Path, default=None, metavar="FILE",
+                   help="compare a fresh `ltima scenarios` table (FILE) with the committed one, "
+                        "timing columns aside, and stop")
     args = p.parse_args(argv)
+    if args.scenarios is not None:
+        diffs = check_scenarios(args.scenarios)
+        for d in diffs:
+            print(f"docs/scenarios/scenarios.md is stale: {d} (run ltima scenarios --out "
+                  f"docs/scenarios)")
+        return 1 if diffs else 0
     try:
         pages = {**env_pages(), **filled_pages()}
     except (FileNotFoundError, ValueError) as err:  # a missing or foreign result file

@@ -105,3 +105,17 @@ def test_shell_snippet_runs_as_printed(where, lines, tmp_path):
         done = subprocess.run([ltima, *argv[1:]], cwd=tmp_path, capture_output=True, text=True,
                               timeout=300)
         assert done.returncode == 0, f"{where}: {line!r} exited {done.returncode}: {done.stderr}"
+
+
+def test_the_scenario_check_ignores_timings_and_catches_a_changed_flight(tmp_path):
+    pages = _pages()
+    committed = (ROOT / "docs" / "scenarios" / "scenarios.md").read_text()
+    retimed = re.sub(r"\| (\d+) / (\d+) \|", "| 999 / 9999 |", committed)
+    assert retimed != committed
+    (tmp_path / "a.md").write_text(retimed)
+    assert pages.check_scenarios(tmp_path / "a.md") == []
+    changed = committed.replace("| paper3 | 16.0 |", "| paper3 | 17.0 |", 1)
+    assert changed != committed
+    (tmp_path / "b.md").write_text(changed)
+    diffs = pages.check_scenarios(tmp_path / "b.md")
+    assert len(diffs) == 1 and "17.0" in diffs[0]
