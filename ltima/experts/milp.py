@@ -95,6 +95,16 @@ class Formulation(ObstacleRows):
     obstacle_rows: str = "reachable"
     """Which obstacle-steps get rows up front: ``"all"``, ``"reachable"`` or ``"lazy"`` (module
     docstring)."""
+    parametric: bool = False
+    """Built once for many states (:mod:`ltima.experts.parametric`): ``p_0`` and ``v_0`` are
+    columns whose bounds the caller sets per state, positions are bounded by the street's band
+    and :attr:`region` only, nothing is pruned by the state (every mode and maneuver at every
+    step, every box in reach at every step, eq. 16's arrival at every step), and the step-0
+    acceleration rows' right-hand sides, which depend on ``v_0``, are the caller's to set
+    (:attr:`step0_rows`). ``x_init`` is then only where the model was made from."""
+    region: tuple[float, float, float, float] | None = None
+    """``(x0, y0, x1, y1)``: the positions a parametric model holds (its big-M's are valid
+    there)."""
     fixed: Fixed | None = None
     """A strategy (:mod:`ltima.experts.binaries`): every binary is its constant instead of a
     variable (modes, maneuvers, sectors, arrival, faces, the terminal's choices), so the rows
@@ -133,8 +143,16 @@ class Formulation(ObstacleRows):
         self.axes = (0, 1) if veh.planar else (0, 1, 2)
         self.normals = polygon_normals(N)
         self.shrink = math.cos(math.pi / N)
-        self.speed0 = math.hypot(x0[3], x0[4])
+        if self.parametric and (self.region is None or self.fixed is not None or self.prune):
+            raise ValueError("a parametric model needs a region, no fixed strategy and no "
+                             "pruning (prune=False)")
+        # a parametric model knows no speed: the reaches are those of the fastest state
+        self.speed0 = veh.v_max if self.parametric else math.hypot(x0[3], x0[4])
         self.v_ref = max(self.speed0, veh.v_floor)
+        self.step0_rows: list[tuple[str, int, str, int]] = []
+        """Parametric: ``(row name, mode, kind, normal)`` of the step-0 acceleration rows
+        ``n . a_0 <= c`` built with ``c = 0``; kind ``"a"``/``"b"`` the lens circles of eq.
+        (31a-b), ``"m"`` eq. (32)'s magnitude (:func:`step0_bound` gives ``c``)."""
         self.groups: list[tuple[np.ndarray, np.ndarray, list[int]]] = []
         for l in range(veh.n_modes):
             for A, B, members in self.groups:
@@ -168,6 +186,12 @@ class Formulation(ObstacleRows):
         band = world.geometry.band
         self.p: list[list[Expr]] = [[float(x0[a]) for a in range(3)]]
         self.v: list[list[Expr]] = [[float(x0[3 + a]) for a in range(3)]]
+        if self.parametric:  # columns, bounded per state by the caller
+            assert self.region is not None
+            self.p = [[self.var(f"p_0_{'xyz'[a]}", *self._region_bounds(a)) if a in self.axes
+                       else 0.0 for a in range(3)]]
+            self.v = [[self.var(f"v_0_{'xyz'[a]}", -veh.v_max, veh.v_max) if a in self.axes
+                       else 0.0 for a in range(3)]]
         for i in range(1, T + 1):
             row_p, row_v = [], []
             for a in range(3):
@@ -177,6 +201,8 @@ class Formulation(ObstacleRows):
                     continue
                 reach = self.move_reach if a < 2 else self.step_reach
                 lo, hi = x0[a] - i * reach, x0[a] + i * reach
+                if self.parametric:
+                    lo, hi = self._region_bounds(a)
                 if a == 1:
                     lo, hi = max(lo, band[0]), min(hi, band[1])
                 row_p.append(self.var(f"p_{i}_{'xyz'[a]}", lo, hi))
@@ -190,7 +216,8 @@ class Formulation(ObstacleRows):
                     if a in self.axes else 0.0)
                    for a in range(3)] for i in range(T)]
         # modes b[i][l] and maneuvers d[i][m]; i = 0 fixed by the known state
-        allowed0 = set(veh.applicable_modes(self.speed0))
+        allowed0 = (set(range(veh.n_modes)) if self.parametric
+                    else set(veh.applicable_modes(self.speed0)))
         self.mode_ok = [self._reachable_modes(i) for i in range(T)]
         self.man_ok = [self._possible_maneuvers(i) for i in range(T)]
         self.b: list[list[Expr]] = []
@@ -217,6 +244,14 @@ class Formulation(ObstacleRows):
         self.sector_bits: list[list[Any] | None] = [None]
         self.sector_bits += [self.sector_code(f"s_{i}") if need_sector else None
                              for i in range(1, T)]
+
+    def _region_bounds(self, a: int) -> tuple[float, float]:
+        """A parametric model's bounds on position axis ``a`` (the region; z: the step reach
+        times the horizon around 0)."""
+        assert self.region is not None
+        if a == 2:
+            return -self.horizon * self.step_reach, self.horizon * self.step_reach
+        return float(self.region[a]), float(self.region[a + 2])
 
     @functools.cached_property
     def step_reach(self) -> float:
@@ -266,7 +301,8 @@ class Formulation(ObstacleRows):
         out = set()
         for m, man in enumerate(veh.maneuvers):
             if i == 0:
-                if veh.entry_violation(self.x_init, self.previous_velocity, m) is None:
+                if self.parametric or veh.entry_violation(self.x_init, self.previous_velocity,
+                                                          m) is None:
                     out.add(m)
                 continue
             if self.prune:
@@ -623,6 +659,9 @@ def eq31_32_acceleration(f: Formulation) -> None:
                 f.add_relaxed(lin([(float(sx), ax), (float(cy), ay), (-radius, on)]), lti_off,
                               f"eq32_disc_i{i}_n{n}")
             continue
+        if f.parametric and i == 0:
+            _step0_parametric(f, ax, ay, lti_off)
+            continue
         for l, mode in enumerate(veh.modes):
             if is_constant(f.b[i][l]) and expr_value(f.b[i][l]) == 0.0:
                 continue
@@ -645,6 +684,41 @@ def eq31_32_acceleration(f: Formulation) -> None:
                               off, f"eq31b_circle_i{i}_l{l}_n{n}")
                 f.add_relaxed(lin([(sx, ax), (cy, ay), (-mode.a_max * f.shrink, on)]), off,
                               f"eq32_magnitude_i{i}_l{l}_n{n}")
+
+
+def _step0_parametric(f: Formulation, ax: Expr, ay: Expr, lti_off: Expr) -> None:
+    """Step 0's acceleration rows of every mode as ``n . a_0 <= c``, built with ``c = 0`` (the
+    state's lens or disc gives ``c``: :func:`step0_bound`); relaxed by the mode's binary."""
+    for l in range(f.vehicle.n_modes):
+        off = (1 - f.b[0][l]) + lti_off
+        for n, (sx, cy) in enumerate(f.normals):
+            for kind in ("a", "b", "m"):
+                name = f"eq31p_i0_l{l}_n{n}_{kind}"
+                f.add_relaxed(lin([(float(sx), ax), (float(cy), ay)]), off, name)
+                f.step0_rows.append((name, l, kind, n))
+
+
+def step0_bound(f: Formulation, velocity: np.ndarray, mode: int, kind: str, n: int) -> float:
+    """The right-hand side ``c`` of a parametric model's step-0 row ``(mode, kind, n)`` at a
+    state of planar velocity ``velocity``: what :func:`eq31_32_acceleration` builds at that
+    state (the lens of eq. 31a-b and eq. 32's magnitude, or the disc below ``v_floor``)."""
+    from ltima_gym.modes import acceleration_circles
+
+    veh = f.vehicle
+    m = veh.modes[mode]
+    speed = math.hypot(float(velocity[0]), float(velocity[1]))
+    if speed < veh.v_floor:
+        return disc_radius(m, f.shrink)
+    alpha, beta, along = acceleration_circles(m)
+    ex, ey = (velocity[0], velocity[1]) if along else (-velocity[1], velocity[0])
+    sx, cy = f.normals[n]
+    k = alpha / max(speed, veh.v_floor)
+    lens = k * (float(sx) * float(ex) + float(cy) * float(ey))
+    if kind == "a":
+        return beta * f.shrink + lens
+    if kind == "b":
+        return beta * f.shrink - lens
+    return m.a_max * f.shrink
 
 
 def disc_radius(mode, shrink: float) -> float:

@@ -45,6 +45,7 @@ class ObstacleRows:
         horizon: int
         x_init: np.ndarray
         obstacle_rows: str
+        parametric: bool
         axes: tuple[int, ...]
         constrained: set[tuple[str, int, int]]
         _families: dict[str, tuple[Callable, Callable, Sequence[int], float]]
@@ -84,7 +85,10 @@ class ObstacleRows:
         """``(k, i)`` for the steps ``i`` at which box k may be met: ``p_i`` lies within ``i``
         move reaches of ``p_0`` and the step's segment or maneuver path within one step reach
         of ``p_i`` (``extra`` added: a step ``i = T`` is the terminal's segment of that
-        length); under ``"all"`` the horizon's whole reach at every step."""
+        length); under ``"all"`` the horizon's whole reach at every step; in a parametric
+        model (no known ``p_0``) every box at every step."""
+        if self.parametric:
+            return [(k, i) for k, _ in self._gaps for i in steps]
         out = []
         for k, gap in self._gaps:
             for i in steps:

@@ -141,7 +141,9 @@ def _new_highs(highspy):
     return h
 
 
-def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> Outcome:
+def highs_lp(prob: pulp.LpProblem, rows: list | None = None):
+    """``prob`` as a ``highspy.HighsLp`` (rowwise), with its variables in column order and
+    whether each is integer; ``rows`` (default all) are the constraints to copy, in order."""
     import highspy
 
     variables = prob.variables()
@@ -160,8 +162,27 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> 
                              dtype=float)
     lp.col_upper_ = np.array([inf if v.upBound is None else v.upBound for v in variables],
                              dtype=float)
+    starts, cols, vals, lower, upper = row_arrays(prob.constraints() if rows is None else rows,
+                                                  index)
+    lp.num_row_ = len(lower)
+    lp.row_lower_ = lower
+    lp.row_upper_ = upper
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+    lp.a_matrix_.start_ = starts
+    lp.a_matrix_.index_ = cols
+    lp.a_matrix_.value_ = vals
+    integer = [v.cat == pulp.LpInteger for v in variables]
+    return lp, variables, integer, sense
+
+
+def row_arrays(constraints, index: Mapping[str, int]):
+    """PuLP constraints as rowwise sparse arrays ``(starts, columns, values, lower, upper)``,
+    columns by ``index`` (variable name -> column)."""
+    import highspy
+
+    inf = highspy.kHighsInf
     starts, cols, vals, lower, upper = [0], [], [], [], []
-    for con in prob.constraints():
+    for con in constraints:
         for v, c in con.items():
             if c != 0:
                 cols.append(index[v.name])
@@ -172,14 +193,28 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> 
                    (rhs, inf) if con.sense == pulp.LpConstraintGE else (rhs, rhs))
         lower.append(low)
         upper.append(up)
-    lp.num_row_ = len(lower)
-    lp.row_lower_ = np.array(lower, dtype=float)
-    lp.row_upper_ = np.array(upper, dtype=float)
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
-    lp.a_matrix_.start_ = np.array(starts, dtype=np.int32)
-    lp.a_matrix_.index_ = np.array(cols, dtype=np.int32)
-    lp.a_matrix_.value_ = np.array(vals, dtype=float)
-    integer = [v.cat == pulp.LpInteger for v in variables]
+    return (np.array(starts, dtype=np.int32), np.array(cols, dtype=np.int32),
+            np.array(vals, dtype=float), np.array(lower, dtype=float),
+            np.array(upper, dtype=float))
+
+
+def new_lp_solver(threads: int = 1):
+    """A quiet ``highspy.Highs`` with the options every solve here uses (the presolve rules
+    that gave wrong answers switched off)."""
+    import highspy
+
+    h = _new_highs(highspy)
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("threads", int(threads))
+    h.setOptionValue("presolve_rule_off", _PRESOLVE_RULES_OFF)
+    return h
+
+
+def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> Outcome:
+    import highspy
+
+    lp, variables, integer, sense = highs_lp(prob)
+    index = {v.name: j for j, v in enumerate(variables)}
     if any(integer):
         lp.integrality_ = [highspy.HighsVarType.kInteger if k else highspy.HighsVarType.kContinuous
                            for k in integer]

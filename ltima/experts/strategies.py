@@ -201,13 +201,15 @@ class Plan:
 
 def _formulate(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
                horizon: int, config: PlannerConfig, name: str, arrival: float | None = None,
-               fixed: Fixed | None = None
+               fixed: Fixed | None = None, region: tuple[float, float, float, float] | None = None
                ) -> tuple[Formulation, dict[int, pulp.LpVariable]]:
     """The core model; with ``arrival`` (a radius [m]), eq. (16)'s arrival binaries too, made
     before the obstacle rows so that those after the arrival are relaxed
-    (:func:`arrival_binaries`)."""
+    (:func:`arrival_binaries`); with ``region``, the parametric model of that region
+    (:attr:`~ltima.experts.milp.Formulation.parametric`)."""
     f = Formulation(vehicle, world, state, previous_velocity, horizon, config.n_sides,
-                    config.prune, name, config.acceleration_model, config.obstacle_rows,
+                    config.prune and region is None, name, config.acceleration_model,
+                    config.obstacle_rows, parametric=region is not None, region=region,
                     fixed=fixed)
     r = {} if arrival is None else arrival_binaries(f, arrival)
     return build_core(f), r
@@ -451,20 +453,25 @@ def solve_receding_horizon(
 
 def receding_horizon_model(vehicle: Vehicle, world: World, state: np.ndarray,
                            previous_velocity: np.ndarray, config: PlannerConfig,
-                           arrival: bool | None = None, fixed: Fixed | None = None
+                           arrival: bool | None = None, fixed: Fixed | None = None,
+                           region: tuple[float, float, float, float] | None = None
                            ) -> tuple[Formulation, dict[int, pulp.LpVariable]]:
     """The model :func:`receding_horizon_plan` solves (unsolved), and eq. (16)'s arrival
     binaries where ``arrival`` (the goal within the horizon's reach under a route terminal;
     None: decided as :func:`receding_horizon_plan` decides it);
     with ``fixed``, a strategy's every binary built in as a constant: the LP it leaves
-    (:attr:`~ltima.experts.milp.Formulation.fixed`). Raises
-    :class:`~ltima.experts.rows.Infeasible` where a row on known values cannot hold."""
+    (:attr:`~ltima.experts.milp.Formulation.fixed`); with ``region``, the model of every state
+    in that region (:mod:`ltima.experts.parametric`: eq. 16's arrival binaries at every step,
+    which the state's strategy sets). Raises :class:`~ltima.experts.rows.Infeasible` where a
+    row on known values cannot hold."""
+    if region is not None:
+        arrival = config.terminal in ROUTE_TERMINALS and config.arrival_switch
     if arrival is None:
         arrival = (config.terminal in ROUTE_TERMINALS and config.arrival_switch
                    and _goal_within_reach(vehicle, world, state, config))
     f, r = _formulate(vehicle, world, state, previous_velocity, config.horizon, config,
                       "receding_horizon", arrival=_arrival_radius(world, None) if arrival else None,
-                      fixed=fixed)
+                      fixed=fixed, region=region)
     arrived = pulp.lpSum(r.values()) if r else 0.0
     if config.safe_terminal and vehicle.planar:
         safe_stop(f, arrived)
@@ -500,6 +507,8 @@ def arrival_steps(f: Formulation, world: World, config: PlannerConfig) -> list[i
 def _steps_that_may_arrive(f: Formulation, radius: float) -> list[int]:
     """Steps ``i`` whose ``i`` move reaches from ``p_0`` can cover the distance to within
     ``radius`` of the goal."""
+    if f.parametric:  # (no known p_0: every step)
+        return list(range(1, f.horizon + 1))
     reach = f.move_reach if f.vehicle.planar else f.step_reach
     gap = np.asarray(f.world.goal)[list(f.axes)] - f.x_init[list(f.axes)]
     dist0 = float(np.linalg.norm(gap))

@@ -166,6 +166,9 @@ def _region(f: Formulation) -> tuple[float, float, float, float]:
     cached cells are reused while the vehicle flies). Only cells in reach enter the MILP, so the
     rest of the world is never decomposed (a street of 1000 buildings costs what its reach
     costs)."""
+    if f.parametric:
+        assert f.region is not None
+        return f.region
     reach = f.move_reach * f.horizon + 1.0
     lo = np.floor((f.x_init[:2] - reach) / 100.0) * 100.0
     hi = np.ceil((f.x_init[:2] + reach) / 100.0) * 100.0
@@ -180,7 +183,8 @@ def terminal_choices(f: Formulation) -> tuple[list[Any], list[int]]:
     reach = f.move_reach * f.horizon
     x0 = f.x_init[:2]
     cells = [cell for cell in ctg.cells(_region(f))
-             if not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
+             if f.parametric  # (a parametric model's region is a state's: every cell of it)
+             or not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
                      or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach)]
     if not cells:
         raise Infeasible("ctg_no_free_cell_in_reach")
@@ -196,7 +200,6 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
     :func:`reach_steps`'s time (else it prices the route alone)."""
     veh, T = f.vehicle, f.horizon
     ctg = cost_to_go(f.world)
-    x0 = f.x_init[:2]
     cells, node_ids = terminal_choices(f)
     # theta's bound: the farthest cell corner from a node it sees, plus that node's cost
     top = max(float(np.linalg.norm(np.array(corner) - ctg.nodes[j])) + float(ctg.cost[j])
@@ -234,14 +237,22 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
     seeing = [w for c, w in zip(cells, wc) if 0 in c.candidates]  # node 0 is the goal
     if dynamic and seeing:
         reach_steps(f, theta, pulp.lpSum(seeing))
-    first = ctg.first_node(f.x_init)
-    lead = (ctg.nodes[first] - x0) if first >= 0 else np.zeros(2)
-    norm = float(np.linalg.norm(lead))
     tie = []
-    if norm > 1e-9:
-        lead = lead / norm
+    lead, norm = tie_break_lead(f, f.x_init)
+    if norm > 1e-9 and not f.parametric:  # (a parametric model's caller sets it per state)
         tie = [(-TIE_BREAK * float(lead[a]), f.p[i][a]) for i in range(1, T + 1) for a in (0, 1)]
     f.prob += lin([(1.0, elapsed), (1.0, theta)] + tie)
+
+
+def tie_break_lead(f: Formulation, state: np.ndarray) -> tuple[np.ndarray, float]:
+    """The unit direction from ``state`` to the route's first node (the goal where it sees
+    it), and the distance: the objective pays ``-TIE_BREAK * lead . p_i`` at every planned
+    point (a tie between equally fast plans goes to the one further along the route)."""
+    ctg = cost_to_go(f.world)
+    first = ctg.first_node(np.asarray(state, float))
+    lead = (ctg.nodes[first] - np.asarray(state, float)[:2]) if first >= 0 else np.zeros(2)
+    norm = float(np.linalg.norm(lead))
+    return (lead / norm if norm > 1e-9 else lead), norm
 
 
 REACH_STEPS = 6
