@@ -272,7 +272,11 @@ class KeyValues:
     ones a lazy model starts from. The face of any other obstacle-step (one that lazy
     constraint generation adds because the solution so far breaks it) is the face that solution
     lies farthest beyond, so the LP keeps the plan where it was; every other binary is 1 if the
-    key names it, else 0. One instance serves one model (it caches the model's ranks)."""
+    key names it, else 0, but for a key that names no mode at step 0 (the learned predictor's:
+    it has no mode head), whose mode is the one the environment schedules at the state (the
+    slowest whose speed range holds the speed; where two modes hold it, 3 m/s for the X-Cell,
+    both were 0 before, and the LP had no step-0 acceleration rows). One instance serves one
+    model (it caches the model's ranks)."""
 
     def __init__(self, key: Sequence[str], relax: Sequence[str] = ()) -> None:
         self.key = tuple(key)
@@ -297,6 +301,7 @@ class KeyValues:
                 self.cell = int(m.group(5))
             else:
                 self.node = int(m.group(5))
+        self._names_mode = any(item.startswith("b_0_") for item in self.literal)
         self._model: Formulation | None = None
         self._ranks: dict[int, int] = {}
         self._terminal: tuple[dict[int, int], dict[int, int]] | None = None
@@ -321,6 +326,10 @@ class KeyValues:
             return None
         m = _FACE.fullmatch(name)
         if m is None:
+            if name.startswith("b_0_") and not self._names_mode:
+                # a key that names no mode at step 0 (the predictor's never do): the mode the
+                # environment schedules at this state, whose envelope step 0 is flown in
+                return int(int(name[4:]) == f.vehicle.mode_of(f.x_init))
             if name.startswith(("ctg_cell_k", "ctg_node_j")):
                 if self._terminal is None:
                     self._terminal = terminal_ranks(f)

@@ -175,6 +175,9 @@ class Formulation(ObstacleRows):
         """The cost-to-go cells and nodes the terminal's binaries choose among, in their
         order (:func:`ltima.experts.terminal.cost_to_go_objective` sets them)."""
         self.terminal_nodes: list[int] = []
+        self.terminal_args: tuple[Expr, bool] | None = None
+        """A parametric model's ``(arrived, dynamic)`` for the terminal blocks its caller adds
+        (:func:`ltima.experts.terminal.cost_to_go_rows`)."""
         self.arrived: dict[int, Expr] = {}
         """Step ``i`` -> an expression in binaries that is 1 when the plan has arrived at or
         before ``p_i`` (eq. 16's ``sum_{k <= i} r_k``); set before the constraint families."""

@@ -1,25 +1,27 @@
-"""The LP a strategy leaves, built once for every state of a region: bounds change, not models.
+"""The LP a strategy leaves, built once per world: bounds change between decisions, not models.
 
 :func:`ltima.experts.binaries.solve_key` builds the LP of a key at one state in PuLP (about
-6 ms) and solves it (about 2 ms). :class:`RegionLP` builds the receding-horizon MILP once for
-every state whose cost-to-go region (the 100 m grid around the horizon's reach,
-:func:`ltima.experts.terminal.terminal_choices`) is the same, as a
-:attr:`~ltima.experts.milp.Formulation.parametric` model: ``p_0`` and ``v_0`` are columns,
-nothing is pruned by the state, and it lives in one ``highspy.Highs``. A state and a key then
-change only bounds, costs and right-hand sides:
+6 ms) and solves it (about 2 ms). :class:`WorldLP` builds the receding-horizon MILP once for
+every state of a world, as a :attr:`~ltima.experts.milp.Formulation.parametric` model (``p_0``
+and ``v_0`` are columns, nothing is pruned by the state), in one ``highspy.Highs``. A state and
+a key then change bounds, costs and right-hand sides only:
 
-* the binaries' columns are fixed to the key's values (the modes, maneuvers, arrival step,
-  sectors, bands and reach count by name; the terminal's cell and node by their ranks at the
-  state; every binary the state's own model holds as a constant, a pruned maneuver say, to that
-  constant), ``p_0`` and ``v_0`` to the state;
-* step 0's acceleration rows get the state's lens (:func:`ltima.experts.milp.step0_bound`), the
-  tie-break's costs the state's route direction;
-* obstacle rows come in groups, one per obstacle-step ``(family, box, step)``, added to the
-  model the first time a key names one of its faces or a plan breaks it, and switched on or off
-  by their row bounds: on with the key's face (or, for a step the key leaves free, the face the
-  plan lies farthest beyond, as :class:`~ltima.experts.binaries.KeyValues` chooses it), off
-  (free rows, free binaries) for every obstacle-step the key does not need; then the lazy loop
-  of :func:`~ltima.experts.strategies.solve_formulation`, on bounds.
+* the binaries' columns are fixed to the key's values (modes, maneuvers, arrival step,
+  sectors, band by name, as :class:`~ltima.experts.binaries.KeyValues` gives them; every
+  binary the state's own model holds as a constant, a pruned maneuver say, to that constant),
+  ``p_0`` and ``v_0`` to the state;
+* step 0's acceleration rows get the state's lens (:func:`ltima.experts.milp.step0_bound`),
+  the tie-break's costs the state's route direction (:func:`ltima.experts.terminal.tie_break_lead`);
+* the terminal comes in blocks, one per cost-to-go region (the cells a state's terminal
+  chooses among are those of its region, :func:`ltima.experts.terminal.region_of`): built the
+  first time a state of the region asks (:func:`~ltima.experts.terminal.cost_to_go_rows`), the
+  state's block on (its ``theta`` in the objective, the key's cell, node and reach count by
+  their ranks at the state), the others off (free rows and binaries, no cost);
+* obstacle rows come in groups, one per obstacle-step ``(family, box, step)``, added the first
+  time a key names one of its faces or a plan breaks it, and switched by their row bounds: on
+  with the key's face (for a step the key leaves free, the face the plan lies farthest beyond,
+  as ``KeyValues`` chooses it), off for every obstacle-step the key does not need; then the
+  lazy loop of :func:`~ltima.experts.strategies.solve_formulation`, on bounds.
 
 So the LP solved is the state's own LP of the key, row for row, and ``plan.ok`` means what it
 means for :func:`solve_key`: optimal, and the plan keeps every obstacle-step's rows and every
@@ -28,85 +30,115 @@ other row of the state's MILP, the safe terminal included.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import pulp
 
-from ltima.experts.binaries import KeyValues
+from ltima.experts.binaries import KeyValues, terminal_ranks
+from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.milp import Formulation, step0_bound
 from ltima.experts.rows import Infeasible, expr_value, is_constant
 from ltima.experts.solvers import highs_lp, new_lp_solver, row_arrays
 from ltima.experts.strategies import Plan, PlannerConfig, arrival_steps, receding_horizon_model
-from ltima.experts.terminal import TIE_BREAK, terminal_choices, tie_break_lead
+from ltima.experts.terminal import (
+    TIE_BREAK,
+    cost_to_go_rows,
+    region_of,
+    terminal_choices,
+    tie_break_lead,
+)
 
-__all__ = ["RegionLP", "region_of"]
+__all__ = ["WorldLP", "MARGIN"]
 
-_FACE_BINARY = re.compile(r"(f_\d+_\d+_\d+|g_\d+_\d+_\d+_\d+|safe_face_k\d+_f\d+)")
+MARGIN = 400.0
+"""How far beyond the goal, the buildings and the first state a world's model holds the
+vehicle [m] (its big-M's are valid there; a state beyond falls back to a model of its own)."""
 
-
-def region_of(model: Formulation) -> tuple[float, float, float, float]:
-    """The cost-to-go region of ``model``'s state: the :class:`RegionLP` that holds it."""
-    from ltima.experts.terminal import _region
-
-    return _region(model)
+_FACE_BINARY = re.compile(r"f_\d+_\d+_\d+|g_\d+_\d+_\d+_\d+|safe_face_k\d+_f\d+")
 
 
-class RegionLP:
-    """The receding-horizon MILP of every state in ``region`` (``x0, y0, x1, y1``), solved for
-    one state and one key at a time as the LP the key leaves (module docstring)."""
+@dataclass
+class _Rows:
+    """Rows and columns a part of the model added (an obstacle-step, a terminal block)."""
 
-    def __init__(self, vehicle, world, config: PlannerConfig,
-                 region: tuple[float, float, float, float]) -> None:
+    rows: np.ndarray
+    binaries: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+
+
+@dataclass
+class _Block:
+    """One region's terminal: its rows, ``theta``'s column and its one-hot columns."""
+
+    rows: _Rows
+    theta: int
+    cells: dict[int, int]
+    """``id(cell) -> column`` (the region's cells, as :func:`terminal_choices` returns them)."""
+    nodes: dict[int, int]
+    reach: dict[str, int]
+    """``"ctg_reach_t{t}" -> column``."""
+
+
+class WorldLP:
+    """The receding-horizon MILP of every state of ``world`` near ``state`` (within
+    :data:`MARGIN`), solved for one state and one key at a time as the LP the key leaves
+    (module docstring)."""
+
+    def __init__(self, vehicle, world, config: PlannerConfig, state: np.ndarray) -> None:
         t0 = time.perf_counter()
-        self.vehicle, self.world, self.region = vehicle, world, tuple(float(v) for v in region)
-        self.config = config
-        lazy = PlannerConfig(**{**config.__dict__, "obstacle_rows": "lazy"})
-        centre = np.array([(region[0] + region[2]) / 2, (region[1] + region[3]) / 2, 0, 0, 0, 0])
-        self.f, _ = receding_horizon_model(vehicle, world, centre, np.zeros(3), lazy,
+        self.vehicle, self.world = vehicle, world
+        self.config = dataclasses.replace(config, obstacle_rows="lazy")
+        self.region = _world_region(world, np.asarray(state, float))
+        centre = np.array([(self.region[0] + self.region[2]) / 2,
+                           (self.region[1] + self.region[3]) / 2, 0, 0, 0, 0])
+        self.f, _ = receding_horizon_model(vehicle, world, centre, np.zeros(3), self.config,
                                            region=self.region)
         f = self.f
         lp, variables, integer, _ = highs_lp(f.prob)
         self.h = new_lp_solver()
         self.h.passModel(lp)
-        self.names = [v.name for v in variables]
         self.vars = list(variables)
+        self.names = [v.name for v in variables]
         self.col = {n: j for j, n in enumerate(self.names)}
-        self.binary = [j for j, k in enumerate(integer) if k]
+        self.binary = np.array([j for j, k in enumerate(integer) if k], dtype=np.int32)
         self.row = {c.name: r for r, c in enumerate(f.prob.constraints())}
         self.row_lower = np.asarray(lp.row_lower_, dtype=float).copy()
         self.row_upper = np.asarray(lp.row_upper_, dtype=float).copy()
-        self.groups: dict[tuple[str, int, int], list[int]] = {}
-        """Obstacle-step -> its rows in the model (added the first time one is needed)."""
-        self.group_binaries: dict[tuple[str, int, int], list[int]] = {}
+        self.groups: dict[tuple[str, int, int], _Rows] = {}
         self.active: set[tuple[str, int, int]] = set()
+        self.blocks: dict[tuple[float, float, float, float], _Block] = {}
+        self.block: _Block | None = None
         self.step0 = [(self.row[name], l, kind, n) for name, l, kind, n in f.step0_rows]
-        self.tie = [(self.col[v.name], a) for i in range(1, f.horizon + 1)
-                    for a, v in enumerate(f.p[i][:2]) if not is_constant(v)]
-        self.p0 = [self.col[v.name] for v in f.p[0][:2]]
-        self.v0 = [self.col[v.name] for v in f.v[0][:2]]
-        self.cells = {id(c): k for k, c in enumerate(f.terminal_cells)}
-        self._kinds = {j: self._kind(self.names[j]) for j in self.binary}
+        self.tie = np.array([self.col[f.p[i][a].name] for i in range(1, f.horizon + 1)
+                             for a in (0, 1)], dtype=np.int32)
+        self.start = np.array([self.col[v.name] for v in (*f.p[0][:2], *f.v[0][:2])],
+                              dtype=np.int32)
+        self._kind = [self._kind_of(self.names[j]) for j in self.binary]
         self.build_time = time.perf_counter() - t0
 
+    def holds(self, state: np.ndarray) -> bool:
+        """Whether every point a plan from ``state`` can reach lies in the model's region."""
+        reach = self.f.horizon * self.f.step_reach + 1.0
+        x0, y0, x1, y1 = self.region
+        return (x0 + reach <= state[0] <= x1 - reach
+                and (y0 + reach <= state[1] <= y1 - reach
+                     or self.world.street is not None))
+
     @staticmethod
-    def _kind(name: str) -> str:
-        if _FACE_BINARY.fullmatch(name):
-            return "face"
-        for prefix in ("b_", "d_", "r_", "ctg_cell_k", "ctg_node_j"):
+    def _kind_of(name: str) -> str:
+        for prefix in ("b_", "d_", "r_"):
             if name.startswith(prefix):
                 return prefix
         return "literal"
 
-    # -- groups of obstacle rows ---------------------------------------------------------------
-    def _add_group(self, group: tuple[str, int, int]) -> None:
-        """Add obstacle-step ``group``'s rows (and its face binaries) to the model."""
-        f = self.f
-        before = len(f.prob.constraints())
-        f.constrain(*group)
-        new = f.prob.constraints()[before:]
+    # -- parts added on demand ---------------------------------------------------------------
+    def _transfer(self, before: int) -> _Rows:
+        """Copy the PuLP rows after the first ``before`` (and their new columns) to HiGHS."""
+        new = self.f.prob.constraints()[before:]
         fresh: list[pulp.LpVariable] = []
         for con in new:
             for v in con:
@@ -116,96 +148,137 @@ class RegionLP:
                     self.vars.append(v)
                     fresh.append(v)
         if fresh:
-            lo = np.array([0.0 if v.lowBound is None else v.lowBound for v in fresh])
-            hi = np.array([1.0 if v.upBound is None else v.upBound for v in fresh])
-            self.h.addVars(len(fresh), lo, hi)
+            self.h.addVars(len(fresh),
+                           np.array([-np.inf if v.lowBound is None else v.lowBound for v in fresh]),
+                           np.array([np.inf if v.upBound is None else v.upBound for v in fresh]))
         starts, cols, vals, lower, upper = row_arrays(new, self.col)
         first = self.h.getNumRow()
         self.h.addRows(len(new), lower, upper, len(cols), starts[:-1], cols, vals)
         self.row_lower = np.concatenate([self.row_lower, lower])
         self.row_upper = np.concatenate([self.row_upper, upper])
-        for r, con in enumerate(new):
-            self.row[con.name] = first + r
-        self.groups[group] = list(range(first, first + len(new)))
-        self.group_binaries[group] = [self.col[v.name] for v in fresh
-                                      if _FACE_BINARY.fullmatch(v.name)]
+        binaries = [self.col[v.name] for v in fresh if v.cat == pulp.LpInteger]
+        return _Rows(np.arange(first, first + len(new), dtype=np.int32),
+                     np.array(binaries, dtype=np.int32))
 
-    def _switch(self, group: tuple[str, int, int], on: bool) -> None:
-        rows = np.array(self.groups[group], dtype=np.int32)
-        inf = np.inf
-        lo = self.row_lower[rows] if on else np.full(len(rows), -inf)
-        hi = self.row_upper[rows] if on else np.full(len(rows), inf)
-        self.h.changeRowsBounds(len(rows), rows, lo, hi)
+    def _switch(self, part: _Rows, on: bool) -> None:
+        rows = part.rows
+        if on:
+            self.h.changeRowsBounds(len(rows), rows, self.row_lower[rows], self.row_upper[rows])
+            return
+        self.h.changeRowsBounds(len(rows), rows, np.full(len(rows), -np.inf),
+                                np.full(len(rows), np.inf))
+        b = part.binaries
+        self.h.changeColsBounds(len(b), b, np.zeros(len(b)), np.ones(len(b)))
 
-    # -- one state, one key --------------------------------------------------------------------
+    def _fix(self, cols: Sequence[int] | np.ndarray, values: Sequence[float] | np.ndarray) -> None:
+        idx = np.asarray(cols, dtype=np.int32)
+        v = np.asarray(values, dtype=float)
+        self.h.changeColsBounds(len(idx), idx, v, v)
+
+    def _group(self, group: tuple[str, int, int], values: KeyValues) -> None:
+        """Obstacle-step ``group`` on, its faces fixed as ``values`` chooses them."""
+        if group not in self.groups:
+            before = len(self.f.prob.constraints())
+            self.f.constrain(*group)
+            self.groups[group] = self._transfer(before)
+        part = self.groups[group]
+        self._switch(part, True)
+        self._fix(part.binaries, [float(values(self.f, self.names[j]) or 0)
+                                  for j in part.binaries])
+        self.active.add(group)
+
+    def _terminal(self, region: tuple[float, float, float, float]) -> _Block:
+        """The terminal block of ``region`` (made the first time), on; the one before off."""
+        block = self.blocks.get(region)
+        if block is None:
+            f = self.f
+            assert f.terminal_args is not None  # (a parametric model keeps them)
+            cells = cost_to_go(self.world).cells(region)
+            nodes = sorted({j for c in cells for j in c.candidates})
+            before = len(f.prob.constraints())
+            suffix = f"_R{len(self.blocks)}"
+            theta = cost_to_go_rows(f, *f.terminal_args, (cells, nodes), suffix)
+            part = self._transfer(before)
+            block = _Block(part, self.col[theta.name],
+                           {id(c): self.col[f"ctg_cell_k{k}{suffix}"] for k, c in enumerate(cells)},
+                           {j: self.col[f"ctg_node_j{j}{suffix}"] for j in nodes},
+                           {n[: -len(suffix)]: self.col[n] for n in self.names
+                            if n.startswith("ctg_reach_t") and n.endswith(suffix)})
+            self.blocks[region] = block
+        if self.block is not block:
+            if self.block is not None:
+                self._switch(self.block.rows, False)
+                self.h.changeColCost(self.block.theta, 0.0)
+            self._switch(block.rows, True)
+            self.h.changeColCost(block.theta, 1.0)
+            self.block = block
+        return block
+
+    # -- one state, one key ------------------------------------------------------------------
     def solve(self, state: np.ndarray, previous_velocity: np.ndarray, key: Sequence[str],
               context: Formulation) -> Plan:
         """The LP ``key`` leaves at ``state`` (``context``: the state's own model, built or
-        not, whose region is this one's): the plan :func:`~ltima.experts.binaries.solve_key`
+        not; :meth:`holds` the state): the plan :func:`~ltima.experts.binaries.solve_key`
         returns, from bounds."""
         t0 = time.perf_counter()
-        f = self.f
-        state = np.asarray(state, float)
+        f, state = self.f, np.asarray(state, float)
+        try:
+            cells, nodes = terminal_choices(context)
+        except Infeasible as err:
+            return Plan("strategy", "infeasible", None, None, time.perf_counter() - t0, 0.0,
+                        "highs", f"row {err} cannot hold")
         values = KeyValues(key)
         f.x_init = state  # (the key's boxes by their ranks at this state)
         f.__dict__.pop("_gaps", None)
         f.previous_velocity = np.asarray(previous_velocity, float)
-        arrive = set(arrival_steps(context, self.world, self.config))
-        try:
-            cells, nodes = terminal_choices(context)
-        except Infeasible as err:
-            return _failed(t0, f"row {err} cannot hold")
-        from ltima.experts.binaries import terminal_ranks
-
-        cell_rank, node_rank = terminal_ranks(context, cells, nodes)
-        cell = next((self.cells.get(id(cells[k])) for k, r in cell_rank.items()
-                     if r == values.cell), None)
-        node = next((j for j, r in node_rank.items() if r == values.node), None)
-        lo = np.zeros(len(self.binary))
-        for n, j in enumerate(self.binary):
-            name, kind = self.names[j], self._kinds[j]
-            if kind == "face":
-                continue  # (set with the groups below)
-            if kind in ("b_", "d_"):
-                i, x = (int(t) for t in name[2:].split("_"))
-                held = (context.b if kind == "b_" else context.d)[i][x]
-                lo[n] = expr_value(held) if is_constant(held) else float(name in values.literal)
-            elif kind == "r_":
-                lo[n] = float(name in values.literal and int(name[2:]) in arrive)
-            elif kind == "ctg_cell_k":
-                lo[n] = float(cell is not None and int(name[10:]) == cell)
-            elif kind == "ctg_node_j":
-                lo[n] = float(node is not None and int(name[10:]) == node)
-            else:
-                lo[n] = float(name in values.literal)
+        self._fix(self.binary, self._values(values, context))
+        self._fix(self.start, [state[0], state[1], state[3], state[4]])
+        mode0 = [expr_value(held) if is_constant(held) else float(values(f, f"b_0_{l}") or 0)
+                 for l, held in enumerate(context.b[0])]
         maneuver0 = any(expr_value(d) > 0.5 if is_constant(d) else f"d_0_{m}" in values.literal
                         for m, d in enumerate(context.d[0]))
-        at = {j: n for n, j in enumerate(self.binary)}
-        mode0 = [expr_value(b) if is_constant(b) else float(lo[at[self.col[b.name]]])
-                 for b in f.b[0]]
-        idx = np.array(self.binary, dtype=np.int32)
-        self.h.changeColsBounds(len(idx), idx, lo, lo)
-        xs = np.array([*self.p0, *self.v0], dtype=np.int32)
-        x = np.array([state[0], state[1], state[3], state[4]])
-        self.h.changeColsBounds(len(xs), xs, x, x)
         self._step0(state[3:5], mode0, maneuver0)
         lead, norm = tie_break_lead(f, state)
-        cols = np.array([j for j, _ in self.tie], dtype=np.int32)
-        costs = np.array([-TIE_BREAK * float(lead[a]) if norm > 1e-9 else 0.0
-                          for _, a in self.tie])
-        self.h.changeColsCost(len(cols), cols, costs)
+        costs = [-TIE_BREAK * float(lead[a]) if norm > 1e-9 else 0.0
+                 for _ in range(f.horizon) for a in (0, 1)]
+        self.h.changeColsCost(len(self.tie), self.tie, np.array(costs))
+        block = self._terminal(region_of(context))
+        cell_rank, node_rank = terminal_ranks(context, cells, nodes)
+        chosen_cell = next((id(cells[k]) for k, r in cell_rank.items() if r == values.cell), None)
+        chosen_node = next((j for j, r in node_rank.items() if r == values.node), None)
+        self._fix(list(block.cells.values()), [float(c == chosen_cell) for c in block.cells])
+        self._fix(list(block.nodes.values()), [float(j == chosen_node) for j in block.nodes])
+        self._fix(list(block.reach.values()), [float(n in values.literal) for n in block.reach])
         wanted = values.rows(f)
         for group in list(self.active - wanted):
-            self._off(group)
-        # a face the key leaves free in a group it names is chosen, as solve_key chooses it,
+            self._switch(self.groups[group], False)
+            self.active.discard(group)
+        # a face the key leaves free in a step it names is chosen, as solve_key chooses it,
         # on the model before any solve: only the state's values known
         for v in self.vars:
             v.varValue = None
-        for v, value in zip([*f.p[0][:2], *f.v[0][:2]], x):
-            v.varValue = float(value)
+        for v, x in zip((*f.p[0][:2], *f.v[0][:2]), (state[0], state[1], state[3], state[4])):
+            v.varValue = float(x)
         for group in wanted:
-            self._on(group, values)
+            self._group(group, values)
         return self._lazy(t0, values)
+
+    def _values(self, values: KeyValues, context: Formulation) -> np.ndarray:
+        """The base model's binaries at this state and key (faces and the terminal aside)."""
+        f = self.f
+        arrive = set(arrival_steps(context, self.world, self.config))
+        out = np.zeros(len(self.binary))
+        for n, j in enumerate(self.binary):
+            name, kind = self.names[j], self._kind[n]
+            if kind in ("b_", "d_"):
+                i, x = (int(t) for t in name[2:].split("_"))
+                held = (context.b if kind == "b_" else context.d)[i][x]
+                out[n] = expr_value(held) if is_constant(held) else float(values(f, name) or 0)
+            elif kind == "r_":
+                out[n] = float(name in values.literal and int(name[2:]) in arrive)
+            else:
+                out[n] = float(name in values.literal)
+        return out
 
     def _step0(self, velocity: np.ndarray, modes: list[float], maneuver: bool) -> None:
         rows = np.array([r for r, *_ in self.step0], dtype=np.int32)
@@ -217,25 +290,9 @@ class RegionLP:
                            for r, l, kind, n in self.step0])
         self.h.changeRowsBounds(len(rows), rows, self.row_lower[rows], up)
 
-    def _off(self, group: tuple[str, int, int]) -> None:
-        self._switch(group, False)
-        b = np.array(self.group_binaries[group], dtype=np.int32)
-        self.h.changeColsBounds(len(b), b, np.zeros(len(b)), np.ones(len(b)))
-        self.active.discard(group)
-
-    def _on(self, group: tuple[str, int, int], values: KeyValues) -> None:
-        if group not in self.groups:
-            self._add_group(group)
-        self._switch(group, True)
-        b = self.group_binaries[group]
-        v = np.array([float(values(self.f, self.names[j])) for j in b])
-        bb = np.array(b, dtype=np.int32)
-        self.h.changeColsBounds(len(bb), bb, v, v)
-        self.active.add(group)
-
     def _lazy(self, t0: float, values: KeyValues) -> Plan:
-        """Solve; add the obstacle-steps the plan breaks (their faces as ``values`` chooses
-        them: the one the plan lies farthest beyond) and solve again, as
+        """Solve; switch on the obstacle-steps the plan breaks (their faces as ``values``
+        chooses them: the one the plan lies farthest beyond) and solve again, as
         :func:`~ltima.experts.strategies.solve_formulation` does with rows."""
         import highspy
 
@@ -254,18 +311,16 @@ class RegionLP:
                                                status.kUnboundedOrInfeasible) else "error")
                 return Plan("strategy", what, None, None, build, solve_time, "highs",
                             self.h.modelStatusToString(st), iterations=rounds)
-            x = self.h.getSolution().col_value
-            for v, value in zip(self.vars, x):
-                v.varValue = value
+            for v, x in zip(self.vars, self.h.getSolution().col_value):
+                v.varValue = x
             t1 = time.perf_counter()
-            saved = f.constrained
-            f.constrained = set(self.active)
+            saved, f.constrained = f.constrained, set(self.active)
             try:
                 missing = f.violations()
             finally:
                 f.constrained = saved
             for group in missing:
-                self._on(group, values)
+                self._group(group, values)
             build += time.perf_counter() - t1
             if not missing:
                 break
@@ -275,7 +330,7 @@ class RegionLP:
                             f"violated", iterations=rounds)
         objective = float(self.h.getInfo().objective_function_value)
         plan = Plan("strategy", "optimal", objective, 0.0, build, solve_time, "highs",
-                    "parametric LP", iterations=rounds, n_rows=self.h.getNumRow(),
+                    "the world's LP", iterations=rounds, n_rows=self.h.getNumRow(),
                     constrained=frozenset(self.active), bound=objective)
         vals = f.values()
         plan.states, plan.commands = vals["states"], vals["commands"]
@@ -283,6 +338,13 @@ class RegionLP:
         return plan
 
 
-def _failed(t0: float, message: str) -> Plan:
-    return Plan("strategy", "infeasible", None, None, time.perf_counter() - t0, 0.0, "highs",
-                message)
+def _world_region(world, state: np.ndarray) -> tuple[float, float, float, float]:
+    """The positions a world's model holds: :data:`MARGIN` around the goal, the buildings and
+    ``state``."""
+    geo = world.geometry
+    xs = [float(world.goal[0]), float(state[0])]
+    ys = [float(world.goal[1]), float(state[1])]
+    if geo.n:
+        xs += [float(geo.lo[:, 0].min()), float(geo.hi[:, 0].max())]
+        ys += [float(geo.lo[:, 1].min()), float(geo.hi[:, 1].max())]
+    return min(xs) - MARGIN, min(ys) - MARGIN, max(xs) + MARGIN, max(ys) + MARGIN

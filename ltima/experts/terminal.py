@@ -69,7 +69,8 @@ from ltima.experts.milp import Formulation, Infeasible, beyond_selected_face, di
 from ltima.experts.rows import Expr, expr_value, is_constant, polygon_normals
 from ltima_gym.vehicle import Vehicle
 
-__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "terminal_choices",
+__all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "cost_to_go_rows",
+           "terminal_choices", "region_of", "tie_break_lead",
            "reach_steps", "reach_radius", "stop_reach", "TIE_BREAK", "REACH_STEPS"]
 
 TIE_BREAK = 1e-3
@@ -161,14 +162,17 @@ def safe_stop(f: Formulation, arrived: Expr = 0.0) -> None:
     f.obstacle_family("safe", [T], rows, segments, extra=stop_reach(veh, f.n_sides))
 
 
+def region_of(f: Formulation) -> tuple[float, float, float, float]:
+    """The cost-to-go region of ``f``'s state (:func:`_region`): the cells its terminal
+    chooses among lie in it."""
+    return _region(f)
+
+
 def _region(f: Formulation) -> tuple[float, float, float, float]:
     """The decomposition's region: the horizon's reach, widened to a 100 m grid (so that the
     cached cells are reused while the vehicle flies). Only cells in reach enter the MILP, so the
     rest of the world is never decomposed (a street of 1000 buildings costs what its reach
     costs)."""
-    if f.parametric:
-        assert f.region is not None
-        return f.region
     reach = f.move_reach * f.horizon + 1.0
     lo = np.floor((f.x_init[:2] - reach) / 100.0) * 100.0
     hi = np.ceil((f.x_init[:2] + reach) / 100.0) * 100.0
@@ -183,8 +187,7 @@ def terminal_choices(f: Formulation) -> tuple[list[Any], list[int]]:
     reach = f.move_reach * f.horizon
     x0 = f.x_init[:2]
     cells = [cell for cell in ctg.cells(_region(f))
-             if f.parametric  # (a parametric model's region is a state's: every cell of it)
-             or not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
+             if not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
                      or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach)]
     if not cells:
         raise Infeasible("ctg_no_free_cell_in_reach")
@@ -197,10 +200,33 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
     horizon's duration (:func:`ltima.experts.strategies.elapsed_time`), or the time to the
     arrival for a plan that may arrive. ``arrived`` (1 when the plan arrives within the horizon)
     drops every terminal row, so ``theta = 0`` then. ``dynamic``: ``theta`` is also at least
-    :func:`reach_steps`'s time (else it prices the route alone)."""
+    :func:`reach_steps`'s time (else it prices the route alone). A parametric model gets no
+    ``theta`` here: its caller adds one :func:`cost_to_go_rows` block per region
+    (``f.terminal_args`` keeps ``arrived`` and ``dynamic`` for it)."""
+    T = f.horizon
+    if f.parametric:
+        f.terminal_args = (arrived, dynamic)
+        f.prob += lin([(1.0, elapsed)])
+        return
+    theta = cost_to_go_rows(f, arrived, dynamic)
+    tie = []
+    lead, norm = tie_break_lead(f, f.x_init)
+    if norm > 1e-9:
+        tie = [(-TIE_BREAK * float(lead[a]), f.p[i][a]) for i in range(1, T + 1) for a in (0, 1)]
+    f.prob += lin([(1.0, elapsed), (1.0, theta)] + tie)
+
+
+def cost_to_go_rows(f: Formulation, arrived: Expr, dynamic: bool,
+                    choices: tuple[list[Any], list[int]] | None = None,
+                    suffix: str = "") -> pulp.LpVariable:
+    """The time to go from ``p_T``, ``theta``, and its rows: one cell of ``choices`` (default
+    :func:`terminal_choices`) and one node it sees, each one-hot, ``theta`` at least the
+    route's time from ``p_T`` through that node (and :func:`reach_steps`'s where
+    ``dynamic``). Every name ends in ``suffix`` (a parametric model's blocks, one per region);
+    the plain block sets ``f.terminal_cells`` and ``f.terminal_nodes``."""
     veh, T = f.vehicle, f.horizon
     ctg = cost_to_go(f.world)
-    cells, node_ids = terminal_choices(f)
+    cells, node_ids = terminal_choices(f) if choices is None else choices
     # theta's bound: the farthest cell corner from a node it sees, plus that node's cost
     top = max(float(np.linalg.norm(np.array(corner) - ctg.nodes[j])) + float(ctg.cost[j])
               for c in cells for j in c.candidates
@@ -208,22 +234,23 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
     top = top / veh.v_max + 1.0
     if dynamic:
         top = max(top, (REACH_STEPS + 1) * veh.dt)
-    theta = f.var("ctg_time", 0.0, top)
+    theta = f.var(f"ctg_time{suffix}", 0.0, top)
     # one cell and one node, each one-hot; the node must be one the cell sees (fewer binaries
     # than one per cell-node pair: 35 instead of 69 in a 16-building street)
-    f.terminal_cells, f.terminal_nodes = cells, node_ids
-    wc = [f.binary(f"ctg_cell_k{k}") for k in range(len(cells))]
-    u = {j: f.binary(f"ctg_node_j{j}") for j in node_ids}
-    f.add(pulp.lpSum(wc) == 1 - arrived, "ctg_one_cell")
-    f.add(pulp.lpSum(u.values()) == 1 - arrived, "ctg_one_node")
+    if not suffix:
+        f.terminal_cells, f.terminal_nodes = cells, node_ids
+    wc = [f.binary(f"ctg_cell_k{k}{suffix}") for k in range(len(cells))]
+    u = {j: f.binary(f"ctg_node_j{j}{suffix}") for j in node_ids}
+    f.add(pulp.lpSum(wc) == 1 - arrived, f"ctg_one_cell{suffix}")
+    f.add(pulp.lpSum(u.values()) == 1 - arrived, f"ctg_one_node{suffix}")
     for j in node_ids:
         f.add(u[j] <= pulp.lpSum(w for c, w in zip(cells, wc) if j in c.candidates),
-              f"ctg_node_seen_j{j}")
+              f"ctg_node_seen_j{j}{suffix}")
     for a in (0, 1):
         f.add_relaxed(lin([(float(c.lo[a]), w) for c, w in zip(cells, wc)] + [(-1.0, f.p[T][a])]),
-                      arrived, f"ctg_cell_lo_{'xy'[a]}")
+                      arrived, f"ctg_cell_lo_{'xy'[a]}{suffix}")
         f.add_relaxed(lin([(-float(c.hi[a]), w) for c, w in zip(cells, wc)] + [(1.0, f.p[T][a])]),
-                      arrived, f"ctg_cell_hi_{'xy'[a]}")
+                      arrived, f"ctg_cell_hi_{'xy'[a]}{suffix}")
     # theta >= (n . (p_T - q_j) + c_j) / v_max for every normal n, the node's q_j and c_j
     # selected by one-hot binaries: linear in them, so N rows in all (big-M only through
     # ``arrived``, where the plan may arrive)
@@ -233,15 +260,11 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
         node = nodes @ np.array([sx, cy])
         row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)]
                   + [(float(c / veh.v_max - q), u[j]) for c, q, j in zip(costs, node, node_ids)])
-        f.add_relaxed(row, arrived, f"ctg_time_n{n}")
+        f.add_relaxed(row, arrived, f"ctg_time_n{n}{suffix}")
     seeing = [w for c, w in zip(cells, wc) if 0 in c.candidates]  # node 0 is the goal
     if dynamic and seeing:
-        reach_steps(f, theta, pulp.lpSum(seeing))
-    tie = []
-    lead, norm = tie_break_lead(f, f.x_init)
-    if norm > 1e-9 and not f.parametric:  # (a parametric model's caller sets it per state)
-        tie = [(-TIE_BREAK * float(lead[a]), f.p[i][a]) for i in range(1, T + 1) for a in (0, 1)]
-    f.prob += lin([(1.0, elapsed), (1.0, theta)] + tie)
+        reach_steps(f, theta, pulp.lpSum(seeing), suffix)
+    return theta
 
 
 def tie_break_lead(f: Formulation, state: np.ndarray) -> tuple[np.ndarray, float]:
@@ -275,7 +298,7 @@ def reach_radius(vehicle: Vehicle, steps: int) -> float:
     return r * (vehicle.dt * steps * (steps - 1) / 2.0 + beta * steps)
 
 
-def reach_steps(f: Formulation, theta: pulp.LpVariable, aimed: Expr) -> None:
+def reach_steps(f: Formulation, theta: pulp.LpVariable, aimed: Expr, suffix: str = "") -> None:
     """``theta >= t dt`` when ``aimed`` (``p_T`` lies in a cell that sees the goal) for the
     fewest steps ``t`` after which the goal disc can meet the reachable set of the
     plan's own LTI steps from ``x_T``: the disc of :func:`reach_radius` around
@@ -288,8 +311,8 @@ def reach_steps(f: Formulation, theta: pulp.LpVariable, aimed: Expr) -> None:
     veh, T = f.vehicle, f.horizon
     goal = np.asarray(f.world.goal, dtype=float)[:2]
     rho = f.world.goal_radius
-    z = [f.binary(f"ctg_reach_t{t}") for t in range(REACH_STEPS + 2)]
-    f.add(pulp.lpSum(z) == aimed, "ctg_reach_one")
+    z = [f.binary(f"ctg_reach_t{t}{suffix}") for t in range(REACH_STEPS + 2)]
+    f.add(pulp.lpSum(z) == aimed, f"ctg_reach_one{suffix}")
     normals = polygon_normals(REACH_SIDES)
     for t in range(REACH_STEPS + 1):
         radius = rho + reach_radius(veh, t)
@@ -298,5 +321,5 @@ def reach_steps(f: Formulation, theta: pulp.LpVariable, aimed: Expr) -> None:
             row = lin([(-sx, f.p[T][0]), (-cy, f.p[T][1]),
                        (-sx * t * veh.dt, f.v[T][0]), (-cy * t * veh.dt, f.v[T][1])],
                       sx * goal[0] + cy * goal[1] - radius)
-            f.add_relaxed(row, 1 - z[t], f"ctg_reach_t{t}_n{n}")
-    f.add(theta >= pulp.lpSum(t * veh.dt * zt for t, zt in enumerate(z)), "ctg_reach_time")
+            f.add_relaxed(row, 1 - z[t], f"ctg_reach_t{t}_n{n}{suffix}")
+    f.add(theta >= pulp.lpSum(t * veh.dt * zt for t, zt in enumerate(z)), f"ctg_reach_time{suffix}")

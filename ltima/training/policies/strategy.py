@@ -47,6 +47,7 @@ from ltima.experts.binaries import (
 )
 from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.milp import Formulation
+from ltima.experts.parametric import WorldLP
 from ltima.experts.policy import MILPExpert
 from ltima.experts.rows import Infeasible
 from ltima.experts.strategies import Plan, PlannerConfig, arrival_steps
@@ -307,6 +308,10 @@ def _terminal_options(log_probs: Sequence[np.ndarray], context: Context
     return options, np.asarray(scores, dtype=float)
 
 
+WORLDS = 4
+"""World models a planner keeps (the oldest goes first)."""
+
+
 class StrategyPlanner:
     """The policy: rank strategies, fly the first whose LP certifies a plan, else the MILP.
 
@@ -338,6 +343,11 @@ class StrategyPlanner:
         """Classes of each face head the candidates vary over (1: the likeliest only, so the
         candidates differ in the terminal's choices and the maneuvers, which decide whether
         an LP is feasible; a face nothing presses on is the LP's own choice anyway)."""
+        self.parametric = True
+        """Solve the candidates' LPs on the world's model built once
+        (:class:`ltima.experts.parametric.WorldLP`: the same plans as
+        :func:`~ltima.experts.binaries.solve_key`, from bounds); False: a model per LP."""
+        self._worlds: dict[int, tuple[World, WorldLP]] = {}
         trunk = [linear_weights(m) for m in net.trunk if isinstance(m, nn.Linear)]
         self._weights = tuple(w for w, _ in trunk)
         self._biases = tuple(b for _, b in trunk)
@@ -415,7 +425,7 @@ class StrategyPlanner:
         chosen = None
         for rank, key in enumerate(keys):
             self.stats["lp_solves"] += 1
-            plan = solve_key(vehicle, world, state, prev, self.config, key)
+            plan = self._solve(vehicle, world, state, prev, key)
             if plan.ok:
                 chosen = (rank, key, plan)
                 break
@@ -449,6 +459,26 @@ class StrategyPlanner:
             self._last = (strategy_key(decision.model), model)  # shifted next: the MILP's plan
             self._last_objective = decision.plan.objective
         return decision.action
+
+    def _solve(self, vehicle: Vehicle, world: World, state: np.ndarray, prev: np.ndarray,
+               key: tuple[str, ...]) -> Plan:
+        """The LP ``key`` leaves at this state: on the world's model where it holds the state
+        (built at the world's first LP; :data:`WORLDS` kept), else on a model of its own."""
+        model = None if self._context is None else self._context.model
+        if not self.parametric or model is None:
+            return solve_key(vehicle, world, state, prev, self.config, key)
+        held = self._worlds.get(id(world))
+        if held is None or held[0] is not world or held[1].vehicle is not vehicle \
+                or not held[1].holds(state):
+            try:
+                held = (world, WorldLP(vehicle, world, self.config, state))
+            except Infeasible:  # (a row on the world's constants cannot hold)
+                return solve_key(vehicle, world, state, prev, self.config, key)
+            self._worlds[id(world)] = held
+            self.stats["world_models"] += 1
+            while len(self._worlds) > WORLDS:
+                self._worlds.pop(next(iter(self._worlds)))
+        return held[1].solve(state, prev, key, model)
 
     def _no_progress(self, plan: Plan) -> bool:
         """Whether ``plan`` costs no less than the last plan flown, less :data:`PROGRESS`: a
