@@ -229,3 +229,50 @@ def test_the_shipped_planner_flies_the_hard_set_without_stalling(name):
         done = term or trunc
     assert env.trajectory.arrived and not env.trajectory.collided
     assert planner.stats["fallbacks"] <= 0.2 * planner.stats["decisions"]
+
+
+def _fly(planner, scenario):
+    env = LTIMAEnv(scenario, max_time=60)
+    obs, _ = env.reset(seed=0)
+    planner.reset()
+    done, actions = False, []
+    while not done:
+        action = planner.act(obs, env)
+        actions.append(np.asarray(action["velocity"], float))
+        obs, _, term, trunc, _ = env.step(action)
+        done = term or trunc
+    return env.trajectory, actions
+
+
+def test_the_planner_on_the_worlds_lp_flies_as_with_a_model_per_key():
+    """The chicane (a slalom's corners, several cost-to-go regions): one model for the world
+    (WorldLP), the same flight as with one PuLP model per LP."""
+    from ltima_gym.hard_set import hard_scenarios
+
+    flights = {}
+    for parametric in (True, False):
+        planner = make_policy("strategy:strategy")
+        planner.parametric = parametric
+        flights[parametric] = (*_fly(planner, hard_scenarios()["chicane"]), planner.stats)
+    (ours, ours_actions, stats), (own, own_actions, own_stats) = flights[True], flights[False]
+    assert ours.arrived and own.arrived and ours.arrival_time == own.arrival_time
+    assert stats["fallbacks"] == own_stats["fallbacks"]
+    assert stats["world_models"] == 1 and own_stats["world_models"] == 0
+    np.testing.assert_allclose(np.array(ours_actions), np.array(own_actions), atol=1e-3)
+
+
+def test_the_planner_never_flies_a_plan_the_worlds_lp_did_not_certify(monkeypatch):
+    import ltima.experts.parametric as parametric
+
+    def uncertified(self, *args, **kwargs):
+        plan = real(self, *args, **kwargs)
+        return dataclasses.replace(plan, status="no_solution")
+
+    real = parametric.WorldLP.solve
+    monkeypatch.setattr(parametric.WorldLP, "solve", uncertified)
+    planner = make_policy("strategy:strategy")
+    env = LTIMAEnv(SuiteCase("hard:7").scenario())
+    obs, _ = env.reset(seed=0)
+    planner.act(obs, env)
+    assert planner.fell_back and planner.stats["fallbacks"] == 1
+    assert planner.stats["world_models"] == 1 and planner.stats["lp_solves"] >= 1
