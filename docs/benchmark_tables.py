@@ -171,13 +171,15 @@ def decision_latency() -> str:
     rows += [row(f"`{name}` act", d, f"{d['batch_us']:.2f}" if "batch_us" in d else "-")
              for name, d in r["policies"].items()]
     for name, d in r["wrapped"].items():
-        own = d.get("own")
-        rows.append(row(f"`{name}` act, own flights", d, "-",
-                        f"{100 * d['fallback_share']:.1f} %; own p50 / p99 "
-                        f"{own['median_ms']:.3g} / {own['p99_ms']:.3g}" if own else "-"))
+        own, later = d.get("own"), d.get("own_later")
+        said = (f"{100 * d['fallback_share']:.1f} %; own p50 / p99 {own['median_ms']:.3g} / "
+                f"{own['p99_ms']:.3g}" if own else "-")
+        if own and later:
+            said += f"; not a world's first {later['median_ms']:.3g} / {later['p99_ms']:.3g}"
+        rows.append(row(f"`{name}` act, own flights", d, "-", said))
     lines = _table(["decider", "decisions", "median [ms]", "p95 [ms]", "p99 [ms]",
                     "expert / it (medians)", "batch [us / decision]",
-                    "not its own decision; its own [ms]"], rows)
+                    "not its own decision; its own (p50 / p99) [ms]"], rows)
     lines += ["", f"{r['states']} expert states of the first {r['cases']} held-out cases; the "
               f"wrapped policies fly those cases themselves."]
     return _done(lines, made)
