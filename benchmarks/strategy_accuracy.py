@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 from pathlib import Path
@@ -32,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from ltima.experts.binaries import decode, solve_key, strategy_key
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import receding_horizon_model, solve_receding_horizon
+from ltima.training.common.provenance import write_result
 from ltima.training.common.suites import suite
 from ltima.training.policies.strategy import load_strategy
 from ltima_gym.env import LTIMAEnv
@@ -116,7 +116,7 @@ def main() -> None:
     p.add_argument("--k", type=int, default=8)
     p.add_argument("--mip-start", action="store_true",
                    help="also time the MILP with the top candidate as its MIP start")
-    p.add_argument("--out", help="write the result as JSON here")
+    p.add_argument("--out", help="write the result here (a result file, JSON)")
     args = p.parse_args()
     r = measure(args.policy, args.cases, args.k, args.mip_start)
     print(f"{r['states']} expert states of the first {args.cases} held-out cases")
@@ -135,7 +135,7 @@ def main() -> None:
               f"included) {m['started_ms_median']:.1f} ms (p95 {m['started_ms_p95']:.1f}); "
               f"objectives differ by at most {m['objective_diff_max']:.2g}")
     if args.out:
-        Path(args.out).write_text(json.dumps(r, indent=1))
+        write_result(args.out, "strategy_accuracy", r)
 
 
 if __name__ == "__main__":

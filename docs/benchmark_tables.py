@@ -9,7 +9,6 @@ each function here turns one file into the markdown the pages hold between their
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -289,7 +288,7 @@ def solvers_heldout() -> str:
 def strategy_accuracy() -> str:
     """The strategy predictor's candidates against k on the expert's held-out states
     (``benchmarks/strategy_accuracy.py --out``)."""
-    data = json.loads((BENCHMARKS / "strategy_accuracy.json").read_text())
+    data, made = _load("strategy_accuracy")
     rows = [[k, f"{100 * f:.1f} %", f"{100 * e:.1f} %"] for k, (f, e) in
             enumerate(zip(data["feasible_within"], data["exact_within"]), start=1)]
     g = data["objective_gap"]
@@ -298,7 +297,7 @@ def strategy_accuracy() -> str:
               f"first feasible candidate's objective equals the MILP's on "
               f"{100 * g['zero']:.1f} % of them (median gap {g['median']:.3f}, p95 "
               f"{g['p95']:.2f}, max {g['max']:.1f} in the objective's seconds)."]
-    return "\n".join(lines) + "\n"
+    return _done(lines, made)
 
 
 TABLES: dict[str, tuple[str, Callable[[], str]]] = {
