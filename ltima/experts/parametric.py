@@ -90,6 +90,9 @@ class WorldLP:
 
     def __init__(self, vehicle, world, config: PlannerConfig, state: np.ndarray) -> None:
         t0 = time.perf_counter()
+        if not vehicle.planar:
+            raise ValueError("the world's LP is built for planar vehicles (Vehicle(planar=True)); "
+                             "use ltima.experts.binaries.solve_key for a 3-D one")
         self.vehicle, self.world = vehicle, world
         self.config = dataclasses.replace(config, obstacle_rows="lazy")
         self.region = _world_region(world, np.asarray(state, float))

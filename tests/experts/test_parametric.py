@@ -75,6 +75,10 @@ def test_a_key_that_cannot_hold_is_infeasible_on_the_worlds_lp_too():
     far = env.state.copy()
     far[0] += 5000.0
     assert lp.holds(env.state) and not lp.holds(far)
+    from ltima_gym.vehicle import Vehicle
+
+    with pytest.raises(ValueError, match="planar vehicles"):
+        WorldLP(Vehicle(planar=False), env.world, config, env.state)
 
 
 def test_a_key_without_a_mode_is_flown_in_the_mode_the_env_schedules():

@@ -465,7 +465,7 @@ class StrategyPlanner:
         """The LP ``key`` leaves at this state: on the world's model where it holds the state
         (built at the world's first LP; :data:`WORLDS` kept), else on a model of its own."""
         model = None if self._context is None else self._context.model
-        if not self.parametric or model is None:
+        if not self.parametric or model is None or not vehicle.planar:
             return solve_key(vehicle, world, state, prev, self.config, key)
         held = self._worlds.get(id(world))
         if held is None or held[0] is not world or held[1].vehicle is not vehicle \
