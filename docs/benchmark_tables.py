@@ -9,6 +9,7 @@ each function here turns one file into the markdown the pages hold between their
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -261,16 +262,23 @@ def milp_scaling() -> str:
     return _done(lines, made)
 
 
-def _solver_table(stem: str) -> str:
+@functools.cache
+def _solvers_benchmark() -> Any:
+    """``benchmarks/solvers.py`` as a module (its ``table`` and ``load_runs``)."""
     import importlib.util
-
-    from ltima.training.evaluation.reference import load_exact
 
     spec = importlib.util.spec_from_file_location(
         "ltima_benchmarks_solvers", BENCHMARKS.parents[1] / "benchmarks" / "solvers.py")
     assert spec is not None and spec.loader is not None
-    solvers = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(solvers)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _solver_table(stem: str) -> str:
+    from ltima.training.evaluation.reference import load_exact
+
+    solvers = _solvers_benchmark()
     _, made = _load(stem, "solvers")
     text = solvers.table(solvers.load_runs(BENCHMARKS / f"{stem}.json"), load_exact())
     return _done([text, "", "The last column against the reference file as it is now "
@@ -301,20 +309,9 @@ def strategy_accuracy() -> str:
 
 
 TABLES: dict[str, tuple[str, Callable[[], str]]] = {
-    f"bench-{name.replace('_', '-')}": (f"docs/benchmarks/{source}.json", make)
-    for name, source, make in (
-        ("env_step", "env_step", env_step),
-        ("milp_shortest_time", "milp_shortest_time", milp_shortest_time),
-        ("milp_rh", "milp_rh", milp_rh),
-        ("crowded", "crowded", crowded),
-        ("hard_set", "hard_set", hard_set),
-        ("hard_generated", "hard_generated", hard_generated),
-        ("decision_latency", "decision_latency", decision_latency),
-        ("budget", "budget", budget),
-        ("sb3_throughput", "sb3_throughput", sb3_throughput),
-        ("milp_scaling", "milp_scaling", milp_scaling),
-        ("solvers", "solvers", solvers),
-        ("solvers_heldout", "solvers_heldout", solvers_heldout),
-    )
+    f"bench-{make.__name__.replace('_', '-')}": (f"docs/benchmarks/{make.__name__}.json", make)
+    for make in (env_step, milp_shortest_time, milp_rh, crowded, hard_set, hard_generated,
+                 decision_latency, budget, sb3_throughput, milp_scaling, solvers,
+                 solvers_heldout)
 }
-"""Block name -> (result file, generator)."""
+"""Block name -> (result file, generator): each generator reads the file named after it."""

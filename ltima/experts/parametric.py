@@ -121,6 +121,7 @@ class WorldLP:
         self.start = np.array([self.col[v.name] for v in (*f.p[0][:2], *f.v[0][:2])],
                               dtype=np.int32)
         self._kind = [self._kind_of(self.names[j]) for j in self.binary]
+        self._position = {self.names[j]: n for n, j in enumerate(self.binary)}
         self.build_time = time.perf_counter() - t0
 
     def holds(self, state: np.ndarray) -> bool:
@@ -221,8 +222,9 @@ class WorldLP:
     def solve(self, state: np.ndarray, previous_velocity: np.ndarray, key: Sequence[str],
               context: Formulation) -> Plan:
         """The LP ``key`` leaves at ``state`` (``context``: the state's own model, built or
-        not; :meth:`holds` the state): the plan :func:`~ltima.experts.binaries.solve_key`
-        returns, from bounds."""
+        not, from ``state`` and ``previous_velocity``, which enters through it: the maneuvers
+        it lets start now; :meth:`holds` the state): the plan
+        :func:`~ltima.experts.binaries.solve_key` returns, from bounds."""
         t0 = time.perf_counter()
         f, state = self.f, np.asarray(state, float)
         try:
@@ -233,13 +235,13 @@ class WorldLP:
         values = KeyValues(key)
         f.x_init = state  # (the key's boxes by their ranks at this state)
         f.__dict__.pop("_gaps", None)
-        f.previous_velocity = np.asarray(previous_velocity, float)
-        self._fix(self.binary, self._values(values, context))
+        fixed = self._values(values, context)
+        self._fix(self.binary, fixed)
         self._fix(self.start, [state[0], state[1], state[3], state[4]])
-        mode0 = [expr_value(held) if is_constant(held) else float(values(f, f"b_0_{l}") or 0)
-                 for l, held in enumerate(context.b[0])]
-        maneuver0 = any(expr_value(d) > 0.5 if is_constant(d) else f"d_0_{m}" in values.literal
-                        for m, d in enumerate(context.d[0]))
+        mode0 = [expr_value(b) if is_constant(b) else float(fixed[self._position[b.name]])
+                 for b in f.b[0]]
+        maneuver0 = any(fixed[self._position[d.name]] > 0.5 for d in f.d[0]
+                        if not is_constant(d))
         self._step0(state[3:5], mode0, maneuver0)
         lead, norm = tie_break_lead(f, state)
         costs = [-TIE_BREAK * float(lead[a]) if norm > 1e-9 else 0.0

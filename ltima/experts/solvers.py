@@ -141,9 +141,9 @@ def _new_highs(highspy):
     return h
 
 
-def highs_lp(prob: pulp.LpProblem, rows: list | None = None):
-    """``prob`` as a ``highspy.HighsLp`` (rowwise), with its variables in column order and
-    whether each is integer; ``rows`` (default all) are the constraints to copy, in order."""
+def highs_lp(prob: pulp.LpProblem):
+    """``prob`` as a ``highspy.HighsLp`` (rowwise), with its variables in column order,
+    whether each is integer, and the objective's sense (1 minimise, -1 maximise)."""
     import highspy
 
     variables = prob.variables()
@@ -162,8 +162,7 @@ def highs_lp(prob: pulp.LpProblem, rows: list | None = None):
                              dtype=float)
     lp.col_upper_ = np.array([inf if v.upBound is None else v.upBound for v in variables],
                              dtype=float)
-    starts, cols, vals, lower, upper = row_arrays(prob.constraints() if rows is None else rows,
-                                                  index)
+    starts, cols, vals, lower, upper = row_arrays(prob.constraints(), index)
     lp.num_row_ = len(lower)
     lp.row_lower_ = lower
     lp.row_upper_ = upper
@@ -199,13 +198,19 @@ def row_arrays(constraints, index: Mapping[str, int]):
 
 
 def new_lp_solver(threads: int = 1):
-    """A quiet ``highspy.Highs`` with the options every solve here uses (the presolve rules
-    that gave wrong answers switched off)."""
+    """A quiet ``highspy.Highs`` with the options every solve here uses."""
     import highspy
 
     h = _new_highs(highspy)
     h.setOptionValue("output_flag", False)
     h.setOptionValue("threads", int(threads))
+    # Three of HiGHS 1.16's presolve rules give wrong answers on these models: the parallel
+    # rows and columns rule declared a feasible lazy model infeasible (tests/data) and, with
+    # the aggregator or the enumeration rule, returned "optimal" at 14.49 and 15.29 where CBC
+    # and HiGHS without presolve find 11.99 and 10.02 (the family of ERGO-Code/HiGHS#2204,
+    # #1164, #2402). With those three off: the same objectives as without presolve on 232
+    # states of 4-32-building streets, and faster than with all rules (hard set solve median
+    # 56 vs 74 ms, p95 126 vs 219 ms; without presolve 122 / 270 ms).
     h.setOptionValue("presolve_rule_off", _PRESOLVE_RULES_OFF)
     return h
 
@@ -218,9 +223,7 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> 
     if any(integer):
         lp.integrality_ = [highspy.HighsVarType.kInteger if k else highspy.HighsVarType.kContinuous
                            for k in integer]
-    h = _new_highs(highspy)
-    h.setOptionValue("output_flag", False)
-    h.setOptionValue("threads", int(threads))
+    h = new_lp_solver(threads)
     h.setOptionValue("mip_rel_gap", float(mip_gap))
     h.setOptionValue("mip_feasibility_tolerance", 1e-7)
     # Measured on the six paper scenarios (benchmarks/milp_rh.py): for these small models the
@@ -232,14 +235,6 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> 
     h.setOptionValue("mip_heuristic_run_rins", False)
     h.setOptionValue("mip_heuristic_run_rens", False)
     h.setOptionValue("mip_heuristic_effort", 0.0)
-    # Three of HiGHS 1.16's presolve rules give wrong answers on these models: the parallel
-    # rows and columns rule declared a feasible lazy model infeasible (tests/data) and, with
-    # the aggregator or the enumeration rule, returned "optimal" at 14.49 and 15.29 where CBC
-    # and HiGHS without presolve find 11.99 and 10.02 (the family of ERGO-Code/HiGHS#2204,
-    # #1164, #2402). With those three off: the same objectives as without presolve on 232
-    # states of 4-32-building streets, and faster than with all rules (hard set solve median
-    # 56 vs 74 ms, p95 126 vs 219 ms; without presolve 122 / 270 ms).
-    h.setOptionValue("presolve_rule_off", _PRESOLVE_RULES_OFF)
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
     if node_limit is not None:

@@ -163,16 +163,10 @@ def safe_stop(f: Formulation, arrived: Expr = 0.0) -> None:
 
 
 def region_of(f: Formulation) -> tuple[float, float, float, float]:
-    """The cost-to-go region of ``f``'s state (:func:`_region`): the cells its terminal
-    chooses among lie in it."""
-    return _region(f)
-
-
-def _region(f: Formulation) -> tuple[float, float, float, float]:
     """The decomposition's region: the horizon's reach, widened to a 100 m grid (so that the
     cached cells are reused while the vehicle flies). Only cells in reach enter the MILP, so the
     rest of the world is never decomposed (a street of 1000 buildings costs what its reach
-    costs)."""
+    costs). The cells a state's terminal chooses among lie in its region."""
     reach = f.move_reach * f.horizon + 1.0
     lo = np.floor((f.x_init[:2] - reach) / 100.0) * 100.0
     hi = np.ceil((f.x_init[:2] + reach) / 100.0) * 100.0
@@ -186,7 +180,7 @@ def terminal_choices(f: Formulation) -> tuple[list[Any], list[int]]:
     ctg = cost_to_go(f.world)
     reach = f.move_reach * f.horizon
     x0 = f.x_init[:2]
-    cells = [cell for cell in ctg.cells(_region(f))
+    cells = [cell for cell in ctg.cells(region_of(f))
              if not (cell.hi[0] < x0[0] - reach or cell.lo[0] > x0[0] + reach
                      or cell.hi[1] < x0[1] - reach or cell.lo[1] > x0[1] + reach)]
     if not cells:
