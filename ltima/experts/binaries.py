@@ -418,11 +418,14 @@ def solve_key(vehicle: Vehicle, world: World, state: np.ndarray, previous_veloci
                               KeyValues(loose, TERMINAL))
         if not first[0].ok or first[1] is None:
             return first[0]
-        plan = solve_key(vehicle, world, state, previous_velocity, config,
-                         loose + _rounded_terminal(first[1]))
-        plan.build_time += first[0].build_time
-        plan.solve_time += first[0].solve_time
-        plan.iterations += first[0].iterations
+        build, solve, rounds = first[0].build_time, first[0].solve_time, first[0].iterations
+        for rounded in _rounded_terminals(first[1]):
+            plan = solve_key(vehicle, world, state, previous_velocity, config, loose + rounded)
+            build, solve, rounds = (build + plan.build_time, solve + plan.solve_time,
+                                    rounds + plan.iterations)
+            if plan.ok:
+                break
+        plan.build_time, plan.solve_time, plan.iterations = build, solve, rounds
         return plan
     return _solve_values(vehicle, world, state, previous_velocity, config, KeyValues(key))[0]
 
@@ -442,34 +445,38 @@ def _solve_values(vehicle: Vehicle, world: World, state: np.ndarray,
                     config.backend, f"row {err} cannot hold"), None
 
 
-def _rounded_terminal(f: Formulation) -> list[str]:
-    """The terminal's choices rounded from ``f``'s solution (terminal relaxed), as key items."""
+def _rounded_terminals(f: Formulation) -> list[list[str]]:
+    """The terminal's choices rounded from ``f``'s solution (terminal relaxed), as key items:
+    one rounding per cell ``p_T`` lies in (on a boundary, several) and braking band (the one
+    that holds ``v_T``, then its neighbours), likeliest first."""
     from ltima.experts.terminal import braking_bands
 
     values = {v.name: v.varValue or 0.0 for v in f.prob.variables()
               if v.name.startswith(TERMINAL)}
     if not values:  # the plan arrives: nothing to choose
-        return []
-    out = []
+        return [[]]
     p_t = np.array([expr_value(f.p[f.horizon][a]) for a in (0, 1)])
     v_t = np.array([expr_value(f.v[f.horizon][a]) for a in (0, 1)])
     cell_rank, node_rank = terminal_ranks(f)
     inside = [k for k, c in enumerate(f.terminal_cells)
               if np.all(p_t >= np.asarray(c.lo[:2]) - 1e-6)
               and np.all(p_t <= np.asarray(c.hi[:2]) + 1e-6)]
-    if inside:
-        cell = max(inside, key=lambda k: values.get(f"ctg_cell_k{k}", 0.0))
-        out.append(f"ctg_cell_r{cell_rank[cell]}")
-        seen = f.terminal_cells[cell].candidates
-        node = max((j for j in f.terminal_nodes if j in seen),
-                   key=lambda j: values.get(f"ctg_node_j{j}", 0.0))
-        out.append(f"ctg_node_r{node_rank[node]}")
-        if 0 in seen:
-            reach = [n for n in values if n.startswith("ctg_reach_t")]
-            if reach:
-                out.append(max(reach, key=lambda n: values[n]))
     speed = float(np.max(f.normals @ v_t)) if len(v_t) else 0.0
     bands = braking_bands(f.vehicle, f.n_sides)
     band = next((j for j, (top, _) in enumerate(bands) if speed <= top + 1e-6), len(bands) - 1)
-    out.append(f"safe_band_j{band}")
-    return out
+    out = []
+    for cell in sorted(inside, key=lambda k: -values.get(f"ctg_cell_k{k}", 0.0)):
+        items = [f"ctg_cell_r{cell_rank[cell]}"]
+        seen = f.terminal_cells[cell].candidates
+        node = max((j for j in f.terminal_nodes if j in seen),
+                   key=lambda j: values.get(f"ctg_node_j{j}", 0.0))
+        items.append(f"ctg_node_r{node_rank[node]}")
+        if 0 in seen:
+            reach = [n for n in values if n.startswith("ctg_reach_t")]
+            if reach:
+                items.append(max(reach, key=lambda n: values[n]))
+        out.append(items)
+    # the band that holds the relaxed v_T first, then its neighbours (fixing the terminal moves
+    # v_T: the relaxed plan can sit on a band's edge)
+    near = [j for j in (band, band - 1, band + 1) if 0 <= j < len(bands)]
+    return [items + [f"safe_band_j{j}"] for j in near for items in (out or [[]])]

@@ -72,6 +72,14 @@ Fixed = Mapping[str, int] | Callable[["Formulation", str], "int | None"]
 model being built and the binary's name (None: the binary is relaxed to a variable in
 ``[0, 1]``)."""
 
+ENTRY_MARGIN = 0.05
+"""Eq. (34b) and (35) for a maneuver planned to start at step ``i >= 2`` hold with this share
+of their band to spare (the entry speed's floor raised by it times ``v_in tol``, the steady
+band narrowed by it), so that the plan one decision later, where the same start is step
+``i - 1``, still finds it feasible from the state flown. Without it a plan rode both rows'
+boundaries exactly, the flown state missed them by 1e-7, and every re-plan postponed the
+maneuver a step (the hard set's 18 m/s reversal)."""
+
 MAX_HORIZON = 120
 """Most decision steps a formulation takes: twice the suites' longest flight (60 s at 1 s a
 step); the model grows linearly with it, and 10,000 steps would need gigabytes."""
@@ -175,8 +183,9 @@ class Formulation(ObstacleRows):
         """The cost-to-go cells and nodes the terminal's binaries choose among, in their
         order (:func:`ltima.experts.terminal.cost_to_go_objective` sets them)."""
         self.terminal_nodes: list[int] = []
-        self.terminal_args: tuple[Expr, bool] | None = None
-        """A parametric model's ``(arrived, dynamic)`` for the terminal blocks its caller adds
+        self.terminal_args: tuple[Expr, bool, float] | None = None
+        """A parametric model's ``(arrived, dynamic, speed_weight)`` for the terminal blocks its
+        caller adds
         (:func:`ltima.experts.terminal.cost_to_go_rows`)."""
         self.arrived: dict[int, Expr] = {}
         """Step ``i`` -> an expression in binaries that is 1 when the plan has arrived at or
@@ -328,16 +337,22 @@ class Formulation(ObstacleRows):
         return self.prob.add_variable(name, low, up)
 
     def binary(self, name: str) -> Expr:
+        if self.fixed is None:
+            return self.prob.add_variable(name, 0, 1, cat=pulp.LpBinary)
         if callable(self.fixed):
             value = self.fixed(self, name)
             if value is None:  # left to the LP: relaxed to [0, 1]
                 return self.prob.add_variable(name, 0, 1)
-            return float(value)
-        if self.fixed is not None:
-            if name not in self.fixed:
-                raise ValueError(f"the strategy has no value for the binary {name!r}")
-            return float(self.fixed[name])
-        return self.prob.add_variable(name, 0, 1, cat=pulp.LpBinary)
+        elif name not in self.fixed:
+            raise ValueError(f"the strategy has no value for the binary {name!r}")
+        else:
+            value = self.fixed[name]
+        if name.startswith("d_") and value:
+            # a maneuver flown is a column fixed to 1, not the constant: the families build a
+            # constant maneuver binary as one that cannot be flown (pruned), so the step's
+            # jump, entry and path rows would be missing and the step flown as an LTI step
+            return self.prob.add_variable(name, 1, 1)
+        return float(value)
 
     def X(self, i: int) -> list[Expr]:
         return self.p[i] + self.v[i]
@@ -764,6 +779,8 @@ def eq34_entry_speed(f: Formulation) -> None:
             man = veh.maneuvers[m]
             top = man.v_in
             bottom = man.v_in * (1.0 - 0.5 * man.speed_tolerance)
+            if i >= 2:  # a later start leaves the next decision's rows slack (see above)
+                bottom += ENTRY_MARGIN * man.v_in * man.speed_tolerance
             off_m = 1 - f.d[i][m]
             for n, dot in enumerate(dots):
                 f.add_relaxed(lin([(1.0, dot)], -top), off_m, f"eq34a_entry_max_i{i}_m{m}_n{n}")
@@ -785,6 +802,8 @@ def eq35_entry_steady(f: Formulation) -> None:
                 continue
             off = 1 - f.d[i][m]
             eps = 0.5 * man.accel_tolerance * veh.dt / math.sqrt(2.0)
+            if i >= 2:
+                eps *= 1.0 - ENTRY_MARGIN
             for a in (0, 1):
                 dv = f.v[i][a] - f.v[i - 1][a]
                 f.add_relaxed(dv - eps, off, f"eq35_steady_up_i{i}_m{m}_{'xy'[a]}")

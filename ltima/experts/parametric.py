@@ -49,6 +49,8 @@ from ltima.experts.terminal import (
     TIE_BREAK,
     cost_to_go_rows,
     region_of,
+    speed_direction,
+    speed_tangents,
     terminal_choices,
     tie_break_lead,
 )
@@ -81,6 +83,9 @@ class _Block:
     nodes: dict[int, int]
     reach: dict[str, int]
     """``"ctg_reach_t{t}" -> column``."""
+    speed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    """:func:`~ltima.experts.terminal.speed_term`'s rows (their ``v_T`` coefficients are the
+    state's: :meth:`WorldLP._speed`)."""
 
 
 class WorldLP:
@@ -201,13 +206,18 @@ class WorldLP:
             nodes = sorted({j for c in cells for j in c.candidates})
             before = len(f.prob.constraints())
             suffix = f"_R{len(self.blocks)}"
-            theta = cost_to_go_rows(f, *f.terminal_args, (cells, nodes), suffix)
+            arrived, dynamic, weight = f.terminal_args
+            theta = cost_to_go_rows(f, arrived, dynamic, (cells, nodes), suffix,
+                                    speed_weight=weight)
+            names = [c.name for c in f.prob.constraints()[before:]]
             part = self._transfer(before)
             block = _Block(part, self.col[theta.name],
                            {id(c): self.col[f"ctg_cell_k{k}{suffix}"] for k, c in enumerate(cells)},
                            {j: self.col[f"ctg_node_j{j}{suffix}"] for j in nodes},
                            {n[: -len(suffix)]: self.col[n] for n in self.names
-                            if n.startswith("ctg_reach_t") and n.endswith(suffix)})
+                            if n.startswith("ctg_reach_t") and n.endswith(suffix)},
+                           np.array([r for r, n in zip(part.rows, names)
+                                     if n.startswith("ctg_speed_k")], dtype=np.int32))
             self.blocks[region] = block
         if self.block is not block:
             if self.block is not None:
@@ -248,6 +258,7 @@ class WorldLP:
                  for _ in range(f.horizon) for a in (0, 1)]
         self.h.changeColsCost(len(self.tie), self.tie, np.array(costs))
         block = self._terminal(region_of(context))
+        self._speed(block, state)
         cell_rank, node_rank = terminal_ranks(context, cells, nodes)
         chosen_cell = next((id(cells[k]) for k, r in cell_rank.items() if r == values.cell), None)
         chosen_node = next((j for j, r in node_rank.items() if r == values.node), None)
@@ -267,6 +278,25 @@ class WorldLP:
         for group in wanted:
             self._group(group, values)
         return self._lazy(t0, values)
+
+    def _speed(self, block: _Block, state: np.ndarray) -> None:
+        """The speed term's rows at ``state``: its direction's coefficients on ``v_T``, or off
+        where :func:`~ltima.experts.terminal.speed_direction` turns the term off."""
+        if not len(block.speed):
+            return
+        e = speed_direction(self.world, state)
+        rows = block.speed
+        if e is None:
+            self.h.changeRowsBounds(len(rows), rows, np.full(len(rows), -np.inf),
+                                    np.full(len(rows), np.inf))
+            return
+        self.h.changeRowsBounds(len(rows), rows, self.row_lower[rows], self.row_upper[rows])
+        f = self.f
+        cols = [self.col[f.v[f.horizon][a].name] for a in (0, 1)]
+        weight = f.terminal_args[2] if f.terminal_args else 0.0
+        for r, (_, slope) in zip(rows, speed_tangents(self.vehicle, f.n_sides, weight)):
+            for a in (0, 1):
+                self.h.changeCoeff(int(r), cols[a], slope * float(e[a]))
 
     def _values(self, values: KeyValues, context: Formulation) -> np.ndarray:
         """The base model's binaries at this state and key (faces and the terminal aside)."""

@@ -26,7 +26,7 @@ from ltima.experts.milp import (
     lin,
 )
 from ltima.experts.solvers import SolveResult, require_backend, solve
-from ltima.experts.terminal import cost_to_go_objective, safe_stop
+from ltima.experts.terminal import SPEED_WEIGHT, cost_to_go_objective, safe_stop
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
@@ -67,6 +67,10 @@ class PlannerConfig:
     accelerations need to reach the goal from ``x_T`` (:mod:`ltima.experts.terminal`);
     ``"route"``: the shortest path alone (the default before 0.3); ``"eq39"``: the paper's
     heuristic cost; ``"time_to_go"``: elapsed time plus section VI's straight-line time-to-go."""
+    speed_weight: float = SPEED_WEIGHT
+    """Weight of the ``cost_to_go`` terminal's speed term
+    (:func:`ltima.experts.terminal.speed_term`: the time still needed to reach top speed along
+    the route, from the horizon's end); 0 turns it off (the expert before 0.4)."""
     safe_terminal: bool = True
     """Every receding-horizon plan ends in a state from which braking stays in free space
     (:func:`ltima.experts.terminal.safe_stop`; planar vehicles)."""
@@ -107,6 +111,10 @@ class PlannerConfig:
     constraint generation: solve, add the violated obstacle-steps, re-solve; exact)."""
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.speed_weight, (int, float)) and math.isfinite(self.speed_weight)
+                and self.speed_weight >= 0):
+            raise ValueError(f"speed_weight must be a finite number >= 0, got "
+                             f"{self.speed_weight!r}")
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= MAX_HORIZON):
             raise ValueError(f"horizon must be an integer in [1, {MAX_HORIZON}] steps, got "
                              f"{self.horizon!r}")
@@ -481,8 +489,9 @@ def receding_horizon_model(vehicle: Vehicle, world: World, state: np.ndarray,
         time_to_go_objective(f, config)
     else:
         early = pulp.lpSum((config.horizon - i) * vehicle.dt * ri for i, ri in r.items())
-        cost_to_go_objective(f, elapsed_time(f) - early, arrived,
-                             dynamic=config.terminal == "cost_to_go")
+        dynamic = config.terminal == "cost_to_go"
+        cost_to_go_objective(f, elapsed_time(f) - early, arrived, dynamic=dynamic,
+                             speed_weight=config.speed_weight if dynamic else 0.0)
     smoothing_tie_break(f)
     return f, r
 

@@ -36,15 +36,38 @@ state above a far one, and waiting in order to end fast brings the stall back. A
 ``epsilon`` per metre that each planned position lags along the first leg of the current
 shortest path, so "wait, then go" never ties with "go now".
 
-What the route's length at top speed does not see is the vehicle: flying at 16 m/s past a goal
+What the route's length at top speed does not see is the vehicle, twice. First, speed: a plan
+that leaves the horizon at 3 m/s costs the same as one at 15 m/s at the same point, yet the slow
+one still has seconds of acceleration ahead. In a winding passage the safe terminal allows only
+slow final states (the braking segment must stay clear), so the plan ended slow at every
+decision and the slaloms were flown 2 s slower than eq. (16)'s optimum (the 18 m/s reversal too,
+below). :func:`speed_term` adds ``psi >= w_s (V - w)^2 / (2 a V)`` to the route rows, ``w =
+e . v_T`` the final speed along the route's direction from ``p_0`` (``e``, the direction to the
+first node), ``a`` the acceleration disc: the time a vehicle at ``w`` loses to reaching top speed
+over a long leg, charged at weight ``w_s`` (:data:`SPEED_WEIGHT`, a quarter; three tangent rows,
+no binaries). It is no lower bound (a short leg never reaches top speed), and it is Section VI's
+velocity term in another form, so it carries that term's risk: a premium on final speed at a
+point the plan cannot pass within the horizon makes waiting, to pass it faster, pay. At weight
+1/2 the hard set's pop-out and chicane stall; at 1/4 none of the hard set, the held-out suite or
+70 validation streets does, provided the term is off where the route's first node is the goal
+or the goal's last corner (:func:`speed_direction`): there the reach term below prices the
+goal, and a plan pinned at that corner (the cells beyond it see the goal and cost more) waited
+at a held-out street's corner for the rest of the episode.
+
+Second, braking and turning: flying at 16 m/s past a goal
 20 m to the side costs it one second, braking and turning there costs five. Where ``p_T`` lies in
 a cell that sees the goal, :func:`reach_steps` adds ``theta >= t dt`` for the fewest LTI steps
 ``t`` after which the goal disc can meet the plan's own reachable set from ``x_T`` (a disc around
 ``p_T + t dt v_T`` growing with the acceleration disc; up to :data:`REACH_STEPS`). Like the
 route term it is a lower bound of the LTI plan's time to go (it ignores the speed cap and the
-maneuvers), so ``theta`` is the larger of two lower bounds. It is aimed at the goal only: aimed at
-route corners it cost the hard set's slaloms 2-8 s, and counting up to 15 steps it priced long
-reversals above the split-S the plan then kept postponing (+3-4 s on 4 held-out streets).
+maneuvers), so ``theta`` is at least the larger of two lower bounds (plus the speed term). It
+is aimed at the goal only: aimed at route corners it cost the hard set's slaloms 2-8 s. It counts
+up to 10 steps (6 before 0.4): braking from 18 m/s and turning back takes more than 6, so at 6 the
+reversal in a 30 m street braked to a stop (18 s) where a split-S arrives in 16. Counting further
+once priced long reversals above the split-S the plan then kept postponing (+3-4 s on 4 held-out
+streets): the plan rode eq. (34b) and (35)'s bounds exactly and the state flown missed them by
+1e-7, which :data:`ltima.experts.milp.ENTRY_MARGIN` now leaves room for; at 8 steps the reversal
+still brakes to a stop.
 
 With the arrival switch the receding-horizon model also holds eq. (16)'s arrival binaries
 (:func:`ltima.experts.strategies.receding_horizon_plan`): a plan either arrives at step
@@ -71,7 +94,8 @@ from ltima_gym.vehicle import Vehicle
 
 __all__ = ["braking_bands", "safe_stop", "cost_to_go_objective", "cost_to_go_rows",
            "terminal_choices", "region_of", "tie_break_lead",
-           "reach_steps", "reach_radius", "stop_reach", "TIE_BREAK", "REACH_STEPS"]
+           "reach_steps", "reach_radius", "stop_reach", "speed_term", "speed_tangents",
+           "speed_direction", "TIE_BREAK", "REACH_STEPS", "SPEED_WEIGHT", "SPEED_TANGENTS"]
 
 TIE_BREAK = 1e-3
 """Weight of the earlier-progress tie-break [s per m of lag, summed over the horizon]."""
@@ -189,20 +213,21 @@ def terminal_choices(f: Formulation) -> tuple[list[Any], list[int]]:
 
 
 def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
-                         dynamic: bool = True) -> None:
+                         dynamic: bool = True, speed_weight: float = 0.0) -> None:
     """Set the objective ``elapsed + theta + tie-break`` (module docstring); ``elapsed`` is the
     horizon's duration (:func:`ltima.experts.strategies.elapsed_time`), or the time to the
     arrival for a plan that may arrive. ``arrived`` (1 when the plan arrives within the horizon)
     drops every terminal row, so ``theta = 0`` then. ``dynamic``: ``theta`` is also at least
     :func:`reach_steps`'s time (else it prices the route alone). A parametric model gets no
     ``theta`` here: its caller adds one :func:`cost_to_go_rows` block per region
-    (``f.terminal_args`` keeps ``arrived`` and ``dynamic`` for it)."""
+    (``f.terminal_args`` keeps ``arrived``, ``dynamic`` and ``speed_weight`` for it).
+    ``speed_weight``: :func:`speed_term`'s weight (0: none)."""
     T = f.horizon
     if f.parametric:
-        f.terminal_args = (arrived, dynamic)
+        f.terminal_args = (arrived, dynamic, speed_weight)
         f.prob += lin([(1.0, elapsed)])
         return
-    theta = cost_to_go_rows(f, arrived, dynamic)
+    theta = cost_to_go_rows(f, arrived, dynamic, speed_weight=speed_weight)
     tie = []
     lead, norm = tie_break_lead(f, f.x_init)
     if norm > 1e-9:
@@ -212,7 +237,7 @@ def cost_to_go_objective(f: Formulation, elapsed: Expr, arrived: Expr = 0.0,
 
 def cost_to_go_rows(f: Formulation, arrived: Expr, dynamic: bool,
                     choices: tuple[list[Any], list[int]] | None = None,
-                    suffix: str = "") -> pulp.LpVariable:
+                    suffix: str = "", speed_weight: float = 0.0) -> pulp.LpVariable:
     """The time to go from ``p_T``, ``theta``, and its rows: one cell of ``choices`` (default
     :func:`terminal_choices`) and one node it sees, each one-hot, ``theta`` at least the
     route's time from ``p_T`` through that node (and :func:`reach_steps`'s where
@@ -249,16 +274,80 @@ def cost_to_go_rows(f: Formulation, arrived: Expr, dynamic: bool,
     # selected by one-hot binaries: linear in them, so N rows in all (big-M only through
     # ``arrived``, where the plan may arrive)
     nodes, costs = ctg.nodes[node_ids], ctg.cost[node_ids]
+    extra: list[tuple[float, Expr]] = []
+    if speed_weight > 0:
+        e = np.array([1.0, 1.0]) if f.parametric else speed_direction(f.world, f.x_init)
+        if e is not None:
+            extra = [(1.0, speed_term(f, e, speed_weight, suffix))]
     for n, normal in enumerate(f.normals):
         sx, cy = float(normal[0]) / veh.v_max, float(normal[1]) / veh.v_max
         node = nodes @ np.array([sx, cy])
         row = lin([(sx, f.p[T][0]), (cy, f.p[T][1]), (-1.0, theta)]
-                  + [(float(c / veh.v_max - q), u[j]) for c, q, j in zip(costs, node, node_ids)])
+                  + [(float(c / veh.v_max - q), u[j]) for c, q, j in zip(costs, node, node_ids)]
+                  + extra)
         f.add_relaxed(row, arrived, f"ctg_time_n{n}{suffix}")
     seeing = [w for c, w in zip(cells, wc) if 0 in c.candidates]  # node 0 is the goal
     if dynamic and seeing:
         reach_steps(f, theta, pulp.lpSum(seeing), suffix)
     return theta
+
+
+SPEED_WEIGHT = 0.25
+"""Share of the speed term's time the default expert charges (:func:`speed_term`), chosen on 70
+validation streets (hard seeds 1,000,000-1,000,039, random 1,000,000-1,000,029) among 0, 1/4 and
+1/2: a quarter flew them in 1,311 s in all against 1,332 s without the term and stalled on none;
+a half stalled on 2 (and on the hard set's pop-out and chicane). The rows as shipped (three
+tangents, with the 10-step reach term and the entry margin): 1,314 s, no stall."""
+
+SPEED_TANGENTS = (0.6, 0.2, -0.4)
+"""Where :func:`speed_term`'s tangents touch its parabola, in units of ``v_max`` of ``w``."""
+
+
+def speed_tangents(vehicle: Vehicle, n_sides: int, weight: float) -> list[tuple[float, float]]:
+    """``(c_k, s_k)``: the speed term's rows ``psi >= c_k + s_k w`` (tangents of
+    ``weight (V - w)^2 / (2 a V)`` at :data:`SPEED_TANGENTS`; ``a`` the plan's acceleration
+    disc, as in :func:`reach_radius`)."""
+    V = vehicle.v_max
+    a = min(disc_radius(m, math.cos(math.pi / n_sides)) for m in vehicle.modes)
+    out = []
+    for t in SPEED_TANGENTS:
+        w = t * V
+        g, slope = weight * (V - w) ** 2 / (2 * a * V), -weight * (V - w) / (a * V)
+        out.append((g - slope * w, slope))
+    return out
+
+
+def speed_direction(world, state: np.ndarray) -> np.ndarray | None:
+    """The direction :func:`speed_term` measures speed along at ``state``: the unit vector to the
+    route's first node; None where the term is off: no route, or the first node is the goal or
+    the goal's last corner (the reach term prices braking and turning into the goal there, and
+    a premium on speed at the corner the reach term pins the plan to brings the stall back:
+    the vehicle waits, to pass the corner faster)."""
+    ctg = cost_to_go(world)
+    p = np.asarray(state, float)[:2]
+    first = ctg.first_node(p)
+    if first <= 0 or ctg.next_hop[first] == 0:
+        return None
+    lead = ctg.nodes[first] - p
+    norm = float(np.linalg.norm(lead))
+    return lead / norm if norm > 1e-9 else None
+
+
+def speed_term(f: Formulation, direction: np.ndarray, weight: float, suffix: str = ""
+               ) -> pulp.LpVariable:
+    """``psi >= weight (V - w)^2 / (2 a V)``, ``w = e . v_T`` (``e`` = ``direction``), as
+    :func:`speed_tangents`' rows: the time a vehicle that leaves the horizon at ``w`` along the
+    route loses to reaching top speed ``V`` at acceleration ``a``, which the route's time at top
+    speed does not see (module docstring). ``psi`` is added to the route rows."""
+    T = f.horizon
+    V = f.vehicle.v_max
+    top = max(c + s * -V for c, s in speed_tangents(f.vehicle, f.n_sides, weight))
+    psi = f.var(f"ctg_speed{suffix}", 0.0, top)
+    for k, (c, slope) in enumerate(speed_tangents(f.vehicle, f.n_sides, weight)):
+        row = lin([(slope * float(direction[0]), f.v[T][0]),
+                   (slope * float(direction[1]), f.v[T][1]), (-1.0, psi)], c)
+        f.add(row <= 0, f"ctg_speed_k{k}{suffix}")
+    return psi
 
 
 def tie_break_lead(f: Formulation, state: np.ndarray) -> tuple[np.ndarray, float]:
@@ -272,9 +361,10 @@ def tie_break_lead(f: Formulation, state: np.ndarray) -> tuple[np.ndarray, float
     return (lead / norm if norm > 1e-9 else lead), norm
 
 
-REACH_STEPS = 6
-"""Most steps beyond the horizon :func:`reach_steps` counts; a goal farther than that in steps
-costs ``REACH_STEPS + 1`` steps there (the route row then takes over at top speed)."""
+REACH_STEPS = 10
+"""Most steps beyond the horizon :func:`reach_steps` counts (module docstring: 10 is the least
+that prices the hard set's 18 m/s reversal); a goal farther than that in steps costs
+``REACH_STEPS + 1`` steps there (the route row then takes over at top speed)."""
 REACH_SIDES = 8
 """Sides of the polygons circumscribing :func:`reach_steps`'s discs (a lower bound needs only
 that they contain the disc: 8 sides, 8 % wider, half the rows of 16)."""

@@ -43,12 +43,12 @@ def _decisions(traj) -> list:
 
 
 def test_a_budget_limited_flight_takes_the_same_decisions_under_load():
-    sc = hard_scenarios()["chicane"]
-    config = PlannerConfig(node_limit=4)  # tight, so that the budget ends some of the solves
+    sc = hard_scenarios()["slalom-3"]
+    config = PlannerConfig(node_limit=3)  # tight, so that the budget ends some of the solves
     quiet = fly(LTIMAEnv(sc), MILPExpert(XCELL, config))
     with busy():
         loaded = fly(LTIMAEnv(sc), MILPExpert(XCELL, config))
-    assert any(s.extra["nodes"] >= 4 for s in quiet.steps)  # the budget did bind
+    assert any(s.extra["nodes"] >= 3 for s in quiet.steps)  # the budget did bind
     assert not any(s.extra["backstop"] for s in quiet.steps + loaded.steps)
     assert _decisions(quiet) == _decisions(loaded)
     assert quiet.arrived and quiet.arrival_time == loaded.arrival_time

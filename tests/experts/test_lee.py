@@ -38,3 +38,16 @@ def test_the_route_terminal_alone_is_a_second_late_in_the_middle_lee():
     traj = fly(LTIMAEnv(load_scenario(DATA / "lee-middle.json"), max_time=60),
                MILPExpert(XCELL, cfg))
     assert traj.arrived and traj.arrival_time == EQ16["lee-middle"] + 1.0
+
+
+def test_the_expert_does_not_wait_at_the_goals_last_corner():
+    """Held-out street 2000096: the goal lies behind a building, past its north-east corner;
+    the cells beyond that corner see the goal and cost more (the reach term), so the plans end
+    at the corner. With the speed term on there, the plan that reaches the corner fastest
+    waited first, and so every decision after it: the vehicle hovered for the rest of the
+    episode. The term is off where the route's first node is the goal's last corner."""
+    from ltima.training.common.suites import SuiteCase
+
+    trajectory = fly(LTIMAEnv(SuiteCase("street:2000096").scenario()), MILPExpert(XCELL))
+    assert trajectory.arrived and not trajectory.collided
+    assert trajectory.arrival_time <= 12.0

@@ -6,26 +6,40 @@ import math
 import numpy as np
 import pytest
 
-from ltima.experts.milp import Formulation, build_core
+from ltima.experts.milp import Formulation, build_core, disc_radius
 from ltima.experts.rows import polygon_normals
 from ltima.experts.solvers import solve
 from ltima.experts.strategies import elapsed_time, shortest_time_plan
-from ltima.experts.terminal import REACH_SIDES, REACH_STEPS, cost_to_go_objective, reach_radius
+from ltima.experts.terminal import (
+    REACH_SIDES,
+    REACH_STEPS,
+    SPEED_TANGENTS,
+    cost_to_go_objective,
+    reach_radius,
+    speed_direction,
+    speed_tangents,
+)
 from ltima_gym import XCELL, Box, Street, World
 
 R2 = math.sqrt(2.0)
 V_MAX = XCELL.v_max
 
 
-def _terminal(world: World, state, horizon: int = 1, dynamic: bool = True):
-    """Solve the receding-horizon model with the cost-to-go terminal; (p_T, v_T, theta)."""
+def _terminal(world: World, state, horizon: int = 1, dynamic: bool = True,
+              speed_weight: float = 0.0, psi: bool = False):
+    """Solve the receding-horizon model with the cost-to-go terminal; (p_T, v_T, theta) and,
+    with ``psi``, the speed term's value (None where it is off)."""
     x = np.asarray(state, dtype=float)
     f = build_core(Formulation(XCELL, world, x, x[3:], horizon))
-    cost_to_go_objective(f, elapsed_time(f), dynamic=dynamic)
+    cost_to_go_objective(f, elapsed_time(f), dynamic=dynamic, speed_weight=speed_weight)
     result = solve(f.prob, "highs", 30.0)
     assert result.status == "optimal"
     values = f.values()["states"][-1]
-    theta = f.prob.variablesDict()["ctg_time"].varValue
+    variables = f.prob.variablesDict()
+    theta = variables["ctg_time"].varValue
+    if psi:
+        term = variables.get("ctg_speed")
+        return values[:2], values[3:5], theta, None if term is None else term.varValue
     return values[:2], values[3:5], theta
 
 
@@ -42,6 +56,46 @@ def test_the_route_term_is_the_two_corner_path_at_top_speed():
     by_hand = min(_polygonal(p - np.array([10.0, s])) + rest for s in (10.0, -10.0)) / V_MAX
     assert p[0] < 10.0  # still west of the box: the goal is out of sight
     assert theta == pytest.approx(by_hand, abs=1e-6)
+
+
+def test_the_speed_term_is_the_time_to_top_speed_charged_at_its_weight():
+    # the two-corner world, from the west at 4 m/s: the first node is a corner whose next hop is
+    # the other corner (not the goal), so the term is on, along the direction to that corner
+    world = World(goal=(40.0, 0.0, 0.0), obstacles=(Box((15, -5, -100), (25, 5, 100)),))
+    x0 = [-20.0, 1.0, 0.0, 4.0, 0.0, 0.0]
+    e = speed_direction(world, np.array(x0))
+    assert e is not None and e[0] > 0.9
+    weight = 0.25
+    p, v, theta, psi = _terminal(world, x0, speed_weight=weight, psi=True)
+    a = min(disc_radius(m, math.cos(math.pi / 16)) for m in XCELL.modes)  # the plan's disc
+    assert 2.9 < a < 3.0
+
+    def g(w):
+        return weight * (V_MAX - w) ** 2 / (2 * a * V_MAX)
+
+    # the rows are g's tangents at SPEED_TANGENTS (by hand: value and slope there)
+    for (c, slope), t in zip(speed_tangents(XCELL, 16, weight), SPEED_TANGENTS):
+        w = t * V_MAX
+        assert c + slope * w == pytest.approx(g(w))
+        assert slope == pytest.approx(-weight * (V_MAX - w) / (a * V_MAX))
+    w = float(e @ v)
+    assert psi == pytest.approx(max(c + s * w for c, s in speed_tangents(XCELL, 16, weight)))
+    assert psi <= g(w) + 1e-9 and psi >= g(w) - 0.15  # below g, within the tangents' sag
+    rest = 20.0 + 10.0 * R2
+    route = min(_polygonal(p - np.array([10.0, s])) + rest for s in (10.0, -10.0)) / V_MAX
+    assert theta == pytest.approx(route + psi, abs=1e-6)  # the route's time plus the term
+
+
+def test_the_speed_term_is_off_where_the_route_turns_into_the_goal():
+    # west of the box the first node is a corner two hops from the goal: on; past the box's
+    # west face, its east corner is the goal's last corner: off; in sight of the goal: off
+    world = World(goal=(40.0, 0.0, 0.0), obstacles=(Box((15, -5, -100), (25, 5, 100)),))
+    assert speed_direction(world, np.array([-20.0, 1.0, 0.0])) is not None
+    assert speed_direction(world, np.array([20.0, 15.0, 0.0])) is None
+    assert speed_direction(world, np.array([35.0, 15.0, 0.0])) is None
+    _, _, theta, psi = _terminal(World(goal=(60.0, 0.0, 0.0), street=Street(60.0)),
+                                 [0.0, 0.0, 0.0, 4.0, 0.0, 0.0], speed_weight=0.25, psi=True)
+    assert psi is None  # an open street: the goal is the first node
 
 
 def test_the_reach_term_prices_braking_and_turning_into_the_goal():
@@ -61,9 +115,9 @@ def test_the_reach_term_prices_braking_and_turning_into_the_goal():
 
 
 def test_the_reach_term_stops_counting_after_reach_steps():
-    # 16 m/s past a goal 10 m to the north needs 8 steps: more than it counts
+    # 20 m/s past a goal 10 m to the north needs 11 steps: more than it counts
     world = World(goal=(40.0, 10.0, 0.0), street=Street(60.0))
-    p, v, theta = _terminal(world, [20.0, 0.0, 0.0, 16.0, 0.0, 0.0])
+    p, v, theta = _terminal(world, [20.0, 0.0, 0.0, 20.0, 0.0, 0.0])
     goal = np.array(world.goal[:2])
     assert all(_polygonal(goal - p - t * XCELL.dt * v, REACH_SIDES)
                > world.goal_radius + reach_radius(XCELL, t) for t in range(REACH_STEPS + 1))
