@@ -73,12 +73,14 @@ model being built and the binary's name (None: the binary is relaxed to a variab
 ``[0, 1]``)."""
 
 ENTRY_MARGIN = 0.05
-"""Eq. (34b) and (35) for a maneuver planned to start at step ``i >= 2`` hold with this share
-of their band to spare (the entry speed's floor raised by it times ``v_in tol``, the steady
-band narrowed by it), so that the plan one decision later, where the same start is step
-``i - 1``, still finds it feasible from the state flown. Without it a plan rode both rows'
-boundaries exactly, the flown state missed them by 1e-7, and every re-plan postponed the
-maneuver a step (the hard set's 18 m/s reversal)."""
+"""The default expert's :attr:`Formulation.entry_margin`: eq. (34b) and (35) for a maneuver
+planned to start at step ``i >= 2`` hold with this share of their band to spare (the entry
+speed's floor raised by it times ``v_in tol``, the steady band narrowed by it), so that the plan
+one decision later, where the same start is step ``i - 1``, still finds it feasible from the
+state flown. Without it a plan rode both rows' boundaries exactly, the flown state missed them
+by 1e-7, and every re-plan postponed the maneuver a step (the hard set's 18 m/s reversal). The
+paper's formulation and eq. (15)/(16) keep none (paper 5's split-S comes a step later with it:
+16 s against 14 s)."""
 
 MAX_HORIZON = 120
 """Most decision steps a formulation takes: twice the suites' longest flight (60 s at 1 s a
@@ -121,6 +123,9 @@ class Formulation(ObstacleRows):
     A mapping must name every binary (one it does not name is an error); a callable
     ``fixed(f, name)`` gives each binary's value as the model asks for it (a strategy in the
     world's own terms, :class:`ltima.experts.binaries.KeyValues`), or None to relax it."""
+    entry_margin: float = 0.0
+    """Share of eq. (34b)/(35)'s bands a maneuver planned at step ``i >= 2`` keeps to spare
+    (:data:`ENTRY_MARGIN`; 0: the paper's rows)."""
 
     def __post_init__(self) -> None:
         veh, T, N = self.vehicle, self.horizon, self.n_sides
@@ -779,8 +784,8 @@ def eq34_entry_speed(f: Formulation) -> None:
             man = veh.maneuvers[m]
             top = man.v_in
             bottom = man.v_in * (1.0 - 0.5 * man.speed_tolerance)
-            if i >= 2:  # a later start leaves the next decision's rows slack (see above)
-                bottom += ENTRY_MARGIN * man.v_in * man.speed_tolerance
+            if i >= 2:  # a later start leaves the next decision's rows slack (ENTRY_MARGIN)
+                bottom += f.entry_margin * man.v_in * man.speed_tolerance
             off_m = 1 - f.d[i][m]
             for n, dot in enumerate(dots):
                 f.add_relaxed(lin([(1.0, dot)], -top), off_m, f"eq34a_entry_max_i{i}_m{m}_n{n}")
@@ -803,7 +808,7 @@ def eq35_entry_steady(f: Formulation) -> None:
             off = 1 - f.d[i][m]
             eps = 0.5 * man.accel_tolerance * veh.dt / math.sqrt(2.0)
             if i >= 2:
-                eps *= 1.0 - ENTRY_MARGIN
+                eps *= 1.0 - f.entry_margin
             for a in (0, 1):
                 dv = f.v[i][a] - f.v[i - 1][a]
                 f.add_relaxed(dv - eps, off, f"eq35_steady_up_i{i}_m{m}_{'xy'[a]}")

@@ -20,7 +20,7 @@ __all__ = ["PAPER_OUTCOMES", "PAPER_CONFIG", "PAPER_TIMES", "TIME_TOLERANCE", "U
            "paper_outcome", "run_scenario", "ScenarioResult", "Placement", "placement_sweep",
            "WIDER"]
 
-PAPER_CONFIG = PlannerConfig(terminal="eq39", safe_terminal=False)
+PAPER_CONFIG = PlannerConfig(terminal="eq39", safe_terminal=False, entry_margin=0.0)
 """The paper's own formulation (eq. 39-40, nothing beyond the horizon), under which its
 decisions of section V.B are judged. The default expert differs: see the README."""
 

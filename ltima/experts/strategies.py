@@ -15,6 +15,7 @@ import pulp
 
 from ltima.experts.cost_to_go import cost_to_go
 from ltima.experts.milp import (
+    ENTRY_MARGIN,
     MAX_HORIZON,
     OBSTACLE_ROWS,
     Fixed,
@@ -67,6 +68,10 @@ class PlannerConfig:
     accelerations need to reach the goal from ``x_T`` (:mod:`ltima.experts.terminal`);
     ``"route"``: the shortest path alone (the default before 0.3); ``"eq39"``: the paper's
     heuristic cost; ``"time_to_go"``: elapsed time plus section VI's straight-line time-to-go."""
+    entry_margin: float = ENTRY_MARGIN
+    """Share of eq. (34b)/(35)'s bands a maneuver planned at step ``i >= 2`` keeps to spare in
+    the receding-horizon model (:data:`ltima.experts.milp.ENTRY_MARGIN`); eq. (15)/(16) keep
+    none, nor does the paper's formulation (:data:`ltima.experts.paper.PAPER_CONFIG`)."""
     speed_weight: float = SPEED_WEIGHT
     """Weight of the ``cost_to_go`` terminal's speed term
     (:func:`ltima.experts.terminal.speed_term`: the time still needed to reach top speed along
@@ -111,10 +116,12 @@ class PlannerConfig:
     constraint generation: solve, add the violated obstacle-steps, re-solve; exact)."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.speed_weight, (int, float)) and math.isfinite(self.speed_weight)
-                and self.speed_weight >= 0):
-            raise ValueError(f"speed_weight must be a finite number >= 0, got "
-                             f"{self.speed_weight!r}")
+        for name, top in (("speed_weight", math.inf), ("entry_margin", 1.0)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)
+                    and 0 <= value < top):
+                raise ValueError(f"{name} must be a finite number in [0, {top:g}), got "
+                                 f"{value!r}")
         if not (isinstance(self.horizon, int) and 1 <= self.horizon <= MAX_HORIZON):
             raise ValueError(f"horizon must be an integer in [1, {MAX_HORIZON}] steps, got "
                              f"{self.horizon!r}")
@@ -209,8 +216,8 @@ class Plan:
 
 def _formulate(vehicle: Vehicle, world: World, state: np.ndarray, previous_velocity: np.ndarray,
                horizon: int, config: PlannerConfig, name: str, arrival: float | None = None,
-               fixed: Fixed | None = None, region: tuple[float, float, float, float] | None = None
-               ) -> tuple[Formulation, dict[int, pulp.LpVariable]]:
+               fixed: Fixed | None = None, region: tuple[float, float, float, float] | None = None,
+               entry_margin: float = 0.0) -> tuple[Formulation, dict[int, pulp.LpVariable]]:
     """The core model; with ``arrival`` (a radius [m]), eq. (16)'s arrival binaries too, made
     before the obstacle rows so that those after the arrival are relaxed
     (:func:`arrival_binaries`); with ``region``, the parametric model of that region
@@ -218,7 +225,7 @@ def _formulate(vehicle: Vehicle, world: World, state: np.ndarray, previous_veloc
     f = Formulation(vehicle, world, state, previous_velocity, horizon, config.n_sides,
                     config.prune and region is None, name, config.acceleration_model,
                     config.obstacle_rows, parametric=region is not None, region=region,
-                    fixed=fixed)
+                    fixed=fixed, entry_margin=entry_margin)
     r = {} if arrival is None else arrival_binaries(f, arrival)
     return build_core(f), r
 
@@ -479,7 +486,7 @@ def receding_horizon_model(vehicle: Vehicle, world: World, state: np.ndarray,
                    and _goal_within_reach(vehicle, world, state, config))
     f, r = _formulate(vehicle, world, state, previous_velocity, config.horizon, config,
                       "receding_horizon", arrival=_arrival_radius(world, None) if arrival else None,
-                      fixed=fixed, region=region)
+                      fixed=fixed, region=region, entry_margin=config.entry_margin)
     arrived = pulp.lpSum(r.values()) if r else 0.0
     if config.safe_terminal and vehicle.planar:
         safe_stop(f, arrived)
