@@ -113,7 +113,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     # the paper's decisions are judged under the paper's formulation (eq. 39-40, no terminal
     # safety); the expert as configured (default: cost-to-go, safe terminal) flies beside it
     paper_config = dataclasses.replace(config, terminal=PAPER_CONFIG.terminal,
-                                       safe_terminal=PAPER_CONFIG.safe_terminal)
+                                       safe_terminal=PAPER_CONFIG.safe_terminal,
+                                       entry_margin=PAPER_CONFIG.entry_margin)
     rows, default_rows = [], []
     results, defaults = {}, {}
     for name in PAPER_SCENARIOS:

@@ -75,7 +75,7 @@ class PlannerConfig:
     speed_weight: float = SPEED_WEIGHT
     """Weight of the ``cost_to_go`` terminal's speed term
     (:func:`ltima.experts.terminal.speed_term`: the time still needed to reach top speed along
-    the route, from the horizon's end); 0 turns it off (the expert before 0.4)."""
+    the route, from the horizon's end); 0 turns it off."""
     safe_terminal: bool = True
     """Every receding-horizon plan ends in a state from which braking stays in free space
     (:func:`ltima.experts.terminal.safe_stop`; planar vehicles)."""

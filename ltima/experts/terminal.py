@@ -62,7 +62,7 @@ a cell that sees the goal, :func:`reach_steps` adds ``theta >= t dt`` for the fe
 route term it is a lower bound of the LTI plan's time to go (it ignores the speed cap and the
 maneuvers), so ``theta`` is at least the larger of two lower bounds (plus the speed term). It
 is aimed at the goal only: aimed at route corners it cost the hard set's slaloms 2-8 s. It counts
-up to 10 steps (6 before 0.4): braking from 18 m/s and turning back takes more than 6, so at 6 the
+up to 10 steps (it counted 6): braking from 18 m/s and turning back takes more than 6, so at 6 the
 reversal in a 30 m street braked to a stop (18 s) where a split-S arrives in 16. Counting further
 once priced long reversals above the split-S the plan then kept postponing (+3-4 s on 4 held-out
 streets): the plan rode eq. (34b) and (35)'s bounds exactly and the state flown missed them by

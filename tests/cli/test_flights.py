@@ -3,6 +3,7 @@ and bad input as a clear error."""
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -69,7 +70,8 @@ def test_outputs_are_checked_before_the_flight(tmp_path, capsys):
 
 def test_a_flight_cut_off_by_max_time_says_so_and_fails(capsys):
     rc, out, err = _fly(["scenario", "paper1", "--max-time", "5"], capsys)
-    assert rc == 1 and "did not arrive within 5 s (--max-time 5)" in err
+    # (the flight stops at the first step past 5 s: a split-S under way runs to its end)
+    assert rc == 1 and re.search(r"did not arrive within [5-9] s \(--max-time 5\)", err)
     rc, out, err = _fly(["scenario", "paper1", "--max-time", "0"], capsys)
     assert rc == 2 and "--max-time must be > 0" in err
 

@@ -3,6 +3,7 @@
     python -m ltima.training.evaluation.exact [--suite all] [--time-limit 60] [--workers 2]
         [--second-pass 600 [--redo feasible no_solution]] [--out FILE]
     python -m ltima.training.evaluation.exact --reach [--workers 1] [--out FILE]
+    python -m ltima.training.evaluation.exact --flights [--workers 2] [--out FILE]
 
 For every case the expert (the default receding-horizon MILP) flies, eq. (16) is solved with
 the horizon the flight's arrival allows (its step count plus one: the flight bounds the
@@ -258,6 +259,26 @@ def tighten(data: dict, workers: int, partial: Path, compute: bool = True) -> in
     return raised
 
 
+def refresh_flights(data: dict, workers: int) -> list[str]:
+    """Fly the current expert and the random policy over the reference's cases again and put
+    their flights in its records (a change of the expert changes them, not eq. 16's solves,
+    which the flight only starts); the file's ``flights`` says which commit flew them. A case
+    whose solve had no plan takes its arrival from the expert (the results page's unproven
+    table), so its certified gap moves with it. Returns the cases whose expert arrival moved."""
+    cases = [SuiteCase(k) for k in data["cases"]]
+    expert = {r.case: r for r in fly_suite("milp", cases, workers, progress=False)}
+    rand = {r.case: r for r in fly_suite("random", cases, workers, progress=False)}
+    moved = []
+    for key, rec in data["cases"].items():
+        new = _flight(expert[key])
+        if new["arrival_time"] != rec.get("expert", {}).get("arrival_time"):
+            moved.append(key)
+        rec["expert"], rec["random"] = new, _flight(rand[key])
+    data["flights"] = {"commit": commit(),
+                       "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    return moved
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m ltima.training.evaluation.exact",
                                 description=__doc__,
@@ -274,10 +295,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--reach", action="store_true",
                    help="tighten the lower bounds of the reference FILE (--out) left unproven "
                         "by reachability (ltima.experts.bound), resumable in FILE.reach.jsonl")
+    p.add_argument("--flights", action="store_true",
+                   help="fly the current expert and random policy over the reference FILE "
+                        "(--out) again and store their flights (no solve)")
     args = p.parse_args(argv)
-    if args.reach:
+    if args.flights or args.reach:
         if not args.out.is_file():
-            p.error(f"--reach tightens an existing reference; {args.out} is not a file")
+            p.error(f"--flights and --reach update an existing reference; {args.out} is not "
+                    f"a file")
+    if args.flights:
+        data = json.loads(args.out.read_text())
+        moved = refresh_flights(data, args.workers)
+        args.out.write_text(json.dumps(data, indent=1) + "\n")
+        print(f"wrote {args.out}: the flights of {len(data['cases'])} cases, the expert's "
+              f"arrival moved on {len(moved)}")
+        return 0
+    if args.reach:
         data = json.loads(args.out.read_text())
         raised = tighten(data, args.workers, args.out.with_name(args.out.name + ".reach.jsonl"))
         args.out.write_text(json.dumps(data, indent=1) + "\n")

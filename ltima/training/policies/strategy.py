@@ -88,11 +88,14 @@ class Heads:
     n_maneuvers: int = 3
     n_faces: int = 4
     n_bands: int = 7
+    reach_steps: int = REACH_STEPS
+    """The terminal's reach count goes to ``reach_steps + 1`` (a checkpoint trained when the
+    expert counted fewer keeps its own head: :func:`load_strategy`)."""
 
     def sizes(self) -> list[tuple[str, int]]:
         """``(name, classes)`` per head; class 0 is "none" (or the LTI step)."""
         T = self.horizon
-        out = [("arrival", T + 1), ("band", self.n_bands + 1), ("reach", REACH_STEPS + 3),
+        out = [("arrival", T + 1), ("band", self.n_bands + 1), ("reach", self.reach_steps + 3),
                ("cell", K_CELLS + 1), ("node", K_NODES + 2)]
         out += [(f"man{i}", self.n_maneuvers + 1) for i in range(T)]
         out += [(f"face{i}_{s}", self.n_faces + 1) for i in range(T) for s in range(K_BOXES)]
@@ -539,13 +542,19 @@ def load_strategy(path: str | Path, top_k: int | None = None,
     data = _read(path)
     meta = data.get("meta") or {}
     top_k = int(meta.get("top_k", TOP_K)) if top_k is None else top_k
-    heads = Heads(**data["heads"])
     try:
         net = StrategyNet(**data["net"])
         net.load_state_dict(data["state_dict"])
     except (TypeError, RuntimeError) as err:
         raise ValueError(f"strategy checkpoint {path}: its weights do not fit its net "
                          f"({type(err).__name__}: {str(err).splitlines()[0]})") from None
+    fields_h = dict(data["heads"])
+    if "reach_steps" not in fields_h and len(net.sizes) > 2:
+        # trained before the heads recorded it (the expert then counted 6): the reach head's
+        # own size says; a count it cannot name is never proposed, and every candidate is
+        # checked by its LP anyway
+        fields_h["reach_steps"] = int(net.sizes[2]) - 3
+    heads = Heads(**fields_h)
     if net.sizes != [n for _, n in heads.sizes()]:
         raise ValueError(f"strategy checkpoint {path}: its net's outputs do not fit its heads")
     cfg = dict(data["config"])

@@ -111,3 +111,28 @@ def test_the_reach_pass_raises_bounds_proves_where_it_meets_the_arrival_and_resu
     computed.clear()
     exact.tighten(again, 1, partial)  # resumed from the file: nothing computed twice
     assert computed == [] and again["cases"]["paper:paper1"]["status"] == "optimal"
+
+
+def test_refreshing_the_flights_replaces_the_policies_flights_and_keeps_the_solves(
+        tmp_path, monkeypatch):
+    keys = [c.key for c in suite("paper")]
+    data = {"cases": {k: {"status": "optimal", "arrival_time": 9.0, "lower_bound": 9.0,
+                          "expert": {"arrival_time": 10.0 if k.endswith("1") else 12.0,
+                                     "return": 80.0, "success": True},
+                          "random": {"arrival_time": None, "return": -1.0, "success": False}}
+                      for k in keys}}
+
+    def fly_suite(spec, cases, workers, progress=False):
+        return [SimpleNamespace(case=c.key, success=spec == "milp",
+                                arrival_time=10.0 if spec == "milp" else None,
+                                episode_return=90.0 if spec == "milp" else -100.0)
+                for c in cases]
+
+    monkeypatch.setattr(exact, "fly_suite", fly_suite)
+    moved = exact.refresh_flights(data, 1)
+    assert sorted(moved) == sorted(k for k in keys if not k.endswith("1"))  # 12 -> 10 s
+    for rec in data["cases"].values():
+        assert rec["expert"] == {"arrival_time": 10.0, "return": 90.0, "success": True}
+        assert rec["random"] == {"arrival_time": None, "return": -100.0, "success": False}
+        assert rec["arrival_time"] == 9.0 and rec["status"] == "optimal"  # the solve stays
+    assert "commit" in data["flights"]
