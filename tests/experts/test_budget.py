@@ -44,7 +44,9 @@ def _decisions(traj) -> list:
 
 def test_a_budget_limited_flight_takes_the_same_decisions_under_load():
     sc = hard_scenarios()["slalom-3"]
-    config = PlannerConfig(node_limit=3)  # tight, so that the budget ends some of the solves
+    # tight, so that the budget ends some of the solves; the clock far enough off that load alone
+    # never does (a 1 s backstop fired under the test's load on a 400 ms decision)
+    config = PlannerConfig(node_limit=3, time_limit=10.0)
     quiet = fly(LTIMAEnv(sc), MILPExpert(XCELL, config))
     with busy():
         loaded = fly(LTIMAEnv(sc), MILPExpert(XCELL, config))

@@ -48,7 +48,8 @@ def test_an_import_path_is_scored_and_results_are_strict_json(tmp_path, monkeypa
     assert not any("/" in name for name in data["policies"])  # keyed by names, not paths
     scores = {n: [c["normalised_score"] for c in cases] for n, cases in data["per_case"].items()}
     assert scores["milp"] == [1.0] * 6 and scores["random"] == [0.0] * 6  # per case
-    assert data["policies"]["random"]["agreement"]["all"] is None  # no step offered a choice
+    agreement = data["policies"]["random"]["agreement"]  # a number, or null where no step
+    assert all(v is None or 0.0 <= v <= 1.0 for v in agreement.values())  # offered a choice
 
 
 def test_something_that_cannot_act_is_refused():

@@ -51,7 +51,7 @@ def test_the_files_optima_and_bounds_are_consistent_with_its_flights():
         if v["status"] == "optimal" and v["expert"]["arrival_time"] is not None:
             assert v["expert"]["arrival_time"] >= v["arrival_time"] - 1.0 - 1e-9, key
             early += [key] * (v["expert"]["arrival_time"] < v["arrival_time"])
-    assert len(early) <= 5, early  # 4 of the first pass, hard:2500022 of the second
+    assert len(early) <= 10, early  # 9 with the expert of 2026-12-18 (5 before its speed term)
     assert sum(v["status"] == "optimal" for v in data["cases"].values()) >= 250
 
 
