@@ -61,6 +61,19 @@ def config_from_args(args: argparse.Namespace):
                          terminal=args.terminal, safe_terminal=not args.no_safe_terminal)
 
 
+def warm_up(config) -> None:
+    """One untimed decision on paper 6, so that numba compiles its kernels (the cost-to-go's
+    visibility queries among them) before a flight's first decision, whose 1 s clock the
+    compilation would otherwise spend: in a fresh checkout it cut paper 1's first decision
+    short and the default expert flew a different, equally fast plan than on a warm one."""
+    from ltima.experts.policy import MILPExpert
+    from ltima_gym import XCELL, LTIMAEnv, paper_scenario
+
+    env = LTIMAEnv(paper_scenario("paper6"))
+    env.reset(seed=0)
+    MILPExpert(XCELL, config).decide(env.state, env.previous_velocity, env.world)
+
+
 def _fmt(x: Any, spec: str = ".1f") -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
@@ -87,8 +100,9 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     plot_out = output_file(args.plot, "--plot", _FIGURE_SUFFIXES) if args.plot else None
     # a preset name ("paper1", "random", ...) always means the preset, as in the environment;
     # a file of that name is flown as ./NAME
-    result = run_scenario(args.name, config_from_args(args), max_time=args.max_time,
-                          seed=args.seed)
+    config = config_from_args(args)
+    warm_up(config)
+    result = run_scenario(args.name, config, max_time=args.max_time, seed=args.seed)
     print(_summary_line(result))
     if json_out:
         result.trajectory.save(json_out)
@@ -110,6 +124,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
     out = output_folder(args.out, "--out")
     config = config_from_args(args)
+    warm_up(config)
     # the paper's decisions are judged under the paper's formulation (eq. 39-40, no terminal
     # safety); the expert as configured (default: cost-to-go, safe terminal) flies beside it
     paper_config = dataclasses.replace(config, terminal=PAPER_CONFIG.terminal,
