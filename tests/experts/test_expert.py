@@ -182,11 +182,16 @@ def test_an_incumbent_speeds_eq16_up_but_never_changes_its_optimum():
 
 
 def test_the_scenario_3_and_4_placement_sweep_is_reproducible():
-    from ltima.experts.paper import placement_sweep
+    import dataclasses
 
+    from ltima.experts.paper import PAPER_CONFIG, placement_sweep
+
+    # the node budget decides, not the clock: under the full suite's load a 1 s backstop once
+    # cut a decision of the first sweep short (its lane placement flew no split-S)
+    config = dataclasses.replace(PAPER_CONFIG, time_limit=30.0)
     corners = [(0.0, -12.0), (-40.0, -3.0), (0.0, -3.0)]
-    first = placement_sweep(corners)
-    assert placement_sweep(corners) == first
+    first = placement_sweep(corners, config=config)
+    assert placement_sweep(corners, config=config) == first
     lateral2, (lane, middle, on_start) = first
     # the project's building, in the split-S's exit lane: scenario 3's heading change
     assert lane.valid and lane.scenario3 and not lane.scenario4
