@@ -341,9 +341,9 @@ def speed_term(f: Formulation, direction: np.ndarray, weight: float, suffix: str
     speed does not see (module docstring). ``psi`` is added to the route rows."""
     T = f.horizon
     V = f.vehicle.v_max
-    top = max(c + s * -V for c, s in speed_tangents(f.vehicle, f.n_sides, weight))
-    psi = f.var(f"ctg_speed{suffix}", 0.0, top)
-    for k, (c, slope) in enumerate(speed_tangents(f.vehicle, f.n_sides, weight)):
+    tangents = speed_tangents(f.vehicle, f.n_sides, weight)
+    psi = f.var(f"ctg_speed{suffix}", 0.0, max(c + s * -V for c, s in tangents))
+    for k, (c, slope) in enumerate(tangents):
         row = lin([(slope * float(direction[0]), f.v[T][0]),
                    (slope * float(direction[1]), f.v[T][1]), (-1.0, psi)], c)
         f.add(row <= 0, f"ctg_speed_k{k}{suffix}")

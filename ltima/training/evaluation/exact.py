@@ -149,6 +149,14 @@ def proves_more(new: dict[str, Any], old: dict[str, Any]) -> bool:
     return (t_new <= t_old and b_new > b_old) or (t_new < t_old and b_new >= b_old)
 
 
+def _policy_flights(cases: Sequence[SuiteCase], workers: int
+                    ) -> tuple[dict[str, EpisodeResult], dict[str, EpisodeResult]]:
+    """The expert's and the random policy's flights over ``cases``, by case key."""
+    expert = {r.case: r for r in fly_suite("milp", list(cases), workers, progress=False)}
+    rand = {r.case: r for r in fly_suite("random", list(cases), workers, progress=False)}
+    return expert, rand
+
+
 def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
                     second_pass: float | None = None,
                     redo: Sequence[str] = ("feasible",)) -> dict:
@@ -160,8 +168,7 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
     from ltima_gym.vehicle import XCELL
 
     cases = suite(suite_name)
-    expert = {r.case: r for r in fly_suite("milp", cases, workers, progress=False)}
-    rand = {r.case: r for r in fly_suite("random", cases, workers, progress=False)}
+    expert, rand = _policy_flights(cases, workers)
     partial = out.with_name(out.name + ".partial.jsonl")
     done = _read(partial)
 
@@ -265,9 +272,7 @@ def refresh_flights(data: dict, workers: int) -> list[str]:
     which the flight only starts); the file's ``flights`` says which commit flew them. A case
     whose solve had no plan takes its arrival from the expert (the results page's unproven
     table), so its certified gap moves with it. Returns the cases whose expert arrival moved."""
-    cases = [SuiteCase(k) for k in data["cases"]]
-    expert = {r.case: r for r in fly_suite("milp", cases, workers, progress=False)}
-    rand = {r.case: r for r in fly_suite("random", cases, workers, progress=False)}
+    expert, rand = _policy_flights([SuiteCase(k) for k in data["cases"]], workers)
     moved = []
     for key, rec in data["cases"].items():
         new = _flight(expert[key])
