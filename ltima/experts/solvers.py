@@ -235,6 +235,13 @@ def _solve_highs(prob, time_limit, mip_gap, warm_start, threads, node_limit) -> 
     h.setOptionValue("mip_heuristic_run_rins", False)
     h.setOptionValue("mip_heuristic_run_rens", False)
     h.setOptionValue("mip_heuristic_effort", 0.0)
+    # ... and so do feasibility jump and the analytic centre (an interior-point solve at the
+    # root for central rounding): on the 277 solves of the hard set and lee streets feasibility
+    # jump found no incumbent (the same nodes and objectives without it), and without both the
+    # hard set's solve median fell from 85 to 63 ms (the reversals' from 52 to 29 ms) with
+    # every flight arriving as before (measured side by side on one machine; CHANGELOG)
+    h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
+    h.setOptionValue("mip_find_analytic_centre", False)
     if time_limit is not None:
         h.setOptionValue("time_limit", float(time_limit))
     if node_limit is not None:
