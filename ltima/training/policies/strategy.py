@@ -60,7 +60,7 @@ from ltima_gym.world import World
 
 __all__ = ["Heads", "Context", "strategy_features", "strategy_inputs", "StrategyNet", "k_best", "StrategyPlanner",
            "save_strategy", "load_strategy", "is_strategy_checkpoint", "CHECKPOINT_FORMAT",
-           "K_BOXES", "K_CELLS", "K_NODES", "TOP_K"]
+           "K_BOXES", "K_CELLS", "K_NODES", "TOP_K", "STALL_LIMIT"]
 
 CHECKPOINT_FORMAT = "ltima-strategy/1"
 K_BOXES = 8
@@ -75,6 +75,12 @@ PROGRESS = 0.1
 """Least drop of the objective [s] from the last plan flown that counts as progress; below it
 the last plan's continuation (the shifted key, the terminal rounded) is solved too and flown if
 it costs less (the expert's own objective falls by less on about 7 % of its steps)."""
+STALL_LIMIT = 3
+"""Consecutive decisions without progress (:data:`PROGRESS`, the continuation not cheaper
+either) after which the MILP decides the next one: a certified LP plan need not bring the
+arrival nearer, and a ranking can keep choosing plans that circle (a held-out street hovered
+60 s so). Set a priori, not tuned: the expert's own objective falls by less than
+:data:`PROGRESS` on about 7 % of its steps, three in a row far more rarely."""
 SCALE = 50.0
 """Lengths in the inputs are in units of this [m]."""
 _CLIP = 4.0
@@ -316,7 +322,8 @@ WORLDS = 4
 
 
 class StrategyPlanner:
-    """The policy: rank strategies, fly the first whose LP certifies a plan, else the MILP.
+    """The policy: rank strategies, fly the first whose LP certifies a plan, else the MILP
+    (which also decides after :data:`STALL_LIMIT` decisions in a row without progress).
 
     After each ``act``: ``fell_back`` / ``by_expert`` (the MILP decided), ``last_rank`` (the
     candidate flown, 0 the top one; None after a fallback); ``stats`` counts decisions,
@@ -342,6 +349,8 @@ class StrategyPlanner:
         self._context: Context | None = None
         self._shifted: tuple[str, ...] | None = None
         self._last_objective: float | None = None
+        self._stalled = 0
+        """Consecutive decisions flown without progress (:data:`STALL_LIMIT`)."""
         self.face_width = 1
         """Classes of each face head the candidates vary over (1: the likeliest only, so the
         candidates differ in the terminal's choices and the maneuvers, which decide whether
@@ -374,7 +383,7 @@ class StrategyPlanner:
         return heads
 
     def reset(self) -> None:
-        self._last, self._last_objective = None, None
+        self._last, self._last_objective, self._stalled = None, None, 0
         if self._expert is not None:
             self._expert.reset()
 
@@ -441,6 +450,11 @@ class StrategyPlanner:
             if alt.ok and alt.objective < chosen[2].objective - 1e-9:
                 chosen = (keys.index(shifted) if shifted in keys else len(keys), shifted, alt)
                 self.stats["progress_repairs"] += 1
+        if chosen is not None:
+            self._stalled = self._stalled + 1 if self._no_progress(chosen[2]) else 0
+            if self._stalled >= STALL_LIMIT:
+                chosen, self._stalled = None, 0
+                self.stats["stall_fallbacks"] += 1
         model = None if self._context is None else self._context.model
         if chosen is not None:
             rank, key, plan = chosen

@@ -214,14 +214,34 @@ def test_dagger_data_the_planner_flies_and_the_expert_labels(trained, tmp_path):
         obs, *_ = env.step(action)
 
 
-OLD_TEACHER = pytest.mark.xfail(
-    strict=True, reason="strategy.pt ranks the previous expert's strategies; under the expert "
-    "with the speed term the MILP decides 22 % (pop-out) and 25 % (the reversal) of the "
-    "decisions until the predictor is retrained on the new teacher (runs/retrain3.sh)")
+def test_a_stall_hands_the_decision_to_the_milp(monkeypatch):
+    """Every plan counts as no progress here: the MILP decides every STALL_LIMIT-th decision
+    after the first (which has no plan to compare with), and those are counted."""
+    from ltima.training.policies import strategy as module
+    from ltima_gym import paper_scenario
+
+    monkeypatch.setattr(module, "PROGRESS", 1e9)
+    planner = make_policy("strategy:strategy")
+    env = LTIMAEnv(paper_scenario("paper6"))
+    obs, _ = env.reset(seed=0)
+    by_expert = []
+    for _ in range(2 * module.STALL_LIMIT + 1):
+        obs, *_ = env.step(planner.act(obs, env))
+        by_expert.append(planner.by_expert)
+    stall = module.STALL_LIMIT
+    milp = [i for i, e in enumerate(by_expert) if e]  # (paper 6's first state: no candidate)
+    assert milp[-1] == 2 * stall and all(b - a == stall for a, b in zip(milp, milp[1:]))
+    assert planner.stats["stall_fallbacks"] == 2
+    assert planner.stats["fallbacks"] == 2 + (milp[0] == 0)
 
 
-@pytest.mark.parametrize("name", [pytest.param("pop-out", marks=OLD_TEACHER), "slalom-3",
-                                  pytest.param("reversal-18ms-30m", marks=OLD_TEACHER)])
+FALLS_BACK = pytest.mark.xfail(
+    strict=True, reason="retrained on the current teacher (2026-12-18), strategy.pt still "
+    "leaves 4 of pop-out's 14 decisions (one a stall) and 3 of the reversal's 12 to the MILP")
+
+
+@pytest.mark.parametrize("name", [pytest.param("pop-out", marks=FALLS_BACK), "slalom-3",
+                                  pytest.param("reversal-18ms-30m", marks=FALLS_BACK)])
 def test_the_shipped_planner_flies_the_hard_set_without_stalling(name):
     """pop-out stalled (hover to the time limit) before a plan that does not bring the
     arrival nearer was checked against the last plan's continuation."""
