@@ -1,6 +1,7 @@
 """Bad input is a clear error, files round-trip, and every action either steps or is refused."""
 
 import copy
+import dataclasses
 import json
 import math
 
@@ -26,7 +27,9 @@ def _strict_json(text: str):
 
 # -- round trips ----------------------------------------------------------------------------
 def test_a_trajectory_file_loads_back_exactly_with_its_maneuver_paths(tmp_path):
-    traj = run_scenario("paper3", PAPER_CONFIG).trajectory  # a split-S among its steps
+    # a split-S among its steps; the node budget decides (a 30 s clock): paper 3's slowest
+    # decision (0.4-0.7 s alone) met the 1 s backstop under the full suite's load
+    traj = run_scenario("paper3", dataclasses.replace(PAPER_CONFIG, time_limit=30.0)).trajectory
     traj.steps[0].extra["gap"] = math.inf
     traj.save(tmp_path / "t.json")
     data = _strict_json((tmp_path / "t.json").read_text())
