@@ -350,7 +350,8 @@ class StrategyPlanner:
         self._shifted: tuple[str, ...] | None = None
         self._last_objective: float | None = None
         self._stalled = 0
-        """Consecutive decisions flown without progress (:data:`STALL_LIMIT`)."""
+        """Consecutive LP decisions without progress since the MILP last decided
+        (:data:`STALL_LIMIT`)."""
         self.face_width = 1
         """Classes of each face head the candidates vary over (1: the likeliest only, so the
         candidates differ in the terminal's choices and the maneuvers, which decide whether
@@ -467,6 +468,7 @@ class StrategyPlanner:
         self.fell_back = self.by_expert = True
         self.last_rank = None
         self.stats["fallbacks"] += 1
+        self._stalled = 0  # (the MILP's decision starts the count again, whatever the cause)
         if self._expert is None or self._expert.vehicle is not vehicle:
             self._expert = MILPExpert(vehicle, self.config, keep_models=True)
         self._expert.reset()  # its last plan is not what was flown since

@@ -235,6 +235,33 @@ def test_a_stall_hands_the_decision_to_the_milp(monkeypatch):
     assert planner.stats["fallbacks"] == 2 + (milp[0] == 0)
 
 
+def test_any_milp_decision_starts_the_stall_count_again(monkeypatch):
+    """A fallback for want of a candidate (forced at the third decision) resets the count:
+    the next stall hand-over comes STALL_LIMIT decisions after it, not after the first."""
+    from ltima.training.policies import strategy as module
+    from ltima_gym import paper_scenario
+
+    monkeypatch.setattr(module, "PROGRESS", 1e9)
+    planner = make_policy("strategy:strategy")
+    ranked = planner.candidates
+    calls = []
+
+    def candidates(*args, **kwargs):
+        calls.append(1)
+        keys = ranked(*args, **kwargs)  # (the state's context is kept, as when none is feasible)
+        return [] if len(calls) == 3 else keys
+
+    monkeypatch.setattr(planner, "candidates", candidates)
+    env = LTIMAEnv(paper_scenario("paper6"))
+    obs, _ = env.reset(seed=0)
+    by_expert = []
+    for _ in range(3 + module.STALL_LIMIT):
+        obs, *_ = env.step(planner.act(obs, env))
+        by_expert.append(planner.by_expert)
+    assert by_expert[2] and planner.stats["stall_fallbacks"] == 1
+    assert by_expert[2 + module.STALL_LIMIT] and not any(by_expert[3:2 + module.STALL_LIMIT])
+
+
 FALLS_BACK = pytest.mark.xfail(
     strict=True, reason="retrained on the current teacher (2026-12-18), strategy.pt still "
     "leaves 4 of pop-out's 14 decisions (one a stall) and 3 of the reversal's 12 to the MILP")
