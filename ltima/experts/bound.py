@@ -5,38 +5,43 @@ Eq. (16)'s branch and bound proves little on long horizons among buildings (a 35
 keeps a bound near the route's time at top speed after 600 s): its big-M obstacle rows relax to
 nothing. Reachability does not relax the obstacles; it relaxes the dynamics, a little, into a
 form a grid of cells follows exactly. Every plan of eq. (16) maps to a path of the relaxation,
-so a time the relaxation cannot arrive by, no plan arrives by:
+so a time the relaxation cannot arrive by, no plan arrives by.
 
-- **LTI steps** (the model's Tustin update ``p' = p + (v + v') dt / 2``): per axis
-  ``|v' - v| <= a dt`` with ``a`` the largest acceleration of any mode's profile at the first
-  step (the lens, eq. 24) and of eq. (32)'s merged disc beyond it, and ``|v| <= v_max`` per axis
-  (a box around the speed polygon). Each step is split at its segment's midpoint ``m = p + w
-  dt / 2``, ``w = (v + v') / 2``, into two half-steps that are separable per axis: ``(p, v) ->
-  (p + w dt/2, w)`` with ``|w - v| <= a dt / 2``, then ``(m, w) -> (m + w dt/2, v')`` with
-  ``|v' - w| <= a dt / 2``.
-- **Obstacles and walls** at every sample and every midpoint (eq. 36 keeps the whole segment
-  out of each enlarged box); the street's band.
-- **Maneuvers**: from a state whose speed is within the entry tolerance (eq. 34), the exit state
-  ``Delta T_m`` later: the displacement and the reversed exit velocity over the cell's headings.
-  The path between is not checked, nor the steady entry (eq. 35).
+The relaxation's state is a position sample ``p_k`` and the velocity of the segment flown into
+it, ``w_{k-1} = (v_{k-1} + v_k) / 2`` (the model's Tustin update is ``p_{k+1} = p_k + w_k dt``):
+
+- **Steps**: ``|w_k - w_{k-1}| = |(v_{k+1} - v_k) + (v_k - v_{k-1})| / 2 <= a dt``, a disc, with
+  ``a`` eq. (32)'s merged disc beyond the first step; from the start ``|w_0 - v_0| <= a_0 dt /
+  2`` and ``|w_1 - w_0| <= (a_0 + a) dt / 2``, ``a_0`` the largest acceleration of any mode's
+  profile at the first step (the lens, eq. 24). The polygons are inscribed in these discs.
+  ``|w| <= v_max``: the mean of two velocities in the speed polygon (eq. 27, inscribed).
+- **Obstacles and walls**: eq. (36) keeps each segment out of every enlarged box, and so does
+  the relaxation at :data:`SEGMENT_POINTS` points along it (a start cell is dropped for a
+  velocity cell when, for every start and velocity in the two cells, one of the points lies
+  inside a box) and at every sample; the street's band.
+- **Maneuvers**: from a state whose sample velocity (within ``a dt / 2`` of the segment's)
+  may be within the entry tolerance (eq. 34), the exit state ``Delta T_m`` later: the
+  displacement and the reversed exit velocity over the cells' headings. The path between is
+  not checked, nor the steady entry (eq. 35).
 - **Arrival**: a sample in the goal's disc at a whole second (eq. 16 arrives at the samples).
 
-The grid: velocity cells of ``h_v = a_disc dt / 6`` per axis (``a_disc`` the disc's; a
-half-step's change ``a dt / 2`` is :data:`SPREAD_CELLS` cells beyond the first step) and
-position cells of ``h_p = h_v dt / 2``, so a half-step's advance ``w dt / 2`` maps a cell onto
-exactly two. What the cells add is their width, once per half-step: one velocity cell (the
-change looks like 4 m/s^2 a step, not 3) and one position cell (0.25 m). The states are bits
-(``uint64`` words along ``y``), ``[vx, vy, x, y-word]``, stepped by :mod:`numba` kernels, 0.4 GB
-a grid on a 50 s street. Along ``x`` the grid covers what a flight arriving before ``t_cap``
-can reach (farther out, the way there and back alone takes ``t_cap``), so the bound is
-``min(first arrival, t_cap)``.
+The grid: velocity cells of ``h_v = a dt / (2 S)`` per axis (``S`` = :data:`SPREAD_CELLS`) and
+position cells of ``h_p = h_v dt / 2``, so a half segment's advance ``w dt / 2`` maps a cell
+onto exactly two. A step's change reaches the cells a disc of radius ``2 S`` cells can reach
+from a cell (the 13 x 13 box at ``S = 3``, less its corners); what the cells add is their
+width: one velocity cell a step and one position cell a half segment. The states are bits
+(``uint64`` words along ``y``), ``[wx, wy, x, y-word]``, stepped by :mod:`numba` kernels, three
+grids of 0.3 GB on a 34 s street. Along ``x`` the grid covers what a flight arriving before
+``t_cap`` can reach (farther out, the way there and back alone takes ``t_cap``), so the bound
+is ``min(first arrival, t_cap)``.
 
-Measured (``python -m ltima.training.evaluation.exact --reach``): on the 34 s slalom
-``hard:2500010`` it proves no arrival before 24 s where eq. (16)'s branch and bound proved
-18.6 s in 600 s (its best plan: 32 s), in 4-5 minutes on one core; cells half as wide across
-the street gave the same 24 s at four times the memory. What is left between 24 and 32 s is
-the relaxation's: the box where the model has a disc (both axes at full acceleration at once),
-the obstacles checked at the samples and midpoints only, and the cells.
+Measured (``python -m ltima.training.evaluation.exact --reach``) on the 34 s slalom
+``hard:2500010`` (eq. 16's best plan: 32 s, its branch and bound's 18.6 s after 600 s): no
+arrival before 26 s, in 5.5 minutes on one core. The relaxation before (``"samples"``: the
+buildings checked at the samples and segment midpoints only, a box of acceleration) proved
+24 s: doubling its acceleration took it to 17 s, velocity cells half as wide to 25 s (13 min),
+a disc in place of the box alone to 24 s; the segments between its points had cut the
+buildings' corners.
 
 Planar vehicles in a street (a finite band) only; the bound is eq. (16)'s (the model's disc
 beyond the first step): an environment flight, whose lens allows more, may beat it.
@@ -55,15 +60,27 @@ from ltima.experts.cost_to_go import planar_obstacles
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
-__all__ = ["ReachBound", "reach_bound", "MAX_WORDS", "SPREAD_CELLS"]
+__all__ = ["ReachBound", "reach_bound", "MAX_WORDS", "SPREAD_CELLS", "SEGMENT_POINTS", "METHOD"]
+
+METHOD = "segments"
+"""The relaxation's name, kept with every bound (``"samples"``: the earlier one, obstacles at the
+samples and segment midpoints only, a box of acceleration)."""
 
 MAX_WORDS = 120_000_000
-"""Most 64-cell words one grid may hold (960 MB; two are held)."""
+"""Most 64-cell words one grid may hold (960 MB; three are held)."""
 
 SPREAD_CELLS = 3
-"""Velocity cells of a half-step's change beyond the first step (``a dt / 2``): the cells are
-``a dt / 6`` wide. Six across the street gave the same bound on a 34 s slalom, at four times
-the memory."""
+"""Velocity cells of half a step's change beyond the first step (``a dt / 2``): the cells are
+``a dt / 6`` wide."""
+
+_SECTORS = 256
+_SECTOR = 2 * math.pi / _SECTORS
+"""Headings by which a maneuver's exits are merged [rad] (a cell's own heading range is wider
+at every speed a maneuver is entered at)."""
+
+SEGMENT_POINTS = 16
+"""Points per segment checked against the boxes: fractions ``1/16 .. 15/16`` (the samples are
+checked as states), 1.25 m apart at 20 m/s."""
 
 
 @dataclass
@@ -81,29 +98,60 @@ class ReachBound:
     """Wall time of the computation [s]."""
 
 
+def _stencil(radius: float) -> np.ndarray:
+    """Per velocity-x offset ``dx`` (index ``dx + R``), the largest ``|dy|`` of the cells a
+    change of norm at most ``radius`` [cells] can reach from a cell (``-1``: none): the cells
+    are half open, so an offset is reached iff ``max(|dx|-1, 0)^2 + max(|dy|-1, 0)^2 <
+    radius^2``."""
+    whole = abs(radius - round(radius)) < 1e-9
+    r2 = round(radius) ** 2 if whole else radius * radius + 1e-9
+    n = int(math.ceil(radius)) + 1
+    ks = np.full(2 * n + 1, -1, np.int64)
+    for dx in range(-n, n + 1):
+        for dy in range(n + 1):
+            if max(abs(dx) - 1, 0) ** 2 + max(dy - 1, 0) ** 2 < r2:
+                ks[dx + n] = dy
+    return ks
+
+
 @numba.njit(cache=True)
-def _spread_v(src, dst, k, live):
-    """``dst[j] = OR_{|i - j| <= k} src[i]`` along axis 0 (a velocity axis; the other one is
-    spread through transposed views, :func:`_spread`)."""
-    n0, n1, nx, nw = src.shape
+def _spread_disc(src, dst, ks, live, out_live, ybuf):
+    """``dst[jx + dx, jy + dy] = OR src[jx, jy]`` over ``|dy| <= ks[dx + R]`` (a disc's cells,
+    :func:`_stencil`), by rows: ``ybuf[k]`` holds a row spread by ``k`` along ``vy``."""
+    nvx, nvy, nx, nw = src.shape
+    n = (ks.shape[0] - 1) // 2
+    kmax = ks.max()
     dst[:] = 0
-    for j in range(n0):
-        for i in range(max(0, j - k), min(n0, j + k + 1)):
-            for j1 in range(n1):
-                if live[i, j1]:
-                    for x in range(nx):
-                        for w in range(nw):
-                            dst[j, j1, x, w] |= src[i, j1, x, w]
-
-
-def _spread(src: np.ndarray, dst: np.ndarray, k: int, live: np.ndarray, axis: int) -> np.ndarray:
-    """Spread ``src`` into ``dst`` by ``k`` cells along velocity ``axis``; returns the slices
-    that may now hold states."""
-    if axis == 0:
-        _spread_v(src, dst, k, live)
-    else:
-        _spread_v(src.transpose(1, 0, 2, 3), dst.transpose(1, 0, 2, 3), k, live.T)
-    return _dilate(live, k, axis)
+    out_live[:] = False
+    for jx in range(nvx):
+        row = False
+        for jy in range(nvy):
+            row |= live[jx, jy]
+        if not row:
+            continue
+        for jy in range(nvy):
+            if live[jx, jy]:
+                ybuf[0, jy] = src[jx, jy]
+            else:
+                ybuf[0, jy] = 0
+        for k in range(1, kmax + 1):
+            for jy in range(nvy):
+                ybuf[k, jy] = ybuf[k - 1, jy]
+                if jy - k >= 0 and live[jx, jy - k]:
+                    ybuf[k, jy] |= src[jx, jy - k]
+                if jy + k < nvy and live[jx, jy + k]:
+                    ybuf[k, jy] |= src[jx, jy + k]
+        for i in range(ks.shape[0]):
+            k, tx = ks[i], jx + i - n
+            if k < 0 or tx < 0 or tx >= nvx:
+                continue
+            for jy in range(nvy):
+                hit = False
+                for j2 in range(max(0, jy - k), min(nvy, jy + k + 1)):
+                    hit |= live[jx, j2]
+                if hit:
+                    out_live[tx, jy] = True
+                    dst[tx, jy] |= ybuf[k, jy]
 
 
 @numba.njit(cache=True)
@@ -168,19 +216,24 @@ def _shift_y(src, dst, j0, ny, live):
 
 @numba.njit(cache=True)
 def _shift_box(src, dst, dx0, dx1, dy0, dy1, ny):
-    """``dst |= src`` moved by every ``(dx, dy)`` in the box, a slice ``[x, words]``."""
-    nx = src.shape[0]
+    """``dst |= src`` moved by every ``(dx, dy)`` in the box, a slice ``[x, words]``: each
+    row spread along ``y`` once, then ORed into every row it moves to."""
+    nx, nw = src.shape
+    row = np.zeros(nw, np.uint64)
     for x in range(nx):
         empty = True
-        for w in range(src.shape[1]):
+        for w in range(nw):
             if src[x, w]:
                 empty = False
         if empty:
             continue
+        row[:] = 0
+        for dy in range(dy0, dy1 + 1):
+            _shift_bits(src[x], row, dy, ny)
         for dx in range(dx0, dx1 + 1):
             if 0 <= x + dx < nx:
-                for dy in range(dy0, dy1 + 1):
-                    _shift_bits(src[x], dst[x + dx], dy, ny)
+                for w in range(nw):
+                    dst[x + dx, w] |= row[w]
 
 
 @numba.njit(cache=True)
@@ -202,6 +255,50 @@ def _mask(state, free, live):
 
 
 @numba.njit(cache=True)
+def _mask_each(state, keep, live):
+    """``state &= keep`` slice by slice (a mask per velocity cell); live slices only."""
+    nvx, nvy, nx, nw = state.shape
+    for jx in range(nvx):
+        for jy in range(nvy):
+            if live[jx, jy]:
+                for x in range(nx):
+                    for w in range(nw):
+                        state[jx, jy, x, w] &= keep[jx, jy, x, w]
+
+
+@numba.njit(cache=True)
+def _clear_rows(out, x0, x1, y0, y1):
+    """Clear bits ``y0..y1`` of rows ``x0..x1`` of a packed ``[x, words]`` slice."""
+    for x in range(x0, x1 + 1):
+        for w in range(y0 // 64, y1 // 64 + 1):
+            lo, hi = max(y0 - 64 * w, 0), min(y1 - 64 * w, 63)
+            bits = ((np.uint64(1) << np.uint64(hi - lo + 1)) - np.uint64(1)) if hi - lo < 63 \
+                else np.uint64(0xFFFFFFFFFFFFFFFF)
+            out[x, w] &= ~(bits << np.uint64(lo))
+
+
+@numba.njit(cache=True)
+def _segments_free(out, lo, hi, x_lo, y_lo, h_p, step, j0, fractions, ny):
+    """Clear, for every velocity cell ``(jx, jy)``, the start cells from which every segment
+    ``p + s w dt`` (``p`` in the cell, ``w`` in the velocity cell, ``step = h_v dt``) has its
+    point at some fraction ``s`` inside a box's interior."""
+    nv, _, nx, _ = out.shape
+    for jx in range(nv):
+        for jy in range(nv):
+            mx, my = jx - j0, jy - j0
+            for o in range(lo.shape[0]):
+                for s in fractions:
+                    # x_lo + c h_p + s mx step > lo  and  x_lo + (c + 1) h_p + s (mx + 1) step <= hi
+                    cx0 = int(math.floor((lo[o, 0] - x_lo - s * mx * step) / h_p)) + 1
+                    cx1 = int(math.floor((hi[o, 0] - x_lo - s * (mx + 1) * step) / h_p)) - 1
+                    cy0 = int(math.floor((lo[o, 1] - y_lo - s * my * step) / h_p)) + 1
+                    cy1 = int(math.floor((hi[o, 1] - y_lo - s * (my + 1) * step) / h_p)) - 1
+                    cx0, cx1, cy0, cy1 = max(cx0, 0), min(cx1, nx - 1), max(cy0, 0), min(cy1, ny - 1)
+                    if cx0 <= cx1 and cy0 <= cy1:
+                        _clear_rows(out[jx, jy], cx0, cx1, cy0, cy1)
+
+
+@numba.njit(cache=True)
 def _meets(state, goal, live):
     nvx, nvy, nx, nw = state.shape
     for jx in range(nvx):
@@ -213,20 +310,6 @@ def _meets(state, goal, live):
                     if state[jx, jy, x, w] & goal[x, w]:
                         return True
     return False
-
-
-def _dilate(live: np.ndarray, k: int, axis: int) -> np.ndarray:
-    """Slices that a spread of ``k`` cells along ``axis`` can fill."""
-    out = live.copy()
-    n = live.shape[axis]
-    for d in range(1, k + 1):
-        if axis == 0:
-            out[d:] |= live[:n - d]
-            out[:n - d] |= live[d:]
-        else:
-            out[:, d:] |= live[:, :n - d]
-            out[:, :n - d] |= live[:, d:]
-    return out
 
 
 def _pack(cells: np.ndarray) -> np.ndarray:
@@ -284,6 +367,25 @@ class _Grid:
             blocked |= bx[:, None] & by[None, :]
         return _pack(~blocked)
 
+    def segments_free(self, world: World) -> np.ndarray:
+        """Per velocity cell, the start cells whose segments are not sure to cross a box
+        (:data:`SEGMENT_POINTS`): ``[vx, vy, x, y-word]``, packed."""
+        geo = world.geometry
+        keep = planar_obstacles(world) if geo.n else np.zeros(0, bool)
+        lo = np.ascontiguousarray(geo.lo[keep][:, :2], dtype=np.float64)
+        hi = np.ascontiguousarray(geo.hi[keep][:, :2], dtype=np.float64)
+        out = np.full((self.nv, self.nv, self.nx, self.nw), np.uint64(0xFFFFFFFFFFFFFFFF))
+        fractions = np.arange(1, SEGMENT_POINTS) / SEGMENT_POINTS
+        _segments_free(out, lo, hi, self.x_lo, self.y_lo, self.h_p, self.h_v * self.dt,
+                       self.j0, fractions, self.ny)
+        return out
+
+    def within(self, speed: float) -> np.ndarray:
+        """``[vx, vy]``: the velocity cells that meet the disc ``|v| <= speed``."""
+        lo = (np.arange(self.nv) - self.j0) * self.h_v
+        near = np.maximum(np.maximum(lo, -(lo + self.h_v)), 0.0)
+        return np.hypot(near[:, None], near[None, :]) <= speed + 1e-9
+
     def goal(self, world: World) -> np.ndarray:
         """Cells that meet the goal's closed disc (packed)."""
         g = np.asarray(world.goal, float)
@@ -295,21 +397,24 @@ class _Grid:
 
 
 def _maneuver_exits(grid: _Grid, vehicle: Vehicle, state: np.ndarray, live: np.ndarray,
-                    pending: dict, t: int) -> None:
-    """Add the exit states of every maneuver a live cell may enter to ``pending[t + dT]``."""
+                    pending: dict, t: int, slack: float) -> None:
+    """Add the exit states of every maneuver a live cell may enter to ``pending[t + dT]`` (as
+    ``(velocity cells, positions)`` pairs): the sample velocity is within ``slack`` [m/s] of
+    the cell's."""
     h, j0 = grid.h_v, grid.j0
     corners = np.array([[0, 0], [1, 0], [0, 1], [1, 1], [0.5, 0.5]])
     lo_v = (np.arange(grid.nv) - j0) * h  # per axis: each cell's lowest velocity,
     near1 = np.maximum(np.maximum(lo_v, -(lo_v + h)), 0.0)  # its smallest |v|
     far1 = np.maximum(np.abs(lo_v), np.abs(lo_v + h))  # and its largest
-    near2 = np.hypot(near1[:, None], near1[None, :])
-    far2 = np.hypot(far1[:, None], far1[None, :])
+    near2 = np.maximum(np.hypot(near1[:, None], near1[None, :]) - slack, 0.0)
+    far2 = np.hypot(far1[:, None], far1[None, :]) + slack
     for man in vehicle.maneuvers:
         lo_s, hi_s = man.v_in * (1 - man.speed_tolerance), man.v_in * (1 + man.speed_tolerance)
         arrive = t + int(round(man.duration / vehicle.dt))
         psi = np.deg2rad(man.dpsi_deg)
         c, s = math.cos(-psi), math.sin(-psi)  # heading change to the right
         reach = math.hypot(man.dx_h, man.dy_h)
+        groups: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for jx, jy in zip(*np.nonzero(live & (near2 <= hi_s) & (far2 >= lo_s))):
             vs = np.array([lo_v[jx], lo_v[jy]]) + h * corners
             vs = vs[np.hypot(vs[:, 0], vs[:, 1]) > 1e-9]
@@ -317,7 +422,8 @@ def _maneuver_exits(grid: _Grid, vehicle: Vehicle, state: np.ndarray, live: np.n
             right = np.stack([e[:, 1], -e[:, 0]], axis=1)
             disp = man.dx_h * right + man.dy_h * e
             out = man.v_ex * np.stack([c * e[:, 0] - s * e[:, 1], s * e[:, 0] + c * e[:, 1]], 1)
-            spread = h * math.sqrt(2.0) / max(float(near2[jx, jy]), h)  # heading range [rad]
+            # heading range [rad]: the cell's corners, its width and the slack about them
+            spread = (h * math.sqrt(2.0) + 2 * slack) / max(float(near2[jx, jy]), h)
             d_lo, d_hi = disp.min(0) - reach * spread, disp.max(0) + reach * spread
             o_lo, o_hi = out.min(0) - man.v_ex * spread, out.max(0) + man.v_ex * spread
             dx0, dx1 = int(math.floor(d_lo[0] / grid.h_p)), int(math.floor(d_hi[0] / grid.h_p)) + 1
@@ -326,12 +432,29 @@ def _maneuver_exits(grid: _Grid, vehicle: Vehicle, state: np.ndarray, live: np.n
             _shift_box(state[jx, jy], moved, dx0, dx1, dy0, dy1, grid.ny)
             if not moved.any():
                 continue
-            box = pending.setdefault(arrive, {})
-            for ox in range(grid.v_cell(o_lo[0]), grid.v_cell(o_hi[0]) + 1):
-                for oy in range(grid.v_cell(o_lo[1]), grid.v_cell(o_hi[1]) + 1):
-                    if 0 <= ox < grid.nv and 0 <= oy < grid.nv:
-                        key = (ox, oy)
-                        box[key] = box[key] | moved if key in box else moved.copy()
+            # merged by the cell's heading sector: the union of the exits' velocity cells
+            # with the union of their positions (a superset of the pairs)
+            mid = np.array([lo_v[jx], lo_v[jy]]) + 0.5 * h
+            sector = int(math.floor((math.atan2(mid[1], mid[0]) + math.pi) / _SECTOR)) % _SECTORS
+            mask, union = groups.setdefault(sector, (np.zeros((grid.nv, grid.nv), np.bool_),
+                                                     np.zeros_like(moved)))
+            union |= moved
+            ox0, ox1 = max(grid.v_cell(o_lo[0]), 0), min(grid.v_cell(o_hi[0]), grid.nv - 1)
+            oy0, oy1 = max(grid.v_cell(o_lo[1]), 0), min(grid.v_cell(o_hi[1]), grid.nv - 1)
+            mask[ox0:ox1 + 1, oy0:oy1 + 1] = True
+        pending.setdefault(arrive, []).extend(groups.values())
+
+
+@numba.njit(cache=True)
+def _add_exits(state, live, mask, moved):
+    """``state[jx, jy] |= moved`` for every velocity cell of ``mask``."""
+    for jx in range(mask.shape[0]):
+        for jy in range(mask.shape[1]):
+            if mask[jx, jy]:
+                live[jx, jy] = True
+                for x in range(moved.shape[0]):
+                    for w in range(moved.shape[1]):
+                        state[jx, jy, x, w] |= moved[x, w]
 
 
 def reach_bound(vehicle: Vehicle, world: World, state: np.ndarray, t_cap: float,
@@ -352,33 +475,41 @@ def reach_bound(vehicle: Vehicle, world: World, state: np.ndarray, t_cap: float,
     if int(np.prod(shape)) > max_words:
         raise ValueError(f"the grid {shape} has more than {max_words} words; lower t_cap")
     free, goal = grid.free(world), grid.goal(world)
+    segments = grid.segments_free(world)
+    speed = max([vehicle.v_max, float(np.hypot(x[3], x[4]))] + [m.v_ex for m in vehicle.maneuvers])
+    inside = grid.within(speed)
+    a, a0, h, dt = grid.a, grid.a0, grid.h_v, grid.dt
+    # a step's change of the segment velocity [cells], and the sample velocity's distance from
+    # the stored one [m/s], at t = 0 (the start's v_0), 1 and beyond
+    stencils = [_stencil(a0 * dt / (2 * h)), _stencil((a0 + a) * dt / (2 * h)),
+                _stencil(2 * SPREAD_CELLS)]
+    slack = [0.0, a0 * dt / 2, a * dt / 2]
     cur = np.zeros(shape, np.uint64)
     tmp = np.zeros(shape, np.uint64)
+    ybuf = np.zeros((max(int(k.max()) for k in stencils) + 1, *shape[1:]), np.uint64)
     live = np.zeros(shape[:2], np.bool_)
+    spread_live = np.zeros_like(live)
     jx, jy = grid.v_cell(x[3]), grid.v_cell(x[4])
     px, py = grid.x_cell(x[0]), grid.y_cell(x[1])
     cur[jx, jy, px, py // 64] = np.uint64(1) << np.uint64(py % 64)
     live[jx, jy] = True
-    pending: dict[int, dict] = {}
+    pending: dict[int, list] = {}
     steps = int(math.floor(t_cap / vehicle.dt + 1e-9))
-    first = int(math.ceil(0.5 * grid.a0 * grid.dt / grid.h_v - 1e-9))
     for t in range(steps):
-        _maneuver_exits(grid, vehicle, cur, live, pending, t)
-        k = first if t == 0 else SPREAD_CELLS
-        # half-step A: the velocity spreads, then the position moves by the new velocity
-        live = _spread(cur, tmp, k, live, 0)
-        live = _spread(tmp, cur, k, live, 1)
+        _maneuver_exits(grid, vehicle, cur, live, pending, t, slack[min(t, 2)])
+        # the next segment's velocity, within the speed disc, its segment clear of the boxes
+        _spread_disc(cur, tmp, stencils[min(t, 2)], live, spread_live, ybuf)
+        cur, tmp, live, spread_live = tmp, cur, spread_live, live
+        live &= inside
+        _mask_each(cur, segments, live)
+        # the position moves by it, to the segment's midpoint, then to the next sample
         _shift_x(cur, tmp, grid.j0, live)
         _shift_y(tmp, cur, grid.j0, grid.ny, live)
         _mask(cur, free, live)
-        # half-step B: the position moves by the midpoint's velocity, then the velocity spreads
         _shift_x(cur, tmp, grid.j0, live)
         _shift_y(tmp, cur, grid.j0, grid.ny, live)
-        live = _spread(cur, tmp, k, live, 0)
-        live = _spread(tmp, cur, k, live, 1)
-        for (ox, oy), moved in pending.pop(t + 1, {}).items():
-            cur[ox, oy] |= moved
-            live[ox, oy] = True
+        for mask, moved in pending.pop(t + 1, []):
+            _add_exits(cur, live, mask, moved)
         _mask(cur, free, live)
         if _meets(cur, goal, live):
             return ReachBound((t + 1) * vehicle.dt, True, shape, time.perf_counter() - t_start)

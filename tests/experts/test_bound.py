@@ -12,7 +12,7 @@ from ltima.experts.bound import reach_bound
 from ltima.experts.strategies import PlannerConfig, shortest_time_plan
 from ltima_gym.scenarios import load_scenario
 from ltima_gym.vehicle import XCELL
-from ltima_gym.world import Street, World
+from ltima_gym.world import Box, Street, World
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 EMPTY = World(goal=(100.0, 0.0, 0.0), street=Street(width=40.0))
@@ -41,6 +41,19 @@ def test_the_bound_sees_the_building_and_stays_below_the_proven_optimum():
     open_street = reach_bound(XCELL, dataclasses.replace(sc.world, obstacles=()), x, 10.0)
     assert walled.arrived and open_street.arrived
     assert open_street.bound < walled.bound <= 9.0
+
+
+def test_a_wall_thinner_than_a_step_is_not_jumped():
+    # a 3 m wall across the street (no safety margin): at 15-20 m/s a step covers 15-20 m, so
+    # the samples and the segments' midpoints alone (7.5-10 m apart) can fall on either side
+    # of it; the segment's points (1.25 m apart at 20 m/s) cannot
+    wall = Box((50.0, -30.0, -100.0), (53.0, 30.0, 100.0))
+    world = World(goal=(100.0, 0.0, 0.0), street=Street(width=20.0), obstacles=(wall,),
+                  safety_margin=0.0)
+    start = np.array([0.0, 0.0, 0.0, 15.0, 0.0, 0.0])
+    assert reach_bound(XCELL, dataclasses.replace(world, obstacles=()), start, 8.0).arrived
+    b = reach_bound(XCELL, world, start, 8.0)
+    assert not b.arrived and b.bound == 8.0
 
 
 def test_no_arrival_before_the_cap_returns_the_cap():

@@ -221,13 +221,13 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
 def reach_case(key: str, t_cap: float) -> dict[str, Any]:
     """The reachability bound of case ``key`` (:func:`ltima.experts.bound.reach_bound`) up to
     ``t_cap`` [s]: one line of the tightening pass."""
-    from ltima.experts.bound import reach_bound
+    from ltima.experts.bound import METHOD, reach_bound
     from ltima_gym.vehicle import XCELL
 
     sc = SuiteCase(key).scenario()
     b = reach_bound(XCELL, sc.world, np.asarray(sc.start_state, dtype=float), t_cap)
     return {"case": key, "bound": b.bound, "arrived": b.arrived, "t_cap": t_cap,
-            "cells": list(b.cells), "seconds": b.seconds, "commit": commit()}
+            "cells": list(b.cells), "seconds": b.seconds, "method": METHOD, "commit": commit()}
 
 
 def _reachable(key: str) -> bool:
@@ -240,8 +240,11 @@ def tighten(data: dict, workers: int, partial: Path, compute: bool = True) -> in
     (:func:`reach_case`, up to its arrival time, else the expert's), in place; resumable (every
     bound appended to ``partial`` at once). A bound that meets the arrival time proves it
     optimal (``"proof": "reachability"``); ``compute=False`` applies only the bounds already in
-    ``partial``. Returns how many bounds rose."""
-    done = _read(partial)
+    ``partial``. Lines of another relaxation (:data:`ltima.experts.bound.METHOD`) are computed
+    again. Returns how many bounds rose."""
+    from ltima.experts.bound import METHOD
+
+    done = {k: v for k, v in _read(partial).items() if v.get("method", "samples") == METHOD}
     todo = []
     for key, rec in data["cases"].items():
         cap = rec.get("arrival_time") or rec.get("expert", {}).get("arrival_time")
@@ -255,7 +258,7 @@ def tighten(data: dict, workers: int, partial: Path, compute: bool = True) -> in
         if rec is None or rec["status"] == "optimal":
             continue
         rec["reach_bound"] = {k: line[k] for k in ("bound", "arrived", "t_cap", "cells",
-                                                   "seconds", "commit")}
+                                                   "seconds", "method", "commit")}
         if line["bound"] > rec["lower_bound"]:
             rec.setdefault("solver_bound", rec["lower_bound"])  # what branch and bound proved
             rec["lower_bound"], rec["bound_by"] = line["bound"], "reachability"

@@ -1,8 +1,10 @@
 """The reference generator's second pass: the cases left feasible solved again under a larger
 limit, resumable, and its record kept only where it proves more."""
 
+import json
 from types import SimpleNamespace
 
+from ltima.experts.bound import METHOD
 from ltima.training.common.suites import suite
 from ltima.training.evaluation import exact
 
@@ -85,7 +87,8 @@ def test_the_reach_pass_raises_bounds_proves_where_it_meets_the_arrival_and_resu
         computed.append(key)
         return {"case": key, "bound": {"paper:paper1": 10.0, "paper:paper2": 9.0,
                                        "paper:paper3": 5.0}[key], "arrived": True,
-                "t_cap": t_cap, "cells": [1, 1, 1, 1], "seconds": 1.0, "commit": "x"}
+                "t_cap": t_cap, "cells": [1, 1, 1, 1], "seconds": 1.0, "method": METHOD,
+                "commit": "x"}
 
     monkeypatch.setattr(exact, "reach_case", reach_case)
     rec = {"status": "feasible", "arrival_time": 10.0, "lower_bound": 7.0,
@@ -111,6 +114,11 @@ def test_the_reach_pass_raises_bounds_proves_where_it_meets_the_arrival_and_resu
     computed.clear()
     exact.tighten(again, 1, partial)  # resumed from the file: nothing computed twice
     assert computed == [] and again["cases"]["paper:paper1"]["status"] == "optimal"
+    stale = {**json.loads(partial.read_text().splitlines()[0]), "method": "samples"}
+    other = tmp_path / "other.json.reach.jsonl"
+    other.write_text(json.dumps(stale) + "\n")
+    exact.tighten({"cases": {stale["case"]: dict(rec)}}, 1, other)
+    assert computed == [stale["case"]]  # another relaxation's bound is computed again
 
 
 def test_refreshing_the_flights_replaces_the_policies_flights_and_keeps_the_solves(
