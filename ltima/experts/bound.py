@@ -155,19 +155,17 @@ def _spread_disc(src, dst, ks, live, out_live, ybuf):
 
 
 @numba.njit(cache=True)
-def _shift_x(src, dst, j0, live):
-    """Each velocity-x slice moved along x by its own velocity: ``+ (jx - j0) + {0, 1}`` cells."""
+def _shift_x(src, dst, lo, hi, live):
+    """Each velocity-x slice ``jx`` moved along x by ``lo[jx] .. hi[jx]`` cells (its half
+    segment's advance, :meth:`_Grid.offsets`)."""
     nvx, nvy, nx = src.shape[0], src.shape[1], src.shape[2]
     dst[:] = 0
     for jx in range(nvx):
-        off = jx - j0
         for jy in range(nvy):
             if not live[jx, jy]:
                 continue
-            for s in range(2):
-                d = off + s
-                lo, hi = max(0, -d), min(nx, nx - d)
-                for x in range(lo, hi):
+            for d in range(lo[jx], hi[jx] + 1):
+                for x in range(max(0, -d), min(nx, nx - d)):
                     for w in range(src.shape[3]):
                         dst[jx, jy, x + d, w] |= src[jx, jy, x, w]
 
@@ -201,17 +199,17 @@ def _shift_bits(word_src, word_dst, d, ny):
 
 
 @numba.njit(cache=True)
-def _shift_y(src, dst, j0, ny, live):
+def _shift_y(src, dst, lo, hi, ny, live):
+    """Each velocity-y slice ``jy`` moved along y by ``lo[jy] .. hi[jy]`` cells."""
     nvx, nvy, nx = src.shape[0], src.shape[1], src.shape[2]
     dst[:] = 0
     for jx in range(nvx):
         for jy in range(nvy):
             if not live[jx, jy]:
                 continue
-            off = jy - j0
             for x in range(nx):
-                for s in range(2):
-                    _shift_bits(src[jx, jy, x], dst[jx, jy, x], off + s, ny)
+                for d in range(lo[jy], hi[jy] + 1):
+                    _shift_bits(src[jx, jy, x], dst[jx, jy, x], d, ny)
 
 
 @numba.njit(cache=True)
@@ -326,12 +324,14 @@ class _Grid:
     """Cell geometry of one case: velocity cells ``[j h_v, (j+1) h_v)`` for ``j - j0`` in
     ``[-n, n]``, position cells ``[x_lo + i h_p, ...)``, ``[y_lo + i h_p, ...)``."""
 
-    def __init__(self, vehicle: Vehicle, world: World, start: np.ndarray, t_cap: float) -> None:
+    def __init__(self, vehicle: Vehicle, world: World, start: np.ndarray, t_cap: float,
+                 spread: int = SPREAD_CELLS) -> None:
         self.a = min(m.a_min for m in vehicle.modes)
         self.a0 = max(m.a_max for m in vehicle.modes)
         self.dt = vehicle.dt
-        self.h_v = self.a * self.dt / (2 * SPREAD_CELLS)
-        self.h_p = self.h_v * self.dt / 2
+        self.spread = spread
+        self.h_v = self.a * self.dt / (2 * spread)
+        self.h_p = self.a * self.dt ** 2 / 12  # a half segment's quantum at 3 cells
         self.j0 = int(math.ceil(vehicle.v_max / self.h_v - 1e-9))
         self.nv = 2 * self.j0 + 1
         band = world.geometry.band
@@ -344,6 +344,13 @@ class _Grid:
         self.nx = int(math.ceil((abs(xg - x0) + 2 * max(reach, 0.0)) / self.h_p)) + 3
         self.ny = int(math.floor((band[1] - band[0]) / self.h_p)) + 1
         self.nw = (self.ny + 63) // 64
+
+    def offsets(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per velocity cell ``j``, the position cells ``lo[j] .. hi[j]`` a half segment moves
+        a cell by: ``w dt / 2`` in ``[m, m + 1) 3 / S`` cells, ``m = j - j0``, plus the cell."""
+        m = np.arange(self.nv) - self.j0
+        s = self.spread
+        return (3 * m) // s, -((-(s + 3 * (m + 1))) // s) - 1
 
     def v_cell(self, v: float) -> int:
         return int(math.floor(v / self.h_v)) + self.j0
@@ -458,9 +465,11 @@ def _add_exits(state, live, mask, moved):
 
 
 def reach_bound(vehicle: Vehicle, world: World, state: np.ndarray, t_cap: float,
-                max_words: int = MAX_WORDS) -> ReachBound:
+                max_words: int = MAX_WORDS, spread: int = SPREAD_CELLS) -> ReachBound:
     """The first whole second at which the relaxation (module docstring) can be in the goal,
-    or ``t_cap`` if it cannot before: no plan of eq. (16) from ``state`` arrives earlier."""
+    or ``t_cap`` if it cannot before: no plan of eq. (16) from ``state`` arrives earlier.
+    ``spread``: velocity cells of half a step's change (finer cells, a tighter bound: memory
+    and time grow with its square)."""
     if not vehicle.planar:
         raise ValueError("reach_bound takes planar vehicles only")
     band = world.geometry.band
@@ -468,9 +477,12 @@ def reach_bound(vehicle: Vehicle, world: World, state: np.ndarray, t_cap: float,
         raise ValueError("reach_bound needs a street (a finite band of y)")
     if not (math.isfinite(t_cap) and t_cap > 0):
         raise ValueError(f"t_cap must be a positive number of seconds, got {t_cap}")
+    if isinstance(spread, bool) or not isinstance(spread, int) or spread < 1:
+        raise ValueError(f"spread must be an integer >= 1 (cells), got {spread!r}")
     t_start = time.perf_counter()
     x = np.asarray(state, float).reshape(-1)
-    grid = _Grid(vehicle, world, x, t_cap)
+    grid = _Grid(vehicle, world, x, t_cap, spread)
+    lo, hi = grid.offsets()
     shape = (grid.nv, grid.nv, grid.nx, grid.nw)
     if int(np.prod(shape)) > max_words:
         raise ValueError(f"the grid {shape} has more than {max_words} words; lower t_cap")
@@ -482,7 +494,7 @@ def reach_bound(vehicle: Vehicle, world: World, state: np.ndarray, t_cap: float,
     # a step's change of the segment velocity [cells], and the sample velocity's distance from
     # the stored one [m/s], at t = 0 (the start's v_0), 1 and beyond
     stencils = [_stencil(a0 * dt / (2 * h)), _stencil((a0 + a) * dt / (2 * h)),
-                _stencil(2 * SPREAD_CELLS)]
+                _stencil(2 * spread)]
     slack = [0.0, a0 * dt / 2, a * dt / 2]
     cur = np.zeros(shape, np.uint64)
     tmp = np.zeros(shape, np.uint64)
@@ -503,11 +515,11 @@ def reach_bound(vehicle: Vehicle, world: World, state: np.ndarray, t_cap: float,
         live &= inside
         _mask_each(cur, segments, live)
         # the position moves by it, to the segment's midpoint, then to the next sample
-        _shift_x(cur, tmp, grid.j0, live)
-        _shift_y(tmp, cur, grid.j0, grid.ny, live)
+        _shift_x(cur, tmp, lo, hi, live)
+        _shift_y(tmp, cur, lo, hi, grid.ny, live)
         _mask(cur, free, live)
-        _shift_x(cur, tmp, grid.j0, live)
-        _shift_y(tmp, cur, grid.j0, grid.ny, live)
+        _shift_x(cur, tmp, lo, hi, live)
+        _shift_y(tmp, cur, lo, hi, grid.ny, live)
         for mask, moved in pending.pop(t + 1, []):
             _add_exits(cur, live, mask, moved)
         _mask(cur, free, live)

@@ -66,5 +66,7 @@ def test_bad_input_is_refused():
         reach_bound(XCELL, World(goal=(100.0, 0.0, 0.0)), np.zeros(6), 10.0)
     with pytest.raises(ValueError, match="t_cap"):
         reach_bound(XCELL, EMPTY, np.zeros(6), 0.0)
+    with pytest.raises(ValueError, match="spread"):
+        reach_bound(XCELL, EMPTY, np.zeros(6), 10.0, spread=0)
     with pytest.raises(ValueError, match="planar"):
         reach_bound(dataclasses.replace(XCELL, planar=False), EMPTY, np.zeros(6), 10.0)
