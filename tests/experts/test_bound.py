@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,22 @@ def test_a_wall_thinner_than_a_step_is_not_jumped():
     assert reach_bound(XCELL, dataclasses.replace(world, obstacles=()), start, 8.0).arrived
     b = reach_bound(XCELL, world, start, 8.0)
     assert not b.arrived and b.bound == 8.0
+
+
+@pytest.mark.parametrize("key", ["hard:2500007", pytest.param("hard:2500044", marks=pytest.mark.slow),
+                                 pytest.param("hard:2500017", marks=pytest.mark.slow)])
+def test_the_bound_never_passes_the_proven_optimum_of_a_held_out_case(key):
+    # the reference's proofs (eq. 16 by branch and bound, 60 s): hard:2500007 7 s and
+    # hard:2500044 8 s, where the relaxation meets the optimum, hard:2500017 14 s (12 s)
+    from ltima.training.common.suites import SuiteCase
+    from ltima.training.evaluation.reference import EXACT_FILE
+
+    rec = json.loads(EXACT_FILE.read_text())["cases"][key]
+    assert rec["status"] == "optimal" and "proof" not in rec  # (branch and bound's proof)
+    sc = SuiteCase(key).scenario()
+    b = reach_bound(XCELL, sc.world, np.asarray(sc.start_state, dtype=float),
+                    rec["arrival_time"] + 1.0)
+    assert b.arrived and rec["arrival_time"] - 3.0 <= b.bound <= rec["arrival_time"]
 
 
 def test_no_arrival_before_the_cap_returns_the_cap():
