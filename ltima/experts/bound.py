@@ -26,8 +26,9 @@ it, ``w_{k-1} = (v_{k-1} + v_k) / 2`` (the model's Tustin update is ``p_{k+1} = 
 - **Arrival**: a sample in the goal's disc at a whole second (eq. 16 arrives at the samples).
 
 The grid: velocity cells of ``h_v = a dt / (2 S)`` per axis (``S`` = :data:`SPREAD_CELLS`) and
-position cells of ``h_p = h_v dt / 2``, so a half segment's advance ``w dt / 2`` maps a cell
-onto exactly two. A step's change reaches the cells a disc of radius ``2 S`` cells can reach
+position cells of ``h_p = a dt^2 / 12`` (``h_v dt / 2`` at ``S = 3``, so a half segment's
+advance ``w dt / 2`` maps a cell onto exactly two; at other ``S`` onto the cells
+:meth:`_Grid.offsets` names). A step's change reaches the cells a disc of radius ``2 S`` cells can reach
 from a cell (the 13 x 13 box at ``S = 3``, less its corners); what the cells add is their
 width: one velocity cell a step and one position cell a half segment. The states are bits
 (``uint64`` words along ``y``), ``[wx, wy, x, y-word]``, stepped by :mod:`numba` kernels, three
@@ -74,9 +75,9 @@ SPREAD_CELLS = 3
 ``a dt / 6`` wide."""
 
 _SECTORS = 256
+"""Heading sectors by which a maneuver's exits are merged (1.4 degrees each; a cell's own
+heading range is wider at every speed a maneuver is entered at)."""
 _SECTOR = 2 * math.pi / _SECTORS
-"""Headings by which a maneuver's exits are merged [rad] (a cell's own heading range is wider
-at every speed a maneuver is entered at)."""
 
 SEGMENT_POINTS = 16
 """Points per segment checked against the boxes: fractions ``1/16 .. 15/16`` (the samples are
@@ -387,10 +388,15 @@ class _Grid:
                        self.j0, fractions, self.ny)
         return out
 
-    def within(self, speed: float) -> np.ndarray:
-        """``[vx, vy]``: the velocity cells that meet the disc ``|v| <= speed``."""
+    def axis_speeds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per velocity cell of an axis: its lowest velocity, its smallest and largest |v|."""
         lo = (np.arange(self.nv) - self.j0) * self.h_v
         near = np.maximum(np.maximum(lo, -(lo + self.h_v)), 0.0)
+        return lo, near, np.maximum(np.abs(lo), np.abs(lo + self.h_v))
+
+    def within(self, speed: float) -> np.ndarray:
+        """``[vx, vy]``: the velocity cells that meet the disc ``|v| <= speed``."""
+        _, near, _ = self.axis_speeds()
         return np.hypot(near[:, None], near[None, :]) <= speed + 1e-9
 
     def goal(self, world: World) -> np.ndarray:
@@ -408,11 +414,9 @@ def _maneuver_exits(grid: _Grid, vehicle: Vehicle, state: np.ndarray, live: np.n
     """Add the exit states of every maneuver a live cell may enter to ``pending[t + dT]`` (as
     ``(velocity cells, positions)`` pairs): the sample velocity is within ``slack`` [m/s] of
     the cell's."""
-    h, j0 = grid.h_v, grid.j0
+    h = grid.h_v
     corners = np.array([[0, 0], [1, 0], [0, 1], [1, 1], [0.5, 0.5]])
-    lo_v = (np.arange(grid.nv) - j0) * h  # per axis: each cell's lowest velocity,
-    near1 = np.maximum(np.maximum(lo_v, -(lo_v + h)), 0.0)  # its smallest |v|
-    far1 = np.maximum(np.abs(lo_v), np.abs(lo_v + h))  # and its largest
+    lo_v, near1, far1 = grid.axis_speeds()
     near2 = np.maximum(np.hypot(near1[:, None], near1[None, :]) - slack, 0.0)
     far2 = np.hypot(far1[:, None], far1[None, :]) + slack
     for man in vehicle.maneuvers:

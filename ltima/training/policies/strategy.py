@@ -453,8 +453,8 @@ class StrategyPlanner:
                 self.stats["progress_repairs"] += 1
         if chosen is not None:
             self._stalled = self._stalled + 1 if self._no_progress(chosen[2]) else 0
-            if self._stalled >= STALL_LIMIT:
-                chosen, self._stalled = None, 0
+            if self._stalled >= STALL_LIMIT:  # (the MILP's decision below resets the count)
+                chosen = None
                 self.stats["stall_fallbacks"] += 1
         model = None if self._context is None else self._context.model
         if chosen is not None:
