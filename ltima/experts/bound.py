@@ -7,42 +7,51 @@ nothing. Reachability does not relax the obstacles; it relaxes the dynamics, a l
 form a grid of cells follows exactly. Every plan of eq. (16) maps to a path of the relaxation,
 so a time the relaxation cannot arrive by, no plan arrives by.
 
-The relaxation's state is a position sample ``p_k`` and the velocity of the segment flown into
-it, ``w_{k-1} = (v_{k-1} + v_k) / 2`` (the model's Tustin update is ``p_{k+1} = p_k + w_k dt``):
+Two relaxations (:data:`METHODS`; :data:`METHOD` the default):
 
-- **Steps**: ``|w_k - w_{k-1}| = |(v_{k+1} - v_k) + (v_k - v_{k-1})| / 2 <= a dt``, a disc, with
-  ``a`` eq. (32)'s merged disc beyond the first step; from the start ``|w_0 - v_0| <= a_0 dt /
-  2`` and ``|w_1 - w_0| <= (a_0 + a) dt / 2``, ``a_0`` the largest acceleration of any mode's
-  profile at the first step (the lens, eq. 24). The polygons are inscribed in these discs.
-  ``|w| <= v_max``: the mean of two velocities in the speed polygon (eq. 27, inscribed).
-- **Obstacles and walls**: eq. (36) keeps each segment out of every enlarged box, and so does
-  the relaxation at :data:`SEGMENT_POINTS` points along it (a start cell is dropped for a
-  velocity cell when, for every start and velocity in the two cells, one of the points lies
-  inside a box) and at every sample; the street's band.
-- **Maneuvers**: from a state whose sample velocity (within ``a dt / 2`` of the segment's)
-  may be within the entry tolerance (eq. 34), the exit state ``Delta T_m`` later: the
-  displacement and the reversed exit velocity over the cells' headings. The path between is
-  not checked, nor the steady entry (eq. 35).
-- **Arrival**: a sample in the goal's disc at a whole second (eq. 16 arrives at the samples).
+``"pairs"``: the state is a sample ``(p_k, v_k)``, position and velocity, and a step pairs every
+velocity cell with every cell its change reaches (the model's Tustin update is ``p_{k+1} = p_k
++ (v_k + v_{k+1}) dt / 2``):
+
+- **Steps**: ``v_{k+1} - v_k`` in eq. (16)'s own polygons: at the first step the lens of
+  eq. (31)-(32) at the start's known velocity (any mode its speed allows), beyond it the merged
+  disc's polygon (eq. 32); the command polygon (eq. 28, ``u = (v_{k+1} - a v_k) / b`` on the
+  pair's cells); ``v_{k+1}`` in the speed polygon (eq. 27). A cell pair is kept where the
+  polygons meet the cells' difference (no separating axis among the polygon's normals).
+- **Obstacles and walls**: eq. (36) puts both ends of each segment beyond one common face of
+  every enlarged box (a segment that clears a box corner diagonally is not enough); a start
+  cell is dropped for a pair when, for every start and every segment velocity ``w = (v_k +
+  v_{k+1}) / 2`` in the pair's cells, some box has no such face. The samples stay out of the
+  boxes; the street's band.
+- **Maneuvers**: from a sample whose speed may be within the entry tolerance (eq. 34), the exit
+  state ``Delta T_m`` later: the displacement and the reversed exit velocity over the cell's
+  headings. The path between is not checked, nor the steady entry (eq. 35).
+- **Arrival**: a sample in the goal's polygon (:func:`ltima.experts.strategies.arrival_rows`)
+  at a whole second (eq. 16 arrives at the samples).
+
+``"segments"`` (the default before): the state is ``p_k`` and the segment velocity ``w_{k-1}``,
+``|w_k - w_{k-1}| <= a dt`` a disc (``a_0`` the lens's largest at the start), ``|w| <= v_max``,
+the face rule on each segment (above), maneuver entries ``a dt / 2`` about the segment's
+velocity, the goal's disc. Its ``w`` may turn by ``a dt`` at every step, where the samples'
+velocities cannot (``w_k - w_{k-1}`` is the mean of two changes): a relaxation of the pairs'.
 
 The grid: velocity cells of ``h_v = a dt / (2 S)`` per axis (``S`` = :data:`SPREAD_CELLS`) and
-position cells of ``h_p = a dt^2 / 12`` (``h_v dt / 2`` at ``S = 3``, so a half segment's
-advance ``w dt / 2`` maps a cell onto exactly two; at other ``S`` onto the cells
-:meth:`_Grid.offsets` names). A step's change reaches the cells a disc of radius ``2 S`` cells can reach
-from a cell (the 13 x 13 box at ``S = 3``, less its corners); what the cells add is their
-width: one velocity cell a step and one position cell a half segment. The states are bits
-(``uint64`` words along ``y``), ``[wx, wy, x, y-word]``, stepped by :mod:`numba` kernels, three
-grids of 0.3 GB on a 34 s street. Along ``x`` the grid covers what a flight arriving before
+position cells of ``h_p = a dt^2 / 12`` (``h_v dt / 2`` at ``S = 3``: a half segment's advance
+moves a cell onto exactly two, a pair's whole step onto three). What the cells add is their
+width: one velocity cell a step and the cells a step's advance spans. The states are bits
+(``uint64`` words along ``y``), ``[vx, vy, x, y-word]``, stepped by :mod:`numba` kernels, three
+grids of 0.3 GB on a 34 s street (``"pairs"``: and the masks of the ``(2 n_v - 1)^2`` segment
+velocities, four times a grid). Along ``x`` the grid covers what a flight arriving before
 ``t_cap`` can reach (farther out, the way there and back alone takes ``t_cap``), so the bound
 is ``min(first arrival, t_cap)``.
 
-Measured (``python -m ltima.training.evaluation.exact --reach``) on the 34 s slalom
-``hard:2500010`` (eq. 16's best plan: 32 s, its branch and bound's 18.6 s after 600 s): no
-arrival before 26 s, in 5.5 minutes on one core. The relaxation before (``"samples"``: the
-buildings checked at the samples and segment midpoints only, a box of acceleration) proved
-24 s: doubling its acceleration took it to 17 s, velocity cells half as wide to 25 s (13 min),
-a disc in place of the box alone to 24 s; the segments between its points had cut the
-buildings' corners.
+Measured against eq. (16)'s proven optima (``t_cap`` = optimum + 1 s; ``"segments"`` in
+brackets): the empty street from rest (9 s, by hand in the tests) 9 s (8 s), lee-north 8 s
+(8 s; with the buildings checked at points along the segments, 7 s), lee-middle 8 s (8 s,
+proven 9 s), ``hard:2500029`` 14 s (14 s; with the points, 13 s; proven 16 s), ``hard:2500017`` 12 s (12 s, proven
+14 s), in the same time (41 s on ``hard:2500017``). What is left there is the cells: velocity
+and position cells half as wide (``spread=6, fine=2``: 16 times the memory) gave
+``hard:2500017`` 13 s; the maneuvers are not it (none: 12 s).
 
 Planar vehicles in a street (a finite band) only; the bound is eq. (16)'s (the model's disc
 beyond the first step): an environment flight, whose lens allows more, may beat it.
@@ -61,11 +70,15 @@ from ltima.experts.cost_to_go import planar_obstacles
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
-__all__ = ["ReachBound", "reach_bound", "MAX_WORDS", "SPREAD_CELLS", "SEGMENT_POINTS", "METHOD"]
+__all__ = ["ReachBound", "reach_bound", "MAX_WORDS", "SPREAD_CELLS", "FACE_TOL", "METHOD", "METHODS"]
 
-METHOD = "segments"
-"""The relaxation's name, kept with every bound (``"samples"``: the earlier one, obstacles at the
-samples and segment midpoints only, a box of acceleration)."""
+METHODS = ("segments", "pairs")
+"""The relaxations :func:`reach_bound` offers (module docstring); ``"samples"`` names the earliest,
+no longer offered (obstacles at the samples and segment midpoints only, a box of
+acceleration)."""
+
+METHOD = "pairs"
+"""The default relaxation, kept with every bound."""
 
 MAX_WORDS = 120_000_000
 """Most 64-cell words one grid may hold (960 MB; three are held)."""
@@ -79,9 +92,9 @@ _SECTORS = 256
 heading range is wider at every speed a maneuver is entered at)."""
 _SECTOR = 2 * math.pi / _SECTORS
 
-SEGMENT_POINTS = 16
-"""Points per segment checked against the boxes: fractions ``1/16 .. 15/16`` (the samples are
-checked as states), 1.25 m apart at 20 m/s."""
+FACE_TOL = 1e-6 + 1e-9
+"""How far inside a face a plan's point may lie [m]: the lazy rows' tolerance
+(:meth:`ltima.experts.obstacles.ObstacleRows.violations`), and a little."""
 
 
 @dataclass
@@ -277,24 +290,141 @@ def _clear_rows(out, x0, x1, y0, y1):
 
 
 @numba.njit(cache=True)
-def _segments_free(out, lo, hi, x_lo, y_lo, h_p, step, j0, fractions, ny):
-    """Clear, for every velocity cell ``(jx, jy)``, the start cells from which every segment
-    ``p + s w dt`` (``p`` in the cell, ``w`` in the velocity cell, ``step = h_v dt``) has its
-    point at some fraction ``s`` inside a box's interior."""
+def _faces_free(out, lo, hi, x_lo, y_lo, h_p, v_lo, width, dt, tol, ny):
+    """Clear, for every velocity cell ``(jx, jy)`` (``[v_lo[j], v_lo[j] + width)`` per axis),
+    the start cells from which no segment ``p -> p + w dt`` (``p`` in the cell, ``w`` in the
+    velocity cell) has both ends beyond one common face of some box (within ``tol``)."""
     nv, _, nx, _ = out.shape
     for jx in range(nv):
         for jy in range(nv):
-            mx, my = jx - j0, jy - j0
             for o in range(lo.shape[0]):
-                for s in fractions:
-                    # x_lo + c h_p + s mx step > lo  and  x_lo + (c + 1) h_p + s (mx + 1) step <= hi
-                    cx0 = int(math.floor((lo[o, 0] - x_lo - s * mx * step) / h_p)) + 1
-                    cx1 = int(math.floor((hi[o, 0] - x_lo - s * (mx + 1) * step) / h_p)) - 1
-                    cy0 = int(math.floor((lo[o, 1] - y_lo - s * my * step) / h_p)) + 1
-                    cy1 = int(math.floor((hi[o, 1] - y_lo - s * (my + 1) * step) / h_p)) - 1
-                    cx0, cx1, cy0, cy1 = max(cx0, 0), min(cx1, nx - 1), max(cy0, 0), min(cy1, ny - 1)
-                    if cx0 <= cx1 and cy0 <= cy1:
-                        _clear_rows(out[jx, jy], cx0, cx1, cy0, cy1)
+                # face lo_a fails for every p, w: the ends' larger coordinate, c + max(0, w_lo
+                # dt) at the cell's least, passes lo_a + tol; face hi_a fails for every p, w:
+                # the ends' smaller one, below (c + h_p) + min(0, w_hi dt), stays under
+                # hi_a - tol (the cells are half open: strict)
+                ax0 = max(0.0, v_lo[jx] * dt)
+                ax1 = min(0.0, (v_lo[jx] + width) * dt)
+                ay0 = max(0.0, v_lo[jy] * dt)
+                ay1 = min(0.0, (v_lo[jy] + width) * dt)
+                cx0 = int(math.floor((lo[o, 0] + tol - ax0 - x_lo) / h_p)) + 1
+                cx1 = int(math.ceil((hi[o, 0] - tol - ax1 - x_lo) / h_p - 1e-9)) - 2
+                cy0 = int(math.floor((lo[o, 1] + tol - ay0 - y_lo) / h_p)) + 1
+                cy1 = int(math.ceil((hi[o, 1] - tol - ay1 - y_lo) / h_p - 1e-9)) - 2
+                cx0, cx1, cy0, cy1 = max(cx0, 0), min(cx1, nx - 1), max(cy0, 0), min(cy1, ny - 1)
+                if cx0 <= cx1 and cy0 <= cy1:
+                    _clear_rows(out[jx, jy], cx0, cx1, cy0, cy1)
+
+
+@numba.njit(cache=True)
+def _rows_used(state, live, rows):
+    """``rows[jx, jy] = (first, last)`` row of ``x`` with a bit, per live velocity cell."""
+    nvx, nvy, nx, nw = state.shape
+    for jx in range(nvx):
+        for jy in range(nvy):
+            rows[jx, jy, 0], rows[jx, jy, 1] = nx, -1
+            if not live[jx, jy]:
+                continue
+            for x in range(nx):
+                for w in range(nw):
+                    if state[jx, jy, x, w]:
+                        rows[jx, jy, 0] = min(rows[jx, jy, 0], x)
+                        rows[jx, jy, 1] = x
+                        break
+
+
+@numba.njit(cache=True)
+def _full_rows(segments):
+    """``[wx, wy, x]``: whether a segment mask's row keeps every cell (no box near)."""
+    nv, _, nx, nw = segments.shape
+    out = np.zeros((nv, nv, nx), np.bool_)
+    every = np.uint64(0xFFFFFFFFFFFFFFFF)
+    for wx in range(nv):
+        for wy in range(nv):
+            for x in range(nx):
+                full = True
+                for w in range(nw):
+                    if segments[wx, wy, x, w] != every:
+                        full = False
+                        break
+                out[wx, wy, x] = full
+    return out
+
+
+@numba.njit(cache=True)
+def _pair_step(src, dst, live, out_live, rows, ks, ok, inside, segments, full, lo, hi, ny):
+    """One step of the ``"pairs"`` relaxation: every live velocity cell ``j`` to every cell
+    ``k`` its change reaches (``ks[dx] = (dy_lo, dy_hi)``, ``dx = kx - jx``, and
+    ``ok[jx, dx, jy, dy]``, within ``inside``), its positions kept where the segment of the
+    pair's velocity ``w`` (cell ``j + k``: ``segments``, ``full`` where a row keeps all) may keep
+    clear of the boxes, then moved by ``w dt`` (``lo[j + k] .. hi[j + k]`` cells). The moves
+    along ``y`` of a source's rows are made once per target ``ky`` (they depend on ``wy``
+    only) and reused where the mask keeps the row whole."""
+    nv, _, nx, nw = src.shape
+    n = (ks.shape[0] - 1) // 2
+    dst[:] = 0
+    out_live[:] = False
+    row = np.zeros(nw, np.uint64)
+    buf = np.zeros(nw, np.uint64)
+    q0, q1 = n, -n
+    for i in range(ks.shape[0]):
+        if ks[i, 0] <= ks[i, 1]:
+            q0, q1 = min(q0, ks[i, 0]), max(q1, ks[i, 1])
+    moved = np.zeros((max(q1 - q0 + 1, 1), nx, nw), np.uint64)
+    used = np.zeros(nx, np.bool_)
+    for jx in range(nv):
+        for jy in range(nv):
+            x0, x1 = rows[jx, jy, 0], rows[jx, jy, 1]
+            if not live[jx, jy] or x1 < 0:
+                continue
+            for x in range(x0, x1 + 1):
+                used[x] = False
+                for w in range(nw):
+                    if src[jx, jy, x, w]:
+                        used[x] = True
+                        break
+            for q in range(q0, q1 + 1):
+                ky = jy + q
+                if ky < 0 or ky >= nv:
+                    continue
+                for x in range(x0, x1 + 1):
+                    moved[q - q0, x, :] = 0
+                    if used[x]:
+                        for d in range(lo[jy + ky], hi[jy + ky] + 1):
+                            _shift_bits(src[jx, jy, x], moved[q - q0, x], d, ny)
+            for i in range(ks.shape[0]):
+                kx = jx + i - n
+                if kx < 0 or kx >= nv:
+                    continue
+                wx = jx + kx
+                for ky in range(max(0, jy + ks[i, 0]), min(nv, jy + ks[i, 1] + 1)):
+                    if not inside[kx, ky] or not ok[jx, i, jy, ky - jy + n]:
+                        continue
+                    wy, q = jy + ky, ky - jy - q0
+                    hit = False
+                    for x in range(x0, x1 + 1):
+                        if not used[x]:
+                            continue
+                        if full[wx, wy, x]:
+                            for w in range(nw):
+                                buf[w] = moved[q, x, w]
+                        else:
+                            empty = True
+                            for w in range(nw):
+                                row[w] = src[jx, jy, x, w] & segments[wx, wy, x, w]
+                                if row[w]:
+                                    empty = False
+                            if empty:
+                                continue
+                            buf[:] = 0
+                            for d in range(lo[wy], hi[wy] + 1):
+                                _shift_bits(row, buf, d, ny)
+                        for d in range(lo[wx], hi[wx] + 1):
+                            if 0 <= x + d < nx:
+                                hit = True
+                                for w in range(nw):
+                                    dst[kx, ky, x + d, w] |= buf[w]
+                    if hit:
+                        out_live[kx, ky] = True
 
 
 @numba.njit(cache=True)
@@ -321,18 +451,51 @@ def _pack(cells: np.ndarray) -> np.ndarray:
     return (bits << np.arange(64, dtype=np.uint64)).sum(axis=2).astype(np.uint64)
 
 
+def _meet(lo: np.ndarray, hi: np.ndarray, normals: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Whether the closed boxes ``[lo, hi]`` (``(..., 2)``) meet the polygon ``n . x <= c_n``:
+    no separating axis among its normals (exact where they hold the box's axes, else a
+    superset)."""
+    reach = np.ones(lo.shape[:-1], bool)
+    for (nx, ny), cn in zip(normals, c):
+        least = np.minimum(nx * lo[..., 0], nx * hi[..., 0]) + np.minimum(ny * lo[..., 1],
+                                                                         ny * hi[..., 1])
+        reach &= least <= cn + 1e-9
+    return reach
+
+
+def _polygon_stencil(normals: np.ndarray, c: np.ndarray, h: float, centre: np.ndarray
+                     ) -> np.ndarray:
+    """Per velocity-x offset ``dx`` (index ``dx + R``), the ``(dy_lo, dy_hi)`` of the cells
+    ``centre + cell offset`` a change in the polygon ``n . d <= c_n`` can reach from a cell
+    (``centre``: the offset of the source's box, ``[[-h, h], [-h, h]]`` for a cell, ``[0, 0]``
+    for a known point; empty: ``lo > hi``)."""
+    extent = float(np.max(c)) / math.cos(math.pi / len(normals))  # (a polygon about 0)
+    n = int(math.ceil(extent / h)) + 2
+    d = np.arange(-n, n + 1) * h
+    lo = np.stack(np.meshgrid(d + centre[0, 0], d + centre[1, 0], indexing="ij"), axis=-1)
+    hi = np.stack(np.meshgrid(d + centre[0, 1], d + centre[1, 1], indexing="ij"), axis=-1)
+    reach = _meet(lo, hi, normals, c)
+    out = np.zeros((2 * n + 1, 2), np.int64)
+    out[:, 0], out[:, 1] = 1, 0
+    for i in range(2 * n + 1):
+        dys = np.flatnonzero(reach[i]) - n
+        if len(dys):
+            out[i] = dys.min(), dys.max()
+    return out
+
+
 class _Grid:
     """Cell geometry of one case: velocity cells ``[j h_v, (j+1) h_v)`` for ``j - j0`` in
     ``[-n, n]``, position cells ``[x_lo + i h_p, ...)``, ``[y_lo + i h_p, ...)``."""
 
     def __init__(self, vehicle: Vehicle, world: World, start: np.ndarray, t_cap: float,
-                 spread: int = SPREAD_CELLS) -> None:
+                 spread: int = SPREAD_CELLS, fine: int = 1) -> None:
         self.a = min(m.a_min for m in vehicle.modes)
         self.a0 = max(m.a_max for m in vehicle.modes)
         self.dt = vehicle.dt
-        self.spread = spread
+        self.spread, self.fine = spread, fine
         self.h_v = self.a * self.dt / (2 * spread)
-        self.h_p = self.a * self.dt ** 2 / 12  # a half segment's quantum at 3 cells
+        self.h_p = self.a * self.dt ** 2 / (12 * fine)  # a half segment's quantum at 3 cells
         self.j0 = int(math.ceil(vehicle.v_max / self.h_v - 1e-9))
         self.nv = 2 * self.j0 + 1
         band = world.geometry.band
@@ -351,7 +514,8 @@ class _Grid:
         a cell by: ``w dt / 2`` in ``[m, m + 1) 3 / S`` cells, ``m = j - j0``, plus the cell."""
         m = np.arange(self.nv) - self.j0
         s = self.spread
-        return (3 * m) // s, -((-(s + 3 * (m + 1))) // s) - 1
+        q = 3 * self.fine
+        return (q * m) // s, -((-q * (m + 1)) // s)
 
     def v_cell(self, v: float) -> int:
         return int(math.floor(v / self.h_v)) + self.j0
@@ -375,18 +539,28 @@ class _Grid:
             blocked |= bx[:, None] & by[None, :]
         return _pack(~blocked)
 
-    def segments_free(self, world: World) -> np.ndarray:
-        """Per velocity cell, the start cells whose segments are not sure to cross a box
-        (:data:`SEGMENT_POINTS`): ``[vx, vy, x, y-word]``, packed."""
+    def segments_free(self, world: World, v_lo: np.ndarray) -> np.ndarray:
+        """Per velocity cell ``[v_lo[j], v_lo[j] + h_v)`` per axis, the start cells from which
+        a segment may keep both ends beyond one common face of every box (eq. 36):
+        ``[vx, vy, x, y-word]``, packed."""
         geo = world.geometry
         keep = planar_obstacles(world) if geo.n else np.zeros(0, bool)
         lo = np.ascontiguousarray(geo.lo[keep][:, :2], dtype=np.float64)
         hi = np.ascontiguousarray(geo.hi[keep][:, :2], dtype=np.float64)
-        out = np.full((self.nv, self.nv, self.nx, self.nw), np.uint64(0xFFFFFFFFFFFFFFFF))
-        fractions = np.arange(1, SEGMENT_POINTS) / SEGMENT_POINTS
-        _segments_free(out, lo, hi, self.x_lo, self.y_lo, self.h_p, self.h_v * self.dt,
-                       self.j0, fractions, self.ny)
+        n = len(v_lo)
+        out = np.full((n, n, self.nx, self.nw), np.uint64(0xFFFFFFFFFFFFFFFF))
+        _faces_free(out, lo, hi, self.x_lo, self.y_lo, self.h_p, np.asarray(v_lo, np.float64),
+                    self.h_v, self.dt, FACE_TOL, self.ny)
         return out
+
+    def pair_offsets(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per pair of velocity cells ``j + k`` (``w = (v_j + v_k) / 2`` in ``[M / 2, M / 2 + 1)
+        h_v``, ``M = j + k - 2 j0``), the position cells ``lo .. hi`` a step moves a cell by:
+        ``w dt`` in ``[M, M + 2) 3 / S`` cells, plus the cell."""
+        m = np.arange(2 * self.nv - 1) - 2 * self.j0
+        s = self.spread
+        q = 3 * self.fine
+        return (q * m) // s, -((-q * (m + 2)) // s)
 
     def axis_speeds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per velocity cell of an axis: its lowest velocity, its smallest and largest |v|."""
@@ -468,12 +642,155 @@ def _add_exits(state, live, mask, moved):
                         state[jx, jy, x, w] |= moved[x, w]
 
 
+class _Search:
+    """The grids of one bound and one step of its relaxation (:func:`reach_bound`)."""
+
+    def __init__(self, vehicle: Vehicle, world: World, x: np.ndarray, grid: _Grid,
+                 method: str, n_sides: int = 16) -> None:
+        self.vehicle, self.world, self.grid, self.method = vehicle, world, grid, method
+        shape = (grid.nv, grid.nv, grid.nx, grid.nw)
+        self.free, self.goal = grid.free(world), grid.goal(world)
+        speed = max([vehicle.v_max, float(np.hypot(x[3], x[4]))]
+                    + [m.v_ex for m in vehicle.maneuvers])
+        self.inside = grid.within(speed)
+        a, a0, h, dt = grid.a, grid.a0, grid.h_v, grid.dt
+        if method == "segments":
+            # a step's change of the segment velocity [cells], and the sample velocity's
+            # distance from the stored one [m/s], at t = 0 (the start's v_0), 1 and beyond
+            self.stencils = [_stencil(a0 * dt / (2 * h)), _stencil((a0 + a) * dt / (2 * h)),
+                             _stencil(2 * grid.spread)]
+            self.slack = [0.0, a0 * dt / 2, a * dt / 2]
+            self.lo, self.hi = grid.offsets()
+            self.segments = grid.segments_free(world, grid.axis_speeds()[0])
+        else:  # the sample's own velocity, in the model's polygons
+            self._polygons(vehicle, x, n_sides)
+            self.slack = [0.0]
+            self.lo, self.hi = grid.pair_offsets()
+            w_lo = (np.arange(2 * grid.nv - 1) - 2 * grid.j0) * h / 2
+            self.segments = grid.segments_free(world, w_lo)
+            self.full = _full_rows(self.segments)
+            self.rows = np.zeros((grid.nv, grid.nv, 2), np.int64)
+        self.cur = np.zeros(shape, np.uint64)
+        self.tmp = np.zeros(shape, np.uint64)
+        self.ybuf = np.zeros((max(int(k.max()) for k in self.stencils) + 1, *shape[1:]),
+                             np.uint64) if method == "segments" else None
+        self.live = np.zeros(shape[:2], np.bool_)
+        self.spread_live = np.zeros_like(self.live)
+        jx, jy = grid.v_cell(x[3]), grid.v_cell(x[4])
+        px, py = grid.x_cell(x[0]), grid.y_cell(x[1])
+        self.cur[jx, jy, px, py // 64] = np.uint64(1) << np.uint64(py % 64)
+        self.live[jx, jy] = True
+        self.pending: dict[int, list] = {}
+
+    def _polygons(self, vehicle: Vehicle, x: np.ndarray, n_sides: int) -> None:
+        """The pairs' polygons, as eq. (16) builds them: the first step's lens (eq. 31-32 at
+        the start's velocity, in any mode its speed allows) and the merged disc beyond (eq. 32),
+        the command polygon (eq. 28: ``u = (v' - a v) / b``), the speed polygon (eq. 27) and
+        the goal's (:func:`ltima.experts.strategies.arrival_rows`)."""
+        from ltima.experts.milp import disc_radius, step0_lens
+        from ltima.experts.rows import polygon_normals
+        from ltima.experts.strategies import ARRIVAL_INSET
+
+        grid, dt, h = self.grid, self.grid.dt, self.grid.h_v
+        normals, shrink = polygon_normals(n_sides), math.cos(math.pi / n_sides)
+        top = vehicle.v_max * shrink
+        a_vv, b_v = float(vehicle.A(0)[3, 3]), float(vehicle.B(0)[3, 0])
+        shared = all(np.allclose(vehicle.A(l), vehicle.A(0)) and np.allclose(vehicle.B(l),
+                                                                               vehicle.B(0))
+                     for l in range(vehicle.n_modes))
+        radius = min(disc_radius(m, shrink) for m in vehicle.modes) * dt
+        cell = np.array([[-h, h], [-h, h]])
+        later = _polygon_stencil(normals, np.full(n_sides, radius), h, cell)
+        # the start's change, from its known velocity v0: n . dv <= dt c_n (its modes' lens)
+        # and n . (v0 + dv - a v0) <= b top (the command)
+        v0 = x[3:5]
+        stencils = []
+        for l in vehicle.applicable_modes(float(np.hypot(*v0))) or range(vehicle.n_modes):
+            c = np.array([dt * min(step0_lens(vehicle, shrink, normal, v0, l, kind)
+                                   for kind in "abm") for normal in normals])
+            if shared:
+                c = np.minimum(c, b_v * top - (1 - a_vv) * (normals @ v0))
+            j_lo = (np.floor(v0 / h) * h) - v0  # the start cell's corner, from v0
+            stencils.append(_polygon_stencil(normals, c, h, np.stack([j_lo, j_lo + h], 1)))
+        width = max(len(k) for k in stencils)
+        first = np.tile(np.array([1, 0], np.int64), (width, 1))
+        for k in stencils:  # the union of the modes' reach, on a common offset range
+            pad = (width - len(k)) // 2
+            for i, (lo, hi) in enumerate(k):
+                if lo <= hi:
+                    a, b = first[i + pad]
+                    first[i + pad] = (lo, hi) if a > b else (min(a, lo), max(b, hi))
+        self.stencils = [first, later]
+        # the command polygon on the pair (v in cell j, v' in cell k) beyond the first step
+        self.ok = []
+        for k in self.stencils:
+            n = (len(k) - 1) // 2
+            j = (np.arange(grid.nv) - grid.j0) * h
+            d = np.arange(-n, n + 1)
+            kv = j[:, None] + d[None, :] * h  # [j, offset]: the target cell's lowest velocity
+            lo, hi = kv - a_vv * (j[:, None] + h), kv + h - a_vv * j[:, None]
+            ok = np.ones((grid.nv, 2 * n + 1, grid.nv, 2 * n + 1), np.bool_)
+            if shared:
+                for (nx, ny) in normals:
+                    mx = np.minimum(nx * lo, nx * hi)
+                    my = np.minimum(ny * lo, ny * hi)
+                    ok &= mx[:, :, None, None] + my[None, None, :, :] <= b_v * top + 1e-9
+            self.ok.append(ok)
+        speed = max([top] + [m.v_ex for m in vehicle.maneuvers])
+        lo_v = grid.axis_speeds()[0]
+        box_lo = np.stack(np.meshgrid(lo_v, lo_v, indexing="ij"), -1)
+        self.inside = _meet(box_lo, box_lo + h, normals, np.full(n_sides, speed))
+        g = np.asarray(self.world.goal, float)[:2]
+        rho = (self.world.goal_radius - ARRIVAL_INSET) * shrink
+        xs = grid.x_lo + grid.h_p * np.arange(grid.nx)
+        ys = grid.y_lo + grid.h_p * np.arange(grid.ny)
+        cells = np.stack(np.meshgrid(xs - g[0], ys - g[1], indexing="ij"), -1)
+        self.goal = _pack(_meet(cells, cells + grid.h_p, normals, np.full(n_sides, rho)))
+
+    def _swap(self) -> None:
+        self.cur, self.tmp = self.tmp, self.cur
+        self.live, self.spread_live = self.spread_live, self.live
+
+    def _half_shift(self) -> None:
+        """The position moves by half a segment at the cell's velocity."""
+        _shift_x(self.cur, self.tmp, self.lo, self.hi, self.live)
+        _shift_y(self.tmp, self.cur, self.lo, self.hi, self.grid.ny, self.live)
+
+    def step(self, t: int) -> bool:
+        """Step ``t -> t + 1``; True if the state then meets the goal."""
+        stencil = self.stencils[min(t, len(self.stencils) - 1)]
+        _maneuver_exits(self.grid, self.vehicle, self.cur, self.live, self.pending, t,
+                        self.slack[min(t, len(self.slack) - 1)])
+        if self.method == "segments":
+            # the next segment's velocity, within the speed disc, its segment clear of the
+            # boxes; the position moves by it, to the segment's midpoint, then to the sample
+            _spread_disc(self.cur, self.tmp, stencil, self.live, self.spread_live, self.ybuf)
+            self._swap()
+            self.live &= self.inside
+            _mask_each(self.cur, self.segments, self.live)
+            self._half_shift()
+            _mask(self.cur, self.free, self.live)
+            self._half_shift()
+        else:  # every pair (v, v'), its segment at (v + v') / 2
+            _rows_used(self.cur, self.live, self.rows)
+            ok = self.ok[min(t, len(self.ok) - 1)]
+            _pair_step(self.cur, self.tmp, self.live, self.spread_live, self.rows, stencil, ok,
+                       self.inside, self.segments, self.full, self.lo, self.hi, self.grid.ny)
+            self._swap()
+        for mask, moved in self.pending.pop(t + 1, []):
+            _add_exits(self.cur, self.live, mask, moved)
+        _mask(self.cur, self.free, self.live)
+        return bool(_meets(self.cur, self.goal, self.live))
+
+
 def reach_bound(vehicle: Vehicle, world: World, state: np.ndarray, t_cap: float,
-                max_words: int = MAX_WORDS, spread: int = SPREAD_CELLS) -> ReachBound:
+                max_words: int = MAX_WORDS, spread: int = SPREAD_CELLS,
+                method: str = METHOD, fine: int = 1) -> ReachBound:
     """The first whole second at which the relaxation (module docstring) can be in the goal,
     or ``t_cap`` if it cannot before: no plan of eq. (16) from ``state`` arrives earlier.
     ``spread``: velocity cells of half a step's change (finer cells, a tighter bound: memory
-    and time grow with its square)."""
+    and time grow with its square); ``fine``: position cells ``1 / fine`` as wide (memory and
+    time grow with its square); ``method``: one of :data:`METHODS`."""
     if not vehicle.planar:
         raise ValueError("reach_bound takes planar vehicles only")
     band = world.geometry.band
@@ -483,50 +800,18 @@ def reach_bound(vehicle: Vehicle, world: World, state: np.ndarray, t_cap: float,
         raise ValueError(f"t_cap must be a positive number of seconds, got {t_cap}")
     if isinstance(spread, bool) or not isinstance(spread, int) or spread < 1:
         raise ValueError(f"spread must be an integer >= 1 (cells), got {spread!r}")
+    if isinstance(fine, bool) or not isinstance(fine, int) or fine < 1:
+        raise ValueError(f"fine must be an integer >= 1 (position cells a cell), got {fine!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     t_start = time.perf_counter()
     x = np.asarray(state, float).reshape(-1)
-    grid = _Grid(vehicle, world, x, t_cap, spread)
-    lo, hi = grid.offsets()
+    grid = _Grid(vehicle, world, x, t_cap, spread, fine)
     shape = (grid.nv, grid.nv, grid.nx, grid.nw)
     if int(np.prod(shape)) > max_words:
         raise ValueError(f"the grid {shape} has more than {max_words} words; lower t_cap")
-    free, goal = grid.free(world), grid.goal(world)
-    segments = grid.segments_free(world)
-    speed = max([vehicle.v_max, float(np.hypot(x[3], x[4]))] + [m.v_ex for m in vehicle.maneuvers])
-    inside = grid.within(speed)
-    a, a0, h, dt = grid.a, grid.a0, grid.h_v, grid.dt
-    # a step's change of the segment velocity [cells], and the sample velocity's distance from
-    # the stored one [m/s], at t = 0 (the start's v_0), 1 and beyond
-    stencils = [_stencil(a0 * dt / (2 * h)), _stencil((a0 + a) * dt / (2 * h)),
-                _stencil(2 * spread)]
-    slack = [0.0, a0 * dt / 2, a * dt / 2]
-    cur = np.zeros(shape, np.uint64)
-    tmp = np.zeros(shape, np.uint64)
-    ybuf = np.zeros((max(int(k.max()) for k in stencils) + 1, *shape[1:]), np.uint64)
-    live = np.zeros(shape[:2], np.bool_)
-    spread_live = np.zeros_like(live)
-    jx, jy = grid.v_cell(x[3]), grid.v_cell(x[4])
-    px, py = grid.x_cell(x[0]), grid.y_cell(x[1])
-    cur[jx, jy, px, py // 64] = np.uint64(1) << np.uint64(py % 64)
-    live[jx, jy] = True
-    pending: dict[int, list] = {}
-    steps = int(math.floor(t_cap / vehicle.dt + 1e-9))
-    for t in range(steps):
-        _maneuver_exits(grid, vehicle, cur, live, pending, t, slack[min(t, 2)])
-        # the next segment's velocity, within the speed disc, its segment clear of the boxes
-        _spread_disc(cur, tmp, stencils[min(t, 2)], live, spread_live, ybuf)
-        cur, tmp, live, spread_live = tmp, cur, spread_live, live
-        live &= inside
-        _mask_each(cur, segments, live)
-        # the position moves by it, to the segment's midpoint, then to the next sample
-        _shift_x(cur, tmp, lo, hi, live)
-        _shift_y(tmp, cur, lo, hi, grid.ny, live)
-        _mask(cur, free, live)
-        _shift_x(cur, tmp, lo, hi, live)
-        _shift_y(tmp, cur, lo, hi, grid.ny, live)
-        for mask, moved in pending.pop(t + 1, []):
-            _add_exits(cur, live, mask, moved)
-        _mask(cur, free, live)
-        if _meets(cur, goal, live):
+    search = _Search(vehicle, world, x, grid, method)
+    for t in range(int(math.floor(t_cap / vehicle.dt + 1e-9))):
+        if search.step(t):
             return ReachBound((t + 1) * vehicle.dt, True, shape, time.perf_counter() - t_start)
     return ReachBound(t_cap, False, shape, time.perf_counter() - t_start)

@@ -725,23 +725,28 @@ def step0_bound(f: Formulation, velocity: np.ndarray, mode: int, kind: str, n: i
     """The right-hand side ``c`` of a parametric model's step-0 row ``(mode, kind, n)`` at a
     state of planar velocity ``velocity``: what :func:`eq31_32_acceleration` builds at that
     state (the lens of eq. 31a-b and eq. 32's magnitude, or the disc below ``v_floor``)."""
+    return step0_lens(f.vehicle, f.shrink, f.normals[n], velocity, mode, kind)
+
+
+def step0_lens(vehicle: Vehicle, shrink: float, normal: np.ndarray, velocity: np.ndarray,
+               mode: int, kind: str) -> float:
+    """:func:`step0_bound` for one polygon normal, from the vehicle and the polygons' shrink."""
     from ltima_gym.modes import acceleration_circles
 
-    veh = f.vehicle
-    m = veh.modes[mode]
+    m = vehicle.modes[mode]
     speed = math.hypot(float(velocity[0]), float(velocity[1]))
-    if speed < veh.v_floor:
-        return disc_radius(m, f.shrink)
+    if speed < vehicle.v_floor:
+        return disc_radius(m, shrink)
     alpha, beta, along = acceleration_circles(m)
     ex, ey = (velocity[0], velocity[1]) if along else (-velocity[1], velocity[0])
-    sx, cy = f.normals[n]
-    k = alpha / max(speed, veh.v_floor)
+    sx, cy = normal
+    k = alpha / max(speed, vehicle.v_floor)
     lens = k * (float(sx) * float(ex) + float(cy) * float(ey))
     if kind == "a":
-        return beta * f.shrink + lens
+        return beta * shrink + lens
     if kind == "b":
-        return beta * f.shrink - lens
-    return m.a_max * f.shrink
+        return beta * shrink - lens
+    return m.a_max * shrink
 
 
 def disc_radius(mode, shrink: float) -> float:

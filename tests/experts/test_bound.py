@@ -29,8 +29,12 @@ def test_an_empty_street_from_rest_against_the_hand_computed_optimum():
     plan = shortest_time_plan(XCELL, EMPTY, x, x[3:], 12, PlannerConfig(node_limit=None),
                               time_limit=60)
     assert plan.status == "optimal" and plan.arrival_time == 9.0
-    b = reach_bound(XCELL, EMPTY, x, 10.0)
+    b = reach_bound(XCELL, EMPTY, x, 10.0, method="segments")
     assert b.arrived and 7.0 <= b.bound <= plan.arrival_time
+    # the pairs follow the samples' velocities in the model's own polygons (the lens, then
+    # the 16-gon of 2.93 m/s^2 inside the disc, the speed polygon of 19.6 m/s): 9 s exactly
+    pairs = reach_bound(XCELL, EMPTY, x, 10.0)
+    assert pairs.arrived and pairs.bound == plan.arrival_time
 
 
 def test_the_bound_sees_the_building_and_stays_below_the_proven_optimum():
@@ -44,6 +48,16 @@ def test_the_bound_sees_the_building_and_stays_below_the_proven_optimum():
     assert open_street.bound < walled.bound <= 9.0
 
 
+@pytest.mark.parametrize("method", ["pairs", "segments"])
+def test_the_face_rule_meets_lee_norths_proven_optimum(method):
+    # lee-north: eq. (16) proves 8 s (tests/experts/test_lee.py); with the buildings checked
+    # at points along each segment (a segment that clears a corner diagonally allowed, where
+    # eq. 36 wants both ends beyond one face) the relaxation arrived at 7 s
+    sc = load_scenario(DATA / "lee-north.json")
+    x = np.asarray(sc.start_state, dtype=float)
+    assert reach_bound(XCELL, sc.world, x, 9.0, method=method).bound == 8.0
+
+
 def test_a_wall_thinner_than_a_step_is_not_jumped():
     # a 3 m wall across the street (no safety margin): at 15-20 m/s a step covers 15-20 m, so
     # the samples and the segments' midpoints alone (7.5-10 m apart) can fall on either side
@@ -53,8 +67,9 @@ def test_a_wall_thinner_than_a_step_is_not_jumped():
                   safety_margin=0.0)
     start = np.array([0.0, 0.0, 0.0, 15.0, 0.0, 0.0])
     assert reach_bound(XCELL, dataclasses.replace(world, obstacles=()), start, 8.0).arrived
-    b = reach_bound(XCELL, world, start, 8.0)
-    assert not b.arrived and b.bound == 8.0
+    for method in ("pairs", "segments"):
+        b = reach_bound(XCELL, world, start, 8.0, method=method)
+        assert not b.arrived and b.bound == 8.0
 
 
 @pytest.mark.parametrize("key", ["hard:2500007", pytest.param("hard:2500044", marks=pytest.mark.slow),
@@ -85,5 +100,9 @@ def test_bad_input_is_refused():
         reach_bound(XCELL, EMPTY, np.zeros(6), 0.0)
     with pytest.raises(ValueError, match="spread"):
         reach_bound(XCELL, EMPTY, np.zeros(6), 10.0, spread=0)
+    with pytest.raises(ValueError, match="fine"):
+        reach_bound(XCELL, EMPTY, np.zeros(6), 10.0, fine=0)
+    with pytest.raises(ValueError, match="method must be one of segments, pairs"):
+        reach_bound(XCELL, EMPTY, np.zeros(6), 10.0, method="samples")
     with pytest.raises(ValueError, match="planar"):
         reach_bound(dataclasses.replace(XCELL, planar=False), EMPTY, np.zeros(6), 10.0)

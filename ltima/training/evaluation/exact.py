@@ -241,7 +241,8 @@ def tighten(data: dict, workers: int, partial: Path, compute: bool = True) -> in
     bound appended to ``partial`` at once). A bound that meets the arrival time proves it
     optimal (``"proof": "reachability"``); ``compute=False`` applies only the bounds already in
     ``partial``. Lines of another relaxation (:data:`ltima.experts.bound.METHOD`) are computed
-    again. Returns how many bounds rose."""
+    again; a case keeps the highest of its bounds (every relaxation's is valid). Returns how
+    many bounds rose."""
     from ltima.experts.bound import METHOD
 
     done = {k: v for k, v in _read(partial).items() if v.get("method", "samples") == METHOD}
@@ -257,6 +258,9 @@ def tighten(data: dict, workers: int, partial: Path, compute: bool = True) -> in
         rec = data["cases"].get(key)
         if rec is None or rec["status"] == "optimal":
             continue
+        held = rec.get("reach_bound")
+        if held is not None and held["bound"] > line["bound"]:
+            continue  # (a stronger relaxation's bound, or a higher cap's, is kept)
         rec["reach_bound"] = {k: line[k] for k in ("bound", "arrived", "t_cap", "cells",
                                                    "seconds", "method", "commit")}
         if line["bound"] > rec["lower_bound"]:

@@ -144,3 +144,18 @@ def test_refreshing_the_flights_replaces_the_policies_flights_and_keeps_the_solv
         assert rec["random"] == {"arrival_time": None, "return": -100.0, "success": False}
         assert rec["arrival_time"] == 9.0 and rec["status"] == "optimal"  # the solve stays
     assert "commit" in data["flights"]
+
+
+def test_a_weaker_relaxations_bound_does_not_replace_a_stronger_one(monkeypatch, tmp_path):
+    # the case's record holds another relaxation's 9 s; the default's line says 8 s: the
+    # record keeps 9 s, its line and its lower bound (every relaxation's bound is valid)
+    monkeypatch.setattr(exact, "reach_case", lambda key, t_cap: {
+        "case": key, "bound": 8.0, "arrived": True, "t_cap": t_cap, "cells": [1, 1, 1, 1],
+        "seconds": 1.0, "method": METHOD, "commit": "x"})
+    held = {"bound": 9.0, "arrived": True, "t_cap": 10.0, "cells": [1, 1, 1, 1],
+            "seconds": 1.0, "method": "segments", "commit": "y"}
+    rec = {"status": "feasible", "arrival_time": 10.0, "lower_bound": 9.0,
+           "solver_bound": 7.0, "bound_by": "reachability", "reach_bound": dict(held)}
+    data = {"cases": {"paper:paper1": rec}}
+    assert exact.tighten(data, 1, tmp_path / "ref.json.reach.jsonl") == 0
+    assert rec["reach_bound"] == held and rec["lower_bound"] == 9.0
