@@ -4,6 +4,7 @@
         [--second-pass 600 [--redo feasible no_solution]] [--out FILE]
     python -m ltima.training.evaluation.exact --reach [--workers 1] [--out FILE]
     python -m ltima.training.evaluation.exact --flights [--workers 2] [--out FILE]
+    python -m ltima.training.evaluation.exact --resolve CASE... [--time-limit 600] [--out FILE]
 
 For every case the expert (the default receding-horizon MILP) flies, eq. (16) is solved with
 the horizon the flight's arrival allows (its step count plus one: the flight bounds the
@@ -22,6 +23,8 @@ case is in. ``--second-pass S`` then solves the cases left ``feasible`` again wi
 second limit (the hard streets' long flights: 60 s leaves gaps of 58 % or more that 300 s
 closes on some), recorded per case in its ``limit``; ``--redo feasible no_solution`` takes the
 cases without a plan too, and a larger ``S`` solves again what a smaller one did not prove.
+``--resolve CASE...`` solves the named cases again from the current expert's flights (a faster
+flight is a better incumbent) under ``--time-limit``, keeping a record where it proves more.
 Only proven optima serve as the regret's reference
 (:func:`ltima.training.evaluation.reference.load_exact`).
 
@@ -52,7 +55,7 @@ from ltima.training.common.suites import SUITE_VERSION, SUITES, SuiteCase, suite
 from ltima.training.evaluation.evaluate import EpisodeResult, fly_suite
 from ltima.training.evaluation.reference import EXACT_FILE
 
-__all__ = ["solve_case", "build_reference", "reach_case", "tighten", "main"]
+__all__ = ["solve_case", "build_reference", "resolve_cases", "reach_case", "tighten", "main"]
 
 
 def route_bound(key: str) -> tuple[float, float]:
@@ -157,6 +160,48 @@ def _policy_flights(cases: Sequence[SuiteCase], workers: int
     return expert, rand
 
 
+def _task(key: str, flight: EpisodeResult, limit: float) -> tuple:
+    """:func:`solve_case`'s arguments from the expert's flight: the horizon its arrival allows
+    (its steps plus one) and its maneuver sequence as the incumbent."""
+    from ltima_gym.vehicle import XCELL
+
+    assert flight.arrival_time is not None
+    horizon = int(math.ceil(flight.arrival_time / XCELL.dt - 1e-9)) + 1
+    return (key, horizon, [None if ch == 0 else ch - 1 for ch in flight.choices], limit)
+
+
+def resolve_cases(data: dict, keys: Sequence[str], time_limit: float, workers: int
+                  ) -> list[str]:
+    """Solve eq. (16) again for the cases ``keys`` of reference ``data`` from the current
+    expert's flights (a faster flight is a better incumbent) under ``time_limit`` [s], in
+    place: a new record replaces the case's where it proves more (:func:`proves_more`), its
+    lower bound never below the reachability bound the case holds. Returns the replaced keys."""
+    unknown = sorted(set(keys) - set(data["cases"]))
+    if unknown:
+        raise ValueError(f"not cases of the reference: {', '.join(unknown)}")
+    expert = {r.case: r for r in fly_suite("milp", [SuiteCase(k) for k in keys], workers,
+                                           progress=False)}
+    tasks = [_task(k, expert[k], time_limit) for k in keys
+             if expert[k].success and expert[k].arrival_time is not None]
+    replaced = []
+    for new in run_tasks(solve_case, tasks, workers):
+        key = new.pop("case")
+        old = data["cases"][key]
+        reach = old.get("reach_bound")
+        if reach is not None and reach["bound"] > new["lower_bound"]:
+            new["solver_bound"], new["bound_by"] = new["lower_bound"], "reachability"
+            new["lower_bound"], new["reach_bound"] = reach["bound"], reach
+            if new["arrival_time"] is not None and new["lower_bound"] >= new["arrival_time"] - 1e-9:
+                new["status"], new["proof"] = "optimal", "reachability"
+        print(f"{key}: {new['status']} {new['arrival_time']} s, bound {new['lower_bound']:g} s "
+              f"(was {old['status']} {old.get('arrival_time')} s, {old['lower_bound']:g} s)",
+              flush=True)
+        if proves_more(new, old):
+            data["cases"][key] = {**new, "expert": old["expert"], "random": old["random"]}
+            replaced.append(key)
+    return replaced
+
+
 def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
                     second_pass: float | None = None,
                     redo: Sequence[str] = ("feasible",)) -> dict:
@@ -165,7 +210,6 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
     plan, no proof) are solved again under that limit (resumable too, in
     ``FILE.pass2.jsonl``, where a case solved under a smaller limit is solved again), and the
     best record of a case is kept (:func:`proves_more`)."""
-    from ltima_gym.vehicle import XCELL
 
     cases = suite(suite_name)
     expert, rand = _policy_flights(cases, workers)
@@ -173,10 +217,7 @@ def build_reference(suite_name: str, time_limit: float, workers: int, out: Path,
     done = _read(partial)
 
     def task(key: str, limit: float) -> tuple:
-        r = expert[key]
-        assert r.arrival_time is not None
-        horizon = int(math.ceil(r.arrival_time / XCELL.dt - 1e-9)) + 1
-        return (key, horizon, [None if ch == 0 else ch - 1 for ch in r.choices], limit)
+        return _task(key, expert[key], limit)
 
     _solve_all([task(c.key, time_limit) for c in cases if c.key not in done
                 and expert[c.key].success and expert[c.key].arrival_time is not None],
@@ -307,14 +348,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--reach", action="store_true",
                    help="tighten the lower bounds of the reference FILE (--out) left unproven "
                         "by reachability (ltima.experts.bound), resumable in FILE.reach.jsonl")
+    p.add_argument("--resolve", nargs="+", metavar="CASE", default=None,
+                   help="solve these cases of the reference FILE (--out) again from the "
+                        "current expert's flights under --time-limit; kept where they prove "
+                        "more")
     p.add_argument("--flights", action="store_true",
                    help="fly the current expert and random policy over the reference FILE "
                         "(--out) again and store their flights (no solve)")
     args = p.parse_args(argv)
-    if args.flights or args.reach:
+    if args.flights or args.reach or args.resolve:
         if not args.out.is_file():
-            p.error(f"--flights and --reach update an existing reference; {args.out} is not "
-                    f"a file")
+            p.error(f"--flights, --reach and --resolve update an existing reference; "
+                    f"{args.out} is not a file")
+    if args.resolve:
+        if not (math.isfinite(args.time_limit) and args.time_limit > 0):
+            p.error(f"--time-limit must be a number of seconds > 0, got {args.time_limit}")
+        data = json.loads(args.out.read_text())
+        try:
+            replaced = resolve_cases(data, args.resolve, args.time_limit, args.workers)
+        except ValueError as err:
+            p.error(str(err))
+        args.out.write_text(json.dumps(data, indent=1) + "\n")
+        print(f"wrote {args.out}: {len(replaced)} of {len(args.resolve)} cases replaced")
+        return 0
     if args.flights:
         data = json.loads(args.out.read_text())
         moved = refresh_flights(data, args.workers)

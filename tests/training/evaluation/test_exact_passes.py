@@ -4,6 +4,8 @@ limit, resumable, and its record kept only where it proves more."""
 import json
 from types import SimpleNamespace
 
+import pytest
+
 from ltima.experts.bound import METHOD
 from ltima.training.common.suites import suite
 from ltima.training.evaluation import exact
@@ -159,3 +161,24 @@ def test_a_weaker_relaxations_bound_does_not_replace_a_stronger_one(monkeypatch,
     data = {"cases": {"paper:paper1": rec}}
     assert exact.tighten(data, 1, tmp_path / "ref.json.reach.jsonl") == 0
     assert rec["reach_bound"] == held and rec["lower_bound"] == 9.0
+
+
+def test_resolving_a_case_from_a_faster_flight_keeps_its_reach_bound_and_what_proves_more(
+        monkeypatch):
+    calls: list = []
+    _fake(monkeypatch, calls)  # the expert flies 10 s; the solve finds 10 s, bound 8.2 s
+    reach = {"bound": 9.0, "arrived": True, "t_cap": 11.0, "cells": [1, 1, 1, 1],
+             "seconds": 1.0, "method": METHOD, "commit": "x"}
+    old = {"status": "feasible", "arrival_time": 11.0, "lower_bound": 9.0, "solver_bound": 7.0,
+           "bound_by": "reachability", "reach_bound": reach, "expert": {"arrival_time": 10.0},
+           "random": {"arrival_time": None}}
+    data = {"cases": {"paper:paper1": dict(old), "paper:paper2": {**old, "arrival_time": 9.5}}}
+    assert exact.resolve_cases(data, ["paper:paper1", "paper:paper2"], 60.0, 1) == [
+        "paper:paper1"]  # paper2's 9.5 s plan is faster than the new 10 s: kept
+    new = data["cases"]["paper:paper1"]
+    assert new["arrival_time"] == 10.0 and new["horizon"] == 11  # the flight's steps plus one
+    assert new["lower_bound"] == 9.0 and new["solver_bound"] == 8.2 and new["reach_bound"] == reach
+    assert new["expert"] == old["expert"] and data["cases"]["paper:paper2"]["arrival_time"] == 9.5
+    assert sorted(calls) == [("paper:paper1", 60.0), ("paper:paper2", 60.0)]
+    with pytest.raises(ValueError, match="not cases of the reference: paper:nope"):
+        exact.resolve_cases(data, ["paper:nope"], 60.0, 1)
