@@ -467,8 +467,9 @@ def _polygon_stencil(normals: np.ndarray, c: np.ndarray, h: float, centre: np.nd
                      ) -> np.ndarray:
     """Per velocity-x offset ``dx`` (index ``dx + R``), the ``(dy_lo, dy_hi)`` of the cells
     ``centre + cell offset`` a change in the polygon ``n . d <= c_n`` can reach from a cell
-    (``centre``: the offset of the source's box, ``[[-h, h], [-h, h]]`` for a cell, ``[0, 0]``
-    for a known point; empty: ``lo > hi``)."""
+    (``centre``: per axis the offsets ``[lo, hi]`` of the target cell less the source, ``[-h,
+    h]`` from a cell, ``[c - v, c + h - v]`` from a known velocity ``v`` in the cell of lowest
+    velocity ``c``; empty: ``lo > hi``)."""
     extent = float(np.max(c)) / math.cos(math.pi / len(normals))  # (a polygon about 0)
     n = int(math.ceil(extent / h)) + 2
     d = np.arange(-n, n + 1) * h
@@ -649,12 +650,13 @@ class _Search:
                  method: str, n_sides: int = 16) -> None:
         self.vehicle, self.world, self.grid, self.method = vehicle, world, grid, method
         shape = (grid.nv, grid.nv, grid.nx, grid.nw)
-        self.free, self.goal = grid.free(world), grid.goal(world)
-        speed = max([vehicle.v_max, float(np.hypot(x[3], x[4]))]
-                    + [m.v_ex for m in vehicle.maneuvers])
-        self.inside = grid.within(speed)
+        self.free = grid.free(world)
         a, a0, h, dt = grid.a, grid.a0, grid.h_v, grid.dt
-        if method == "segments":
+        if method == "segments":  # the goal's disc and the speed disc
+            self.goal = grid.goal(world)
+            speed = max([vehicle.v_max, float(np.hypot(x[3], x[4]))]
+                        + [m.v_ex for m in vehicle.maneuvers])
+            self.inside = grid.within(speed)
             # a step's change of the segment velocity [cells], and the sample velocity's
             # distance from the stored one [m/s], at t = 0 (the start's v_0), 1 and beyond
             self.stencils = [_stencil(a0 * dt / (2 * h)), _stencil((a0 + a) * dt / (2 * h)),
@@ -704,13 +706,13 @@ class _Search:
         # the start's change, from its known velocity v0: n . dv <= dt c_n (its modes' lens)
         # and n . (v0 + dv - a v0) <= b top (the command)
         v0 = x[3:5]
+        j_lo = (np.floor(v0 / h) * h) - v0  # the start cell's corner, from v0
         stencils = []
         for l in vehicle.applicable_modes(float(np.hypot(*v0))) or range(vehicle.n_modes):
             c = np.array([dt * min(step0_lens(vehicle, shrink, normal, v0, l, kind)
                                    for kind in "abm") for normal in normals])
             if shared:
                 c = np.minimum(c, b_v * top - (1 - a_vv) * (normals @ v0))
-            j_lo = (np.floor(v0 / h) * h) - v0  # the start cell's corner, from v0
             stencils.append(_polygon_stencil(normals, c, h, np.stack([j_lo, j_lo + h], 1)))
         width = max(len(k) for k in stencils)
         first = np.tile(np.array([1, 0], np.int64), (width, 1))

@@ -187,12 +187,8 @@ def resolve_cases(data: dict, keys: Sequence[str], time_limit: float, workers: i
     for new in run_tasks(solve_case, tasks, workers):
         key = new.pop("case")
         old = data["cases"][key]
-        reach = old.get("reach_bound")
-        if reach is not None and reach["bound"] > new["lower_bound"]:
-            new["solver_bound"], new["bound_by"] = new["lower_bound"], "reachability"
-            new["lower_bound"], new["reach_bound"] = reach["bound"], reach
-            if new["arrival_time"] is not None and new["lower_bound"] >= new["arrival_time"] - 1e-9:
-                new["status"], new["proof"] = "optimal", "reachability"
+        if old.get("reach_bound") is not None:
+            _raise_by_reach(new, old["reach_bound"])
         print(f"{key}: {new['status']} {new['arrival_time']} s, bound {new['lower_bound']:g} s "
               f"(was {old['status']} {old.get('arrival_time')} s, {old['lower_bound']:g} s)",
               flush=True)
@@ -302,16 +298,24 @@ def tighten(data: dict, workers: int, partial: Path, compute: bool = True) -> in
         held = rec.get("reach_bound")
         if held is not None and held["bound"] > line["bound"]:
             continue  # (a stronger relaxation's bound, or a higher cap's, is kept)
-        rec["reach_bound"] = {k: line[k] for k in ("bound", "arrived", "t_cap", "cells",
-                                                   "seconds", "method", "commit")}
-        if line["bound"] > rec["lower_bound"]:
-            rec.setdefault("solver_bound", rec["lower_bound"])  # what branch and bound proved
-            rec["lower_bound"], rec["bound_by"] = line["bound"], "reachability"
-            raised += 1
-        t = rec.get("arrival_time")
-        if t is not None and rec["lower_bound"] >= t - 1e-9:
-            rec["status"], rec["proof"] = "optimal", "reachability"
+        raised += _raise_by_reach(rec, {k: line[k] for k in (
+            "bound", "arrived", "t_cap", "cells", "seconds", "method", "commit")})
     return raised
+
+
+def _raise_by_reach(rec: dict[str, Any], reach: dict[str, Any]) -> bool:
+    """Keep reachability bound ``reach`` in record ``rec``; raise its lower bound to it where
+    higher (the solver's kept in ``solver_bound``), and prove it where the bound meets the
+    arrival. Returns whether the bound rose."""
+    rec["reach_bound"] = reach
+    rose = reach["bound"] > rec["lower_bound"]
+    if rose:
+        rec.setdefault("solver_bound", rec["lower_bound"])  # what branch and bound proved
+        rec["lower_bound"], rec["bound_by"] = reach["bound"], "reachability"
+    t = rec.get("arrival_time")
+    if t is not None and rec["lower_bound"] >= t - 1e-9:
+        rec["status"], rec["proof"] = "optimal", "reachability"
+    return rose
 
 
 def refresh_flights(data: dict, workers: int) -> list[str]:
