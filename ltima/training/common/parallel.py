@@ -4,16 +4,36 @@
 (order not kept). ``fn`` must be importable at module level (it is pickled by reference).
 Ray is an optional extra (``pip install "ltima-gym[ray]"``); ``ray_address="local"`` starts a
 local Ray instance, any other address joins that cluster.
+
+A local worker exits by itself once the process that started it is gone (killed, even with
+SIGKILL), and a run that stops early (an error, a consumer that stops reading) cancels the
+tasks not yet started: no orphaned worker keeps the cores.
 """
 
 from __future__ import annotations
 
+import os
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from typing import Any
 
 __all__ = ["run_tasks"]
+
+WATCH_SECONDS = 1.0  # how often a local worker checks that its parent is alive
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Worker initializer: a daemon thread ends this process once its parent is gone."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(WATCH_SECONDS)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="ltima-parent-watch", daemon=True).start()
 
 
 def _ray(address: str):
@@ -45,6 +65,12 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int = 1,
         for t in tasks:
             yield fn(*t)
         return
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+                               initializer=_exit_with_parent, initargs=(os.getpid(),))
+    try:
         for fut in as_completed([pool.submit(fn, *t) for t in tasks]):
             yield fut.result()
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
