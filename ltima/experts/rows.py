@@ -34,19 +34,44 @@ def polygon_normals(n_sides: int) -> np.ndarray:
     return normals
 
 
+_AFFINE = pulp.LpAffineExpression
+_VARIABLE = pulp.LpVariable
+_NUMBER = (int, float)
+
+
+def _affine(terms: dict, constant: float) -> pulp.LpAffineExpression:
+    """``LpAffineExpression(terms, constant)`` without its constructor's type dispatch and
+    copy (the model's most frequent call): the same object, ``terms`` taken over."""
+    if not math.isfinite(constant):
+        raise pulp.PulpError(f"Invalid constant value: {constant}. It must be a finite number.")
+    expr = _AFFINE.__new__(_AFFINE)
+    dict.update(expr, terms)
+    expr.constant = constant
+    expr._LpAffineExpression__name = None  # (what the constructor's ``name = None`` sets)
+    return expr
+
+
 def expr_bounds(expr: Expr) -> tuple[float, float]:
     """Interval of an affine expression over the box bounds of its variables."""
-    if isinstance(expr, (int, float)):
+    if isinstance(expr, _NUMBER):
         return float(expr), float(expr)
-    if isinstance(expr, pulp.LpVariable):
-        expr = pulp.LpAffineExpression(expr)
+    if isinstance(expr, _VARIABLE):
+        expr = _AFFINE(expr)
     lo = hi = float(expr.constant)
+    inf = math.inf
     for var, c in expr.items():
-        vlo = -math.inf if var.lowBound is None else var.lowBound
-        vhi = math.inf if var.upBound is None else var.upBound
-        a, b = c * vlo, c * vhi
-        lo += min(a, b)
-        hi += max(a, b)
+        vlo, vhi = var.lowBound, var.upBound
+        a = c * (-inf if vlo is None else vlo)
+        b = c * (inf if vhi is None else vhi)
+        if a <= b:
+            lo += a
+            hi += b
+        elif b < a:
+            lo += b
+            hi += a
+        else:  # (a NaN: 0 times an infinite bound, as min and max treat it)
+            lo += min(a, b)
+            hi += max(a, b)
     return lo, hi
 
 
@@ -54,20 +79,24 @@ def lin(pairs: Sequence[tuple[float, Expr]], const: float = 0.0) -> pulp.LpAffin
     """``sum coef * expr + const`` built in one dictionary pass (PuLP's operators build an
     intermediate expression per operation, which dominated model building)."""
     terms: dict = {}
+    get = terms.get
     for coef, e in pairs:
         if coef == 0.0:
             continue
-        if isinstance(e, (int, float)):
+        kind = type(e)
+        if kind is _VARIABLE:
+            terms[e] = get(e, 0.0) + coef
+        elif kind is float or kind is int or isinstance(e, _NUMBER):
             const += coef * e
-        elif isinstance(e, pulp.LpVariable):
-            terms[e] = terms.get(e, 0.0) + coef
         else:
             for v, a in e.items():
-                terms[v] = terms.get(v, 0.0) + coef * a
+                terms[v] = get(v, 0.0) + coef * a
             const += coef * e.constant
-    if any(abs(a) < 1e-12 for a in terms.values()):  # rounding residue, e.g. cos(pi/2)
-        terms = {v: a for v, a in terms.items() if abs(a) >= 1e-12}
-    return pulp.LpAffineExpression(terms, constant=const)
+    for a in terms.values():
+        if -1e-12 < a < 1e-12:  # rounding residue, e.g. cos(pi/2)
+            terms = {v: a for v, a in terms.items() if abs(a) >= 1e-12}
+            break
+    return _affine(terms, const)
 
 
 def hamming(bits: Sequence[Expr], code: Sequence[int]) -> pulp.LpAffineExpression:
@@ -77,8 +106,12 @@ def hamming(bits: Sequence[Expr], code: Sequence[int]) -> pulp.LpAffineExpressio
 
 
 def is_constant(expr: Expr) -> bool:
-    return isinstance(expr, (int, float)) or (
-        isinstance(expr, pulp.LpAffineExpression) and len(expr) == 0)
+    kind = type(expr)
+    if kind is _AFFINE:
+        return len(expr) == 0
+    if kind is _VARIABLE:
+        return False
+    return isinstance(expr, _NUMBER) or (isinstance(expr, _AFFINE) and len(expr) == 0)
 
 
 def row_slack(con: pulp.LpConstraint) -> float:

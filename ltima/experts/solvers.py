@@ -180,16 +180,22 @@ def row_arrays(constraints, index: Mapping[str, int]):
     import highspy
 
     inf = highspy.kHighsInf
-    starts, cols, vals, lower, upper = [0], [], [], [], []
+    le, ge = pulp.LpConstraintLE, pulp.LpConstraintGE
+    starts: list[int] = [0]
+    cols: list[int] = []
+    vals: list[float] = []
+    lower: list[float] = []
+    upper: list[float] = []
+    add_col, add_val = cols.append, vals.append
     for con in constraints:
         for v, c in con.items():
             if c != 0:
-                cols.append(index[v.name])
-                vals.append(c)
+                add_col(index[v.name])
+                add_val(c)
         starts.append(len(cols))
         rhs = -con.constant
-        low, up = ((-inf, rhs) if con.sense == pulp.LpConstraintLE else
-                   (rhs, inf) if con.sense == pulp.LpConstraintGE else (rhs, rhs))
+        sense = con.sense
+        low, up = (-inf, rhs) if sense == le else (rhs, inf) if sense == ge else (rhs, rhs)
         lower.append(low)
         upper.append(up)
     return (np.array(starts, dtype=np.int32), np.array(cols, dtype=np.int32),

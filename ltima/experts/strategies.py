@@ -306,9 +306,10 @@ def solve_formulation(
                                  f"{len(missing)} obstacle-steps still violated",
                                  stopped_by="time" if backstop else "nodes")
             break
+    binaries = [v for v in f.prob.variables() if v.cat == pulp.LpInteger]
     plan = Plan(strategy, result.status, result.objective, result.gap, build_time + added,
                 solve_time, result.backend, result.message, iterations=iterations,
-                n_binaries=sum(1 for v in f.prob.variables() if v.cat == pulp.LpInteger),
+                n_binaries=len(binaries),
                 n_rows=len(f.prob.constraints()), constrained=frozenset(f.constrained),
                 bound=bound, nodes=nodes, backstop=backstop)
     if result.has_solution:
@@ -318,8 +319,8 @@ def solve_formulation(
         veh = f.vehicle
         plan.durations = np.array([veh.dt if m is None else veh.maneuvers[m].duration
                                    for m in plan.maneuvers])
-        plan.binaries = {v.name: float(round(v.varValue)) for v in f.prob.variables()
-                         if v.cat == pulp.LpInteger and v.varValue is not None}
+        plan.binaries = {v.name: float(round(v.varValue)) for v in binaries
+                         if v.varValue is not None}
     return plan
 
 
