@@ -64,7 +64,7 @@ def test_the_actor_loss_by_hand_and_masked_choices_carry_no_weight():
     agent = _agent(log_alpha=(math.log(0.5), -100.0))
     out = actor_losses(agent, _batch(), HSACArgs())
     # sum_c pi_c (-Q_c + alpha_c log pi_c) over the allowed: -(1 + 4)/2 - 0.5 log 2
-    assert float(out["actor"]) == pytest.approx(-2.5 - 0.5 * math.log(2), rel=1e-5)
+    assert float(out["actor"].detach()) == pytest.approx(-2.5 - 0.5 * math.log(2), rel=1e-5)
     assert float(out["entropy_c"]) == pytest.approx(math.log(2), rel=1e-5)
     log_pc, u, log_pu = sample_commands(agent.actor, torch.zeros(4, IN),
                                         torch.tensor([[True, False, True]] * 4))
