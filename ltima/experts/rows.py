@@ -66,10 +66,7 @@ def expr_bounds(expr: Expr) -> tuple[float, float]:
         if a <= b:
             lo += a
             hi += b
-        elif b < a:
-            lo += b
-            hi += a
-        else:  # (a NaN: 0 times an infinite bound, as min and max treat it)
+        else:  # (also a NaN, 0 times an infinite bound, as min and max treat it)
             lo += min(a, b)
             hi += max(a, b)
     return lo, hi
@@ -86,7 +83,7 @@ def lin(pairs: Sequence[tuple[float, Expr]], const: float = 0.0) -> pulp.LpAffin
         kind = type(e)
         if kind is _VARIABLE:
             terms[e] = get(e, 0.0) + coef
-        elif kind is float or kind is int or isinstance(e, _NUMBER):
+        elif isinstance(e, _NUMBER):
             const += coef * e
         else:
             for v, a in e.items():
