@@ -27,7 +27,11 @@ reverse on the centre line, no U-turn."""
 
 @pytest.mark.parametrize("name", list(PAPER_OUTCOMES))
 def test_paper_scenarios_under_the_papers_formulation(name):
-    result = run_scenario(name, PAPER_CONFIG)
+    # the node budget decides, not the clock (a 30 s backstop, as in the placement sweep's
+    # test): paper 3's slowest decision took 0.83-0.87 s on a slow evening and a clean clone's
+    # run once met the 1 s backstop there (one fallback); the default clock is timed in
+    # benchmarks/, not here
+    result = run_scenario(name, dataclasses.replace(PAPER_CONFIG, time_limit=30.0))
     traj = result.trajectory
     assert traj.arrived and not traj.collided
     assert traj.min_clearance() >= traj.world.safety_margin - 1e-3
