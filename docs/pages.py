@@ -162,10 +162,12 @@ def _card_title(name: str) -> str:
 def heldout_full_table() -> str:
     """Every column of the held-out evaluation, from ``docs/evaluation/evaluation.json``: rates
     with their intervals, regret against the expert, certified gap, score, latency, the expert's
-    share of a wrapped policy's steps and the arrivals per kind of case."""
+    share of a wrapped policy's steps (and the strategy planner's smaller MILPs') and the arrivals
+    per kind of case."""
     data = _evaluation()
     rows = ["| policy | success % | collision % | timeout % | regret vs expert median / p95 % | "
-            "certified gap median % (n) | score | act p50 / p99 [ms] | expert's steps % | "
+            "certified gap median % (n) | score | act p50 / p99 [ms] | "
+            "MILP's / smaller MILP's steps % | "
             "random / hard / files arrived |", "|---|---|---|---|---|---|---|---|---|---|"]
 
     def rate(r: dict) -> str:
@@ -182,7 +184,7 @@ def heldout_full_table() -> str:
         rows.append(f"| `{name}`{f' ({what})' if what else ''} | {rate(s['success'])} | "
                     f"{rate(s['collision'])} | {_pct(s['timeout']['value'])} | {regret} | "
                     f"{certified} | {s['score']['value']:.1f} | {lat['p50']:.3g} / {lat['p99']:.3g} | "
-                    f"{_pct(s.get('expert_rate', 0.0))} | "
+                    f"{_pct(s.get('expert_rate', 0.0))} / {_pct(s.get('repair_rate', 0.0))} | "
                     f"{kinds['street']}, {kinds['hard']}, {kinds['file']} |")
     return "\n".join(rows) + "\n"
 

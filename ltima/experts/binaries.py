@@ -15,7 +15,8 @@ and faces, the cost-to-go's cell and node and its reach count, eq. (16)'s arriva
   an error: nothing is left to the solver), and :func:`solve_fixed` solves the LP that is left.
 - :func:`canonical` names a strategy without the world's indices (boxes, cells and nodes by
   their distance rank), so that one learned from one street applies to another;
-  :func:`solve_key` solves the LP such a key leaves at any state (:class:`KeyValues`).
+  :func:`solve_key` solves the LP such a key leaves at any state (:class:`KeyValues`), and
+  :func:`solve_partial` the smaller MILP it leaves with some families of binaries free.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from typing import Any
 import numpy as np
 import pulp
 
-from ltima.experts.milp import Formulation
+from ltima.experts.milp import FREE, Formulation
 from ltima.experts.rows import Infeasible, expr_value, row_slack
 from ltima.experts.strategies import (
     Plan,
@@ -42,7 +43,7 @@ from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
 __all__ = ["strategy_of", "complete", "fix", "solve_fixed", "canonical", "decode",
-           "KeyValues", "solve_key", "strategy_key", "terminal_ranks", "TERMINAL",
+           "KeyValues", "solve_key", "solve_partial", "PARTIAL_FREE", "strategy_key", "terminal_ranks", "TERMINAL",
            "TERMINAL_ITEMS", "shift_key",
            "FEASIBILITY_TOL"]
 
@@ -278,10 +279,17 @@ class KeyValues:
     both were 0 before, and the LP had no step-0 acceleration rows). One instance serves one
     model (it caches the model's ranks)."""
 
-    def __init__(self, key: Sequence[str], relax: Sequence[str] = ()) -> None:
+    def __init__(self, key: Sequence[str], relax: Sequence[str] = (),
+                 free: Sequence[str] = (), free_unnamed: bool = False) -> None:
         self.key = tuple(key)
         self.relax = tuple(relax)
         """Prefixes of binaries left to the LP, relaxed to ``[0, 1]`` (:func:`solve_key`)."""
+        self.free = tuple(free)
+        """Prefixes of binaries left to branch and bound (:data:`~ltima.experts.milp.FREE`;
+        :func:`solve_partial`)."""
+        self.free_unnamed = free_unnamed
+        """The faces of an obstacle-step the key names none of are left to branch and bound
+        too, not set to the face the solution so far lies farthest beyond."""
         self.faces: dict[tuple[str, int, int, int], int] = {}
         """``(family, step, segment, box rank) -> face``."""
         self.cell: int | None = None
@@ -320,10 +328,12 @@ class KeyValues:
         return {(family, box[rank], f.horizon if family == "safe" else step)
                 for family, step, _, rank in self.faces if rank in box}
 
-    def __call__(self, f: Formulation, name: str) -> int | None:
+    def __call__(self, f: Formulation, name: str) -> int | str | None:
         self._bind(f)
         if self.relax and name.startswith(self.relax):
             return None
+        if self.free and name.startswith(self.free):
+            return FREE
         m = _FACE.fullmatch(name)
         if m is None:
             if name.startswith("b_0_") and not self._names_mode:
@@ -348,6 +358,8 @@ class KeyValues:
         step = (family, i, seg, self._ranks[k])
         if step in self.faces:
             return int(self.faces[step] == face)
+        if self.free_unnamed:
+            return FREE
         if step not in self._chosen:
             self._chosen[step] = self._farthest_face(f, family, k, i, seg)
         return int(self._chosen[step] == face)
@@ -430,16 +442,39 @@ def solve_key(vehicle: Vehicle, world: World, state: np.ndarray, previous_veloci
     return _solve_values(vehicle, world, state, previous_velocity, config, KeyValues(key))[0]
 
 
+PARTIAL_FREE = (*TERMINAL, "safe_face_", "r_")
+"""What :func:`solve_partial` leaves to branch and bound by default: the terminal's choices,
+the safe terminal's faces and eq. (16)'s arrival step."""
+
+
+def solve_partial(vehicle: Vehicle, world: World, state: np.ndarray,
+                  previous_velocity: np.ndarray, config: PlannerConfig, key: Sequence[str],
+                  free: Sequence[str] = PARTIAL_FREE, unnamed: bool = True) -> Plan:
+    """The smaller MILP a :func:`canonical` key leaves at this state: the binaries of the
+    prefixes ``free`` (the key's items of those families dropped) and, with ``unnamed``, the
+    faces of every obstacle-step the key names no face of are left to branch and bound under
+    the config's node budget; the key's maneuvers, modes, sectors and named faces are fixed as
+    :func:`solve_key` fixes them (Nair et al. 2020's neural diving: a predicted partial
+    assignment, the sub-MIP solved exactly). ``plan.ok`` certifies the plan as
+    :func:`solve_key`'s does: every row of the receding-horizon MILP holds with the plan's
+    binaries, the safe terminal included."""
+    free = tuple(free)
+    loose = [item for item in key if not item.startswith(free)]
+    return _solve_values(vehicle, world, state, previous_velocity, config,
+                         KeyValues(loose, free=free, free_unnamed=unnamed),
+                         node_limit=config.node_limit)[0]
+
+
 def _solve_values(vehicle: Vehicle, world: World, state: np.ndarray,
-                  previous_velocity: np.ndarray, config: PlannerConfig, values: KeyValues
-                  ) -> tuple[Plan, Formulation | None]:
+                  previous_velocity: np.ndarray, config: PlannerConfig, values: KeyValues,
+                  node_limit: int | None = None) -> tuple[Plan, Formulation | None]:
     t0 = time.perf_counter()
     lazy = dataclasses.replace(config, obstacle_rows="lazy")
     try:  # (a row on known values, at the build or in a lazy round, cannot hold)
         f, _ = receding_horizon_model(vehicle, world, state, previous_velocity, lazy,
                                       fixed=values)
         return solve_formulation(f, "strategy", lazy, t0, rows=values.rows(f),
-                                 node_limit=None), f
+                                 node_limit=node_limit), f
     except Infeasible as err:
         return Plan("strategy", "infeasible", None, None, time.perf_counter() - t0, 0.0,
                     config.backend, f"row {err} cannot hold"), None

@@ -63,14 +63,18 @@ from ltima.experts.rows import (
 from ltima_gym.vehicle import Vehicle
 from ltima_gym.world import World
 
-__all__ = ["Formulation", "Fixed", "build_core", "polygon_normals", "OBSTACLE_ROWS", "lin",
+__all__ = ["Formulation", "Fixed", "FREE", "build_core", "polygon_normals", "OBSTACLE_ROWS", "lin",
            "beyond_selected_face", "eq36_obstacles", "eq37_38_maneuver_paths"]
 
 
-Fixed = Mapping[str, int] | Callable[["Formulation", str], "int | None"]
+FREE = "free"
+"""What a :data:`Fixed` function returns for a binary it leaves to the solver: a binary of the
+model, so that a partly fixed strategy leaves a smaller MILP."""
+
+Fixed = Mapping[str, int] | Callable[["Formulation", str], "int | str | None"]
 """What :attr:`Formulation.fixed` takes: every binary's value by name, or a function of the
 model being built and the binary's name (None: the binary is relaxed to a variable in
-``[0, 1]``)."""
+``[0, 1]``; :data:`FREE`: it stays a binary)."""
 
 ENTRY_MARGIN = 0.05
 """The default expert's :attr:`Formulation.entry_margin`: eq. (34b) and (35) for a maneuver
@@ -348,6 +352,8 @@ class Formulation(ObstacleRows):
             value = self.fixed(self, name)
             if value is None:  # left to the LP: relaxed to [0, 1]
                 return self.prob.add_variable(name, 0, 1)
+            if value == FREE:  # left to the solver: a binary
+                return self.prob.add_variable(name, 0, 1, cat=pulp.LpBinary)
         elif name not in self.fixed:
             raise ValueError(f"the strategy has no value for the binary {name!r}")
         else:

@@ -76,6 +76,9 @@ class EpisodeResult:
     """Kept for the expert only: its states, to measure the learners' agreement on them."""
     expert_steps: int = 0
     """Steps a shielded policy handed to the MILP expert."""
+    repairs: int = 0
+    """Decisions of the strategy planner that a candidate's smaller MILP made
+    (:data:`ltima.training.policies.strategy.REPAIRS`)."""
     backstops: int = 0
     """Decisions of the MILP expert that the wall-clock backstop cut short (the work budget
     did not): where a flight may differ on another machine or under another load."""
@@ -97,7 +100,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
     if callable(getattr(policy, "reset", None)):  # optional in the policy protocol
         policy.reset()
     latencies, choices, observations, masks = [], [], [], []
-    total, cost_steps, fallbacks, expert_steps, backstops = 0.0, 0, 0, 0, 0
+    total, cost_steps, fallbacks, expert_steps, backstops, repairs = 0.0, 0, 0, 0, 0, 0
     t_start = time.perf_counter()
     terminated = truncated = False
     with torch.inference_mode():
@@ -111,6 +114,7 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
             fallbacks += bool(getattr(policy, "fell_back", False))
             backstops += bool(getattr(policy, "hit_backstop", False))
             expert_steps += bool(getattr(policy, "by_expert", False))
+            repairs += bool(getattr(policy, "repaired", False))
             choices.append(int(action["maneuver"]))
             obs, reward, terminated, truncated, info = env.step(action)
             total += reward
@@ -123,7 +127,8 @@ def run_episode(policy: Any, case: SuiteCase, policy_name: str, max_time: float 
         arrival_time=traj.arrival_time, episode_return=float(total), steps=len(traj.steps),
         cost_steps=cost_steps, fallbacks=fallbacks, latencies=latencies, choices=choices,
         path=np.round(traj.path()[:, :2], 3).tolist(), wall_time=time.perf_counter() - t_start,
-        observations=observations, masks=masks, expert_steps=expert_steps, backstops=backstops)
+        observations=observations, masks=masks, expert_steps=expert_steps, backstops=backstops,
+        repairs=repairs)
 
 
 # -- the cache ---------------------------------------------------------------------------------
@@ -295,7 +300,8 @@ def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
         "collision": rate(r.collided for r in results),
         "timeout": rate(r.timeout for r in results),
         "cost_rate": sum(r.cost_steps for r in results) / max(steps, 1),
-        "mean_arrival_time": float(np.mean(list(times.values()))) if times else math.nan,
+        "mean_arrival_time": (float(np.mean(np.fromiter(times.values(), float))) if times
+                              else math.nan),
         "regret_vs_expert": regret(times, t_exp),
         "regret_vs_exact": regret(times, exact),
         "certified_gap": regret(times, bounds),
@@ -308,6 +314,7 @@ def score(results: Sequence[EpisodeResult], expert: Sequence[EpisodeResult],
         "fallback_rate": sum(r.fallbacks for r in results) / max(len(lat), 1),
         "backstops": sum(r.backstops for r in results),
         "expert_rate": sum(r.expert_steps for r in results) / max(len(lat), 1),
+        "repair_rate": sum(r.repairs for r in results) / max(len(lat), 1),
         "wall_time_s": float(sum(r.wall_time for r in results)),
     }
 

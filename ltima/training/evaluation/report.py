@@ -44,7 +44,7 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
             "regret vs expert median / p95 % | regret vs eq. 16 median (n) % | "
             "certified gap median / p95 (n) % | "
             "agreement all / contested / maneuvers % | score | latency p50 / p95 / p99 [ms] | "
-            "fallbacks / to expert % | clock backstops |",
+            "fallbacks / to expert / smaller MILP % | clock backstops |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in evaluation["policies"].items():
         ag = m.get("agreement") or {}
@@ -63,7 +63,8 @@ def markdown_table(evaluation: dict[str, Any]) -> str:
             f"{_pct(ag.get('maneuver_recall', math.nan))} | "
             f"{s['value']:.1f} [{s['ci95'][0]:.1f}, {s['ci95'][1]:.1f}] | "
             f"{lat['p50']:.3f} / {lat['p95']:.3f} / {lat['p99']:.3f} | "
-            f"{_pct(m['fallback_rate'])} / {_pct(m.get('expert_rate', m['fallback_rate']))} | "
+            f"{_pct(m['fallback_rate'])} / {_pct(m.get('expert_rate', m['fallback_rate']))} / "
+            f"{_pct(m.get('repair_rate', 0.0))} | "
             f"{m.get('backstops', '-')} |")
     return "\n".join(rows)
 

@@ -8,7 +8,8 @@ A spec is resolved in this order:
    stall watchdog, ``filter:`` with fixed commands checked first and no watchdog
    (:mod:`ltima.training.policies.shield`). ``strategy:INNER`` is the learned strategy planner
    (:mod:`ltima.training.policies.strategy`) of the strategy checkpoint ``INNER`` (a short
-   name or a path); ``strategy:INNER@K`` tries ``K`` candidates before the MILP decides.
+   name or a path); ``strategy:INNER@K`` tries ``K`` candidates, ``strategy:INNER@K+R`` the
+   smaller MILPs of the first ``R`` of them too, before the MILP decides.
 2. The built-ins: ``milp`` (the receding-horizon expert, default config), ``random``,
    ``goal-seeker`` (:class:`~ltima.training.policies.baselines.GoalSeeker`) and
    ``route-follower`` (:class:`~ltima.training.policies.baselines.RouteFollower`).
@@ -55,8 +56,8 @@ _IMPORT_PATH = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z
 SPEC_HELP = ("a policy spec: shield:SPEC or filter:SPEC around a learned one; milp, random, "
              "goal-seeker, route-follower; a shipped checkpoint's short name (dagger, hppo-dagger, ppo, ...); "
              "an import path package.module:attr (a policy object, or a class or factory "
-             "returning one); strategy:CHECKPOINT[@K] (the learned strategy planner, K "
-             "candidates); or a checkpoint path (.pt, an SB3 .zip, or an RL Zoo run folder); "
+             "returning one); strategy:CHECKPOINT[@K[+R]] (the learned strategy planner, K "
+             "candidates, R repairs); or a checkpoint path (.pt, an SB3 .zip, or an RL Zoo run folder); "
              "resolved in that order")
 STRATEGY = "strategy:"
 
@@ -184,22 +185,28 @@ def make_policy(spec: str, vehicle: Vehicle | None = None, seed: int = 0) -> Any
 
 
 def _strategy_planner(spec: str, vehicle: Vehicle) -> Any:
-    """``strategy:INNER[@K]``: the strategy planner of checkpoint ``INNER``."""
+    """``strategy:INNER[@K[+R]]``: the strategy planner of checkpoint ``INNER``."""
     from ltima.training.policies.strategy import load_strategy
 
-    inner, _, k = spec[len(STRATEGY):].partition("@")
+    inner, at, tail = spec[len(STRATEGY):].partition("@")
     if not inner:
         raise ValueError(f"{spec!r}: name a strategy checkpoint, e.g. strategy:strategy or "
                          f"strategy:runs/strategy__0__.../policy.pt")
-    top_k = None
-    if k:
+    k, plus, r = tail.partition("+")
+    top_k = repairs = None
+    if at:
         if not k.isdigit() or int(k) < 1:
             raise ValueError(f"{spec!r}: the number of candidates after @ must be an integer "
                              f">= 1, got {k!r}")
         top_k = int(k)
+    if plus and top_k is not None:
+        if not r.isdigit() or int(r) > top_k:
+            raise ValueError(f"{spec!r}: the number of repairs after + must be an integer "
+                             f"from 0 to the candidates ({top_k}), got {r!r}")
+        repairs = int(r)
     path = checkpoint_path(inner)
     assert path is not None
     if not path.is_file():
         raise ValueError(f"{spec!r}: no strategy checkpoint {inner!r} (not a shipped name "
                          f"{shipped_names()} nor a file)")
-    return load_strategy(path, top_k, vehicle)
+    return load_strategy(path, top_k, vehicle, repairs)

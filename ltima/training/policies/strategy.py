@@ -18,7 +18,11 @@ plan that arrives at step ``a`` has no terminal choices and no faces from ``a`` 
 (:func:`~ltima.experts.binaries.solve_key`) until one is optimal and keeps every reachable
 obstacle-step's rows: that plan satisfies every row of the expert's MILP, the safe terminal
 included, so the expert's safety argument carries over. If none of the ``top_k`` is, the
-MILP expert decides (``fell_back``, counted).
+first :data:`REPAIRS` candidates' smaller MILPs are solved
+(:func:`~ltima.experts.binaries.solve_partial`: the maneuvers and the named faces kept, the
+terminal's choices and the faces of every obstacle-step the key does not name left to branch
+and bound; ``repaired``, counted), and if none of those has a plan the MILP expert decides
+(``fell_back``, counted).
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ from ltima.experts.binaries import (
     TERMINAL_ITEMS,
     shift_key,
     solve_key,
+    solve_partial,
     strategy_key,
     terminal_ranks,
 )
@@ -60,7 +65,7 @@ from ltima_gym.world import World
 
 __all__ = ["Heads", "Context", "strategy_features", "strategy_inputs", "StrategyNet", "k_best", "StrategyPlanner",
            "save_strategy", "load_strategy", "is_strategy_checkpoint", "CHECKPOINT_FORMAT",
-           "K_BOXES", "K_CELLS", "K_NODES", "TOP_K", "STALL_LIMIT"]
+           "K_BOXES", "K_CELLS", "K_NODES", "TOP_K", "REPAIRS", "STALL_LIMIT"]
 
 CHECKPOINT_FORMAT = "ltima-strategy/1"
 K_BOXES = 8
@@ -71,6 +76,10 @@ K_NODES = 8
 """Route nodes (besides the goal) it sees and chooses among, nearest first."""
 TOP_K = 8
 """Candidates tried before the MILP decides."""
+REPAIRS = 2
+"""Candidates whose smaller MILP (:func:`~ltima.experts.binaries.solve_partial`) is solved when
+no candidate's LP certifies a plan, before the full MILP decides (more gained nothing on
+validation hard streets: the candidates differ in little else than the terminal)."""
 PROGRESS = 0.1
 """Least drop of the objective [s] from the last plan flown that counts as progress; below it
 the last plan's continuation (the shifted key, the terminal rounded) is solved too and flown if
@@ -325,23 +334,30 @@ class StrategyPlanner:
     """The policy: rank strategies, fly the first whose LP certifies a plan, else the MILP
     (which also decides after :data:`STALL_LIMIT` decisions in a row without progress).
 
-    After each ``act``: ``fell_back`` / ``by_expert`` (the MILP decided), ``last_rank`` (the
-    candidate flown, 0 the top one; None after a fallback); ``stats`` counts decisions,
-    fallbacks, LP solves and the ranks flown over the planner's life."""
+    After each ``act``: ``fell_back`` / ``by_expert`` (the MILP decided), ``repaired`` (a
+    candidate's smaller MILP decided, :data:`REPAIRS`), ``last_rank`` (the candidate flown, 0
+    the top one; the number of candidates after a repair, None after a fallback); ``stats``
+    counts decisions, fallbacks, repairs, LP and repair solves and the ranks flown over the
+    planner's life."""
 
     name = "strategy"
 
     def __init__(self, net: StrategyNet, heads: Heads, mean: np.ndarray, std: np.ndarray,
                  config: PlannerConfig, top_k: int = TOP_K, vehicle: Vehicle | None = None,
-                 meta: dict[str, Any] | None = None, path: str | None = None) -> None:
+                 meta: dict[str, Any] | None = None, path: str | None = None,
+                 repairs: int = REPAIRS) -> None:
         if not (isinstance(top_k, int) and top_k >= 1):
             raise ValueError(f"top_k must be an integer >= 1, got {top_k!r}")
+        if not (isinstance(repairs, int) and 0 <= repairs <= top_k):
+            raise ValueError(f"repairs must be an integer in [0, top_k = {top_k}], got "
+                             f"{repairs!r}")
         self.net, self.heads = net.eval(), heads
         self.mean, self.std = np.asarray(mean, np.float32), np.asarray(std, np.float32)
         self.config, self.top_k, self.meta, self.path = config, top_k, dict(meta or {}), path
+        self.repairs = repairs
         self._expert = (MILPExpert(vehicle, config, keep_models=True) if vehicle is not None
                         else None)
-        self.fell_back = self.by_expert = False
+        self.fell_back = self.by_expert = self.repaired = False
         self.last_rank: int | None = None
         self.stats: Counter[str] = Counter()
         self._last: tuple[tuple[str, ...], Formulation] | None = None
@@ -442,6 +458,14 @@ class StrategyPlanner:
             if plan.ok:
                 chosen = (rank, key, plan)
                 break
+        repaired = False
+        if chosen is None:  # the smaller MILPs of the first candidates, before the full one
+            for key in keys[:self.repairs]:
+                self.stats["repair_solves"] += 1
+                plan = solve_partial(vehicle, world, state, prev, self.config, key)
+                if plan.ok:
+                    chosen, repaired = (len(keys), key, plan), True
+                    break
         shifted = self._shifted
         if (chosen is not None and self._no_progress(chosen[2]) and shifted is not None
                 and shifted not in keys[:chosen[0] + 1]):
@@ -451,6 +475,7 @@ class StrategyPlanner:
             if alt.ok and alt.objective < chosen[2].objective - 1e-9:
                 chosen = (keys.index(shifted) if shifted in keys else len(keys), shifted, alt)
                 self.stats["progress_repairs"] += 1
+                repaired = False
         if chosen is not None:
             self._stalled = self._stalled + 1 if self._no_progress(chosen[2]) else 0
             if self._stalled >= STALL_LIMIT:  # (the MILP's decision below resets the count)
@@ -460,13 +485,13 @@ class StrategyPlanner:
         if chosen is not None:
             rank, key, plan = chosen
             self.fell_back = self.by_expert = False
-            self.last_rank = rank
-            self.stats[f"rank{rank}"] += 1
+            self.repaired, self.last_rank = repaired, rank
+            self.stats["repairs" if repaired else f"rank{rank}"] += 1
             self._last = None if model is None else (key, model)
             self._last_objective = plan.objective
             return plan.action(0, vehicle.planar)
         self.fell_back = self.by_expert = True
-        self.last_rank = None
+        self.repaired, self.last_rank = False, None
         self.stats["fallbacks"] += 1
         self._stalled = 0  # (the MILP's decision starts the count again, whatever the cause)
         if self._expert is None or self._expert.vehicle is not vehicle:
@@ -552,9 +577,10 @@ def is_strategy_checkpoint(path: str | Path) -> bool:
 
 
 def load_strategy(path: str | Path, top_k: int | None = None,
-                  vehicle: Vehicle | None = None) -> StrategyPlanner:
+                  vehicle: Vehicle | None = None, repairs: int | None = None) -> StrategyPlanner:
     """The planner of the strategy checkpoint at ``path`` (a clear error for anything else),
-    trying ``top_k`` candidates (default: the checkpoint's)."""
+    trying ``top_k`` candidates (default: the checkpoint's) and the smaller MILPs of the first
+    ``repairs`` (default :data:`REPAIRS`, at most ``top_k``) before the full MILP."""
     data = _read(path)
     meta = data.get("meta") or {}
     top_k = int(meta.get("top_k", TOP_K)) if top_k is None else top_k
@@ -576,5 +602,6 @@ def load_strategy(path: str | Path, top_k: int | None = None,
     cfg = dict(data["config"])
     fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}
     config = PlannerConfig(**fields)
-    return StrategyPlanner(net, heads, data["mean"].numpy(),
-                           data["std"].numpy(), config, top_k, vehicle, meta, str(path))
+    repairs = min(REPAIRS, top_k) if repairs is None else repairs
+    return StrategyPlanner(net, heads, data["mean"].numpy(), data["std"].numpy(), config, top_k,
+                           vehicle, meta, str(path), repairs)

@@ -10,7 +10,7 @@ import itertools
 import numpy as np
 import pytest
 
-from ltima.experts.binaries import solve_key, strategy_key
+from ltima.experts.binaries import PARTIAL_FREE, solve_key, solve_partial, strategy_key
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import PlannerConfig
 from ltima.training.common.suites import SuiteCase
@@ -103,7 +103,8 @@ def test_a_small_run_learns_the_experts_strategies(trained, tmp_path):
     assert feasible_top1(learned) >= 0.5 > feasible_top1(blank) + 0.2
     path = save_strategy(tmp_path / "s.pt", net, heads, mean, std, config, {"top_k": 3})
     planner = make_policy(f"strategy:{path}@2")
-    assert planner.top_k == 2 and load_strategy(path).top_k == 3
+    assert planner.top_k == 2 and planner.repairs == 2 and load_strategy(path).top_k == 3
+    assert make_policy(f"strategy:{path}@3+0").repairs == 0
     assert make_policy(str(path)).top_k == 3  # a strategy checkpoint by its path
     w, s, p, _, _ = states[0]
     np.testing.assert_allclose(planner.log_probs(strategy_features(XCELL, w, s, p, config))[0],
@@ -114,13 +115,13 @@ def test_a_small_run_learns_the_experts_strategies(trained, tmp_path):
 class _Fixed(StrategyPlanner):
     """A planner whose candidates are given."""
 
-    def __init__(self, keys, config):
+    def __init__(self, keys, config, repairs=0):
         heads = Heads()
         from ltima.training.policies.strategy import StrategyNet
 
         net = StrategyNet(1, [s for _, s in heads.sizes()], (2,))
         super().__init__(net, heads, np.zeros(1), np.ones(1), config, top_k=len(keys),
-                         vehicle=XCELL)
+                         vehicle=XCELL, repairs=repairs)
         self.keys = keys
 
     def candidates(self, vehicle, world, state, previous_velocity, k=None):
@@ -146,6 +147,35 @@ def test_the_planner_moves_on_from_a_key_that_cannot_hold_and_counts_its_fallbac
     np.testing.assert_allclose(action["velocity"], decision.action["velocity"], atol=1e-3)
 
 
+def _at(case, state, prev):
+    env = LTIMAEnv(SuiteCase(case).scenario())
+    env.reset(seed=0)
+    env.state, env.previous_velocity = state.copy(), prev.copy()
+    return env
+
+
+def test_a_key_whose_lp_cannot_hold_is_repaired_by_its_smaller_milp(states):
+    """The expert's own faces and maneuvers with a wrong terminal (an arrival in one step):
+    its LP is infeasible; the smaller MILP (the terminal's choices and the unnamed faces left
+    to branch and bound) finds the expert's optimum with fewer binaries, and the planner flies
+    it as a repair, not a fallback."""
+    world, state, prev, key, decision = states[3]
+    config = PlannerConfig()
+    wrong = tuple(i for i in key if not i.startswith(PARTIAL_FREE)) + ("r_1",)
+    assert not solve_key(XCELL, world, state, prev, config, wrong).ok
+    plan = solve_partial(XCELL, world, state, prev, config, wrong)
+    assert plan.ok and plan.objective == pytest.approx(decision.plan.objective, rel=1e-3)
+    assert 0 < plan.n_binaries < decision.plan.n_binaries
+    planner = _Fixed([wrong], config, repairs=1)
+    planner.act(None, _at("hard:7", state, prev))
+    assert planner.repaired and not planner.fell_back and planner.last_rank == 1
+    assert planner.stats["repairs"] == planner.stats["repair_solves"] == 1
+    assert planner.stats["fallbacks"] == 0
+    none = _Fixed([wrong], config, repairs=0)
+    none.act(None, _at("hard:7", state, prev))
+    assert none.fell_back and not none.repaired and none.stats["repair_solves"] == 0
+
+
 def test_the_planner_never_flies_a_plan_the_lp_did_not_certify(states, monkeypatch):
     import ltima.training.policies.strategy as module
 
@@ -155,14 +185,16 @@ def test_the_planner_never_flies_a_plan_the_lp_did_not_certify(states, monkeypat
     env.state, env.previous_velocity = state.copy(), prev.copy()
     config = PlannerConfig()
 
-    def uncertified(*args, **kwargs):  # optimal LP, but the lazy rounds ran out
-        plan = solve_key(*args, **kwargs)
-        return dataclasses.replace(plan, status="no_solution")
+    def uncertified(solver):  # optimal, but the lazy rounds ran out
+        return lambda *args, **kwargs: dataclasses.replace(solver(*args, **kwargs),
+                                                           status="no_solution")
 
-    monkeypatch.setattr(module, "solve_key", uncertified)
-    planner = _Fixed([key], config)
+    monkeypatch.setattr(module, "solve_key", uncertified(solve_key))
+    monkeypatch.setattr(module, "solve_partial", uncertified(solve_partial))
+    planner = _Fixed([key], config, repairs=1)
     planner.act(None, env)
     assert planner.fell_back and planner.stats["fallbacks"] == 1
+    assert planner.stats["repair_solves"] == 1 and not planner.repaired
 
 
 def test_bad_strategy_specs_are_clear_errors(tmp_path):
@@ -172,6 +204,8 @@ def test_bad_strategy_specs_are_clear_errors(tmp_path):
         make_policy("strategy:nothing-here.pt")
     with pytest.raises(ValueError, match="integer >= 1"):
         make_policy("strategy:dagger@0")
+    with pytest.raises(ValueError, match="repairs after \\+ must be an integer from 0 to"):
+        make_policy("strategy:strategy@2+3")
     with pytest.raises(ValueError, match="not a strategy checkpoint"):
         make_policy("strategy:dagger")
 
@@ -263,11 +297,12 @@ def test_any_milp_decision_starts_the_stall_count_again(monkeypatch):
 
 
 FALLS_BACK = pytest.mark.xfail(
-    strict=True, reason="retrained on the current teacher (2026-12-18), strategy.pt still "
-    "leaves 4 of pop-out's 14 decisions (one a stall) and 3 of the reversal's 12 to the MILP")
+    strict=True, reason="strategy.pt (2026-12-18) leaves 3 of the reversal's 12 decisions to "
+    "the MILP: neither its candidates' LPs nor their smaller MILPs have a plan there (pop-out "
+    "left 4 of 14 before the repairs, 2 stalls of 15 with them)")
 
 
-@pytest.mark.parametrize("name", [pytest.param("pop-out", marks=FALLS_BACK), "slalom-3",
+@pytest.mark.parametrize("name", ["pop-out", "slalom-3",
                                   pytest.param("reversal-18ms-30m", marks=FALLS_BACK)])
 def test_the_shipped_planner_flies_the_hard_set_without_stalling(name):
     """pop-out stalled (hover to the time limit) before a plan that does not bring the
@@ -300,7 +335,9 @@ def _fly(planner, scenario):
 
 def test_the_planner_on_the_worlds_lp_flies_as_with_a_model_per_key():
     """The chicane (a slalom's corners, several cost-to-go regions): one model for the world
-    (WorldLP), the same flight as with one PuLP model per LP."""
+    (WorldLP), the same flight as with one PuLP model per LP; at every state where an LP
+    decided, the flown key's LP on a model of its own costs the same (its first command may
+    differ where the LP's optimum is not unique: a degenerate LP at the chicane's 6th state)."""
     from ltima_gym.hard_set import hard_scenarios
 
     flights = {}
@@ -308,11 +345,25 @@ def test_the_planner_on_the_worlds_lp_flies_as_with_a_model_per_key():
         planner = make_policy("strategy:strategy")
         planner.parametric = parametric
         flights[parametric] = (*_fly(planner, hard_scenarios()["chicane"]), planner.stats)
-    (ours, ours_actions, stats), (own, own_actions, own_stats) = flights[True], flights[False]
+    (ours, _, stats), (own, _, own_stats) = flights[True], flights[False]
     assert ours.arrived and own.arrived and ours.arrival_time == own.arrival_time
     assert stats["fallbacks"] == own_stats["fallbacks"]
     assert stats["world_models"] == 1 and own_stats["world_models"] == 0
-    np.testing.assert_allclose(np.array(ours_actions), np.array(own_actions), atol=1e-3)
+    planner = make_policy("strategy:strategy")
+    env = LTIMAEnv(hard_scenarios()["chicane"], max_time=60)
+    obs, _ = env.reset(seed=0)
+    done, compared = False, 0
+    while not done:
+        state, prev = env.state.copy(), env.previous_velocity.copy()
+        repairs = planner.stats["progress_repairs"]
+        action = planner.act(obs, env)
+        if not (planner.fell_back or planner.repaired or planner.stats["progress_repairs"] > repairs):
+            plan = solve_key(XCELL, env.world, state, prev, planner.config, planner._last[0])
+            assert plan.objective == pytest.approx(planner._last_objective, rel=1e-6, abs=1e-6)
+            compared += 1
+        obs, _, term, trunc, _ = env.step(action)
+        done = term or trunc
+    assert compared >= 10
 
 
 def test_the_planner_never_flies_a_plan_the_worlds_lp_did_not_certify(monkeypatch):
@@ -324,7 +375,7 @@ def test_the_planner_never_flies_a_plan_the_worlds_lp_did_not_certify(monkeypatc
 
     real = parametric.WorldLP.solve
     monkeypatch.setattr(parametric.WorldLP, "solve", uncertified)
-    planner = make_policy("strategy:strategy")
+    planner = make_policy("strategy:strategy@8+0")  # (no smaller MILP: the MILP decides)
     env = LTIMAEnv(SuiteCase("hard:7").scenario())
     obs, _ = env.reset(seed=0)
     planner.act(obs, env)
