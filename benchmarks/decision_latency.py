@@ -19,8 +19,9 @@ those cases with a policy whose decisions depend on the state it is really in (t
 behind the shield, :mod:`ltima.training.policies.shield`; the learned strategy planner,
 :mod:`ltima.training.policies.strategy`) and times every ``act`` on its own flights (the
 checks, the LPs, the fixed commands and any call to the expert included), over all decisions,
-over its own (those that did not fall back), and over its own but each world's first (where
-the strategy planner builds the world's model, :class:`ltima.experts.parametric.WorldLP`).
+over its own (those that did not fall back), over its own but each world's first (where
+the strategy planner builds the world's model, :class:`ltima.experts.parametric.WorldLP`), and
+over its own that no smaller MILP repaired (the strategy planner's LP decisions).
 """
 
 from __future__ import annotations
@@ -134,7 +135,7 @@ def main() -> None:
         out["policies"][Path(path).name]["batch_us"] = 1e6 * batch / len(obs_all)
     for spec in args.wrapped:
         policy = make_policy(spec)
-        ms, own, first = _time_flights(policy, suite("heldout", args.cases))
+        ms, own, first, repaired = _time_flights(policy, suite("heldout", args.cases))
         prefix, inner = split_wrapper(spec)
         name = f"{prefix}{Path(inner).name} act" if prefix else f"{Path(spec).name} act"
         print(f"{name:28s} {_q(ms)}   expert / policy median: x{np.median(expert_ms) / np.median(ms):,.0f}")
@@ -145,19 +146,26 @@ def main() -> None:
             print(f"{'  its own decisions':28s} {_q(ms[own])}")
         if later.any():
             print(f"{'  own, not a world first':28s} {_q(ms[later])}")
+        lp = own & ~repaired
+        if repaired.any():
+            print(f"{'':28s} {100 * repaired.mean():.1f} % repaired by a smaller MILP")
+            print(f"{'  its own, no repair':28s} {_q(ms[lp])}")
         out["wrapped"][name.removesuffix(" act")] = _summary(ms) | {
             "fallback_share": float((~own).mean()),
+            "repair_share": float(repaired.mean()),
             "own": _summary(ms[own]) if own.any() else None,
-            "own_later": _summary(ms[later]) if later.any() else None}
+            "own_later": _summary(ms[later]) if later.any() else None,
+            "own_no_repair": _summary(ms[lp]) if lp.any() else None}
     if args.out:
         write_result(args.out, "decision_latency", out)
 
 
-def _time_flights(policy, cases) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _time_flights(policy, cases) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Milliseconds of every ``act`` of ``policy`` flying ``cases`` itself, whether each was
-    its own decision (not ``fell_back``), and whether it was a world's first (where a policy
-    that keeps a model per world builds it)."""
-    ms, own, first = [], [], []
+    its own decision (not ``fell_back``), whether it was a world's first (where a policy
+    that keeps a model per world builds it), and whether a smaller MILP made it (the strategy
+    planner's ``repaired``)."""
+    ms, own, first, repaired = [], [], [], []
     for case in cases:
         env = LTIMAEnv(case.scenario())
         obs, _ = env.reset(seed=0)
@@ -170,9 +178,11 @@ def _time_flights(policy, cases) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             ms.append(1e3 * (time.perf_counter() - t0))
             own.append(not getattr(policy, "fell_back", False))
             first.append(len(first) == 0 or env.t == 0.0)
+            repaired.append(bool(getattr(policy, "repaired", False)))
             obs, _, term, trunc, _ = env.step(action)
             done = term or trunc
-    return np.array(ms), np.array(own, dtype=bool), np.array(first, dtype=bool)
+    return (np.array(ms), np.array(own, dtype=bool), np.array(first, dtype=bool),
+            np.array(repaired, dtype=bool))
 
 
 if __name__ == "__main__":

@@ -176,6 +176,10 @@ def decision_latency() -> str:
                 f"{own['p99_ms']:.3g}" if own else "-")
         if own and later:
             said += f"; not a world's first {later['median_ms']:.3g} / {later['p99_ms']:.3g}"
+        lp = d.get("own_no_repair")
+        if d.get("repair_share") and lp:
+            said += (f"; {100 * d['repair_share']:.1f} % a smaller MILP's, the rest "
+                     f"{lp['median_ms']:.3g} / {lp['p99_ms']:.3g}")
         rows.append(row(f"`{name}` act, own flights", d, "-", said))
     lines = _table(["decider", "decisions", "median [ms]", "p95 [ms]", "p99 [ms]",
                     "expert / it (medians)", "batch [us / decision]",
