@@ -22,7 +22,8 @@ first :data:`REPAIRS` candidates' smaller MILPs are solved
 (:func:`~ltima.experts.binaries.solve_partial`: the maneuvers and the named faces kept, the
 terminal's choices and the faces of every obstacle-step the key does not name left to branch
 and bound; ``repaired``, counted), and if none of those has a plan the MILP expert decides
-(``fell_back``, counted).
+(``fell_back``, counted). A certified plan that loses more than :data:`QUALITY_SLACK` against
+the last plan's progress is checked against the same smaller MILPs, and the cheaper flown.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ from ltima_gym.world import World
 
 __all__ = ["Heads", "Context", "strategy_features", "strategy_inputs", "StrategyNet", "k_best", "StrategyPlanner",
            "save_strategy", "load_strategy", "is_strategy_checkpoint", "CHECKPOINT_FORMAT",
-           "K_BOXES", "K_CELLS", "K_NODES", "TOP_K", "REPAIRS", "STALL_LIMIT"]
+           "K_BOXES", "K_CELLS", "K_NODES", "TOP_K", "REPAIRS", "QUALITY_SLACK", "STALL_LIMIT"]
 
 CHECKPOINT_FORMAT = "ltima-strategy/1"
 K_BOXES = 8
@@ -84,6 +85,14 @@ PROGRESS = 0.1
 """Least drop of the objective [s] from the last plan flown that counts as progress; below it
 the last plan's continuation (the shifted key, the terminal rounded) is solved too and flown if
 it costs less (the expert's own objective falls by less on about 7 % of its steps)."""
+QUALITY_SLACK = 1.0
+"""A certified plan that costs more than the last plan flown less one step (the step's ``dt``
+came off the arrival) by over this [s], or a first decision's plan that is not the top
+candidate's, is checked against the first :data:`REPAIRS` candidates' smaller MILPs and the
+cheaper flown: the ranking chose a worse way there. Chosen on validation streets (150 random
+and 50 hard, ``street:1000000-149``, ``hard:1000000-49``, against the expert): none, regret p95
+22.4 %, mean 4.0 %, mean decision 27.6 ms; 1 s, 12.5 %, 2.3 %, 27.9 ms; 0.75 s, 8.7 %, 1.5 %,
+38.4 ms (one candidate's MILP); 0.5 s, 7.7 %, 1.3 %, 73.6 ms."""
 STALL_LIMIT = 3
 """Consecutive decisions without progress (:data:`PROGRESS`, the continuation not cheaper
 either) after which the MILP decides the next one: a certified LP plan need not bring the
@@ -466,6 +475,15 @@ class StrategyPlanner:
                 if plan.ok:
                     chosen, repaired = (len(keys), key, plan), True
                     break
+        if chosen is not None and not repaired and self._costly(vehicle, chosen[0], chosen[2]):
+            # the ranking chose a costly way: the first candidates' smaller MILPs may be cheaper
+            self.stats["quality_checks"] += 1
+            for key in keys[:self.repairs]:
+                self.stats["repair_solves"] += 1
+                alt = solve_partial(vehicle, world, state, prev, self.config, key)
+                if alt.ok and alt.objective < chosen[2].objective - 1e-6:
+                    chosen, repaired = (len(keys), key, alt), True
+                    break
         shifted = self._shifted
         if (chosen is not None and self._no_progress(chosen[2]) and shifted is not None
                 and shifted not in keys[:chosen[0] + 1]):
@@ -523,6 +541,15 @@ class StrategyPlanner:
             while len(self._worlds) > WORLDS:
                 self._worlds.pop(next(iter(self._worlds)))
         return held[1].solve(state, prev, key, model)
+
+    def _costly(self, vehicle: Vehicle, rank: int, plan: Plan) -> bool:
+        """Whether a certified plan is checked against the smaller MILPs
+        (:data:`QUALITY_SLACK`): it costs more than the last plan flown less a step, by more
+        than the slack, or (no plan flown yet) it is not the top candidate's."""
+        if self._last_objective is None:
+            return rank > 0
+        return (plan.objective is not None
+                and plan.objective > self._last_objective - vehicle.dt + QUALITY_SLACK)
 
     def _no_progress(self, plan: Plan) -> bool:
         """Whether ``plan`` costs no less than the last plan flown, less :data:`PROGRESS`: a

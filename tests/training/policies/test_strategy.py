@@ -176,6 +176,34 @@ def test_a_key_whose_lp_cannot_hold_is_repaired_by_its_smaller_milp(states):
     assert none.fell_back and not none.repaired and none.stats["repair_solves"] == 0
 
 
+def test_a_costly_plan_is_checked_against_the_smaller_milps(states):
+    """A first decision whose top candidate cannot hold flies the second only if no smaller
+    MILP is cheaper: here the second is the expert's faces and maneuvers with another terminal
+    (a feasible LP that costs more), and the first's smaller MILP finds the expert's optimum."""
+    world, state, prev, key, decision = states[1]
+    config = PlannerConfig()
+    motion = tuple(i for i in key if not i.startswith(PARTIAL_FREE))
+    safe = tuple(i for i in key if i.startswith("safe_face_"))
+    costly = None
+    for cell, node, band in itertools.product(range(4), range(-1, 5), range(4)):
+        other = motion + safe + (f"ctg_cell_r{cell}", f"ctg_node_r{node}", f"safe_band_j{band}")
+        plan = solve_key(XCELL, world, state, prev, config, other)
+        if plan.ok and plan.objective > decision.plan.objective + 0.2:
+            costly = other
+            break
+    assert costly is not None
+    bad = motion + ("r_1",)
+    assert not solve_key(XCELL, world, state, prev, config, bad).ok
+    planner = _Fixed([bad, costly], config, repairs=1)
+    planner.act(None, _at("hard:7", state, prev))
+    assert planner.repaired and planner.stats["quality_checks"] == 1
+    assert planner._last_objective == pytest.approx(decision.plan.objective, rel=1e-3)
+    alone = _Fixed([bad, costly], config, repairs=0)  # (no smaller MILP to check against)
+    alone.act(None, _at("hard:7", state, prev))
+    assert alone.last_rank == 1 and not alone.repaired
+    assert alone._last_objective > decision.plan.objective + 0.2
+
+
 def test_the_planner_never_flies_a_plan_the_lp_did_not_certify(states, monkeypatch):
     import ltima.training.policies.strategy as module
 
