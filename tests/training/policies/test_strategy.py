@@ -327,7 +327,7 @@ def test_any_milp_decision_starts_the_stall_count_again(monkeypatch):
 FALLS_BACK = pytest.mark.xfail(
     strict=True, reason="strategy.pt (2026-12-18) leaves 3 of the reversal's 12 decisions to "
     "the MILP: neither its candidates' LPs nor their smaller MILPs have a plan there (pop-out "
-    "left 4 of 14 before the repairs, 2 stalls of 15 with them)")
+    "left 4 of 14 before the repairs, none with them)")
 
 
 @pytest.mark.parametrize("name", ["pop-out", "slalom-3",
