@@ -72,7 +72,7 @@ MUTANTS = [
   "tests/experts/test_cbc.py"),
  ("corridor head: the tolerance kept as room", "ltima/training/policies/corridor.py", "np.maximum(near - CONTACT_TOLERANCE, 0.0)", "np.maximum(near, 0.0)",
   "tests/training/policies/test_corridor.py tests/training/policies/test_promoted.py"),
- ("strategy repair: an uncertified plan flown", "ltima/training/policies/strategy.py", "                plan = solve_partial(vehicle, world, state, prev, self.config, key)\n                if plan.ok:", "                plan = solve_partial(vehicle, world, state, prev, self.config, key)\n                if plan.objective is not None:",
+ ("strategy repair: an uncertified plan flown", "ltima/training/policies/strategy.py", "            if plan.ok and plan.objective is not None and plan.objective < than - 1e-6:", "            if plan.objective is not None and plan.objective < than - 1e-6:",
   "tests/training/policies/test_strategy.py"),
  ("strategy: a costly first plan not checked", "ltima/training/policies/strategy.py", "            return rank > 0\n", "            return False\n",
   "tests/training/policies/test_strategy.py"),

@@ -469,21 +469,16 @@ class StrategyPlanner:
                 break
         repaired = False
         if chosen is None:  # the smaller MILPs of the first candidates, before the full one
-            for key in keys[:self.repairs]:
-                self.stats["repair_solves"] += 1
-                plan = solve_partial(vehicle, world, state, prev, self.config, key)
-                if plan.ok:
-                    chosen, repaired = (len(keys), key, plan), True
-                    break
-        if chosen is not None and not repaired and self._costly(vehicle, chosen[0], chosen[2]):
-            # the ranking chose a costly way: the first candidates' smaller MILPs may be cheaper
+            found = self._repair(vehicle, world, state, prev, keys)
+        elif self._costly(vehicle, chosen[0], chosen[2]):  # the ranking chose a costly way
             self.stats["quality_checks"] += 1
-            for key in keys[:self.repairs]:
-                self.stats["repair_solves"] += 1
-                alt = solve_partial(vehicle, world, state, prev, self.config, key)
-                if alt.ok and alt.objective < chosen[2].objective - 1e-6:
-                    chosen, repaired = (len(keys), key, alt), True
-                    break
+            cost = chosen[2].objective
+            found = self._repair(vehicle, world, state, prev, keys,
+                                 math.inf if cost is None else cost)
+        else:
+            found = None
+        if found is not None:
+            chosen, repaired = (len(keys), *found), True
         shifted = self._shifted
         if (chosen is not None and self._no_progress(chosen[2]) and shifted is not None
                 and shifted not in keys[:chosen[0] + 1]):
@@ -541,6 +536,19 @@ class StrategyPlanner:
             while len(self._worlds) > WORLDS:
                 self._worlds.pop(next(iter(self._worlds)))
         return held[1].solve(state, prev, key, model)
+
+    def _repair(self, vehicle: Vehicle, world: World, state: np.ndarray, prev: np.ndarray,
+                keys: Sequence[tuple[str, ...]], than: float = math.inf
+                ) -> tuple[tuple[str, ...], Plan] | None:
+        """The first of the first :attr:`repairs` candidates whose smaller MILP
+        (:func:`~ltima.experts.binaries.solve_partial`) certifies a plan cheaper than ``than``,
+        with that plan; None if none does."""
+        for key in keys[:self.repairs]:
+            self.stats["repair_solves"] += 1
+            plan = solve_partial(vehicle, world, state, prev, self.config, key)
+            if plan.ok and plan.objective is not None and plan.objective < than - 1e-6:
+                return key, plan
+        return None
 
     def _costly(self, vehicle: Vehicle, rank: int, plan: Plan) -> bool:
         """Whether a certified plan is checked against the smaller MILPs
