@@ -10,7 +10,10 @@ the predictor alone: no shifted previous key) are solved as LPs
 (:func:`~ltima.experts.binaries.solve_key`); printed per k: the share of states where one of
 the first k is feasible (a certified plan) and where one is the expert's own key, then the
 first feasible candidate's objective against the expert's MILP (the LP's plan is a point of
-the same MILP, so it is never lower), and the times. ``--mip-start`` also times the MILP
+the same MILP, so it is never lower), and the times; where none of the ``k`` is feasible, the
+planner's repair (:func:`~ltima.experts.binaries.solve_partial` on its first
+:data:`~ltima.training.policies.strategy.REPAIRS` candidates): how often it certifies a plan,
+its objective against the MILP's and its time. ``--mip-start`` also times the MILP
 from a fresh model with and without the top candidate as HiGHS's MIP start (decoded onto the
 model, :func:`~ltima.experts.binaries.decode`; the decoding counted). ``--out`` writes it as
 JSON.
@@ -28,12 +31,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ltima.experts.binaries import decode, solve_key, strategy_key
+from ltima.experts.binaries import decode, solve_key, solve_partial, strategy_key
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import receding_horizon_model, solve_receding_horizon
 from ltima.training.common.provenance import write_result
 from ltima.training.common.suites import suite
-from ltima.training.policies.strategy import load_strategy
+from ltima.training.policies.strategy import REPAIRS, load_strategy
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import XCELL
 
@@ -58,6 +61,7 @@ def _mip_start(planner, world, state, prev, key) -> tuple[float, float, float]:
 def measure(path: str, n_cases: int, k: int, mip_start: bool = False) -> dict:
     planner = load_strategy(path, k)
     first, exact, gaps, lp_ms, rank_ms, starts = [], [], [], [], [], []
+    repaired, repair_gaps, repair_ms = [], [], []
     for case in suite("heldout", n_cases):
         env = LTIMAEnv(case.scenario())
         env.reset(seed=0)
@@ -82,6 +86,15 @@ def measure(path: str, n_cases: int, k: int, mip_start: bool = False) -> dict:
                         gaps.append(float(plan.objective - d.plan.objective))
                         break
                 first.append(hit)
+                if hit is None:
+                    t0 = time.perf_counter()
+                    fixed = next((plan for plan in (
+                        solve_partial(XCELL, env.world, state, prev, planner.config, candidate)
+                        for candidate in keys[:REPAIRS]) if plan.ok), None)
+                    repair_ms.append(1e3 * (time.perf_counter() - t0))
+                    repaired.append(fixed is not None)
+                    if fixed is not None:
+                        repair_gaps.append(float(fixed.objective - d.plan.objective))
                 if mip_start and keys:
                     starts.append(_mip_start(planner, env.world, state, prev, keys[0]))
             _, _, term, trunc, _ = env.step(d.action)
@@ -103,6 +116,13 @@ def measure(path: str, n_cases: int, k: int, mip_start: bool = False) -> dict:
                          for j in range(1, k + 1)],
         "objective_gap": {"median": float(np.median(gaps)), "p95": float(np.percentile(gaps, 95)),
                           "max": float(np.max(gaps)), "zero": float(np.mean(np.abs(gaps) < 1e-3))},
+        "repair": {"states": len(repaired), "certified": int(sum(repaired)),
+                   "feasible_within_k_or_repaired": (sum(1 for r in first if r is not None)
+                                                     + sum(repaired)) / n,
+                   "objective_gap_median": float(np.median(repair_gaps)) if repair_gaps else None,
+                   "objective_gap_p95": (float(np.percentile(repair_gaps, 95)) if repair_gaps
+                                         else None),
+                   "ms_median": float(np.median(repair_ms)) if repair_ms else None},
         "lp_ms": {"median": float(np.median(lp_ms)), "p99": float(np.percentile(lp_ms, 99))},
         "rank_ms": {"median": float(np.median(rank_ms)),
                     "p99": float(np.percentile(rank_ms, 99))},
@@ -126,6 +146,11 @@ def main() -> None:
     g = r["objective_gap"]
     print(f"first feasible's objective - the MILP's: median {g['median']:.4f}, p95 "
           f"{g['p95']:.3f}, max {g['max']:.3f}; equal on {100 * g['zero']:.1f} %")
+    rp = r["repair"]
+    if rp["states"]:
+        print(f"none of the {args.k} feasible on {rp['states']} states: the smaller MILPs "
+              f"certify a plan on {rp['certified']} (median {rp['ms_median']:.1f} ms); a plan "
+              f"within k or repaired on {100 * rp['feasible_within_k_or_repaired']:.1f} %")
     print(f"LP per candidate: median {r['lp_ms']['median']:.1f} ms, p99 {r['lp_ms']['p99']:.1f} "
           f"ms; ranking: median {r['rank_ms']['median']:.2f} ms")
     if "mip_start" in r:

@@ -309,6 +309,15 @@ def strategy_accuracy() -> str:
               f"first feasible candidate's objective equals the MILP's on "
               f"{100 * g['zero']:.1f} % of them (median gap {g['median']:.3f}, p95 "
               f"{g['p95']:.2f}, max {g['max']:.1f} in the objective's seconds)."]
+    rp = data.get("repair")
+    if rp and rp["states"]:
+        gap = ("" if rp["objective_gap_median"] is None else
+               f", their objective {rp['objective_gap_median']:.3f} above the MILP's at the "
+               f"median (p95 {rp['objective_gap_p95']:.2f})")
+        lines += ["", f"Where none of the {data['k']} is feasible ({rp['states']} states), the "
+                  f"planner's smaller MILPs certify a plan on {rp['certified']} (median "
+                  f"{rp['ms_median']:.0f} ms{gap}): a certified plan without the full MILP on "
+                  f"{100 * rp['feasible_within_k_or_repaired']:.1f} % of the states."]
     return _done(lines, made)
 
 

@@ -53,7 +53,9 @@ def test_recorded_strategies_solve_back_to_the_labels():
     from ltima.experts.strategies import PlannerConfig
     from ltima.training.common.suites import SuiteCase
 
-    ep = rollout("hard:4", strategies=True)
+    # (a 30 s clock: the node budget decides every label, as on any machine; the 1 s backstop
+    # cut one of these decisions short on a slow clean-clone CI run)
+    ep = rollout("hard:4", strategies=True, config={"time_limit": 30.0})
     assert ep["label_ok"].all() and all(ep["strategies"])  # every label has its key
     world = SuiteCase("hard:4").scenario().world
     for i in range(0, len(ep["choices"]), 4):

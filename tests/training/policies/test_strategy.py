@@ -263,7 +263,7 @@ def test_dagger_data_the_planner_flies_and_the_expert_labels(trained, tmp_path):
     net, _, mean, std, heads, config, _ = trained
     path = save_strategy(tmp_path / "s.pt", net, heads, mean, std, config, {"top_k": 4})
     ep = rollout("hard:3", source="learner-b0", learner=f"strategy:{path}", beta=0.0,
-                 strategies=True)
+                 strategies=True, config={"time_limit": 30.0})  # (the node budget decides)
     assert ep["label_ok"].all() and all(ep["strategies"])  # the expert's key at each state
     assert ep["source"] == "learner-b0" and len(ep["choices"]) > 5
     assert float(ep["beta"]) == 0.0
