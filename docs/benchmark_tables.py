@@ -312,8 +312,8 @@ def strategy_accuracy() -> str:
     rp = data.get("repair")
     if rp and rp["states"]:
         gap = ("" if rp["objective_gap_median"] is None else
-               f", their objective {rp['objective_gap_median']:.3f} above the MILP's at the "
-               f"median (p95 {rp['objective_gap_p95']:.2f})")
+               f"; their objective {rp['objective_gap_median']:.3f} above the MILP's at the "
+               f"median, {rp['objective_gap_p95']:.2f} at the p95")
         lines += ["", f"Where none of the {data['k']} is feasible ({rp['states']} states), the "
                   f"planner's smaller MILPs certify a plan on {rp['certified']} (median "
                   f"{rp['ms_median']:.0f} ms{gap}): a certified plan without the full MILP on "
