@@ -11,8 +11,8 @@ the predictor alone: no shifted previous key) are solved as LPs
 the first k is feasible (a certified plan) and where one is the expert's own key, then the
 first feasible candidate's objective against the expert's MILP (the LP's plan is a point of
 the same MILP, so it is never lower), and the times; where none of the ``k`` is feasible, the
-planner's repair (:func:`~ltima.experts.binaries.solve_partial` on its first
-:data:`~ltima.training.policies.strategy.REPAIRS` candidates): how often it certifies a plan,
+planner's repair (its :meth:`~ltima.training.policies.strategy.StrategyPlanner.repair`: the
+smaller MILPs of its first candidates): how often it certifies a plan,
 its objective against the MILP's and its time. ``--mip-start`` also times the MILP
 from a fresh model with and without the top candidate as HiGHS's MIP start (decoded onto the
 model, :func:`~ltima.experts.binaries.decode`; the decoding counted). ``--out`` writes it as
@@ -31,12 +31,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ltima.experts.binaries import decode, solve_key, solve_partial, strategy_key
+from ltima.experts.binaries import decode, solve_key, strategy_key
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import receding_horizon_model, solve_receding_horizon
 from ltima.training.common.provenance import write_result
 from ltima.training.common.suites import suite
-from ltima.training.policies.strategy import REPAIRS, load_strategy
+from ltima.training.policies.strategy import load_strategy
 from ltima_gym.env import LTIMAEnv
 from ltima_gym.vehicle import XCELL
 
@@ -88,13 +88,11 @@ def measure(path: str, n_cases: int, k: int, mip_start: bool = False) -> dict:
                 first.append(hit)
                 if hit is None:
                     t0 = time.perf_counter()
-                    fixed = next((plan for plan in (
-                        solve_partial(XCELL, env.world, state, prev, planner.config, candidate)
-                        for candidate in keys[:REPAIRS]) if plan.ok), None)
+                    found = planner.repair(XCELL, env.world, state, prev, keys)
                     repair_ms.append(1e3 * (time.perf_counter() - t0))
-                    repaired.append(fixed is not None)
-                    if fixed is not None:
-                        repair_gaps.append(float(fixed.objective - d.plan.objective))
+                    repaired.append(found is not None)
+                    if found is not None:
+                        repair_gaps.append(float(found[1].objective - d.plan.objective))
                 if mip_start and keys:
                     starts.append(_mip_start(planner, env.world, state, prev, keys[0]))
             _, _, term, trunc, _ = env.step(d.action)

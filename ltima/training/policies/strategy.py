@@ -469,11 +469,11 @@ class StrategyPlanner:
                 break
         repaired = False
         if chosen is None:  # the smaller MILPs of the first candidates, before the full one
-            found = self._repair(vehicle, world, state, prev, keys)
+            found = self.repair(vehicle, world, state, prev, keys)
         elif self._costly(vehicle, chosen[0], chosen[2]):  # the ranking chose a costly way
             self.stats["quality_checks"] += 1
             cost = chosen[2].objective
-            found = self._repair(vehicle, world, state, prev, keys,
+            found = self.repair(vehicle, world, state, prev, keys,
                                  math.inf if cost is None else cost)
         else:
             found = None
@@ -537,12 +537,13 @@ class StrategyPlanner:
                 self._worlds.pop(next(iter(self._worlds)))
         return held[1].solve(state, prev, key, model)
 
-    def _repair(self, vehicle: Vehicle, world: World, state: np.ndarray, prev: np.ndarray,
+    def repair(self, vehicle: Vehicle, world: World, state: np.ndarray, prev: np.ndarray,
                 keys: Sequence[tuple[str, ...]], than: float = math.inf
                 ) -> tuple[tuple[str, ...], Plan] | None:
-        """The first of the first :attr:`repairs` candidates whose smaller MILP
+        """The first of the first :attr:`repairs` candidates ``keys`` whose smaller MILP
         (:func:`~ltima.experts.binaries.solve_partial`) certifies a plan cheaper than ``than``,
-        with that plan; None if none does."""
+        with that plan; None if none does (what :meth:`act` does before the full MILP, and
+        with a costly plan)."""
         for key in keys[:self.repairs]:
             self.stats["repair_solves"] += 1
             plan = solve_partial(vehicle, world, state, prev, self.config, key)
