@@ -14,6 +14,10 @@ from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World
 from ltima_gym.hard_set import HARD_SET, hard_scenarios
 
 R2 = math.sqrt(2.0)
+# the default expert with its node budget deciding every solve: the 1 s wall-clock backstop
+# ends solves on a slow or loaded machine (a CI run had one such fallback in slalom-4), which
+# is a property of the machine, not of the terminal these tests are about
+BUDGET_ONLY = PlannerConfig(time_limit=30.0)
 
 
 def _box(x0, x1, y0, y1):
@@ -121,7 +125,7 @@ def test_every_plan_ends_where_braking_stays_safe(name):
 
 @pytest.mark.parametrize("name", ["slalom-4", "pop-out"])
 def test_stall_cases_of_the_hard_set_arrive(name):
-    traj = fly(LTIMAEnv(hard_scenarios()[name], max_time=90), MILPExpert(XCELL))
+    traj = fly(LTIMAEnv(hard_scenarios()[name], max_time=90), MILPExpert(XCELL, BUDGET_ONLY))
     assert traj.arrived and not traj.collided
     assert not any(s.extra["fallback"] for s in traj.steps)
 
@@ -161,7 +165,7 @@ def test_arrival_counts_with_the_contact_tolerance():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", HARD_SET)
 def test_hard_set_every_flight_arrives_without_fallback(name):
-    traj = fly(LTIMAEnv(hard_scenarios()[name], max_time=120), MILPExpert(XCELL))
+    traj = fly(LTIMAEnv(hard_scenarios()[name], max_time=120), MILPExpert(XCELL, BUDGET_ONLY))
     assert traj.arrived and not traj.collided
     assert not any(s.extra["fallback"] for s in traj.steps)
 

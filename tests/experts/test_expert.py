@@ -15,7 +15,7 @@ from ltima.experts.paper import (
     run_scenario,
 )
 from ltima.experts.policy import MILPExpert, fly, maneuver_sequence
-from ltima.experts.strategies import shortest_time_plan
+from ltima.experts.strategies import PlannerConfig, shortest_time_plan
 from ltima_gym import XCELL, Box, LTIMAEnv, Scenario, Street, World, paper_scenario
 
 REPRODUCED = {"paper1": False, "paper2": False, "paper3": True, "paper4": False,
@@ -70,7 +70,7 @@ def test_the_checker_judges_a_u_turn_by_its_excursion_and_the_time_by_the_papers
 
 def test_predicted_next_state_matches_the_env():
     env = LTIMAEnv("paper3")
-    expert = MILPExpert(XCELL)
+    expert = MILPExpert(XCELL, PlannerConfig(time_limit=30.0))  # the node budget decides
     env.reset(seed=0)
     for _ in range(8):
         decision = expert.decide(env.state, env.previous_velocity, env.world)

@@ -289,7 +289,7 @@ def test_a_state_on_a_margin_corner_within_the_solvers_tolerance_still_plans():
 
     env = LTIMAEnv(hard_street(np.random.default_rng(3000105)), max_time=120)
     env.reset(seed=0)
-    expert = MILPExpert(env.vehicle)
+    expert = MILPExpert(env.vehicle, PlannerConfig(time_limit=30.0))  # the node budget decides
     for _ in range(7):
         decision = expert.decide(env.state, env.previous_velocity, env.world)
         assert decision.fallback is None, decision.fallback
