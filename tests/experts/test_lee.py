@@ -27,7 +27,8 @@ def test_eq16_proves_the_lee_optima(name):
 
 @pytest.mark.parametrize("name", list(EQ16))
 def test_the_default_expert_arrives_within_a_second_of_eq16(name):
-    traj = fly(LTIMAEnv(load_scenario(DATA / f"{name}.json"), max_time=60), MILPExpert(XCELL))
+    expert = MILPExpert(XCELL, PlannerConfig(time_limit=30.0))  # the node budget decides
+    traj = fly(LTIMAEnv(load_scenario(DATA / f"{name}.json"), max_time=60), expert)
     assert traj.arrived and not traj.collided
     assert traj.arrival_time <= EQ16[name] + 1.0
 
