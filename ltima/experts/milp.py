@@ -755,6 +755,39 @@ def step0_lens(vehicle: Vehicle, shrink: float, normal: np.ndarray, velocity: np
     return m.a_max * shrink
 
 
+class Step0Bounds:
+    """:func:`step0_bound` of many step-0 rows ``(mode, kind, n)`` at once: the per-row
+    constants taken once, the same arithmetic elementwise at each velocity (the same numbers)."""
+
+    def __init__(self, f: Formulation, rows: Sequence[tuple[int, str, int]]) -> None:
+        from ltima_gym.modes import acceleration_circles
+
+        vehicle, shrink = f.vehicle, f.shrink
+        self.v_floor = vehicle.v_floor
+        circles = [acceleration_circles(m) for m in vehicle.modes]
+        modes = [l for l, _, _ in rows]
+        self.alpha = np.array([circles[l][0] for l in modes], dtype=float)
+        self.beta = np.array([circles[l][1] * shrink for l in modes], dtype=float)
+        self.along = np.array([bool(circles[l][2]) for l in modes])
+        self.magnitude = np.array([vehicle.modes[l].a_max * shrink for l in modes], dtype=float)
+        self.disc = np.array([disc_radius(vehicle.modes[l], shrink) for l in modes], dtype=float)
+        normals = np.asarray(f.normals, dtype=float)[np.array([n for *_, n in rows], dtype=np.intp)]
+        self.sx, self.cy = normals[:, 0].copy(), normals[:, 1].copy()
+        kinds = np.array([kind for _, kind, _ in rows])
+        self.a, self.b = kinds == "a", kinds == "b"
+
+    def __call__(self, velocity: np.ndarray) -> np.ndarray:
+        vx, vy = float(velocity[0]), float(velocity[1])
+        speed = math.hypot(vx, vy)
+        if speed < self.v_floor:
+            return self.disc.copy()
+        ex = np.where(self.along, vx, -vy)
+        ey = np.where(self.along, vy, vx)
+        lens = (self.alpha / max(speed, self.v_floor)) * (self.sx * ex + self.cy * ey)
+        return np.where(self.a, self.beta + lens, np.where(self.b, self.beta - lens,
+                                                           self.magnitude))
+
+
 def disc_radius(mode, shrink: float) -> float:
     """Radius of the direction-free disc of ``mode`` for steps ``i >= 1``.
 

@@ -10,7 +10,7 @@ a key then change bounds, costs and right-hand sides only:
   sectors, band by name, as :class:`~ltima.experts.binaries.KeyValues` gives them; every
   binary the state's own model holds as a constant, a pruned maneuver say, to that constant),
   ``p_0`` and ``v_0`` to the state;
-* step 0's acceleration rows get the state's lens (:func:`ltima.experts.milp.step0_bound`),
+* step 0's acceleration rows get the state's lens (:class:`ltima.experts.milp.Step0Bounds`),
   the tie-break's costs the state's route direction (:func:`ltima.experts.terminal.tie_break_lead`);
 * the terminal comes in blocks, one per cost-to-go region (the cells a state's terminal
   chooses among are those of its region, :func:`ltima.experts.terminal.region_of`): built the
@@ -41,7 +41,7 @@ import pulp
 
 from ltima.experts.binaries import KeyValues, terminal_ranks
 from ltima.experts.cost_to_go import cost_to_go
-from ltima.experts.milp import Formulation, step0_bound
+from ltima.experts.milp import Formulation, Step0Bounds
 from ltima.experts.rows import Infeasible, expr_value, is_constant
 from ltima.experts.solvers import highs_lp, new_lp_solver, row_arrays
 from ltima.experts.strategies import Plan, PlannerConfig, arrival_steps, receding_horizon_model
@@ -121,6 +121,9 @@ class WorldLP:
         self.blocks: dict[tuple[float, float, float, float], _Block] = {}
         self.block: _Block | None = None
         self.step0 = [(self.row[name], l, kind, n) for name, l, kind, n in f.step0_rows]
+        self._step0_rows = np.array([r for r, *_ in self.step0], dtype=np.int32)
+        self._step0_bounds = Step0Bounds(f, [(l, kind, n) for _, l, kind, n in self.step0])
+        self._step0_modes = np.array([l for _, l, _, _ in self.step0], dtype=np.intp)
         self.tie = np.array([self.col[f.p[i][a].name] for i in range(1, f.horizon + 1)
                              for a in (0, 1)], dtype=np.int32)
         self.start = np.array([self.col[v.name] for v in (*f.p[0][:2], *f.v[0][:2])],
@@ -316,13 +319,12 @@ class WorldLP:
         return out
 
     def _step0(self, velocity: np.ndarray, modes: list[float], maneuver: bool) -> None:
-        rows = np.array([r for r, *_ in self.step0], dtype=np.int32)
+        rows = self._step0_rows
         if maneuver:  # the LTI copy is zero: the rows hold whatever their bound
             up = np.full(len(rows), np.inf)
         else:
-            up = np.array([self.row_upper[r] + (step0_bound(self.f, velocity, l, kind, n)
-                                                if modes[l] > 0.5 else 0.0)
-                           for r, l, kind, n in self.step0])
+            on = np.asarray(modes, dtype=float)[self._step0_modes] > 0.5
+            up = self.row_upper[rows] + np.where(on, self._step0_bounds(velocity), 0.0)
         self.h.changeRowsBounds(len(rows), rows, self.row_lower[rows], up)
 
     def _lazy(self, t0: float, values: KeyValues) -> Plan:

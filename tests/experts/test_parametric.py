@@ -99,3 +99,26 @@ def test_a_key_without_a_mode_is_flown_in_the_mode_the_env_schedules():
         flown.reset(seed=0)
         flown.step(plan.action(0))
         np.testing.assert_allclose(flown.state[3:5], plan.states[1][3:5], atol=1e-4)
+
+
+def test_step0_bounds_at_once_are_the_bounds_row_by_row():
+    # the world's LP sets step 0's lens for all its rows in one call: the same numbers as
+    # step0_bound gives row by row, in each mode's frame, below v_floor (the disc) and above
+    from ltima.experts.milp import Step0Bounds, step0_bound
+    from ltima.experts.strategies import PlannerConfig
+    from ltima_gym import XCELL
+
+    config = PlannerConfig()
+    f = Formulation(XCELL, hard_scenarios()["chicane"].world, np.zeros(6), np.zeros(3),
+                    config.horizon, config.n_sides, config.prune)
+    rows = [(l, kind, n) for l in range(XCELL.n_modes) for n in range(len(f.normals))
+            for kind in ("a", "b", "m")]
+    at_once = Step0Bounds(f, rows)
+    rng = np.random.default_rng(0)
+    speeds = [0.0, 0.5 * XCELL.v_floor, XCELL.v_floor, 3.0, XCELL.v_max]
+    for speed in speeds:
+        heading = rng.uniform(-np.pi, np.pi)
+        v = speed * np.array([np.cos(heading), np.sin(heading)])
+        expected = [step0_bound(f, v, l, kind, n) for l, kind, n in rows]
+        assert at_once(v).tolist() == expected  # exactly
+    assert len(set(at_once(np.array([3.0, 1.0])).tolist())) > XCELL.n_modes  # the lens varies

@@ -36,6 +36,7 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -126,6 +127,11 @@ class Heads:
         out += [(f"safe{s}", self.n_faces + 1) for s in range(K_BOXES)]
         return out
 
+    @cached_property
+    def names(self) -> tuple[str, ...]:
+        """The heads' names, in :meth:`sizes`' order."""
+        return tuple(n for n, _ in self.sizes())
+
     def encode(self, key: Sequence[str]) -> tuple[np.ndarray, bool]:
         """The classes of ``key``, and whether the heads say all of it (a box, cell or node
         ranked beyond what they see, or a binary they do not know, is left out; maneuver
@@ -165,22 +171,25 @@ class Heads:
     def decode(self, classes: Sequence[int]) -> tuple[str, ...]:
         """The key of one class per head, made consistent: a plan that arrives at step ``a``
         keeps no terminal choice, no face and no maneuver from step ``a`` on."""
-        c = dict(zip((n for n, _ in self.sizes()), (int(x) for x in classes)))
-        a = c["arrival"] or self.horizon + 1
-        out = [f"r_{a}"] if c["arrival"] else []
-        if not c["arrival"]:
-            out += [f"safe_band_j{c['band'] - 1}"] if c["band"] else []
-            out += [f"ctg_reach_t{c['reach'] - 1}"] if c["reach"] else []
-            out += [f"ctg_cell_r{c['cell'] - 1}"] if c["cell"] else []
-            out += [f"ctg_node_r{c['node'] - 2}"] if c["node"] else []
-            out += [f"safe_face_s{s}_f{c[f'safe{s}'] - 1}" for s in range(K_BOXES)
-                    if c[f"safe{s}"]]
-        for i in range(min(a, self.horizon)):
-            if c[f"man{i}"]:
-                out.append(f"d_{i}_{c[f'man{i}'] - 1}")
+        c = [int(x) for x in classes]
+        T = self.horizon
+        man, face, safe = 5, 5 + T, 5 + T + T * K_BOXES
+        arrival, band, reach, cell, node = c[:5]
+        a = arrival or T + 1
+        out = [f"r_{a}"] if arrival else []
+        if not arrival:
+            out += [f"safe_band_j{band - 1}"] if band else []
+            out += [f"ctg_reach_t{reach - 1}"] if reach else []
+            out += [f"ctg_cell_r{cell - 1}"] if cell else []
+            out += [f"ctg_node_r{node - 2}"] if node else []
+            out += [f"safe_face_s{s}_f{c[safe + s] - 1}" for s in range(K_BOXES)
+                    if c[safe + s]]
+        for i in range(min(a, T)):
+            if c[man + i]:
+                out.append(f"d_{i}_{c[man + i] - 1}")
                 continue
-            out += [f"f_{i}_s{s}_{c[f'face{i}_{s}'] - 1}" for s in range(K_BOXES)
-                    if c[f"face{i}_{s}"]]
+            row = face + i * K_BOXES
+            out += [f"f_{i}_s{s}_{c[row + s] - 1}" for s in range(K_BOXES) if c[row + s]]
         return tuple(sorted(out))
 
 
@@ -290,9 +299,11 @@ def k_best(log_probs: Sequence[np.ndarray], k: int, per_head: int | Sequence[int
     within ``floor`` of its best in log-probability (best-first search; each combination is
     reached once, by raising heads in non-decreasing order)."""
     widths = [per_head] * len(log_probs) if isinstance(per_head, int) else list(per_head)
-    order = [np.argsort(-lp, kind="stable")[:w] for lp, w in zip(log_probs, widths)]
+    # (a head of width 1 keeps its best class, the first of ties as the stable sort has it)
+    order = [np.argsort(-lp, kind="stable")[:w] if w > 1 else np.array([int(np.argmax(lp))])
+             for lp, w in zip(log_probs, widths)]
     ranked = [lp[o] for lp, o in zip(log_probs, order)]
-    ranked = [r[r >= r[0] - floor] for r in ranked]
+    ranked = [r[r >= r[0] - floor] if len(r) > 1 else r for r in ranked]
     live = [h for h, r in enumerate(ranked) if len(r) > 1]
     start = tuple(0 for _ in live)
     heap = [(0.0, start, 0)]
@@ -393,6 +404,8 @@ class StrategyPlanner:
         self._out = linear_weights(net.out)
         self._logits = np.empty(self._out[1].size, np.float32)
         self._splits = np.cumsum(net.sizes)[:-1]
+        self._starts = np.concatenate([[0], self._splits]).astype(np.intp)
+        self._counts = np.asarray(net.sizes, dtype=np.intp)
 
     def log_probs(self, x: np.ndarray) -> list[np.ndarray]:
         """Every head's log-probabilities at the features ``x`` (the compiled forward pass,
@@ -402,11 +415,10 @@ class StrategyPlanner:
             forward(h, self._weights, self._biases, self._buffers)
             h = self._buffers[-1]
         dense(h, *self._out, self._logits, False)
-        heads: list[np.ndarray] = []
-        for z in np.split(self._logits.astype(np.float64), self._splits):
-            z = z - z.max()
-            heads.append(z - math.log(np.exp(z).sum()))
-        return heads
+        z = self._logits.astype(np.float64)  # every head's log-softmax at once, per segment
+        z -= np.repeat(np.maximum.reduceat(z, self._starts), self._counts)
+        z -= np.repeat(np.log(np.add.reduceat(np.exp(z), self._starts)), self._counts)
+        return np.split(z, self._splits)
 
     def reset(self) -> None:
         self._last, self._last_objective, self._stalled = None, None, 0
@@ -421,7 +433,7 @@ class StrategyPlanner:
         x, context = strategy_inputs(vehicle, world, state, previous_velocity, self.config)
         log_probs = self.log_probs(x)
         k = k or self.top_k
-        names = [n for n, _ in self.heads.sizes()]
+        names = self.heads.names
         terminal = [names.index(n) for n in ("arrival", "band", "cell", "node", "reach")]
         options, scores = _terminal_options([log_probs[h] for h in terminal], context)
         rest = [h for h in range(len(names)) if h not in terminal]
