@@ -35,7 +35,7 @@ def test_the_default_expert_arrives_within_a_second_of_eq16(name):
 
 def test_the_route_terminal_alone_is_a_second_late_in_the_middle_lee():
     # what the reach term adds: the route's length at top speed does not price the braking
-    cfg = PlannerConfig(terminal="route")
+    cfg = PlannerConfig(terminal="route", time_limit=30.0)  # the node budget decides
     traj = fly(LTIMAEnv(load_scenario(DATA / "lee-middle.json"), max_time=60),
                MILPExpert(XCELL, cfg))
     assert traj.arrived and traj.arrival_time == EQ16["lee-middle"] + 1.0
@@ -49,6 +49,7 @@ def test_the_expert_does_not_wait_at_the_goals_last_corner():
     episode. The term is off where the route's first node is the goal's last corner."""
     from ltima.training.common.suites import SuiteCase
 
-    trajectory = fly(LTIMAEnv(SuiteCase("street:2000096").scenario()), MILPExpert(XCELL))
+    trajectory = fly(LTIMAEnv(SuiteCase("street:2000096").scenario()),
+                     MILPExpert(XCELL, PlannerConfig(time_limit=30.0)))  # the budget decides
     assert trajectory.arrived and not trajectory.collided
     assert trajectory.arrival_time <= 12.0
