@@ -39,10 +39,16 @@ def test_k_best_gives_the_most_probable_combinations_in_order():
     assert len(set(got)) == len(got)
 
 
+BUDGET_ONLY = PlannerConfig(time_limit=30.0)
+"""The default planner with its node budget deciding every solve (the 1 s wall-clock backstop
+cuts solves on a slow machine: the expert's labels and the planner's MILPs compared here would
+then differ by the machine, not by the code)."""
+
+
 def _expert_states(case: str, steps: int = 40):
     env = LTIMAEnv(SuiteCase(case).scenario())
     env.reset(seed=0)
-    expert = MILPExpert(XCELL, keep_models=True)
+    expert = MILPExpert(XCELL, BUDGET_ONLY, keep_models=True)
     out = []
     for _ in range(steps):
         state, prev = env.state.copy(), env.previous_velocity.copy()
@@ -133,7 +139,7 @@ def test_the_planner_moves_on_from_a_key_that_cannot_hold_and_counts_its_fallbac
     env = LTIMAEnv(SuiteCase("hard:7").scenario())
     env.reset(seed=0)
     env.state, env.previous_velocity = state.copy(), prev.copy()
-    config = PlannerConfig()
+    config = BUDGET_ONLY
     bad = ("r_1",)  # no arrival within one step from here
     assert not solve_key(XCELL, world, state, prev, config, bad).ok
     planner = _Fixed([bad, key], config)
@@ -160,7 +166,7 @@ def test_a_key_whose_lp_cannot_hold_is_repaired_by_its_smaller_milp(states):
     to branch and bound) finds the expert's optimum with fewer binaries, and the planner flies
     it as a repair, not a fallback."""
     world, state, prev, key, decision = states[3]
-    config = PlannerConfig()
+    config = BUDGET_ONLY
     wrong = tuple(i for i in key if not i.startswith(PARTIAL_FREE)) + ("r_1",)
     assert not solve_key(XCELL, world, state, prev, config, wrong).ok
     plan = solve_partial(XCELL, world, state, prev, config, wrong)
@@ -181,7 +187,7 @@ def test_a_costly_plan_is_checked_against_the_smaller_milps(states):
     MILP is cheaper: here the second is the expert's faces and maneuvers with another terminal
     (a feasible LP that costs more), and the first's smaller MILP finds the expert's optimum."""
     world, state, prev, key, decision = states[1]
-    config = PlannerConfig()
+    config = BUDGET_ONLY
     motion = tuple(i for i in key if not i.startswith(PARTIAL_FREE))
     safe = tuple(i for i in key if i.startswith("safe_face_"))
     costly = None
@@ -211,7 +217,7 @@ def test_the_planner_never_flies_a_plan_the_lp_did_not_certify(states, monkeypat
     env = LTIMAEnv(SuiteCase("hard:7").scenario())
     env.reset(seed=0)
     env.state, env.previous_velocity = state.copy(), prev.copy()
-    config = PlannerConfig()
+    config = BUDGET_ONLY
 
     def uncertified(solver):  # optimal, but the lazy rounds ran out
         return lambda *args, **kwargs: dataclasses.replace(solver(*args, **kwargs),
