@@ -150,12 +150,17 @@ def main() -> None:
         if repaired.any():
             print(f"{'':28s} {100 * repaired.mean():.1f} % repaired by a smaller MILP")
             print(f"{'  its own, no repair':28s} {_q(ms[lp])}")
+        only_lp = later & ~repaired  # (neither a world's first nor a smaller MILP's)
+        if repaired.any() and only_lp.any():
+            print(f"{'  neither (the LPs alone)':28s} {_q(ms[only_lp])}")
         out["wrapped"][name.removesuffix(" act")] = _summary(ms) | {
             "fallback_share": float((~own).mean()),
             "repair_share": float(repaired.mean()),
             "own": _summary(ms[own]) if own.any() else None,
             "own_later": _summary(ms[later]) if later.any() else None,
-            "own_no_repair": _summary(ms[lp]) if lp.any() else None}
+            "own_no_repair": _summary(ms[lp]) if lp.any() else None,
+            "own_lp_only": (_summary(ms[only_lp]) if repaired.any() and only_lp.any()
+                            else None)}
     if args.out:
         write_result(args.out, "decision_latency", out)
 

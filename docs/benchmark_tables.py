@@ -180,6 +180,9 @@ def decision_latency() -> str:
         if d.get("repair_share") and lp:
             said += (f"; {100 * d['repair_share']:.1f} % a smaller MILP's, the rest "
                      f"{lp['median_ms']:.3g} / {lp['p99_ms']:.3g}")
+        alone = d.get("own_lp_only")
+        if d.get("repair_share") and alone:
+            said += f"; neither a first nor a repair {alone['median_ms']:.3g} / {alone['p99_ms']:.3g}"
         rows.append(row(f"`{name}` act, own flights", d, "-", said))
     lines = _table(["decider", "decisions", "median [ms]", "p95 [ms]", "p99 [ms]",
                     "expert / it (medians)", "batch [us / decision]",
