@@ -346,8 +346,25 @@ def _terminal_options(log_probs: Sequence[np.ndarray], context: Context
     return options, np.asarray(scores, dtype=float)
 
 
+BUMP = True
+"""Default of :attr:`StrategyPlanner.bump`."""
+
 WORLDS = 4
 """World models a planner keeps (the oldest goes first)."""
+
+
+def bump(key: Sequence[str]) -> tuple[str, ...] | None:
+    """``key`` with its cost-to-go reach count ``t`` as ``t + 1`` (one step more from the
+    horizon's end to the goal); None where it has none or the last (:data:`REACH_STEPS` ``+
+    1``: farther). Where ``t`` steps cannot hold, ``t + 1`` is the key's next try: on the
+    expert's own states of 60 validation streets the top candidate's LP failed on 135 of 862,
+    and its reach count one step short was why on 34 of them."""
+    out, bumped = [], False
+    for item in key:
+        if item.startswith("ctg_reach_t") and int(item[11:]) <= REACH_STEPS:
+            item, bumped = f"ctg_reach_t{int(item[11:]) + 1}", True
+        out.append(item)
+    return tuple(sorted(out)) if bumped else None
 
 
 class StrategyPlanner:
@@ -392,6 +409,12 @@ class StrategyPlanner:
         """Classes of each face head the candidates vary over (1: the likeliest only, so the
         candidates differ in the terminal's choices and the maneuvers, which decide whether
         an LP is feasible; a face nothing presses on is the LP's own choice anyway)."""
+        self.bump = BUMP
+        """After a candidate whose LP cannot hold, try it next with one step more to the goal
+        (:func:`bump`) in the place of the last candidate; its plan is flown only if it is not
+        a costly one (:meth:`_costly`: a bumped plan that loses the last plan's progress
+        leaves the decision to the next candidates, the repairs and the MILP, which found the
+        18 m/s reversal's split-S where the bumped plan braked, 3 s slower)."""
         self.parametric = True
         """Solve the candidates' LPs on the world's model built once
         (:class:`ltima.experts.parametric.WorldLP`: the same plans as
@@ -473,12 +496,22 @@ class StrategyPlanner:
         self._context, self._shifted = None, None  # (candidates sets them)
         keys = self.candidates(vehicle, world, state, prev)
         chosen = None
-        for rank, key in enumerate(keys):
+        tried, bumped = list(keys), set()
+        rank = 0
+        while rank < len(tried):
+            key = tried[rank]
             self.stats["lp_solves"] += 1
             plan = self._solve(vehicle, world, state, prev, key)
-            if plan.ok:
+            if plan.ok and not (key in bumped and self._costly(vehicle, rank, plan)):
                 chosen = (rank, key, plan)
                 break
+            later = bump(key) if self.bump and not plan.ok else None
+            if later is not None and later not in tried:  # next, in the place of the last
+                tried.insert(rank + 1, later)
+                del tried[len(keys):]
+                bumped.add(later)
+                self.stats["bumps"] += 1
+            rank += 1
         repaired = False
         if chosen is None:  # the smaller MILPs of the first candidates, before the full one
             found = self.repair(vehicle, world, state, prev, keys)
@@ -493,12 +526,12 @@ class StrategyPlanner:
             chosen, repaired = (len(keys), *found), True
         shifted = self._shifted
         if (chosen is not None and self._no_progress(chosen[2]) and shifted is not None
-                and shifted not in keys[:chosen[0] + 1]):
+                and shifted not in tried[:chosen[0] + 1]):
             self.stats["lp_solves"] += 1
             alt = solve_key(vehicle, world, state, prev, self.config, shifted,
                             round_terminal=True)
             if alt.ok and alt.objective < chosen[2].objective - 1e-9:
-                chosen = (keys.index(shifted) if shifted in keys else len(keys), shifted, alt)
+                chosen = (tried.index(shifted) if shifted in tried else len(keys), shifted, alt)
                 self.stats["progress_repairs"] += 1
                 repaired = False
         if chosen is not None:

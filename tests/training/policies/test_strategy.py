@@ -13,6 +13,7 @@ import pytest
 from ltima.experts.binaries import PARTIAL_FREE, solve_key, solve_partial, strategy_key
 from ltima.experts.policy import MILPExpert
 from ltima.experts.strategies import PlannerConfig
+from ltima.experts.terminal import REACH_STEPS
 from ltima.training.common.suites import SuiteCase
 from ltima.training.imitation.demos import generate, train_cases
 from ltima.training.imitation.strategy import StrategyArgs, fit_strategy, strategy_rows
@@ -20,6 +21,7 @@ from ltima.training.policies.registry import make_policy
 from ltima.training.policies.strategy import (
     Heads,
     StrategyPlanner,
+    bump,
     heads_for,
     k_best,
     load_strategy,
@@ -121,7 +123,7 @@ def test_a_small_run_learns_the_experts_strategies(trained, tmp_path):
 class _Fixed(StrategyPlanner):
     """A planner whose candidates are given."""
 
-    def __init__(self, keys, config, repairs=0):
+    def __init__(self, keys, config, repairs=0, bump=False):
         heads = Heads()
         from ltima.training.policies.strategy import StrategyNet
 
@@ -129,6 +131,7 @@ class _Fixed(StrategyPlanner):
         super().__init__(net, heads, np.zeros(1), np.ones(1), config, top_k=len(keys),
                          vehicle=XCELL, repairs=repairs)
         self.keys = keys
+        self.bump = bump  # (the given candidates in their order unless a test says otherwise)
 
     def candidates(self, vehicle, world, state, previous_velocity, k=None):
         return list(self.keys)
@@ -151,6 +154,50 @@ def test_the_planner_moves_on_from_a_key_that_cannot_hold_and_counts_its_fallbac
     assert stuck.fell_back and stuck.by_expert and stuck.stats["fallbacks"] == 1
     assert stuck.stats["lp_solves"] == 2 and stuck.last_rank is None
     np.testing.assert_allclose(action["velocity"], decision.action["velocity"], atol=1e-3)
+
+
+def test_bump_adds_one_step_to_the_reach_count():
+    assert bump(("ctg_cell_r0", "ctg_reach_t3", "f_0_s0_1")) == (
+        "ctg_cell_r0", "ctg_reach_t4", "f_0_s0_1")
+    assert bump((f"ctg_reach_t{REACH_STEPS}",)) == (f"ctg_reach_t{REACH_STEPS + 1}",)
+    assert bump((f"ctg_reach_t{REACH_STEPS + 1}",)) is None  # (the last count: "farther")
+    assert bump(("f_0_s0_1", "r_2")) is None and bump(("ctg_cell_r0", "safe_band_j1")) is None
+
+
+def test_a_reach_count_one_step_short_is_tried_again_with_one_more(states):
+    """The expert's key with its reach count one short cannot hold at some state of hard:7;
+    the planner's next try is that key with one step more (the expert's own), in the place of
+    the last candidate, and it is flown; without the bump the next candidate (which cannot
+    hold either: the MILP decides)."""
+    config = BUDGET_ONLY
+    found = None
+    for world, state, prev, key, decision in states:
+        reach = [i for i in key if i.startswith("ctg_reach_t") and int(i[11:]) >= 1]
+        if not reach:
+            continue
+        short = tuple(sorted(i if i != reach[0] else f"ctg_reach_t{int(i[11:]) - 1}"
+                             for i in key))
+        if not solve_key(XCELL, world, state, prev, config, short).ok:
+            found = (state, prev, key, short, decision)
+            break
+    assert found is not None
+    state, prev, key, short, decision = found
+    last = ("r_1",)  # no arrival within one step from there
+    planner = _Fixed([short, last], config, bump=True)
+    planner._last_objective = decision.plan.objective + XCELL.dt  # (on course: not costly)
+    action = planner.act(None, _at("hard:7", state, prev))
+    assert planner.last_rank == 1 and not planner.fell_back and planner.stats["bumps"] == 1
+    assert planner.stats["lp_solves"] == 2  # (the last candidate gave its place up)
+    np.testing.assert_allclose(action["velocity"], decision.action["velocity"], atol=1e-3)
+    plain = _Fixed([short, last], config)
+    plain._last_objective = decision.plan.objective + XCELL.dt
+    plain.act(None, _at("hard:7", state, prev))
+    assert plain.fell_back and plain.stats["bumps"] == 0
+    # a bumped plan that is a costly one (a first decision's, not the top candidate's) is
+    # not flown: the decision goes on to the next candidates, the repairs and the MILP
+    first = _Fixed([short, last], config, bump=True)
+    first.act(None, _at("hard:7", state, prev))
+    assert first.fell_back and first.stats["bumps"] == 1
 
 
 def _at(case, state, prev):
@@ -332,8 +379,8 @@ def test_any_milp_decision_starts_the_stall_count_again(monkeypatch):
 
 FALLS_BACK = pytest.mark.xfail(
     strict=True, reason="strategy.pt (2026-12-18) leaves 3 of the reversal's 12 decisions to "
-    "the MILP: neither its candidates' LPs nor their smaller MILPs have a plan there (pop-out "
-    "left 4 of 14 before the repairs, none with them)")
+    "the MILP: neither its candidates' LPs nor their smaller MILPs have its split-S (a bumped "
+    "reach count's plan brakes there, 3 s slower, and is not flown: it is a costly plan)")
 
 
 @pytest.mark.parametrize("name", ["pop-out", "slalom-3",
