@@ -736,33 +736,20 @@ def step0_bound(f: Formulation, velocity: np.ndarray, mode: int, kind: str, n: i
 
 def step0_lens(vehicle: Vehicle, shrink: float, normal: np.ndarray, velocity: np.ndarray,
                mode: int, kind: str) -> float:
-    """:func:`step0_bound` for one polygon normal, from the vehicle and the polygons' shrink."""
-    from ltima_gym.modes import acceleration_circles
-
-    m = vehicle.modes[mode]
-    speed = math.hypot(float(velocity[0]), float(velocity[1]))
-    if speed < vehicle.v_floor:
-        return disc_radius(m, shrink)
-    alpha, beta, along = acceleration_circles(m)
-    ex, ey = (velocity[0], velocity[1]) if along else (-velocity[1], velocity[0])
-    sx, cy = normal
-    k = alpha / max(speed, vehicle.v_floor)
-    lens = k * (float(sx) * float(ex) + float(cy) * float(ey))
-    if kind == "a":
-        return beta * shrink + lens
-    if kind == "b":
-        return beta * shrink - lens
-    return m.a_max * shrink
+    """:func:`step0_bound` for one polygon normal, from the vehicle and the polygons' shrink
+    (:class:`Step0Bounds` of that one row)."""
+    return float(Step0Bounds(vehicle, shrink, [(mode, kind, normal)])(velocity)[0])
 
 
 class Step0Bounds:
-    """:func:`step0_bound` of many step-0 rows ``(mode, kind, n)`` at once: the per-row
-    constants taken once, the same arithmetic elementwise at each velocity (the same numbers)."""
+    """The right-hand sides of many step-0 rows ``(mode, kind, normal)`` at a velocity: the
+    lens of eq. (31a-b) (``kind`` ``"a"``, ``"b"``) or eq. (32)'s magnitude (``"m"``) in the
+    mode's frame, the disc below ``v_floor``; the per-row constants taken once."""
 
-    def __init__(self, f: Formulation, rows: Sequence[tuple[int, str, int]]) -> None:
+    def __init__(self, vehicle: Vehicle, shrink: float,
+                 rows: Sequence[tuple[int, str, np.ndarray]]) -> None:
         from ltima_gym.modes import acceleration_circles
 
-        vehicle, shrink = f.vehicle, f.shrink
         self.v_floor = vehicle.v_floor
         circles = [acceleration_circles(m) for m in vehicle.modes]
         modes = [l for l, _, _ in rows]
@@ -771,7 +758,7 @@ class Step0Bounds:
         self.along = np.array([bool(circles[l][2]) for l in modes])
         self.magnitude = np.array([vehicle.modes[l].a_max * shrink for l in modes], dtype=float)
         self.disc = np.array([disc_radius(vehicle.modes[l], shrink) for l in modes], dtype=float)
-        normals = np.asarray(f.normals, dtype=float)[np.array([n for *_, n in rows], dtype=np.intp)]
+        normals = np.array([np.asarray(n, dtype=float)[:2] for *_, n in rows]).reshape(-1, 2)
         self.sx, self.cy = normals[:, 0].copy(), normals[:, 1].copy()
         kinds = np.array([kind for _, kind, _ in rows])
         self.a, self.b = kinds == "a", kinds == "b"

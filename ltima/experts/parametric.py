@@ -120,10 +120,11 @@ class WorldLP:
         self.active: set[tuple[str, int, int]] = set()
         self.blocks: dict[tuple[float, float, float, float], _Block] = {}
         self.block: _Block | None = None
-        self.step0 = [(self.row[name], l, kind, n) for name, l, kind, n in f.step0_rows]
-        self._step0_rows = np.array([r for r, *_ in self.step0], dtype=np.int32)
-        self._step0_bounds = Step0Bounds(f, [(l, kind, n) for _, l, kind, n in self.step0])
-        self._step0_modes = np.array([l for _, l, _, _ in self.step0], dtype=np.intp)
+        self._step0_rows = np.array([self.row[name] for name, *_ in f.step0_rows],
+                                    dtype=np.int32)
+        self._step0_bounds = Step0Bounds(vehicle, f.shrink, [(l, kind, f.normals[n])
+                                                             for _, l, kind, n in f.step0_rows])
+        self._step0_modes = np.array([l for _, l, _, _ in f.step0_rows], dtype=np.intp)
         self.tie = np.array([self.col[f.p[i][a].name] for i in range(1, f.horizon + 1)
                              for a in (0, 1)], dtype=np.int32)
         self.start = np.array([self.col[v.name] for v in (*f.p[0][:2], *f.v[0][:2])],

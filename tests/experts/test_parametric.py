@@ -101,24 +101,36 @@ def test_a_key_without_a_mode_is_flown_in_the_mode_the_env_schedules():
         np.testing.assert_allclose(flown.state[3:5], plan.states[1][3:5], atol=1e-4)
 
 
-def test_step0_bounds_at_once_are_the_bounds_row_by_row():
-    # the world's LP sets step 0's lens for all its rows in one call: the same numbers as
-    # step0_bound gives row by row, in each mode's frame, below v_floor (the disc) and above
-    from ltima.experts.milp import Step0Bounds, step0_bound
+def test_step0_bounds_are_the_lens_of_each_modes_frame_and_the_disc_below_v_floor():
+    # eq. (31a-b): n . a <= beta shrink +- (alpha / |v|) n . e, e = v along the mode's axis or
+    # v turned by 90 degrees; eq. (32): n . a <= a_max shrink; below v_floor the disc's radius
+    import math
+
+    from ltima.experts.milp import Step0Bounds, disc_radius, step0_bound
     from ltima.experts.strategies import PlannerConfig
     from ltima_gym import XCELL
+    from ltima_gym.modes import acceleration_circles
 
     config = PlannerConfig()
     f = Formulation(XCELL, hard_scenarios()["chicane"].world, np.zeros(6), np.zeros(3),
                     config.horizon, config.n_sides, config.prune)
     rows = [(l, kind, n) for l in range(XCELL.n_modes) for n in range(len(f.normals))
             for kind in ("a", "b", "m")]
-    at_once = Step0Bounds(f, rows)
+    at_once = Step0Bounds(XCELL, f.shrink, [(l, kind, f.normals[n]) for l, kind, n in rows])
     rng = np.random.default_rng(0)
-    speeds = [0.0, 0.5 * XCELL.v_floor, XCELL.v_floor, 3.0, XCELL.v_max]
-    for speed in speeds:
+    for speed in (0.0, 0.5 * XCELL.v_floor, XCELL.v_floor, 3.0, XCELL.v_max):
         heading = rng.uniform(-np.pi, np.pi)
         v = speed * np.array([np.cos(heading), np.sin(heading)])
-        expected = [step0_bound(f, v, l, kind, n) for l, kind, n in rows]
-        assert at_once(v).tolist() == expected  # exactly
+        by_hand = []
+        for l, kind, n in rows:
+            mode = XCELL.modes[l]
+            alpha, beta, along = acceleration_circles(mode)
+            e = v if along else np.array([-v[1], v[0]])
+            lens = alpha / speed * float(np.dot(f.normals[n], e)) if speed else 0.0
+            by_hand.append(disc_radius(mode, f.shrink) if speed < XCELL.v_floor else
+                           {"a": beta * f.shrink + lens, "b": beta * f.shrink - lens,
+                            "m": mode.a_max * f.shrink}[kind])
+        np.testing.assert_allclose(at_once(v), by_hand, rtol=1e-12, atol=1e-12)
+        assert [step0_bound(f, v, *row) for row in rows] == at_once(v).tolist()  # one row each
     assert len(set(at_once(np.array([3.0, 1.0])).tolist())) > XCELL.n_modes  # the lens varies
+    assert math.isclose(at_once(np.zeros(2))[0], disc_radius(XCELL.modes[0], f.shrink))

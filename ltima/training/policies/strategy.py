@@ -132,11 +132,16 @@ class Heads:
         """The heads' names, in :meth:`sizes`' order."""
         return tuple(n for n, _ in self.sizes())
 
+    @cached_property
+    def index(self) -> dict[str, int]:
+        """Each head's position in :meth:`sizes`."""
+        return {name: j for j, name in enumerate(self.names)}
+
     def encode(self, key: Sequence[str]) -> tuple[np.ndarray, bool]:
         """The classes of ``key``, and whether the heads say all of it (a box, cell or node
         ranked beyond what they see, or a binary they do not know, is left out; maneuver
         paths' faces are left to the LP's lazy rows and do not count)."""
-        index = {name: j for j, (name, _) in enumerate(self.sizes())}
+        index = self.index
         out = np.zeros(len(index), dtype=np.int64)
         whole = True
         for item in key:
@@ -172,9 +177,10 @@ class Heads:
         """The key of one class per head, made consistent: a plan that arrives at step ``a``
         keeps no terminal choice, no face and no maneuver from step ``a`` on."""
         c = [int(x) for x in classes]
-        T = self.horizon
-        man, face, safe = 5, 5 + T, 5 + T + T * K_BOXES
-        arrival, band, reach, cell, node = c[:5]
+        T, at = self.horizon, self.index
+        man, face, safe = at["man0"], at["face0_0"], at["safe0"]  # (faces step by step)
+        arrival, band, reach, cell, node = (c[at[n]] for n in
+                                            ("arrival", "band", "reach", "cell", "node"))
         a = arrival or T + 1
         out = [f"r_{a}"] if arrival else []
         if not arrival:
@@ -359,10 +365,11 @@ def bump(key: Sequence[str]) -> tuple[str, ...] | None:
     1``: farther). Where ``t`` steps cannot hold, ``t + 1`` is the key's next try: on the
     expert's own states of 60 validation streets the top candidate's LP failed on 135 of 862,
     and its reach count one step short was why on 34 of them."""
+    prefix = "ctg_reach_t"
     out, bumped = [], False
     for item in key:
-        if item.startswith("ctg_reach_t") and int(item[11:]) <= REACH_STEPS:
-            item, bumped = f"ctg_reach_t{int(item[11:]) + 1}", True
+        if item.startswith(prefix) and int(item[len(prefix):]) <= REACH_STEPS:
+            item, bumped = f"{prefix}{int(item[len(prefix):]) + 1}", True
         out.append(item)
     return tuple(sorted(out)) if bumped else None
 
@@ -457,7 +464,7 @@ class StrategyPlanner:
         log_probs = self.log_probs(x)
         k = k or self.top_k
         names = self.heads.names
-        terminal = [names.index(n) for n in ("arrival", "band", "cell", "node", "reach")]
+        terminal = [self.heads.index[n] for n in ("arrival", "band", "cell", "node", "reach")]
         options, scores = _terminal_options([log_probs[h] for h in terminal], context)
         rest = [h for h in range(len(names)) if h not in terminal]
         if not options:  # (no cell in reach: the model cannot be built; the MILP decides)
