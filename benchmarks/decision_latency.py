@@ -5,7 +5,8 @@
 
 The states are those the expert visits flying the first ``--cases`` cases of the held-out
 suite (hand-made files, then random streets). For each state: the expert's ``decide`` (model
-build and HiGHS solve, from a fresh expert so no warm start helps it) and each policy's ``act``
+build and HiGHS solve, along its own flight as it flies: one expert per case, each solve
+started from its previous plan, a case's first decision cold) and each policy's ``act``
 at batch size 1 (the learned policies' compiled forward pass,
 :mod:`ltima.training.policies.inference`; SB3's
 torch on one thread), in an env replaying the expert's flight, so that the mask and any route
@@ -100,10 +101,12 @@ def main() -> None:
     paths = args.policy or [s for s in shipped_policies() if not split_wrapper(s)[0]]
     states = _states(args.cases)
     print(f"{len(states)} states from the first {args.cases} held-out cases")
-    expert_ms = []
-    for _, state, prev, _, _, world, _ in states:
+    expert_ms, expert = [], MILPExpert(XCELL)
+    for i, (case, state, prev, _, _, world, _) in enumerate(states):
+        if i and case is not states[i - 1][0]:
+            expert = MILPExpert(XCELL)  # each case from a fresh expert, as when it flies
         t0 = time.perf_counter()
-        MILPExpert(XCELL).decide(state, prev, world)
+        expert.decide(state, prev, world)
         expert_ms.append(1e3 * (time.perf_counter() - t0))
     expert_ms = np.array(expert_ms)
     print(f"{'MILP expert decide':28s} {_q(expert_ms)}")

@@ -2,13 +2,13 @@
 solve times, per terminal cost, side by side in one run; and the gap to eq. (16)'s exact time.
 
 Each case is flown in closed loop with every configuration named in ``--terminals``
-(``cost_to_go`` = the default expert, ``eq39`` = the paper's formulation without the safe
-terminal). With ``--exact``, eq. (16) is solved from each start with ``T`` = the first
-configuration's arrival time in steps, plus one (every step lasts >= 1 s, so that horizon holds
-every plan as fast and an optimum is the global shortest time; the extra step lets eq. 16, which
-counts arrival at the plan's points only, arrive after a flight whose path crossed the goal disc
-between two points; cases needing more than ``--max-horizon`` steps are left out), started from that
-flight's maneuver sequence as an
+(``cost_to_go`` = the default expert, ``cost_to_go-cold`` = the same without its warm start,
+``eq39`` = the paper's formulation without the safe terminal). With ``--exact``, eq. (16) is
+solved from each start with ``T`` = the first configuration's arrival time in steps, plus one
+(every step lasts >= 1 s, so that horizon holds every plan as fast and an optimum is the global
+shortest time; the extra step lets eq. 16, which counts arrival at the plan's points only,
+arrive after a flight whose path crossed the goal disc between two points; cases needing more
+than ``--max-horizon`` steps are left out), started from that flight's maneuver sequence as an
 incumbent (``--no-incumbent``: without, for comparison), ``--st-time-limit`` seconds each; the
 receding-horizon arrival is compared with it where it proves optimality.
 
@@ -16,7 +16,7 @@ With ``--generated N``, also flies N streets of the hard generator
 (``ltima_gym.hard_set.hard_street``, seeds from ``--first-seed``, difficulty drawn from each
 seed) with every configuration and counts arrivals, collisions, stalls and fallbacks.
 
-    python benchmarks/hard_set.py [--terminals cost_to_go eq39] [--exact] [--cases NAME ...]
+    python benchmarks/hard_set.py [--terminals cost_to_go cost_to_go-cold eq39] [--exact] [--cases NAME ...]
         [--files FILE ...] [--generated 200 [--first-seed 3000000]] [--out JSON]
 
 ``--files`` adds scenario files after the hard set (default the two lee streets of ``tests/data``).
@@ -45,6 +45,7 @@ LEE_FILES = [Path(__file__).parents[1] / "tests" / "data" / f"lee-{side}.json"
 
 CONFIGS = {
     "cost_to_go": PlannerConfig(),
+    "cost_to_go-cold": PlannerConfig(warm_start=False),
     "route": PlannerConfig(terminal="route"),
     "eq39": PAPER_CONFIG,
     "eq39+safe": PlannerConfig(terminal="eq39"),

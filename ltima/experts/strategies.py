@@ -99,10 +99,13 @@ class PlannerConfig:
     """Relative MIP gap at which a solve stops."""
     prune: bool = True
     """Drop modes and maneuvers that cannot apply within the horizon (section VI)."""
-    warm_start: bool = False
+    warm_start: bool = True
     """Start each receding-horizon solve from the previous plan's binaries shifted by one step
-    (HiGHS ``setSolution``, CBC initial values). Off by default: ``benchmarks/milp_rh.py``
-    measures no gain on these models."""
+    (HiGHS ``setSolution``, CBC initial values), so that branch and bound starts with an
+    incumbent. The same arrivals on all 257 held-out cases and the hard set; the median solve
+    as cold, the tail shorter (held-out decision p99 302 -> 213 ms, the hard set's slowest
+    solve 394-410 -> 245-264 ms; ``benchmarks/milp_rh.py``). A decision from a state without
+    a previous plan (a fresh expert, a labelled state) is cold."""
     acceleration_model: str = "disc"
     """Acceleration rows beyond the first step: ``"disc"`` or the paper's ``"v0"`` (see
     :func:`ltima.experts.milp.eq31_32_acceleration`)."""

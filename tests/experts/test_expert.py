@@ -158,11 +158,47 @@ def test_shifted_binaries_move_one_step_earlier():
     assert out == {"d_0_0": 1.0, "b_3_1": 1.0, "b_4_1": 1.0, "g_1_0_3_1": 1.0, "r_2": 1.0}
 
 
-def test_warm_started_expert_flies_the_same_scenario():
-    cfg = dataclasses.replace(PAPER_CONFIG, warm_start=True)
-    traj = fly(LTIMAEnv("paper5"), MILPExpert(XCELL, cfg))
-    assert traj.arrived and not traj.collided
-    assert [s.maneuver for s in traj.steps if s.maneuver] == ["split-S"]
+def test_each_solve_starts_from_the_previous_plan_shifted_and_flies_as_cold(monkeypatch):
+    import highspy
+
+    from ltima.experts.strategies import shifted_binaries
+
+    starts: list[dict[int, float]] = []
+    original = highspy.Highs.setSolution
+
+    def record(self, n, index, value):
+        starts.append(dict(zip(np.asarray(index).tolist(), np.asarray(value).tolist())))
+        return original(self, n, index, value)
+
+    monkeypatch.setattr(highspy.Highs, "setSolution", record)
+    env = LTIMAEnv("paper5")
+    env.reset(seed=0)
+    expert = MILPExpert(XCELL, dataclasses.replace(PAPER_CONFIG, time_limit=30.0))
+    first = expert.decide(env.state, env.previous_velocity, env.world)
+    assert first.fallback is None and not starts  # a first decision has nothing to start from
+    env.step(first.action)
+    captured = {}
+    real_solve = solvers.solve
+
+    def solve(prob, *args, **kwargs):
+        captured.setdefault("names", [v.name for v in prob.variables()])
+        return real_solve(prob, *args, **kwargs)
+
+    monkeypatch.setattr("ltima.experts.strategies.solve", solve)
+    second = expert.decide(env.state, env.previous_velocity, env.world)
+    assert second.fallback is None and starts
+    given = {captured["names"][j]: v for j, v in starts[0].items()}
+    expected = shifted_binaries(first.plan.binaries, PAPER_CONFIG.horizon)
+    assert given and given == {k: v for k, v in expected.items() if k in given}
+    # the start changes the work, not the flight: warm and cold fly paper5 alike
+    warm = fly(LTIMAEnv("paper5"), MILPExpert(XCELL, dataclasses.replace(PAPER_CONFIG, time_limit=30.0)))
+    n_warm = len(starts)
+    cold = fly(LTIMAEnv("paper5"), MILPExpert(XCELL, dataclasses.replace(
+        PAPER_CONFIG, time_limit=30.0, warm_start=False)))
+    assert len(starts) == n_warm and n_warm > 1  # the cold flight gave HiGHS no start
+    assert warm.arrived and not warm.collided and cold.arrived
+    assert warm.arrival_time == cold.arrival_time
+    assert [s.maneuver for s in warm.steps if s.maneuver] == ["split-S"]
 
 
 def test_an_incumbent_speeds_eq16_up_but_never_changes_its_optimum():
