@@ -300,6 +300,26 @@ def solvers_heldout() -> str:
     return _solver_table("solvers_heldout")
 
 
+def warm_start() -> str:
+    """The expert with and without its warm start on the held-out suite
+    (``benchmarks/warm_start.py --out``)."""
+    r, made = _load("warm_start")
+    rows = []
+    for name, v in r["variants"].items():
+        d, s = v["decide"], v["solve"]
+        rows.append([f"`{name}`", f"{v['decisions']:,}", f"{v['arrived']}/{r['cases']}",
+                     " / ".join(f"{d[f'{q}_ms']:.0f}" for q in ("median", "p95", "p99", "max")),
+                     " / ".join(f"{s[f'{q}_ms']:.0f}" for q in ("median", "p95", "p99", "max")),
+                     f"{v['nodes_mean']:.2f}", f"{v['total_s']:.0f}"])
+    lines = _table(["expert", "decisions", "arrived", "decide median / p95 / p99 / max [ms]",
+                    "solve median / p95 / p99 / max [ms]", "nodes (mean)", "total [s]"], rows)
+    differ = r["arrivals_differ"]
+    lines += ["", f"The first {r['cases']} held-out cases, each flown by both, alternating which "
+              f"goes first; the arrival differs on {len(differ)} of them"
+              + (f" ({', '.join(differ)})." if differ else ".")]
+    return _done(lines, made)
+
+
 def strategy_accuracy() -> str:
     """The strategy predictor's candidates against k on the expert's held-out states
     (``benchmarks/strategy_accuracy.py --out``)."""
@@ -327,7 +347,7 @@ def strategy_accuracy() -> str:
 TABLES: dict[str, tuple[str, Callable[[], str]]] = {
     f"bench-{make.__name__.replace('_', '-')}": (f"docs/benchmarks/{make.__name__}.json", make)
     for make in (env_step, milp_shortest_time, milp_rh, crowded, hard_set, hard_generated,
-                 decision_latency, budget, sb3_throughput, milp_scaling, solvers,
+                 decision_latency, warm_start, budget, sb3_throughput, milp_scaling, solvers,
                  solvers_heldout)
 }
 """Block name -> (result file, generator): each generator reads the file named after it."""

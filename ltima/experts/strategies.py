@@ -102,10 +102,10 @@ class PlannerConfig:
     warm_start: bool = True
     """Start each receding-horizon solve from the previous plan's binaries shifted by one step
     (HiGHS ``setSolution``, CBC initial values), so that branch and bound starts with an
-    incumbent. The same arrivals on all 257 held-out cases and the hard set; the median solve
-    as cold, the tail shorter (held-out decision p99 302 -> 213 ms, the hard set's slowest
-    solve 394-410 -> 245-264 ms; ``benchmarks/milp_rh.py``). A decision from a state without
-    a previous plan (a fresh expert, a labelled state) is cold."""
+    incumbent. The same arrivals on all 257 held-out cases and the hard set, the median
+    decision as cold, the tail shorter (held-out decision p99 -23 to -25 %, the slowest halved;
+    ``benchmarks/warm_start.py``, ``benchmarks/hard_set.py``'s ``cost_to_go-cold``). A
+    decision from a state without a previous plan (a fresh expert, a labelled state) is cold."""
     acceleration_model: str = "disc"
     """Acceleration rows beyond the first step: ``"disc"`` or the paper's ``"v0"`` (see
     :func:`ltima.experts.milp.eq31_32_acceleration`)."""
