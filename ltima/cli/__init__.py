@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="terminal cost of the receding-horizon plan (default cost_to_go)")
         p.add_argument("--no-safe-terminal", action="store_true",
                        help="drop the safe-stop condition on every plan's last state")
+        p.add_argument("--no-warm-start", action="store_true",
+                       help="solve every decision from scratch (default: from the previous "
+                            "plan shifted one step, the same plans with a shorter tail)")
 
     p = sub.add_parser("scenario", help="fly one scenario: a preset or a scenario file")
     p.add_argument("name", help="paper1..paper6, random, hard or mixed (a street drawn with "

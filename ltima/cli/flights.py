@@ -58,7 +58,8 @@ def config_from_args(args: argparse.Namespace):
 
     return PlannerConfig(horizon=args.horizon, backend=args.solver, time_limit=args.time_limit,
                          node_limit=args.node_limit,
-                         terminal=args.terminal, safe_terminal=not args.no_safe_terminal)
+                         terminal=args.terminal, safe_terminal=not args.no_safe_terminal,
+                         warm_start=not args.no_warm_start)
 
 
 def warm_up(config) -> None:

@@ -44,6 +44,19 @@ def test_the_boundaries_themselves_are_accepted():
     assert args.hard_fraction == 0.0 and args.beta0 == 1.0
 
 
+def test_the_planner_options_reach_the_config():
+    from ltima.cli.flights import config_from_args
+
+    parser = build_parser()
+    default = config_from_args(parser.parse_args(["scenario", "paper1"]))
+    assert default.warm_start and default.safe_terminal and default.node_limit == 200
+    cold = config_from_args(parser.parse_args(
+        ["scenario", "paper1", "--no-warm-start", "--no-safe-terminal", "--node-limit", "none",
+         "--solver", "cbc", "--terminal", "eq39", "--horizon", "7"]))
+    assert not cold.warm_start and not cold.safe_terminal and cold.node_limit is None
+    assert cold.backend == "cbc" and cold.terminal == "eq39" and cold.horizon == 7
+
+
 @given(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5)))
 def test_a_number_type_accepts_exactly_the_finite_values_in_range(x):
     parse = number(float, "--x", 0.0, 1.0)
