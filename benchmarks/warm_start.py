@@ -3,9 +3,10 @@
 Flies the first ``--cases`` cases of the held-out suite twice, with the default expert (each
 solve started from its previous plan shifted one step, ``PlannerConfig.warm_start``) and with
 the same expert cold, alternating which goes first from case to case so that a slow spell of
-the machine falls on both alike. Reports every decision's wall time (``decide``: model
-building and the lazy-row solves), its solve time and nodes, per variant: median, p95, p99 and
-max, and whether the two fly every case to the same arrival.
+the machine falls on both alike (:func:`ltima.experts.policy.fly`). Reports every decision's
+time (model building, the lazy rows' checks and every solve: the plan's build plus solve time),
+its solve time and nodes, per variant: median, p95, p99 and max, and whether the two fly every
+case to the same arrival.
 
     python benchmarks/warm_start.py [--cases 257] [--out JSON]
 """
@@ -15,14 +16,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ltima.experts.policy import MILPExpert
+from ltima.experts.policy import MILPExpert, fly
 from ltima.experts.strategies import PlannerConfig
 from ltima.training.common.provenance import write_result
 from ltima.training.common.suites import suite
@@ -33,21 +33,12 @@ VARIANTS = {"warm": PlannerConfig(), "cold": dataclasses.replace(PlannerConfig()
 
 
 def _fly(case, config: PlannerConfig) -> tuple[list[float], list[float], list[int], float | None]:
-    """Decision wall times and solve times [s], nodes, and the arrival time (None: none)."""
-    env = LTIMAEnv(case.scenario())
-    env.reset()
-    expert = MILPExpert(XCELL, config)
-    walls, solves, nodes = [], [], []
-    done = term = False
-    while not done:
-        t0 = time.perf_counter()
-        decision = expert.decide(env.state, env.previous_velocity, env.world)
-        walls.append(time.perf_counter() - t0)
-        solves.append(decision.plan.solve_time)
-        nodes.append(decision.plan.nodes)
-        _, _, term, trunc, _ = env.step(decision.action)
-        done = term or trunc
-    return walls, solves, nodes, (env.t if term else None)
+    """Decision times and solve times [s], nodes, and the arrival time (None: none)."""
+    traj = fly(LTIMAEnv(case.scenario()), MILPExpert(XCELL, config))
+    extras = [step.extra for step in traj.steps]
+    return ([x["build_time"] + x["solve_time"] for x in extras],
+            [x["solve_time"] for x in extras], [x["nodes"] for x in extras],
+            traj.arrival_time if traj.arrived else None)
 
 
 def _summary(xs: list[float]) -> dict[str, float]:
@@ -61,23 +52,23 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=257)
     parser.add_argument("--out", type=Path, default=None, help="write the results here (JSON)")
     args = parser.parse_args()
-    got = {v: {"walls": [], "solves": [], "nodes": [], "arrivals": {}} for v in VARIANTS}
+    got = {v: {"times": [], "solves": [], "nodes": [], "arrivals": {}} for v in VARIANTS}
     for i, case in enumerate(suite("heldout", args.cases)):
         for name in (list(VARIANTS) if i % 2 == 0 else list(VARIANTS)[::-1]):
-            walls, solves, nodes, arrival = _fly(case, VARIANTS[name])
-            got[name]["walls"] += walls
+            times, solves, nodes, arrival = _fly(case, VARIANTS[name])
+            got[name]["times"] += times
             got[name]["solves"] += solves
             got[name]["nodes"] += nodes
             got[name]["arrivals"][case.key] = arrival
     out = {"cases": args.cases, "variants": {}}
     for name, g in got.items():
-        out["variants"][name] = {"decisions": len(g["walls"]), "decide": _summary(g["walls"]),
+        out["variants"][name] = {"decisions": len(g["times"]), "decide": _summary(g["times"]),
                                  "solve": _summary(g["solves"]),
                                  "nodes_mean": float(np.mean(g["nodes"])),
-                                 "total_s": float(np.sum(g["walls"])),
+                                 "total_s": float(np.sum(g["times"])),
                                  "arrived": sum(a is not None for a in g["arrivals"].values())}
         d = out["variants"][name]["decide"]
-        print(f"{name}: {len(g['walls'])} decisions; decide median {d['median_ms']:.1f}, p95 "
+        print(f"{name}: {len(g['times'])} decisions; decision median {d['median_ms']:.1f}, p95 "
               f"{d['p95_ms']:.1f}, p99 {d['p99_ms']:.1f}, max {d['max_ms']:.1f} ms; nodes mean "
               f"{out['variants'][name]['nodes_mean']:.2f}")
     differ = [k for k, a in got["warm"]["arrivals"].items() if a != got["cold"]["arrivals"][k]]

@@ -311,7 +311,7 @@ def warm_start() -> str:
                      " / ".join(f"{d[f'{q}_ms']:.0f}" for q in ("median", "p95", "p99", "max")),
                      " / ".join(f"{s[f'{q}_ms']:.0f}" for q in ("median", "p95", "p99", "max")),
                      f"{v['nodes_mean']:.2f}", f"{v['total_s']:.0f}"])
-    lines = _table(["expert", "decisions", "arrived", "decide median / p95 / p99 / max [ms]",
+    lines = _table(["expert", "decisions", "arrived", "decision (build + solve) median / p95 / p99 / max [ms]",
                     "solve median / p95 / p99 / max [ms]", "nodes (mean)", "total [s]"], rows)
     differ = r["arrivals_differ"]
     lines += ["", f"The first {r['cases']} held-out cases, each flown by both, alternating which "

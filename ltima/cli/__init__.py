@@ -65,7 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="drop the safe-stop condition on every plan's last state")
         p.add_argument("--no-warm-start", action="store_true",
                        help="solve every decision from scratch (default: from the previous "
-                            "plan shifted one step, the same plans with a shorter tail)")
+                            "plan shifted one step: the same arrivals measured, fewer slow "
+                            "decisions)")
 
     p = sub.add_parser("scenario", help="fly one scenario: a preset or a scenario file")
     p.add_argument("name", help="paper1..paper6, random, hard or mixed (a street drawn with "

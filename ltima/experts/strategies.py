@@ -103,7 +103,7 @@ class PlannerConfig:
     """Start each receding-horizon solve from the previous plan's binaries shifted by one step
     (HiGHS ``setSolution``, CBC initial values), so that branch and bound starts with an
     incumbent. The same arrivals on all 257 held-out cases and the hard set, the median
-    decision as cold, the tail shorter (held-out decision p99 -23 to -25 %, the slowest halved;
+    decision as cold, the tail shorter (held-out decision p99 -21 to -25 %, the slowest halved;
     ``benchmarks/warm_start.py``, ``benchmarks/hard_set.py``'s ``cost_to_go-cold``). A
     decision from a state without a previous plan (a fresh expert, a labelled state) is cold."""
     acceleration_model: str = "disc"
